@@ -1,0 +1,147 @@
+"""Skelex 360 parameters: read from models/skelex/params.toml and calibrated.toml."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+from exosim.errors import ModelError
+
+__all__ = ["DEFAULT_PARAMS_PATH", "SkelexParameters", "load_parameters"]
+
+DEFAULT_PARAMS_PATH = Path(__file__).resolve().parents[2] / "models" / "skelex" / "params.toml"
+
+CALIBRATED_KEYS = (
+    "EI_Nm2",
+    "initial_curvature_per_m",
+    "base_tilt_deg",
+    "shoulder_centre_in_top_frame_m",
+    "cable_length_m",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SkelexParameters:
+    """Geometry and stiffness of one side of the device (SI units, angles in rad).
+
+    Attributes:
+        beam_length_m: back frame length, clamped parts included [m].
+        n_elements: co-rotational elements of the back frame.
+        clamped_base_m: rigid length at the bottom [m].
+        clamped_top_m: rigid length at the top [m].
+        last_element_shortening_m: the last element is this much shorter [m].
+        overhanging: first element simply supported (else clamped).
+        EI_Nm2: bending stiffness of the back frame [N·m²].
+        initial_curvature_per_m: unloaded curvature of the frame [1/m].
+        base_tilt_rad: frame base axis from the trunk vertical, positive back [rad].
+        shoulder_centre_in_top_frame_m: (along, across) shoulder rotation centre in
+            the beam-top frame [m].
+        v_angle_rad: angle between the shoulder element's two arms [rad].
+        cable_length_m: cable length L_c [m].
+        cable_anchor_in_base_frame_m: (along, across) cable anchor in the frame of the
+            beam base [m].
+        bc_range_m: (min, max) cable arm B_c [m].
+        bc_levels_m: the device's B_c levels [m].
+        ba_range_m: (min, max) support arm B_a [m].
+        angle_range_rad: (min, max) shoulder flexion the device reaches [rad].
+    """
+
+    beam_length_m: float
+    n_elements: int
+    clamped_base_m: float
+    clamped_top_m: float
+    last_element_shortening_m: float
+    overhanging: bool
+    EI_Nm2: float
+    initial_curvature_per_m: float
+    base_tilt_rad: float
+    shoulder_centre_in_top_frame_m: tuple[float, float]
+    v_angle_rad: float
+    cable_length_m: float
+    cable_anchor_in_base_frame_m: tuple[float, float]
+    bc_range_m: tuple[float, float]
+    bc_levels_m: tuple[float, ...]
+    ba_range_m: tuple[float, float]
+    angle_range_rad: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        positive = ("beam_length_m", "EI_Nm2", "cable_length_m", "v_angle_rad")
+        for name in positive:
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ModelError(f"Skelex parameter {name} must be positive, got {value}.")
+        if self.n_elements < 2:
+            raise ModelError(f"the back frame needs at least 2 elements, got {self.n_elements}.")
+
+    def with_values(self, **changes) -> SkelexParameters:
+        """A copy with some fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _calibrated_path(params_path: Path) -> Path:
+    return params_path.with_name("calibrated.toml")
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ModelError(f"parameter file {path} does not exist.") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"parameter file {path} is not valid TOML: {exc}.") from None
+
+
+def load_parameters(
+    path: Path | str = DEFAULT_PARAMS_PATH, *, calibrated: dict | None = None
+) -> SkelexParameters:
+    """Read the device parameters.
+
+    Args:
+        path: params.toml; the calibrated values are read from calibrated.toml in
+            the same folder unless given.
+        calibrated: calibrated values by key (CALIBRATED_KEYS), overriding the file.
+
+    Raises:
+        ModelError: a file is missing or malformed, or a value is missing or invalid.
+    """
+    path = Path(path)
+    raw = _read_toml(path)
+    if calibrated is None:
+        calibrated = _read_toml(_calibrated_path(path)).get("calibrated", {})
+    unknown = set(calibrated) - set(CALIBRATED_KEYS)
+    missing = set(CALIBRATED_KEYS) - set(calibrated)
+    if unknown or missing:
+        raise ModelError(
+            f"calibrated values for {path.parent} must be exactly {', '.join(CALIBRATED_KEYS)}; "
+            f"missing {sorted(missing) or 'none'}, unknown {sorted(unknown) or 'none'}. "
+            f"Run `exosim calibrate` to write them."
+        )
+    try:
+        beam, shoulder, cable, ranges = raw["beam"], raw["shoulder"], raw["cable"], raw["range"]
+        support = beam["support"]
+        if support not in ("overhanging", "clamped"):
+            raise ModelError(f"beam.support must be 'overhanging' or 'clamped', got {support!r}.")
+        return SkelexParameters(
+            beam_length_m=float(beam["length_m"]),
+            n_elements=int(beam["n_elements"]),
+            clamped_base_m=float(beam["clamped_base_m"]),
+            clamped_top_m=float(beam["clamped_top_m"]),
+            last_element_shortening_m=float(beam["last_element_shortening_m"]),
+            overhanging=support == "overhanging",
+            EI_Nm2=float(calibrated["EI_Nm2"]),
+            initial_curvature_per_m=float(calibrated["initial_curvature_per_m"]),
+            base_tilt_rad=math.radians(calibrated["base_tilt_deg"]),
+            shoulder_centre_in_top_frame_m=tuple(calibrated["shoulder_centre_in_top_frame_m"]),
+            v_angle_rad=math.radians(shoulder["v_angle_deg"]),
+            cable_length_m=float(calibrated["cable_length_m"]),
+            cable_anchor_in_base_frame_m=tuple(cable["anchor_in_base_frame_m"]),
+            bc_range_m=tuple(v / 1000 for v in ranges["bc_mm"]),
+            bc_levels_m=tuple(v / 1000 for v in ranges["bc_levels_mm"]),
+            ba_range_m=tuple(v / 1000 for v in ranges["ba_mm"]),
+            angle_range_rad=tuple(math.radians(v) for v in ranges["shoulder_angle_deg"]),
+        )
+    except KeyError as exc:
+        raise ModelError(f"parameter file {path} lacks the value {exc.args[0]!r}.") from None

@@ -1,0 +1,329 @@
+"""Closed-chain statics of the Skelex 360: back frame, cable and shoulder element.
+
+One side of the device in its sagittal plane (paper section 2.2, equations 4–11).
+The back frame is a co-rotational beam clamped at the hip. The shoulder element,
+a V with 140° between its arms, turns about a centre O_r carried by the beam top;
+one arm, of length B_a, follows the upper arm and pushes it with the support force
+F_a; the other carries the cable at B_c from O_r. The cable, of fixed length L_c,
+runs to an anchor at the bottom of the frame, so lowering the arm bends the frame.
+
+For a shoulder flexion angle the unknowns are the beam's element rotations, the
+force F_s that the shoulder element puts on the beam top, and the cable tension
+F_c. They satisfy together:
+
+- beam equilibrium under F_s applied at O_r (the beam's own residual);
+- shoulder element moment balance about O_r, F_a·B_a = moment of F_c (eq. 4);
+- shoulder element force balance, F_s = F_c·ĉ − F_a·ŵ (eq. 5, in vector form);
+- cable closure, |anchor − cable point| = L_c (eqs. 6–11, in vector form).
+
+Angles: shoulder flexion θ is measured in the trunk frame (x anterior, y superior)
+from the arm hanging down, positive forward; the support torque is positive when
+it raises the arm. Internally everything is expressed in the frame of the beam base.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from exosim.errors import SettingError, SolverError
+from exosim.exo.beam import BeamSolution, CoRotationalBeam, Support, element_lengths_m
+from exosim.exo.newton import NewtonStatus, solve_newton
+from exosim.exo.params import SkelexParameters
+
+__all__ = ["ChainState", "DeviceSetting", "SkelexChain"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceSetting:
+    """The two adjustments of the device.
+
+    Attributes:
+        bc_m: cable arm B_c, shoulder centre to cable attachment [m].
+        ba_m: support arm B_a, shoulder centre to arm cuff [m].
+    """
+
+    bc_m: float
+    ba_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("bc_m", "ba_m"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise SettingError(f"{name} must be a positive length in m, got {value}.")
+
+    @classmethod
+    def from_mm(cls, bc_mm: float, ba_mm: float) -> DeviceSetting:
+        """Setting from B_c and B_a in millimetres."""
+        return cls(bc_m=bc_mm / 1000, ba_m=ba_mm / 1000)
+
+    @property
+    def label(self) -> str:
+        """Human-readable 'B_c 35 mm, B_a 160 mm'."""
+        return f"B_c {self.bc_m * 1000:g} mm, B_a {self.ba_m * 1000:g} mm"
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainState:
+    """Static equilibrium of one side of the device at one shoulder angle.
+
+    Attributes:
+        shoulder_angle_rad: shoulder flexion [rad].
+        support_force_N: F_a, on the arm, perpendicular to the arm link [N].
+        support_torque_Nm: F_a·B_a about the shoulder centre [N·m].
+        cable_force_N: cable tension F_c [N].
+        spring_force_N: |F_s|, force between shoulder element and beam top [N].
+        cable_slack: the cable is slack (all forces zero, frame unloaded).
+        tip_deflection_m: distance of the beam top from its unloaded position [m].
+        beam: the frame's shape, in the trunk frame (x anterior, y superior) [m].
+        shoulder_centre_m: (2,) O_r in the trunk frame [m].
+        cable_point_m: (2,) cable attachment on the shoulder element, trunk frame [m].
+        unknowns: (n+3,) solver state (rotations, F_s in the base frame, F_c), the
+            warm start for the neighbouring angle.
+        status: Newton status (converged, iterations, residual).
+    """
+
+    shoulder_angle_rad: float
+    support_force_N: float
+    support_torque_Nm: float
+    cable_force_N: float
+    spring_force_N: float
+    cable_slack: bool
+    tip_deflection_m: float
+    beam: BeamSolution
+    shoulder_centre_m: np.ndarray
+    cable_point_m: np.ndarray
+    unknowns: np.ndarray
+    status: NewtonStatus
+
+
+def _rotation(angle_rad: float) -> np.ndarray:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+class SkelexChain:
+    """The closed chain of one device side, solved angle by angle.
+
+    Args:
+        params: device parameters.
+    """
+
+    def __init__(self, params: SkelexParameters) -> None:
+        self.params = params
+        n = params.n_elements
+        lengths = element_lengths_m(
+            params.beam_length_m,
+            n,
+            clamped_base_m=params.clamped_base_m,
+            clamped_top_m=params.clamped_top_m,
+            last_element_shortening_m=params.last_element_shortening_m,
+        )
+        kinks = params.initial_curvature_per_m * (lengths[:-1] + lengths[1:]) / 2
+        self.beam = CoRotationalBeam(
+            params.beam_length_m,
+            params.EI_Nm2,
+            n,
+            kinks,
+            support=Support.OVERHANGING if params.overhanging else Support.CLAMPED,
+            clamped_base_m=params.clamped_base_m,
+            clamped_top_m=params.clamped_top_m,
+            last_element_shortening_m=params.last_element_shortening_m,
+        )
+        self._base_angle = math.pi / 2 + params.base_tilt_rad
+        self._from_trunk = complex(math.cos(-self._base_angle), math.sin(-self._base_angle))
+        self._R_trunk_base = _rotation(self._base_angle)
+        self._offset = complex(*params.shoulder_centre_in_top_frame_m)
+        self._anchor = complex(*params.cable_anchor_in_base_frame_m)
+        self._force_scale = params.EI_Nm2 / params.beam_length_m**2
+        self._no_moment = np.zeros(())
+        self._n = n
+        self._unloaded = self.beam._shape(np.zeros(n), np.asarray(0j), self._offset)
+
+    # -- checks ---------------------------------------------------------------------
+
+    def check_setting(self, setting: DeviceSetting) -> None:
+        """Raise SettingError unless B_c and B_a are within the device's range."""
+        p = self.params
+        for name, value, (lo, hi) in (
+            ("B_c", setting.bc_m, p.bc_range_m),
+            ("B_a", setting.ba_m, p.ba_range_m),
+        ):
+            if not lo - 1e-12 <= value <= hi + 1e-12:
+                raise SettingError(
+                    f"{name} = {value * 1000:g} mm is outside the device's range "
+                    f"{lo * 1000:g}–{hi * 1000:g} mm; choose a value inside it."
+                )
+
+    def check_angles(self, angles_rad: np.ndarray) -> None:
+        """Raise SettingError if a shoulder angle is outside the reachable range."""
+        lo, hi = self.params.angle_range_rad
+        angles = np.asarray(angles_rad, dtype=float)
+        bad = angles[(angles < lo - 1e-9) | (angles > hi + 1e-9) | ~np.isfinite(angles)]
+        if bad.size:
+            raise SettingError(
+                f"shoulder angle {math.degrees(bad[0]):g}° is outside the device's reachable "
+                f"range {math.degrees(lo):g}°–{math.degrees(hi):g}°."
+            )
+
+    # -- geometry -------------------------------------------------------------------
+
+    def _arm_directions(self, angle_rad: float) -> tuple[complex, complex, complex]:
+        """Unit arm link, cable arm and support directions in the base frame (complex)."""
+        u_arm = complex(math.sin(angle_rad), -math.cos(angle_rad)) * self._from_trunk
+        u_cable = u_arm * complex(math.cos(self.params.v_angle_rad), math.sin(self.params.v_angle_rad))
+        return u_arm, u_cable, 1j * u_arm
+
+    def _residual(
+        self, x: np.ndarray, setting: DeviceSetting, angle_rad: float, cable_length_m: float
+    ) -> np.ndarray:
+        """Residual of the coupled system for states x (..., n+3), dimensionless."""
+        n = self._n
+        dtheta, force, cable_force = x[..., :n], x[..., n] + 1j * x[..., n + 1], x[..., n + 2]
+        r_beam, shape = self.beam._residual(dtheta, force, self._no_moment, self._offset)
+        _, u_cable, u_support = self._arm_directions(angle_rad)
+        to_anchor = self._anchor - (shape.load_point + setting.bc_m * u_cable)
+        distance = np.abs(to_anchor)
+        c_hat = to_anchor / distance
+        torque = setting.bc_m * cable_force * (np.conj(u_cable) * c_hat).imag
+        r_force = (force - cable_force * c_hat + (torque / setting.ba_m) * u_support) / self._force_scale
+        r_close = (distance - cable_length_m) / self.params.beam_length_m
+        out = np.empty(x.shape)
+        out[..., :n] = r_beam
+        out[..., n] = r_force.real
+        out[..., n + 1] = r_force.imag
+        out[..., n + 2] = r_close
+        return out
+
+    def _unloaded_distance(self, setting: DeviceSetting, angle_rad: float) -> float:
+        """Cable-point-to-anchor distance with the frame unloaded [m]."""
+        _, u_cable, _ = self._arm_directions(angle_rad)
+        return abs(self._anchor - (complex(self._unloaded.load_point) + setting.bc_m * u_cable))
+
+    # -- solving --------------------------------------------------------------------
+
+    def solve(
+        self, setting: DeviceSetting, angle_rad: float, *, guess: np.ndarray | None = None
+    ) -> ChainState:
+        """Static equilibrium at one shoulder angle.
+
+        Args:
+            setting: B_c and B_a.
+            angle_rad: shoulder flexion [rad].
+            guess: (n+3,) warm start, usually the neighbouring angle's unknowns.
+
+        Raises:
+            SettingError: the setting or angle is outside the device's range.
+            SolverError: the chain does not close (the message names angle and setting).
+        """
+        self.check_setting(setting)
+        self.check_angles(np.array([angle_rad]))
+        length = self.params.cable_length_m
+        free = self._unloaded_distance(setting, angle_rad)
+        zero = np.zeros(self._n + 3)
+        if free <= length:  # the cable is slack: nothing loads the frame
+            status = NewtonStatus(True, 0, 0.0)
+            return self._state(setting, angle_rad, zero, slack=True, status=status)
+
+        def residual(x):
+            return self._residual(x, setting, angle_rad, length)
+
+        x, status = (zero, None) if guess is None else solve_newton(residual, guess)
+        if status is None or not status.converged or x[-1] < 0.0:
+            x, status = self._close_cable_gradually(setting, angle_rad, free)
+        if not status.converged or x[-1] < 0.0:
+            raise SolverError(
+                f"the cable (L_c = {length * 1000:.1f} mm) cannot close at shoulder angle "
+                f"{math.degrees(angle_rad):.1f}° with {setting.label}: no static "
+                f"equilibrium of the back frame (residual {status.residual:.1e}); check the "
+                f"cable length and stiffness."
+            )
+        return self._state(setting, angle_rad, x, slack=False, status=status)
+
+    def _close_cable_gradually(
+        self, setting: DeviceSetting, angle_rad: float, free_length_m: float
+    ) -> tuple[np.ndarray, NewtonStatus]:
+        """Homotopy: shorten the cable from its unloaded span to L_c in steps."""
+        target = self.params.cable_length_m
+        x = np.zeros(self._n + 3)
+        done, step = 0.0, 0.25
+        status = NewtonStatus(False, 0, math.inf)
+        while step > 1e-4:
+            fraction = min(1.0, done + step)
+            length = free_length_m + fraction * (target - free_length_m)
+            x_try, status = solve_newton(
+                lambda y, length=length: self._residual(y, setting, angle_rad, length), x
+            )
+            if status.converged and x_try[-1] >= 0.0:
+                x, done = x_try, fraction
+                if done == 1.0:
+                    return x, status
+                step *= 1.5
+            else:
+                step /= 2
+        return x, NewtonStatus(False, status.iterations, status.residual)
+
+    def sweep(self, setting: DeviceSetting, angles_rad: np.ndarray) -> list[ChainState]:
+        """Equilibria over a sequence of angles, each warm-started from the last.
+
+        Raises:
+            SettingError: the setting or an angle is outside the device's range.
+            SolverError: the chain does not close at some angle.
+        """
+        angles = np.asarray(angles_rad, dtype=float)
+        self.check_setting(setting)
+        self.check_angles(angles)
+        states: list[ChainState] = []
+        for angle in angles:
+            guess = None
+            if states and not states[-1].cable_slack:
+                guess = states[-1].unknowns
+                if len(states) > 1 and not states[-2].cable_slack:
+                    guess = 2 * guess - states[-2].unknowns  # linear predictor
+            states.append(self.solve(setting, float(angle), guess=guess))
+        return states
+
+    def _state(
+        self,
+        setting: DeviceSetting,
+        angle_rad: float,
+        x: np.ndarray,
+        *,
+        slack: bool,
+        status: NewtonStatus,
+    ) -> ChainState:
+        n = self._n
+        force, cable_force = complex(x[n], x[n + 1]), float(x[n + 2])
+        beam_base = self.beam.solution(x[:n], force, self._offset, status)
+        _, u_cable, _ = self._arm_directions(angle_rad)
+        cable_point = complex(*beam_base.load_point_m) + setting.bc_m * u_cable
+        to_anchor = self._anchor - cable_point
+        torque = setting.bc_m * cable_force * (u_cable.conjugate() * to_anchor).imag / abs(to_anchor)
+        cable_point_xy = np.array([cable_point.real, cable_point.imag])
+        R = self._R_trunk_base
+        beam_trunk = dataclasses.replace(
+            beam_base,
+            nodes_m=beam_base.nodes_m @ R.T,
+            node_angles_rad=beam_base.node_angles_rad + self._base_angle,
+            outline_m=beam_base.outline_m @ R.T,
+            tip_m=R @ beam_base.tip_m,
+            tip_angle_rad=beam_base.tip_angle_rad + self._base_angle,
+            load_point_m=R @ beam_base.load_point_m,
+        )
+        return ChainState(
+            shoulder_angle_rad=angle_rad,
+            support_force_N=torque / setting.ba_m,
+            support_torque_Nm=torque,
+            cable_force_N=cable_force,
+            spring_force_N=abs(force),
+            cable_slack=slack,
+            tip_deflection_m=abs(complex(*beam_base.tip_m) - complex(self._unloaded.tip)),
+            beam=beam_trunk,
+            shoulder_centre_m=beam_trunk.load_point_m,
+            cable_point_m=R @ cable_point_xy,
+            unknowns=x,
+            status=status,
+        )
+
