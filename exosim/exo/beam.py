@@ -290,6 +290,7 @@ def _as_xy(z: np.ndarray | complex) -> np.ndarray:
     z = np.asarray(z)
     return np.stack([z.real, z.imag], axis=-1)
 
+
 def _solve_with_load_steps(residual_at, x0: np.ndarray, *, max_halvings: int = 12):
     """Newton at full load; on failure, ramp the load up in adaptive steps."""
     x, status = solve_newton(residual_at(1.0), x0)

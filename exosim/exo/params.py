@@ -9,9 +9,10 @@ from pathlib import Path
 
 from exosim.errors import ModelError
 
-__all__ = ["DEFAULT_PARAMS_PATH", "SkelexParameters", "load_parameters"]
+__all__ = ["DEFAULT_CALIBRATED_PATH", "DEFAULT_PARAMS_PATH", "SkelexParameters", "load_parameters"]
 
 DEFAULT_PARAMS_PATH = Path(__file__).resolve().parents[2] / "models" / "skelex" / "params.toml"
+DEFAULT_CALIBRATED_PATH = DEFAULT_PARAMS_PATH.with_name("calibrated.toml")
 
 CALIBRATED_KEYS = (
     "EI_Nm2",
@@ -19,6 +20,7 @@ CALIBRATED_KEYS = (
     "base_tilt_deg",
     "shoulder_centre_in_top_frame_m",
     "cable_length_m",
+    "cable_anchor_in_base_frame_m",
 )
 
 
@@ -33,6 +35,8 @@ class SkelexParameters:
         clamped_top_m: rigid length at the top [m].
         last_element_shortening_m: the last element is this much shorter [m].
         overhanging: first element simply supported (else clamped).
+        max_element_rotation_rad: largest rotation of one element that the frame
+            (and the element theory) allows [rad].
         EI_Nm2: bending stiffness of the back frame [N·m²].
         initial_curvature_per_m: unloaded curvature of the frame [1/m].
         base_tilt_rad: frame base axis from the trunk vertical, positive back [rad].
@@ -54,6 +58,7 @@ class SkelexParameters:
     clamped_top_m: float
     last_element_shortening_m: float
     overhanging: bool
+    max_element_rotation_rad: float
     EI_Nm2: float
     initial_curvature_per_m: float
     base_tilt_rad: float
@@ -67,7 +72,13 @@ class SkelexParameters:
     angle_range_rad: tuple[float, float]
 
     def __post_init__(self) -> None:
-        positive = ("beam_length_m", "EI_Nm2", "cable_length_m", "v_angle_rad")
+        positive = (
+            "beam_length_m",
+            "EI_Nm2",
+            "cable_length_m",
+            "v_angle_rad",
+            "max_element_rotation_rad",
+        )
         for name in positive:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
@@ -120,7 +131,7 @@ def load_parameters(
             f"Run `exosim calibrate` to write them."
         )
     try:
-        beam, shoulder, cable, ranges = raw["beam"], raw["shoulder"], raw["cable"], raw["range"]
+        beam, shoulder, ranges = raw["beam"], raw["shoulder"], raw["range"]
         support = beam["support"]
         if support not in ("overhanging", "clamped"):
             raise ModelError(f"beam.support must be 'overhanging' or 'clamped', got {support!r}.")
@@ -131,13 +142,14 @@ def load_parameters(
             clamped_top_m=float(beam["clamped_top_m"]),
             last_element_shortening_m=float(beam["last_element_shortening_m"]),
             overhanging=support == "overhanging",
+            max_element_rotation_rad=math.radians(beam["max_element_rotation_deg"]),
             EI_Nm2=float(calibrated["EI_Nm2"]),
             initial_curvature_per_m=float(calibrated["initial_curvature_per_m"]),
             base_tilt_rad=math.radians(calibrated["base_tilt_deg"]),
             shoulder_centre_in_top_frame_m=tuple(calibrated["shoulder_centre_in_top_frame_m"]),
             v_angle_rad=math.radians(shoulder["v_angle_deg"]),
             cable_length_m=float(calibrated["cable_length_m"]),
-            cable_anchor_in_base_frame_m=tuple(cable["anchor_in_base_frame_m"]),
+            cable_anchor_in_base_frame_m=tuple(calibrated["cable_anchor_in_base_frame_m"]),
             bc_range_m=tuple(v / 1000 for v in ranges["bc_mm"]),
             bc_levels_m=tuple(v / 1000 for v in ranges["bc_levels_mm"]),
             ba_range_m=tuple(v / 1000 for v in ranges["ba_mm"]),

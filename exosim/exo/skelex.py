@@ -173,7 +173,9 @@ class SkelexChain:
     def _arm_directions(self, angle_rad: float) -> tuple[complex, complex, complex]:
         """Unit arm link, cable arm and support directions in the base frame (complex)."""
         u_arm = complex(math.sin(angle_rad), -math.cos(angle_rad)) * self._from_trunk
-        u_cable = u_arm * complex(math.cos(self.params.v_angle_rad), math.sin(self.params.v_angle_rad))
+        u_cable = u_arm * complex(
+            math.cos(self.params.v_angle_rad), math.sin(self.params.v_angle_rad)
+        )
         return u_arm, u_cable, 1j * u_arm
 
     def _residual(
@@ -188,7 +190,9 @@ class SkelexChain:
         distance = np.abs(to_anchor)
         c_hat = to_anchor / distance
         torque = setting.bc_m * cable_force * (np.conj(u_cable) * c_hat).imag
-        r_force = (force - cable_force * c_hat + (torque / setting.ba_m) * u_support) / self._force_scale
+        r_force = (
+            force - cable_force * c_hat + (torque / setting.ba_m) * u_support
+        ) / self._force_scale
         r_close = (distance - cable_length_m) / self.params.beam_length_m
         out = np.empty(x.shape)
         out[..., :n] = r_beam
@@ -216,7 +220,8 @@ class SkelexChain:
 
         Raises:
             SettingError: the setting or angle is outside the device's range.
-            SolverError: the chain does not close (the message names angle and setting).
+            SolverError: the chain does not close, or only by bending the frame beyond
+                its range (the message names angle and setting).
         """
         self.check_setting(setting)
         self.check_angles(np.array([angle_rad]))
@@ -233,12 +238,22 @@ class SkelexChain:
         x, status = (zero, None) if guess is None else solve_newton(residual, guess)
         if status is None or not status.converged or x[-1] < 0.0:
             x, status = self._close_cable_gradually(setting, angle_rad, free)
+        where = (
+            f"the cable (L_c = {length * 1000:.1f} mm) cannot close at shoulder angle "
+            f"{math.degrees(angle_rad):.1f}° with {setting.label}"
+        )
         if not status.converged or x[-1] < 0.0:
             raise SolverError(
-                f"the cable (L_c = {length * 1000:.1f} mm) cannot close at shoulder angle "
-                f"{math.degrees(angle_rad):.1f}° with {setting.label}: no static "
-                f"equilibrium of the back frame (residual {status.residual:.1e}); check the "
-                f"cable length and stiffness."
+                f"{where}: no static equilibrium of the back frame (residual "
+                f"{status.residual:.1e}); check the cable length and stiffness."
+            )
+        turn = float(np.max(np.abs(x[: self._n])))
+        if turn > self.params.max_element_rotation_rad:
+            raise SolverError(
+                f"{where}: the back frame would have to bend beyond its range (an element "
+                f"turns {math.degrees(turn):.1f}°, limit "
+                f"{math.degrees(self.params.max_element_rotation_rad):g}°); check the cable "
+                f"length and stiffness."
             )
         return self._state(setting, angle_rad, x, slack=False, status=status)
 
@@ -300,7 +315,9 @@ class SkelexChain:
         _, u_cable, _ = self._arm_directions(angle_rad)
         cable_point = complex(*beam_base.load_point_m) + setting.bc_m * u_cable
         to_anchor = self._anchor - cable_point
-        torque = setting.bc_m * cable_force * (u_cable.conjugate() * to_anchor).imag / abs(to_anchor)
+        torque = (
+            setting.bc_m * cable_force * (u_cable.conjugate() * to_anchor).imag / abs(to_anchor)
+        )
         cable_point_xy = np.array([cable_point.real, cable_point.imag])
         R = self._R_trunk_base
         beam_trunk = dataclasses.replace(
@@ -326,4 +343,3 @@ class SkelexChain:
             unknowns=x,
             status=status,
         )
-

@@ -1,0 +1,137 @@
+"""The `exosim` command. Thin: parses options and calls the library.
+
+Errors a user can cause are printed as one sentence, without a traceback, and the
+command exits with status 1 (2 for a malformed command line, as argparse does).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from exosim.errors import ExosimError, SettingError
+
+__all__ = ["main"]
+
+DEFAULT_PROFILE_DIR = Path("results") / "profile"
+
+
+def _mm_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of numbers (e.g. 20,35,50)"
+        ) from None
+    if not values:
+        raise argparse.ArgumentTypeError("give at least one value")
+    return values
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="exosim", description="Open human–exoskeleton musculoskeletal simulation."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    profile = commands.add_parser(
+        "profile", help="support force and torque of the Skelex 360 over shoulder angle"
+    )
+    profile.add_argument(
+        "--bc-mm",
+        type=_mm_list,
+        default=[20, 30, 40, 50],
+        help="cable arm B_c values [mm] (default 20,30,40,50)",
+    )
+    profile.add_argument(
+        "--ba-mm",
+        type=_mm_list,
+        default=[160, 200],
+        help="support arm B_a values [mm] (default 160,200)",
+    )
+    profile.add_argument("--from-deg", type=float, default=20.0, help="first angle [deg]")
+    profile.add_argument("--to-deg", type=float, default=200.0, help="last angle [deg]")
+    profile.add_argument("--step-deg", type=float, default=1.0, help="angle step [deg]")
+    profile.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_PROFILE_DIR,
+        help=f"output directory (default {DEFAULT_PROFILE_DIR})",
+    )
+    profile.add_argument(
+        "--json", action="store_true", help="print a JSON summary per setting instead of a table"
+    )
+
+    calibrate = commands.add_parser(
+        "calibrate", help="fit the unpublished device parameters to the paper's targets"
+    )
+    calibrate.add_argument(
+        "--write", action="store_true", help="rewrite models/skelex/calibrated.toml with the result"
+    )
+    calibrate.add_argument(
+        "--evaluations",
+        type=int,
+        default=800,
+        help="objective evaluations for Nelder–Mead (default 800)",
+    )
+    return parser
+
+
+def _profile(args: argparse.Namespace) -> None:
+    from exosim.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
+
+    angles = angle_sweep_deg(args.from_deg, args.to_deg, args.step_deg)
+    results = run_profiles(args.bc_mm, args.ba_mm, angles)
+    written = write_outputs(results, args.out)
+    rows = summary_rows(results)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return
+    print(
+        f"{'B_c mm':>7} {'B_a mm':>7} {'max F_a N':>10} {'at deg':>7} {'max T N·m':>10} "
+        f"{'gauss5 rms N·m':>15}"
+    )
+    for row in rows:
+        print(
+            f"{row['bc_mm']:7g} {row['ba_mm']:7g} {row['max_support_force_N']:10.2f} "
+            f"{row['max_support_angle_deg']:7g} {row['max_support_torque_Nm']:10.3f} "
+            f"{row['gauss5_rms_error_Nm']:15.4f}"
+        )
+    print(f"wrote {', '.join(str(p) for p in written)}")
+
+
+def _calibrate(args: argparse.Namespace) -> None:
+    from exosim.exo.calibrate import Search, calibrate, report_lines, write_calibration
+    from exosim.exo.params import load_parameters
+
+    for name in ("evaluations", "workers"):
+        if getattr(args, name) < 1:
+            raise SettingError(f"--{name} must be at least 1, got {getattr(args, name)}.")
+    fitted, results = calibrate(
+        load_parameters(),
+        search=Search(args.search),
+        max_evaluations=args.evaluations,
+        workers=args.workers,
+    )
+    print("\n".join(report_lines(results)))
+    if args.write:
+        write_calibration(fitted, results)
+        print("wrote models/skelex/calibrated.toml")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        {"profile": _profile, "calibrate": _calibrate}[args.command](args)
+    except ExosimError as exc:
+        print(f"exosim: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,328 @@
+"""Calibrate the unpublished Skelex 360 parameters to the paper's published targets.
+
+The paper gives the device's geometry only in part: E·I, the frame's initial
+curvature, the cable length L_c, the shoulder-centre offset P_Or_tb, the frame's
+tilt and the cable anchor are not published. They are fitted here, inside
+physically plausible bounds, so that the model meets the published figures
+(TARGETS). `exosim calibrate --write` reruns the fit and rewrites
+models/skelex/calibrated.toml with the values and how closely each target is met.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import differential_evolution, minimize
+
+from exosim.errors import ExosimError
+from exosim.exo.params import DEFAULT_CALIBRATED_PATH, SkelexParameters
+from exosim.exo.profile import SupportProfile, support_profile
+from exosim.exo.skelex import DeviceSetting
+
+__all__ = [
+    "FITTED",
+    "INITIAL_GUESS",
+    "TARGETS",
+    "Search",
+    "Target",
+    "TargetResult",
+    "calibrate",
+    "evaluate_targets",
+    "report_lines",
+    "write_calibration",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """A published figure the model should reproduce.
+
+    Attributes:
+        name: short identifier.
+        bc_mm, ba_mm: the setting it refers to; None for "every setting".
+        quantity: "max_force_N", "max_angle_deg", "start_force_N" (support at the
+            first angle) or "least_deformed_deg".
+        low, high: the published value as a range (equal for a single value).
+        weight: scale of one unit of miss, in the quantity's unit.
+        source: where the figure is published.
+    """
+
+    name: str
+    bc_mm: float | None
+    ba_mm: float | None
+    quantity: str
+    low: float
+    high: float
+    weight: float
+    source: str
+
+    @property
+    def wanted(self) -> str:
+        """The published value or range as text."""
+        if self.low == self.high:
+            return f"{self.low:g}"
+        return f">= {self.low:g}" if math.isinf(self.high) else f"{self.low:g}-{self.high:g}"
+
+
+TARGETS = (
+    Target("max 50/160", 50, 160, "max_force_N", 40.8, 40.8, 0.5, "paper 3.1, Figure 6"),
+    Target("angle 50/160", 50, 160, "max_angle_deg", 85, 85, 1.0, "paper 3.1"),
+    Target("max 50/200", 50, 200, "max_force_N", 34.3, 34.3, 0.5, "paper 3.1; manual 3.5 kg"),
+    Target("max 20/200", 20, 200, "max_force_N", 4.9, 4.9, 1.0, "manual 0.5 kg (paper 2.1)"),
+    Target("angle, all", None, None, "max_angle_deg", 85, 90, 1.0, "paper abstract, 3.1"),
+    Target("start, all", None, None, "start_force_N", 0, math.inf, 1.0, "paper 3.1: 20° stop"),
+    Target("least 20", 20, 200, "least_deformed_deg", 190, 190, 5.0, "paper 2.3"),
+    Target("least 50", 50, 200, "least_deformed_deg", 200, 200, 5.0, "paper 2.3"),
+)
+"""Published figures. "start" asks that support at the 20° stop is not negative: the
+paper's profiles start there with the support decreasing, not reversing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Fitted:
+    """A parameter the calibration fits, with its plausible bounds."""
+
+    key: str
+    low: float
+    high: float
+    reason: str
+
+
+FITTED = (
+    Fitted("EI_Nm2", 3.0, 60.0, "stacked CFRP leaf spring, 30-40 mm by 3-5 mm, E 70-130 GPa"),
+    Fitted("initial_curvature_per_m", -3.0, 3.0, "a frame following the back"),
+    Fitted("base_tilt_deg", -30.0, 30.0, "the frame leans with the lumbar curve"),
+    Fitted("centre_along_m", -0.05, 0.10, "shoulder joint above or below the frame top"),
+    Fitted("centre_across_m", -0.20, 0.0, "shoulder joint in front of the frame"),
+    Fitted("cable_length_m", 0.20, 0.45, "cable runs the length of the frame"),
+    Fitted("anchor_across_m", -0.06, 0.06, "anchor bracket at most 60 mm off the frame"),
+)
+ANCHOR_ALONG_M = 0.028
+"""The anchor sits at the end of the clamped base (chosen: the paper's "bottom part")."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetResult:
+    """How closely a target is met: the model's value and the miss beyond the range."""
+
+    target: Target
+    value: float
+    miss: float
+
+
+def _settings(params: SkelexParameters) -> list[tuple[float, float]]:
+    return [(bc * 1000, ba * 1000) for bc in params.bc_levels_m for ba in params.ba_range_m]
+
+
+def _refined_peak_deg(profile: SupportProfile) -> float:
+    """Angle of maximum force, refined by a parabola through the top three points."""
+    i = profile.max_index
+    angles, force = profile.angles_deg, profile.support_force_N
+    if 0 < i < len(angles) - 1:
+        f0, f1, f2 = force[i - 1 : i + 2]
+        denominator = f0 - 2 * f1 + f2
+        if denominator < 0:
+            step = angles[i + 1] - angles[i]
+            return float(angles[i] + 0.5 * step * (f0 - f2) / denominator)
+    return float(angles[i])
+
+
+def _quantity(profile: SupportProfile, quantity: str) -> float:
+    if quantity == "max_force_N":
+        return float(profile.support_force_N.max())
+    if quantity == "max_angle_deg":
+        return _refined_peak_deg(profile)
+    if quantity == "start_force_N":
+        return float(profile.support_force_N[0])
+    return profile.least_deformed_angle_deg
+
+
+def evaluate_targets(
+    params: SkelexParameters, *, step_deg: float = 1.0
+) -> tuple[list[TargetResult], dict[tuple[float, float], SupportProfile]]:
+    """Profiles of every level × B_a and the result for each target.
+
+    For "every setting" targets the value is the worst setting's.
+    """
+    lo, hi = (math.degrees(a) for a in params.angle_range_rad)
+    angles = np.arange(lo, hi + step_deg / 2, step_deg)
+    profiles = {
+        (bc, ba): support_profile(DeviceSetting.from_mm(bc, ba), angles, params=params)
+        for bc, ba in _settings(params)
+    }
+    results = []
+    for target in TARGETS:
+        keys = [(target.bc_mm, target.ba_mm)] if target.bc_mm is not None else list(profiles)
+        values = [_quantity(profiles[k], target.quantity) for k in keys]
+        misses = [max(target.low - v, v - target.high, 0.0) for v in values]
+        worst = int(np.argmax(misses))
+        results.append(TargetResult(target, values[worst], misses[worst]))
+    return results, profiles
+
+
+def _with_fitted(params: SkelexParameters, values: dict[str, float]) -> SkelexParameters:
+    return params.with_values(
+        EI_Nm2=values["EI_Nm2"],
+        initial_curvature_per_m=values["initial_curvature_per_m"],
+        base_tilt_rad=math.radians(values["base_tilt_deg"]),
+        shoulder_centre_in_top_frame_m=(values["centre_along_m"], values["centre_across_m"]),
+        cable_length_m=values["cable_length_m"],
+        cable_anchor_in_base_frame_m=(ANCHOR_ALONG_M, values["anchor_across_m"]),
+    )
+
+
+def _fitted_values(params: SkelexParameters) -> dict[str, float]:
+    along, across = params.shoulder_centre_in_top_frame_m
+    return {
+        "EI_Nm2": params.EI_Nm2,
+        "initial_curvature_per_m": params.initial_curvature_per_m,
+        "base_tilt_deg": math.degrees(params.base_tilt_rad),
+        "centre_along_m": along,
+        "centre_across_m": across,
+        "cable_length_m": params.cable_length_m,
+        "anchor_across_m": params.cable_anchor_in_base_frame_m[1],
+    }
+
+
+def _score(results: list[TargetResult]) -> float:
+    return sum((r.miss / r.target.weight) ** 2 for r in results)
+
+
+class Search(enum.Enum):
+    """How calibrate() searches."""
+
+    LOCAL = "local"
+    """Nelder–Mead from INITIAL_GUESS (minutes)."""
+    GLOBAL = "global"
+    """Seeded differential evolution over the bounds, then Nelder–Mead (tens of minutes)."""
+
+
+INITIAL_GUESS = {
+    "EI_Nm2": 20.0,
+    "initial_curvature_per_m": -0.5,
+    "base_tilt_deg": 0.0,
+    "centre_along_m": 0.03,
+    "centre_across_m": -0.12,
+    "cable_length_m": 0.35,
+    "anchor_across_m": 0.0,
+}
+"""Start of the local search (chosen: a frame upright with the top bent forward, the
+shoulder centre 120 mm in front of it, a cable just shorter than the frame)."""
+
+
+class _Objective:
+    """Weighted squared misses of TARGETS for parameters scaled to [0, 1] (picklable)."""
+
+    def __init__(self, start: SkelexParameters, step_deg: float) -> None:
+        self.start, self.step_deg = start, step_deg
+        self.lows = np.array([f.low for f in FITTED])
+        self.highs = np.array([f.high for f in FITTED])
+
+    def values(self, u: np.ndarray) -> dict[str, float]:
+        x = self.lows + np.asarray(u) * (self.highs - self.lows)
+        return {f.key: float(v) for f, v in zip(FITTED, x, strict=True)}
+
+    def scaled(self, values: dict[str, float]) -> np.ndarray:
+        x = np.array([values[f.key] for f in FITTED])
+        return np.clip((x - self.lows) / (self.highs - self.lows), 0.0, 1.0)
+
+    def __call__(self, u: np.ndarray) -> float:
+        try:
+            params = _with_fitted(self.start, self.values(u))
+            results, _ = evaluate_targets(params, step_deg=self.step_deg)
+        except ExosimError:
+            return 1e6
+        return _score(results)
+
+
+def calibrate(
+    start: SkelexParameters,
+    *,
+    search: Search = Search.LOCAL,
+    max_evaluations: int = 800,
+    step_deg: float = 2.0,
+    workers: int = 1,
+    seed: int = 0,
+) -> tuple[SkelexParameters, list[TargetResult]]:
+    """Fit the unpublished parameters (FITTED) to TARGETS.
+
+    Args:
+        start: parameters whose published values are kept; the fitted ones are
+            replaced.
+        search: local (from INITIAL_GUESS) or global (differential evolution first).
+        max_evaluations: objective evaluations of the Nelder–Mead stage.
+        step_deg: angle step of the profiles during the fit [deg].
+        workers: processes for the global stage.
+        seed: random seed of the global stage (the result is reproducible).
+
+    Returns:
+        The fitted parameters and the targets evaluated at 1° steps.
+    """
+    objective = _Objective(start, step_deg)
+    u0 = objective.scaled(INITIAL_GUESS)
+    if search is Search.GLOBAL:
+        found = differential_evolution(
+            objective,
+            [(0.0, 1.0)] * len(FITTED),
+            seed=seed,
+            popsize=10,
+            maxiter=40,
+            tol=1e-6,
+            polish=False,
+            init="sobol",
+            updating="deferred",
+            workers=workers,
+        )
+        u0 = found.x
+    best = minimize(
+        objective,
+        u0,
+        method="Nelder-Mead",
+        bounds=[(0.0, 1.0)] * len(FITTED),
+        options={"maxfev": max_evaluations, "xatol": 1e-5, "fatol": 1e-7},
+    )
+    fitted = _with_fitted(start, objective.values(best.x))
+    results, _ = evaluate_targets(fitted)
+    return fitted, results
+
+
+def report_lines(results: list[TargetResult]) -> list[str]:
+    """One line per target: wanted, got, miss beyond the published range, source."""
+    return [
+        f"{r.target.name:<13} wanted {r.target.wanted:<7} got {r.value:7.2f}  "
+        f"miss {r.miss:5.2f}  ({r.target.source})"
+        for r in results
+    ]
+
+
+def write_calibration(
+    params: SkelexParameters,
+    results: list[TargetResult],
+    path: Path = DEFAULT_CALIBRATED_PATH,
+) -> None:
+    """Write the fitted values and the target report to calibrated.toml atomically."""
+    v = _fitted_values(params)
+    lines = [
+        "# Calibrated Skelex 360 parameters, written by `exosim calibrate --write`.",
+        "# Fitted within plausible bounds (exosim/exo/calibrate.py, FITTED) to the",
+        "# paper's published targets. How closely each target is met (1° sweeps):",
+        *(f"#   {line}" for line in report_lines(results)),
+    ]
+    lines += [
+        "",
+        "[calibrated]",
+        f"EI_Nm2 = {v['EI_Nm2']:.6g}",
+        f"initial_curvature_per_m = {v['initial_curvature_per_m']:.6g}",
+        f"base_tilt_deg = {v['base_tilt_deg']:.6g}",
+        f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
+        f"cable_length_m = {v['cable_length_m']:.6g}",
+        f"cable_anchor_in_base_frame_m = [{ANCHOR_ALONG_M:g}, {v['anchor_across_m']:.6g}]",
+        "",
+    ]
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text("\n".join(lines), encoding="utf-8")
+    temporary.replace(path)

@@ -1,0 +1,106 @@
+"""The `exosim` command line: outputs, and one clear sentence for bad input."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from exosim.cli import main
+from exosim.profile_job import CSV_COLUMNS
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_profile_writes_table_fits_and_figures(tmp_path, capsys):
+    out = tmp_path / "profile"
+    code = main(
+        [
+            "profile",
+            "--bc-mm",
+            "20,50",
+            "--ba-mm",
+            "160",
+            "--step-deg",
+            "5",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [(s["bc_mm"], s["ba_mm"]) for s in summary] == [(20, 160), (50, 160)]
+    for key in (
+        "max_support_force_N",
+        "max_support_angle_deg",
+        "max_support_torque_Nm",
+        "gauss5_rms_error_Nm",
+    ):
+        assert all(isinstance(s[key], float) for s in summary)
+    with (out / "support_profile.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) == 2 * 37  # 20°..200° every 5°
+    peak_row = max(
+        (r for r in rows if r["bc_mm"] == "50"), key=lambda r: float(r["support_force_N"])
+    )
+    assert float(peak_row["support_force_N"]) == pytest.approx(
+        summary[1]["max_support_force_N"], abs=1e-5
+    )
+    fits = json.loads((out / "gauss5.json").read_text())
+    assert len(fits) == 2 and len(fits[0]["terms"]) == 5
+    assert set(fits[0]["terms"][0]) == {"a_Nm", "b_deg", "c_deg"}
+    assert (out / "support_force.png").stat().st_size > 0
+    assert (out / "beam_shapes.png").stat().st_size > 0
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no staging left
+
+
+def test_profile_prints_a_table(tmp_path, capsys):
+    assert main(["profile", "--bc-mm", "35", "--ba-mm", "160", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "max F_a N" in text and "wrote" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--bc-mm", "60"],
+            "B_c = 60 mm is outside the device's range 20–50 mm; choose a value inside it.",
+        ),
+        (
+            ["--ba-mm", "100"],
+            "B_a = 100 mm is outside the device's range 160–200 mm; choose a value inside it.",
+        ),
+        (
+            ["--from-deg", "10"],
+            "shoulder angle 10° is outside the device's reachable range 20°–200°.",
+        ),
+        (["--step-deg", "0"], "the angle step must be positive, got 0°."),
+        (
+            ["--step-deg", "30"],
+            "the sweep has 7 angles but the five-term Gaussian fit needs "
+            "at least 15; use a smaller step.",
+        ),
+    ],
+)
+def test_bad_input_is_one_sentence_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "never"
+    result = run("profile", *args, "--out", str(out))
+    assert result.returncode == 1
+    assert result.stderr == f"exosim: error: {message}\n"
+    assert result.stdout == ""
+    assert not out.exists()
+
+
+def test_malformed_list_is_a_usage_error(tmp_path):
+    result = run("profile", "--bc-mm", "twenty", "--out", str(tmp_path))
+    assert result.returncode == 2
+    assert "is not a comma-separated list of numbers" in result.stderr
+    assert "Traceback" not in result.stderr
