@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from exosim.errors import ModelError, SolverError
-from exosim.exo.newton import NewtonStatus, solve_newton
+from exosim.exo.newton import NewtonStatus, solve_by_continuation, solve_newton
 
 __all__ = ["BeamSolution", "CoRotationalBeam", "Support", "element_lengths_m"]
 
@@ -258,7 +258,9 @@ class CoRotationalBeam:
         def residual_at(scale: float):
             return lambda x: self._residual(x, scale * force, scale * moment, offset)[0]
 
-        x, status = _solve_with_load_steps(residual_at, x0)
+        x, status = solve_newton(residual_at(1.0), x0)
+        if not status.converged:  # ramp the load up from zero
+            x, status = solve_by_continuation(residual_at, np.zeros(self.n_elements))
         if not status.converged:
             raise SolverError(
                 f"the beam found no equilibrium under tip force ({fx:g}, {fy:g}) N and "
@@ -289,24 +291,3 @@ def _as_xy(z: np.ndarray | complex) -> np.ndarray:
     """Complex points (...,) as real (..., 2)."""
     z = np.asarray(z)
     return np.stack([z.real, z.imag], axis=-1)
-
-
-def _solve_with_load_steps(residual_at, x0: np.ndarray, *, max_halvings: int = 12):
-    """Newton at full load; on failure, ramp the load up in adaptive steps."""
-    x, status = solve_newton(residual_at(1.0), x0)
-    if status.converged:
-        return x, status
-    x, done, step = x0, 0.0, 0.25
-    for _ in range(200):
-        target = min(1.0, done + step)
-        x_try, status = solve_newton(residual_at(target), x)
-        if status.converged:
-            x, done = x_try, target
-            if done == 1.0:
-                return x, status
-            step *= 1.5
-        else:
-            step /= 2
-            if step < 0.25 / 2**max_halvings:
-                break
-    return x, status

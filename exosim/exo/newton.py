@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["NewtonStatus", "solve_newton"]
+__all__ = ["NewtonStatus", "solve_by_continuation", "solve_newton"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,3 +77,36 @@ def solve_newton(
             break
         x, r, norm = x_new, r_new, norm_new
     return x, NewtonStatus(False, iteration, norm)
+
+
+def solve_by_continuation(
+    residual_at: Callable[[float], Callable[[np.ndarray], np.ndarray]],
+    x0: np.ndarray,
+    *,
+    accept: Callable[[np.ndarray], bool] = lambda x: True,
+    first_step: float = 0.25,
+    smallest_step: float = 1e-4,
+) -> tuple[np.ndarray, NewtonStatus]:
+    """Follow the solution of residual_at(λ)(x) = 0 from λ = 0 (solved by x0) to 1.
+
+    Steps grow by half after a success and halve after a failure (or after a
+    solution that accept() refuses); gives up when the step falls below
+    smallest_step.
+
+    Returns:
+        The solution at λ = 1 and its status; on failure, the last accepted point
+        and a status with converged False.
+    """
+    x, done, step = np.array(x0, dtype=float), 0.0, first_step
+    status = NewtonStatus(False, 0, np.inf)
+    while step >= smallest_step:
+        target = min(1.0, done + step)
+        x_try, status = solve_newton(residual_at(target), x)
+        if status.converged and accept(x_try):
+            x, done = x_try, target
+            if done == 1.0:
+                return x, status
+            step *= 1.5
+        else:
+            step /= 2
+    return x, NewtonStatus(False, status.iterations, status.residual)

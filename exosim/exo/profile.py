@@ -186,7 +186,7 @@ def fit_gauss5(angles_deg: npt.ArrayLike, torque_Nm: npt.ArrayLike) -> Gauss5:
         return np.hstack([e, 2 * a * e * u / c, 2 * a * e * u**2 / c])
 
     best = None
-    for width in (0.15, 0.25, 0.4):
+    for width in (0.1, 0.15, 0.25):
         b0 = lo + span * (np.arange(5) + 0.5) / 5
         c0 = np.full(5, width * span)
         basis = np.exp(-(((theta[:, None] - b0) / c0) ** 2))
@@ -199,8 +199,7 @@ def fit_gauss5(angles_deg: npt.ArrayLike, torque_Nm: npt.ArrayLike) -> Gauss5:
                 np.concatenate([np.full(5, -np.inf), np.full(5, lo - span), np.full(5, 1e-3)]),
                 np.concatenate([np.full(5, np.inf), np.full(5, hi + span), np.full(5, 4 * span)]),
             ),
-            x_scale="jac",
-            max_nfev=4000,
+            max_nfev=1000,
         )
         if best is None or fit.cost < best.cost:
             best = fit

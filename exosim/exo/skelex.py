@@ -30,7 +30,7 @@ import numpy as np
 
 from exosim.errors import SettingError, SolverError
 from exosim.exo.beam import BeamSolution, CoRotationalBeam, Support, element_lengths_m
-from exosim.exo.newton import NewtonStatus, solve_newton
+from exosim.exo.newton import NewtonStatus, solve_by_continuation, solve_newton
 from exosim.exo.params import SkelexParameters
 
 __all__ = ["ChainState", "DeviceSetting", "SkelexChain"]
@@ -262,23 +262,14 @@ class SkelexChain:
     ) -> tuple[np.ndarray, NewtonStatus]:
         """Homotopy: shorten the cable from its unloaded span to L_c in steps."""
         target = self.params.cable_length_m
-        x = np.zeros(self._n + 3)
-        done, step = 0.0, 0.25
-        status = NewtonStatus(False, 0, math.inf)
-        while step > 1e-4:
-            fraction = min(1.0, done + step)
+
+        def residual_at(fraction: float):
             length = free_length_m + fraction * (target - free_length_m)
-            x_try, status = solve_newton(
-                lambda y, length=length: self._residual(y, setting, angle_rad, length), x
-            )
-            if status.converged and x_try[-1] >= 0.0:
-                x, done = x_try, fraction
-                if done == 1.0:
-                    return x, status
-                step *= 1.5
-            else:
-                step /= 2
-        return x, NewtonStatus(False, status.iterations, status.residual)
+            return lambda x: self._residual(x, setting, angle_rad, length)
+
+        return solve_by_continuation(
+            residual_at, np.zeros(self._n + 3), accept=lambda x: x[-1] >= 0.0
+        )
 
     def sweep(self, setting: DeviceSetting, angles_rad: np.ndarray) -> list[ChainState]:
         """Equilibria over a sequence of angles, each warm-started from the last.
