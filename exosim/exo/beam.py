@@ -11,9 +11,11 @@ element's own deflection stays small when the element count grows.
 Element kinematics, in the element frame (length L, end rotation dθ, transverse end
 force P, end moment M, E·I the bending stiffness):
 
-    dθ = (P L² / 2 + M L) / EI        rotation of the end tangent
-    v  = L dθ / 2 + P L³ / (12 EI)    transverse end deflection
-    s  = ½ ∫ w'(x)² dx                axial shortening (keeps the element inextensible)
+    dθ = (P L² / 2 + M L) / EI              rotation of the end tangent
+    v  = L (dθ/2 + p/12)                    transverse end deflection
+    s  = ½∫w'² dx = L (dθ²/6 + dθ p/24 + p²/240)   axial shortening (inextensible)
+
+with p = P L² / EI; v and s follow from the element's cubic deflection w(x).
 
 The unknowns are the end rotations dθ of all elements; the residual of each element
 is its rotation relation, with P and M taken from the current deformed shape. The
@@ -75,7 +77,7 @@ class BeamSolution:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Shape:
+class DeformedShape:
     """Batched deformed shape, points as complex x + iy; leading axes are the batch."""
 
     start_angles: np.ndarray  # (..., n) tangent at each element start [rad]
@@ -178,21 +180,27 @@ class CoRotationalBeam:
         self.element_lengths_m = lengths
         self.initial_angles_rad = between
         self._kink_sum = np.cumsum(np.concatenate([[0.0], between]))  # unloaded tangents
+        self._L_over_EI = lengths / self.EI_Nm2
+        self._L2_over_EI = lengths**2 / self.EI_Nm2
 
     # -- kinematics -------------------------------------------------------------
     # Points and forces are complex numbers x + iy inside: a rotation is a product
     # with exp(iφ) and the planar cross product a × b is Im(conj(a)·b).
 
-    def _shape(self, dtheta: np.ndarray, force: np.ndarray, load_offset_tip: complex) -> _Shape:
-        """Deformed shape for end rotations dtheta (..., n) under force (...,) [N]."""
+    def shape(self, dtheta: np.ndarray, force: np.ndarray, load_offset_tip: complex) -> DeformedShape:
+        """Deformed shape for end rotations dtheta (..., n) under a complex force (...,) [N].
+
+        Batched over the leading axes; the closed-chain solver evaluates many states
+        at once through this and residual().
+        """
         L = self.element_lengths_m
-        EI = self.EI_Nm2
         start = self._kink_sum + np.cumsum(dtheta, axis=-1) - dtheta
         t = np.exp(1j * start)  # unit tangent of each element
         P = (np.conj(t) * force[..., None]).imag  # transverse force, element frame [N]
-        v = L * dtheta / 2 + P * L**3 / (12 * EI)
-        A = EI * dtheta / L + P * L / 2  # moment at element start [N·m]
-        shortening = (A**2 * L**3 / 3 - A * P * L**4 / 4 + P**2 * L**5 / 20) / (2 * EI**2)
+        p = P * self._L2_over_EI  # rotation the force alone would give, ×2 [rad]
+        # the element's cubic w(x) in closed form: end deflection v and shortening ½∫w'²
+        v = L * (dtheta / 2 + p / 12)
+        shortening = L * (dtheta**2 / 6 + dtheta * p / 24 + p**2 / 240)
         local = (L - shortening) + 1j * v
         if self.support is Support.OVERHANGING:  # straight chord, end node held
             local[..., 0] = L[0]
@@ -200,11 +208,11 @@ class CoRotationalBeam:
         end_angle = start[..., -1] + dtheta[..., -1]
         t_end = np.exp(1j * end_angle)
         tip = nodes[..., -1] + self.clamped_top_m * t_end
-        return _Shape(start, t, P, nodes, end_angle, tip, tip + load_offset_tip * t_end)
+        return DeformedShape(start, t, P, nodes, end_angle, tip, tip + load_offset_tip * t_end)
 
-    def _residual(
+    def residual(
         self, dtheta: np.ndarray, force: np.ndarray, moment: np.ndarray, load_offset_tip: complex
-    ) -> tuple[np.ndarray, _Shape]:
+    ) -> tuple[np.ndarray, DeformedShape]:
         """Rotation residual of every element [rad], (..., n), and the shape.
 
         Args:
@@ -213,13 +221,12 @@ class CoRotationalBeam:
             moment: (...,) moment at the load point [N·m].
             load_offset_tip: load point in the beam-top frame, along + i·across [m].
         """
-        shape = self._shape(dtheta, force, load_offset_tip)
-        L = self.element_lengths_m
+        shape = self.shape(dtheta, force, load_offset_tip)
         arm = shape.load_point[..., None] - shape.nodes
         M_end = moment[..., None] + (np.conj(arm) * force[..., None]).imag
-        predicted = (shape.transverse_force * L**2 / 2 + M_end * L) / self.EI_Nm2
+        predicted = shape.transverse_force * self._L2_over_EI / 2 + M_end * self._L_over_EI
         if self.support is Support.OVERHANGING:
-            predicted[..., 0] = M_end[..., 0] * L[0] / (3 * self.EI_Nm2)
+            predicted[..., 0] = M_end[..., 0] * self._L_over_EI[0] / 3
         return dtheta - predicted, shape
 
     # -- solving ------------------------------------------------------------------
@@ -256,7 +263,7 @@ class CoRotationalBeam:
         )
 
         def residual_at(scale: float):
-            return lambda x: self._residual(x, scale * force, scale * moment, offset)[0]
+            return lambda x: self.residual(x, scale * force, scale * moment, offset)[0]
 
         x, status = solve_newton(residual_at(1.0), x0)
         if not status.converged:  # ramp the load up from zero
@@ -273,7 +280,7 @@ class CoRotationalBeam:
         self, dtheta: np.ndarray, force: complex, load_offset_tip: complex, status: NewtonStatus
     ) -> BeamSolution:
         """Package converged end rotations dtheta (n,) as a BeamSolution."""
-        shape = self._shape(dtheta, np.asarray(force), load_offset_tip)
+        shape = self.shape(dtheta, np.asarray(force), load_offset_tip)
         nodes = np.concatenate([[self.clamped_base_m], shape.nodes])
         outline = np.concatenate([[0.0], nodes, [shape.tip]])
         return BeamSolution(

@@ -93,13 +93,13 @@ class Fitted:
 
 
 FITTED = (
-    Fitted("EI_Nm2", 3.0, 60.0, "stacked CFRP leaf spring, 30-40 mm by 3-5 mm, E 70-130 GPa"),
-    Fitted("initial_curvature_per_m", -3.0, 3.0, "a frame following the back"),
-    Fitted("base_tilt_deg", -30.0, 30.0, "the frame leans with the lumbar curve"),
-    Fitted("centre_along_m", -0.05, 0.10, "shoulder joint above or below the frame top"),
-    Fitted("centre_across_m", -0.20, 0.0, "shoulder joint in front of the frame"),
-    Fitted("cable_length_m", 0.20, 0.45, "cable runs the length of the frame"),
-    Fitted("anchor_across_m", -0.06, 0.06, "anchor bracket at most 60 mm off the frame"),
+    Fitted("EI_Nm2", 3.0, 60.0, "stacked CFRP leaf spring, 30-40 mm by 2-5 mm, E 70-130 GPa"),
+    Fitted("initial_curvature_per_m", -2.0, 1.0, "a frame following the back's curve"),
+    Fitted("base_tilt_deg", -15.0, 15.0, "the frame runs up the back, within 15° of vertical"),
+    Fitted("centre_along_m", -0.05, 0.05, "shoulder joint within 50 mm of the frame top's height"),
+    Fitted("centre_across_m", -0.15, -0.02, "shoulder joint 20-150 mm in front of the frame"),
+    Fitted("cable_length_m", 0.25, 0.45, "cable runs most of the frame's length"),
+    Fitted("anchor_across_m", -0.04, 0.04, "anchor bracket within 40 mm of the frame"),
 )
 ANCHOR_ALONG_M = 0.028
 """The anchor sits at the end of the clamped base (chosen: the paper's "bottom part")."""
@@ -321,6 +321,9 @@ def write_calibration(
         f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
         f"cable_length_m = {v['cable_length_m']:.6g}",
         f"cable_anchor_in_base_frame_m = [{ANCHOR_ALONG_M:g}, {v['anchor_across_m']:.6g}]",
+        "",
+        "[report]  # model value and miss beyond the published range, per target",
+        *(f'"{r.target.name}" = {{ got = {r.value:.6g}, miss = {r.miss:.6g} }}' for r in results),
         "",
     ]
     temporary = path.with_name(path.name + ".tmp")

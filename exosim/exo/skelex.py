@@ -140,7 +140,7 @@ class SkelexChain:
         self._force_scale = params.EI_Nm2 / params.beam_length_m**2
         self._no_moment = np.zeros(())
         self._n = n
-        self._unloaded = self.beam._shape(np.zeros(n), np.asarray(0j), self._offset)
+        self._unloaded = self.beam.shape(np.zeros(n), np.asarray(0j), self._offset)
 
     # -- checks ---------------------------------------------------------------------
 
@@ -184,7 +184,7 @@ class SkelexChain:
         """Residual of the coupled system for states x (..., n+3), dimensionless."""
         n = self._n
         dtheta, force, cable_force = x[..., :n], x[..., n] + 1j * x[..., n + 1], x[..., n + 2]
-        r_beam, shape = self.beam._residual(dtheta, force, self._no_moment, self._offset)
+        r_beam, shape = self.beam.residual(dtheta, force, self._no_moment, self._offset)
         _, u_cable, u_support = self._arm_directions(angle_rad)
         to_anchor = self._anchor - (shape.load_point + setting.bc_m * u_cable)
         distance = np.abs(to_anchor)

@@ -42,8 +42,8 @@ def test_unknown_calibrated_key_is_refused(tmp_path):
     params = load_parameters()
     shutil.copy(DEFAULT_PARAMS_PATH, tmp_path / "params.toml")
     write_calibration(params, [], path=tmp_path / "calibrated.toml")
-    with (tmp_path / "calibrated.toml").open("a") as f:
-        f.write("EI_nm2 = 3\n")
+    path = tmp_path / "calibrated.toml"
+    path.write_text(path.read_text().replace("[calibrated]\n", "[calibrated]\nEI_nm2 = 3\n"))
     with pytest.raises(ModelError, match=r"unknown \['EI_nm2'\]"):
         load_parameters(tmp_path / "params.toml")
 
