@@ -74,8 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument(
         "--evaluations",
         type=int,
-        default=800,
-        help="objective evaluations for Nelder–Mead (default 800)",
+        default=600,
+        help="objective evaluations for Nelder–Mead (default 600)",
     )
     return parser
 

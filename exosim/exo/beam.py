@@ -187,7 +187,9 @@ class CoRotationalBeam:
     # Points and forces are complex numbers x + iy inside: a rotation is a product
     # with exp(iφ) and the planar cross product a × b is Im(conj(a)·b).
 
-    def shape(self, dtheta: np.ndarray, force: np.ndarray, load_offset_tip: complex) -> DeformedShape:
+    def shape(
+        self, dtheta: np.ndarray, force: np.ndarray, load_offset_tip: complex
+    ) -> DeformedShape:
         """Deformed shape for end rotations dtheta (..., n) under a complex force (...,) [N].
 
         Batched over the leading axes; the closed-chain solver evaluates many states

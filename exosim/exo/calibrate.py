@@ -45,7 +45,9 @@ class Target:
         name: short identifier.
         bc_mm, ba_mm: the setting it refers to; None for "every setting".
         quantity: "max_force_N", "max_angle_deg", "start_force_N" (support at the
-            first angle) or "least_deformed_deg".
+            first angle), "least_deformed_deg", or "centre_anterior_mm" and
+            "centre_superior_mm" (shoulder centre at 90° from the frame base, trunk
+            frame).
         low, high: the published value as a range (equal for a single value).
         weight: scale of one unit of miss, in the quantity's unit.
         source: where the figure is published.
@@ -72,14 +74,31 @@ TARGETS = (
     Target("max 50/160", 50, 160, "max_force_N", 40.8, 40.8, 0.5, "paper 3.1, Figure 6"),
     Target("angle 50/160", 50, 160, "max_angle_deg", 85, 85, 1.0, "paper 3.1"),
     Target("max 50/200", 50, 200, "max_force_N", 34.3, 34.3, 0.5, "paper 3.1; manual 3.5 kg"),
-    Target("max 20/200", 20, 200, "max_force_N", 4.9, 4.9, 1.0, "manual 0.5 kg (paper 2.1)"),
+    Target("max 20/200", 20, 200, "max_force_N", 4.9, 4.9, 4.0, "manual 0.5 kg (paper 2.1)"),
     Target("angle, all", None, None, "max_angle_deg", 85, 90, 1.0, "paper abstract, 3.1"),
     Target("start, all", None, None, "start_force_N", 0, math.inf, 1.0, "paper 3.1: 20° stop"),
     Target("least 20", 20, 200, "least_deformed_deg", 190, 190, 5.0, "paper 2.3"),
     Target("least 50", 50, 200, "least_deformed_deg", 200, 200, 5.0, "paper 2.3"),
+    Target("centre fwd", None, None, "centre_anterior_mm", 30, 110, 10.0, "anthropometry"),
+    Target("centre up", None, None, "centre_superior_mm", 300, 400, 10.0, "anthropometry"),
 )
 """Published figures. "start" asks that support at the 20° stop is not negative: the
-paper's profiles start there with the support decreasing, not reversing."""
+paper's profiles start there with the support decreasing, not reversing.
+
+The targets conflict within this mechanism: with the cable taut up to the least
+deformed angle (190°-200°), the torque at B_c = 20 mm cannot fall to a seventh of
+that at 50 mm, as the manufacturer's 0.5 kg-3.5 kg range asks (the frame's pull is
+nearly linear in its deflection, and the deflection is offset by the same
+pretension at every B_c). The weights set the priority: first the paper's own
+model results at B_c = 50 mm and the peak angles, then the profile's shape (not
+negative at the stop, taut to the least deformed angle), last the manufacturer's
+"about 0.5 kg".
+
+"centre fwd" and "centre up" place the shoulder rotation centre, worn and loaded
+(every setting, arm at 90°), where the wearer's glenohumeral joint is relative to
+the frame's base on the belt (chosen: with the stature proportions of Drillis and
+Contini, acromion at 0.818 H and iliac crest near 0.6 H, the joint centre lies
+0.3-0.4 m above the belt for H = 1.6-1.9 m, and 30-110 mm in front of the back)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,12 +113,12 @@ class Fitted:
 
 FITTED = (
     Fitted("EI_Nm2", 3.0, 60.0, "stacked CFRP leaf spring, 30-40 mm by 2-5 mm, E 70-130 GPa"),
-    Fitted("initial_curvature_per_m", -2.0, 1.0, "a frame following the back's curve"),
-    Fitted("base_tilt_deg", -15.0, 15.0, "the frame runs up the back, within 15° of vertical"),
+    Fitted("initial_curvature_per_m", -2.0, 2.0, "a frame following or bowing off the back"),
+    Fitted("base_tilt_deg", -30.0, 30.0, "the frame's base on the belt, within 30° of vertical"),
     Fitted("centre_along_m", -0.05, 0.05, "shoulder joint within 50 mm of the frame top's height"),
-    Fitted("centre_across_m", -0.15, -0.02, "shoulder joint 20-150 mm in front of the frame"),
-    Fitted("cable_length_m", 0.25, 0.45, "cable runs most of the frame's length"),
-    Fitted("anchor_across_m", -0.04, 0.04, "anchor bracket within 40 mm of the frame"),
+    Fitted("centre_across_m", -0.20, 0.0, "shoulder joint up to 200 mm in front of the frame"),
+    Fitted("cable_length_m", 0.20, 0.45, "cable runs along the frame"),
+    Fitted("anchor_across_m", -0.06, 0.06, "anchor bracket within 60 mm of the frame"),
 )
 ANCHOR_ALONG_M = 0.028
 """The anchor sits at the end of the clamped base (chosen: the paper's "bottom part")."""
@@ -138,6 +157,10 @@ def _quantity(profile: SupportProfile, quantity: str) -> float:
         return _refined_peak_deg(profile)
     if quantity == "start_force_N":
         return float(profile.support_force_N[0])
+    if quantity.startswith("centre_"):
+        at_90 = profile.states[int(np.argmin(np.abs(profile.angles_deg - 90.0)))]
+        anterior_mm, superior_mm = at_90.shoulder_centre_m * 1000
+        return float(anterior_mm if quantity == "centre_anterior_mm" else superior_mm)
     return profile.least_deformed_angle_deg
 
 
@@ -202,16 +225,17 @@ class Search(enum.Enum):
 
 
 INITIAL_GUESS = {
-    "EI_Nm2": 20.0,
-    "initial_curvature_per_m": -0.5,
-    "base_tilt_deg": 0.0,
-    "centre_along_m": 0.03,
-    "centre_across_m": -0.12,
-    "cable_length_m": 0.35,
-    "anchor_across_m": 0.0,
+    "EI_Nm2": 13.2257,
+    "initial_curvature_per_m": 0.4069,
+    "base_tilt_deg": 15.0,
+    "centre_along_m": -0.05,
+    "centre_across_m": -0.14459,
+    "cable_length_m": 0.31197,
+    "anchor_across_m": -0.04,
 }
-"""Start of the local search (chosen: a frame upright with the top bent forward, the
-shoulder centre 120 mm in front of it, a cable just shorter than the frame)."""
+"""Start of the local search: the best point of earlier searches (Nelder–Mead from an
+upright frame with a forward-bent top, then differential evolution, under the same
+targets with tighter bounds). Rerunning from here reproduces calibrated.toml."""
 
 
 class _Objective:
@@ -243,7 +267,7 @@ def calibrate(
     start: SkelexParameters,
     *,
     search: Search = Search.LOCAL,
-    max_evaluations: int = 800,
+    max_evaluations: int = 600,
     step_deg: float = 2.0,
     workers: int = 1,
     seed: int = 0,
@@ -285,7 +309,9 @@ def calibrate(
         bounds=[(0.0, 1.0)] * len(FITTED),
         options={"maxfev": max_evaluations, "xatol": 1e-5, "fatol": 1e-7},
     )
-    fitted = _with_fitted(start, objective.values(best.x))
+    # round as calibrated.toml stores them, so that its report is what it holds
+    rounded = {k: float(f"{v:.6g}") for k, v in objective.values(best.x).items()}
+    fitted = _with_fitted(start, rounded)
     results, _ = evaluate_targets(fitted)
     return fitted, results
 

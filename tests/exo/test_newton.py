@@ -16,7 +16,7 @@ def test_newton_finds_a_known_root_of_a_coupled_system():
 
 
 def test_newton_reports_failure_instead_of_raising():
-    x, status = solve_newton(lambda x: x**2 + 1.0, np.array([0.3]))  # no real root
+    _, status = solve_newton(lambda x: x**2 + 1.0, np.array([0.3]))  # no real root
     assert not status.converged
     assert status.residual >= 1.0
 
@@ -32,7 +32,7 @@ def test_continuation_follows_a_moving_root():
 
 def test_continuation_respects_accept():
     x, status = solve_by_continuation(
-        lambda f: (lambda x: x - f), np.array([0.0]), accept=lambda x: x[0] < 0.5
+        lambda f: lambda x: x - f, np.array([0.0]), accept=lambda x: x[0] < 0.5
     )
     assert not status.converged
     assert x[0] < 0.5
