@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from exosim.errors import ExosimError, SettingError
+from exosim.exo.calibrate import Search
 
 __all__ = ["main"]
 
@@ -72,6 +73,16 @@ def _parser() -> argparse.ArgumentParser:
         "--write", action="store_true", help="rewrite models/skelex/calibrated.toml with the result"
     )
     calibrate.add_argument(
+        "--search",
+        choices=[s.value for s in Search],
+        default=Search.LOCAL.value,
+        help="local: Nelder–Mead from the documented start (minutes); global: seeded "
+        "differential evolution first (tens of minutes)",
+    )
+    calibrate.add_argument(
+        "--workers", type=int, default=1, help="processes for the global search (default 1)"
+    )
+    calibrate.add_argument(
         "--evaluations",
         type=int,
         default=600,
@@ -98,13 +109,13 @@ def _profile(args: argparse.Namespace) -> None:
         print(
             f"{row['bc_mm']:7g} {row['ba_mm']:7g} {row['max_support_force_N']:10.2f} "
             f"{row['max_support_angle_deg']:7g} {row['max_support_torque_Nm']:10.3f} "
-            f"{row['gauss5_rms_error_Nm']:15.4f}"
+            f"{row['gauss5_rms_error_Nm']:15.2e}"
         )
     print(f"wrote {', '.join(str(p) for p in written)}")
 
 
 def _calibrate(args: argparse.Namespace) -> None:
-    from exosim.exo.calibrate import Search, calibrate, report_lines, write_calibration
+    from exosim.exo.calibrate import calibrate, report_lines, write_calibration
     from exosim.exo.params import load_parameters
 
     for name in ("evaluations", "workers"):

@@ -104,3 +104,9 @@ def test_malformed_list_is_a_usage_error(tmp_path):
     assert result.returncode == 2
     assert "is not a comma-separated list of numbers" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_calibrate_rejects_bad_counts():
+    result = run("calibrate", "--workers", "0")
+    assert result.returncode == 1
+    assert result.stderr == "exosim: error: --workers must be at least 1, got 0.\n"
