@@ -199,7 +199,7 @@ class CoRotationalBeam:
         start = self._kink_sum + np.cumsum(dtheta, axis=-1) - dtheta
         t = np.exp(1j * start)  # unit tangent of each element
         P = (np.conj(t) * force[..., None]).imag  # transverse force, element frame [N]
-        p = P * self._L2_over_EI  # rotation the force alone would give, ×2 [rad]
+        p = P * self._L2_over_EI  # twice the end rotation P alone gives [rad]
         # the element's cubic w(x) in closed form: end deflection v and shortening ½∫w'²
         v = L * (dtheta / 2 + p / 12)
         shortening = L * (dtheta**2 / 6 + dtheta * p / 24 + p**2 / 240)
