@@ -286,8 +286,11 @@ class SkelexChain:
             guess = None
             if states and not states[-1].cable_slack:
                 guess = states[-1].unknowns
-                if len(states) > 1 and not states[-2].cable_slack:
-                    guess = 2 * guess - states[-2].unknowns  # linear predictor
+                if len(states) > 1 and not states[-2].cable_slack:  # linear predictor
+                    last, before = states[-1], states[-2]
+                    step = last.shoulder_angle_rad - before.shoulder_angle_rad
+                    ratio = (angle - last.shoulder_angle_rad) / step if step else 0.0
+                    guess = last.unknowns + ratio * (last.unknowns - before.unknowns)
             states.append(self.solve(setting, float(angle), guess=guess))
         return states
 

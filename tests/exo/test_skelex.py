@@ -92,7 +92,7 @@ def test_frame_shape_matches_the_standalone_beam_under_the_same_load():
 def test_sweep_with_warm_starts_equals_cold_solves():
     chain = SkelexChain(load_parameters())
     setting = DeviceSetting.from_mm(40, 180)
-    angles = np.radians([20.0, 21.0, 22.0, 60.0, 130.0, 200.0])
+    angles = np.radians([20.0, 21.0, 22.0, 22.0, 60.0, 130.0, 200.0])  # uneven, repeated
     swept = chain.sweep(setting, angles)
     for angle, state in zip(angles, swept, strict=True):
         cold = chain.solve(setting, float(angle))
