@@ -3,9 +3,10 @@
 The paper gives the device's geometry only in part: E·I, the frame's initial
 curvature, the cable length L_c, the shoulder-centre offset P_Or_tb, the frame's
 tilt and the cable anchor are not published. They are fitted here, inside
-physically plausible bounds, so that the model meets the published figures
-(TARGETS). `exosim calibrate --write` reruns the fit and rewrites
-models/skelex/calibrated.toml with the values and how closely each target is met.
+physically plausible bounds, to the published figures (TARGETS), as closely as the
+mechanism allows (the TARGETS note says which conflict). `exosim calibrate --write`
+reruns the fit and rewrites models/skelex/calibrated.toml with the values and how
+closely each target is met.
 """
 
 from __future__ import annotations
@@ -233,9 +234,9 @@ INITIAL_GUESS = {
     "cable_length_m": 0.31197,
     "anchor_across_m": -0.04,
 }
-"""Start of the local search: the best point of earlier searches (Nelder–Mead from an
-upright frame with a forward-bent top, then differential evolution, under the same
-targets with tighter bounds). Rerunning from here reproduces calibrated.toml."""
+"""Start of the local search: the optimum of an earlier local search that had tighter
+bounds (frame within 15° of vertical, shoulder centre at most 150 mm in front of the
+frame) and no placement targets. Rerunning from here reproduces calibrated.toml."""
 
 
 class _Objective:
