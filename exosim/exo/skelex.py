@@ -225,6 +225,12 @@ class SkelexChain:
         """
         self.check_setting(setting)
         self.check_angles(np.array([angle_rad]))
+        return self._solve_checked(setting, angle_rad, guess)
+
+    def _solve_checked(
+        self, setting: DeviceSetting, angle_rad: float, guess: np.ndarray | None
+    ) -> ChainState:
+        """solve() for a setting and angle already checked against the device's range."""
         length = self.params.cable_length_m
         free = self._unloaded_distance(setting, angle_rad)
         zero = np.zeros(self._n + 3)
@@ -291,7 +297,7 @@ class SkelexChain:
                     step = last.shoulder_angle_rad - before.shoulder_angle_rad
                     ratio = (angle - last.shoulder_angle_rad) / step if step else 0.0
                     guess = last.unknowns + ratio * (last.unknowns - before.unknowns)
-            states.append(self.solve(setting, float(angle), guess=guess))
+            states.append(self._solve_checked(setting, float(angle), guess))
         return states
 
     def _state(
