@@ -170,13 +170,13 @@ class SkelexChain:
 
     # -- geometry -------------------------------------------------------------------
 
-    def _arm_directions(self, angle_rad: float) -> tuple[complex, complex, complex]:
-        """Unit arm link, cable arm and support directions in the base frame (complex)."""
+    def _arm_directions(self, angle_rad: float) -> tuple[complex, complex]:
+        """Unit cable-arm and support directions in the base frame (complex)."""
         u_arm = complex(math.sin(angle_rad), -math.cos(angle_rad)) * self._from_trunk
         u_cable = u_arm * complex(
             math.cos(self.params.v_angle_rad), math.sin(self.params.v_angle_rad)
         )
-        return u_arm, u_cable, 1j * u_arm
+        return u_cable, 1j * u_arm
 
     def _residual(
         self, x: np.ndarray, setting: DeviceSetting, angle_rad: float, cable_length_m: float
@@ -185,7 +185,7 @@ class SkelexChain:
         n = self._n
         dtheta, force, cable_force = x[..., :n], x[..., n] + 1j * x[..., n + 1], x[..., n + 2]
         r_beam, shape = self.beam.residual(dtheta, force, self._no_moment, self._offset)
-        _, u_cable, u_support = self._arm_directions(angle_rad)
+        u_cable, u_support = self._arm_directions(angle_rad)
         to_anchor = self._anchor - (shape.load_point + setting.bc_m * u_cable)
         distance = np.abs(to_anchor)
         c_hat = to_anchor / distance
@@ -203,7 +203,7 @@ class SkelexChain:
 
     def _unloaded_distance(self, setting: DeviceSetting, angle_rad: float) -> float:
         """Cable-point-to-anchor distance with the frame unloaded [m]."""
-        _, u_cable, _ = self._arm_directions(angle_rad)
+        u_cable, _ = self._arm_directions(angle_rad)
         return abs(self._anchor - (complex(self._unloaded.load_point) + setting.bc_m * u_cable))
 
     # -- solving --------------------------------------------------------------------
@@ -312,7 +312,7 @@ class SkelexChain:
         n = self._n
         force, cable_force = complex(x[n], x[n + 1]), float(x[n + 2])
         beam_base = self.beam.solution(x[:n], force, self._offset, status)
-        _, u_cable, _ = self._arm_directions(angle_rad)
+        u_cable, _ = self._arm_directions(angle_rad)
         cable_point = complex(*beam_base.load_point_m) + setting.bc_m * u_cable
         to_anchor = self._anchor - cable_point
         torque = (

@@ -16,7 +16,7 @@ def strain_energy_J(chain: SkelexChain, state) -> float:
     rotation relations the solver enforces)."""
     beam, n = chain.beam, chain.beam.n_elements
     L, EI = beam.element_lengths_m, beam.EI_Nm2
-    nodes = np.vstack([state.beam.nodes_m[1:]])
+    nodes = state.beam.nodes_m[1:]  # end node of each element
     force = state.unknowns[n] + 1j * state.unknowns[n + 1]
     # loads in the base frame: rotate the trunk-frame geometry back
     to_base = complex(math.cos(-chain._base_angle), math.sin(-chain._base_angle))
