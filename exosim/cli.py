@@ -88,7 +88,25 @@ def _parser() -> argparse.ArgumentParser:
         default=600,
         help="objective evaluations for Nelder–Mead (default 600)",
     )
+    model = commands.add_parser("model", help="the human model")
+    model_commands = model.add_subparsers(dest="model_command", required=True)
+    report = model_commands.add_parser(
+        "report", help="deltoid moment arms, segment masses and joint ranges of the human model"
+    )
+    report.add_argument("--subject-height-m", type=float, default=1.75, help="body height [m]")
+    report.add_argument("--subject-mass-kg", type=float, default=75.0, help="body mass [kg]")
+    report.add_argument("--sex", choices=("male", "female"), default="male")
+    report.add_argument("--json", action="store_true", help="print the report as JSON")
     return parser
+
+
+def _model(args: argparse.Namespace) -> None:
+    from exosim.model import HumanOptions, Subject, load_human
+    from exosim.model.report import model_report, report_lines
+
+    subject = Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex)
+    report = model_report(load_human(HumanOptions(subject=subject)))
+    print(json.dumps(report, indent=2) if args.json else "\n".join(report_lines(report)))
 
 
 def _profile(args: argparse.Namespace) -> None:
@@ -137,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        {"profile": _profile, "calibrate": _calibrate}[args.command](args)
+        {"profile": _profile, "calibrate": _calibrate, "model": _model}[args.command](args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,65 @@
+"""A disk cache of compiled human models, keyed by everything that shapes them.
+
+The key hashes the build options, the contents of the data files the build reads
+(muscle table, marker set, anthropometry) and the versions of exosim, myo-sim and
+MuJoCo. A cached model is MuJoCo's binary model file (.mjb), written to a
+temporary name and renamed into place. The directory is ``$EXOSIM_CACHE_DIR``, or
+``~/.cache/exosim``.
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from importlib.metadata import version
+from pathlib import Path
+
+import mujoco
+
+from exosim.model.human import HumanModel, HumanOptions, build_human_spec, human_from_model
+from exosim.model.markerset import marker_set_path
+from exosim.model.myoarm import quiet_mujoco
+from exosim.model.segments import ANTHROPOMETRY_PATH
+
+_memory: dict[str, HumanModel] = {}
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("EXOSIM_CACHE_DIR", Path.home() / ".cache" / "exosim")) / "models"
+
+
+def cache_key(options: HumanOptions) -> str:
+    """Hex digest identifying the model `options` build."""
+    files = [Path(options.muscles_path), marker_set_path(options.marker_set), ANTHROPOMETRY_PATH]
+    payload = {
+        "options": dataclasses.asdict(options),
+        "files": [hashlib.sha256(path.read_bytes()).hexdigest() for path in files],
+        "versions": [version(p) for p in ("exosim", "myo-sim", "mujoco")],
+        "builder": hashlib.sha256(Path(__file__).with_name("human.py").read_bytes()).hexdigest(),
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[
+        :24
+    ]
+
+
+def load_human(options: HumanOptions | None = None) -> HumanModel:
+    """The human model for `options`, from memory, the disk cache, or a fresh build."""
+    options = options or HumanOptions()
+    key = cache_key(options)
+    if key in _memory:
+        return _memory[key]
+    path = cache_dir() / f"human-{key}.mjb"
+    if path.exists():
+        model = mujoco.MjModel.from_binary_path(str(path))
+    else:
+        spec, _ = build_human_spec(options)
+        with quiet_mujoco():
+            model = spec.compile()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
+            mujoco.mj_saveModel(model, tmp.name, None)
+        os.replace(tmp.name, path)
+    human = human_from_model(model, options)
+    _memory[key] = human
+    return human

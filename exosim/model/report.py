@@ -1,0 +1,190 @@
+"""The model checked against the literature: deltoid moment arms, segment masses, ranges.
+
+`exosim model report` prints it; tests check it.
+"""
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exosim.model.human import HumanModel
+from exosim.model.scaling import segment_masses_kg
+from exosim.model.segments import body_segments, load_anthropometry, mass_group
+
+DELTOIDS = ("DELT1", "DELT2", "DELT3")
+ELEVATION_ANGLES_DEG = tuple(range(0, 151, 30))
+PLANES_DEG = {"abduction": 0.0, "scaption": 30.0, "plane 60": 60.0, "flexion": 90.0}
+# MoBL-ARMS (OpenSim) DELT2 moment arm about elevation, plane of elevation 60°,
+# shoulder-girdle coupling applied [mm], as quoted in exosim's issue on the bug.
+MOBL_DELT2_PLANE60_MM = {0: 47.0, 30: 33.0}
+
+
+def set_arm_pose(human: HumanModel, data: mujoco.MjData, side: str, *, elevation_rad: float,
+                 plane_rad: float, rotation_rad: float = 0.0) -> None:  # fmt: skip
+    """Default pose, with one arm's shoulder at the given angles; couplings applied, kinematics run."""
+    model = human.model
+    qpos = model.qpos0.copy()
+    for joint, value in (
+        ("shoulder_elv", elevation_rad),
+        ("elv_angle", plane_rad),
+        ("shoulder_rot", rotation_rad),
+    ):
+        qpos[model.jnt_qposadr[model.joint(f"{joint}_{side}").id]] = value
+    data.qpos[:] = human.coupling.apply(qpos)
+    mujoco.mj_fwdPosition(model, data)
+
+
+def moment_arms_m(human: HumanModel, data: mujoco.MjData, coordinate: str) -> np.ndarray:
+    """(nu,) moment arms −dL/dq about an independent `coordinate` at data's pose [m].
+
+    Dependent (coupled) coordinates follow through the coupling Jacobian.
+    """
+    model = human.model
+    moment = np.zeros((model.nu, model.nv))
+    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
+                            data.moment_colind)  # fmt: skip
+    jac = human.coupling.jacobian(data.qpos)
+    dof = model.jnt_dofadr[model.joint(coordinate).id]
+    column = int(np.flatnonzero(human.coupling.independent_dofs == dof)[0])
+    return -(moment @ jac[:, column])
+
+
+def deltoid_moment_arms_mm(human: HumanModel, side: str = "r") -> dict[str, dict[str, list[float]]]:
+    """Plane name -> muscle -> moment arm about elevation [mm] at ELEVATION_ANGLES_DEG."""
+    data = mujoco.MjData(human.model)
+    suffix = "" if side == "r" else "_l"
+    index = [human.muscles.index(m + suffix) for m in DELTOIDS]
+    table: dict[str, dict[str, list[float]]] = {}
+    for plane, plane_deg in PLANES_DEG.items():
+        rows = []
+        for elevation_deg in ELEVATION_ANGLES_DEG:
+            set_arm_pose(
+                human,
+                data,
+                side,
+                elevation_rad=np.deg2rad(elevation_deg),
+                plane_rad=np.deg2rad(plane_deg),
+            )
+            rows.append(moment_arms_m(human, data, f"shoulder_elv_{side}")[index] * 1000.0)
+        table[plane] = {m: [round(float(r[i]), 1) for r in rows] for i, m in enumerate(DELTOIDS)}
+    return table
+
+
+@dataclass(frozen=True)
+class MassRow:
+    """One de Leva segment: the model's mass and the table's, for the model's subject [kg]."""
+
+    segment: str
+    model_kg: float
+    de_leva_kg: float
+
+
+def segment_mass_rows(human: HumanModel) -> list[MassRow]:
+    model = human.model
+    expected = segment_masses_kg(model, human.options.subject)
+    totals: dict[str, list[float]] = {}
+    for body, segment in body_segments(model).items():
+        row = totals.setdefault(mass_group(body, segment), [0.0, 0.0])
+        row[0] += float(model.body(body).mass[0])
+        row[1] += expected[body]
+    return [MassRow(group, round(m, 3), round(e, 3)) for group, (m, e) in totals.items()]
+
+
+def centre_of_mass_fractions(human: HumanModel, side: str = "r") -> dict[str, dict[str, float]]:
+    """Upper arm and forearm centre of mass along the segment, model and de Leva [fraction]."""
+    model = human.model
+    suffix = "_r" if side == "r" else "_l"
+    table = load_anthropometry(human.options.subject.sex).com_fraction
+    out = {}
+    for segment, body, distal in (("upper_arm", "humerus", "ulna"), ("forearm", "ulna", "lunate")):
+        data = mujoco.MjData(model)
+        data.qpos[:] = human.default_qpos()
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        segment_bodies = [b for b, s in body_segments(model).items() if s == f"{segment}{suffix}"]
+        ids = [model.body(b).id for b in segment_bodies]
+        com = (data.xipos[ids] * model.body_mass[ids, None]).sum(0) / model.body_mass[ids].sum()
+        start = data.xpos[model.body(f"{body}{suffix}").id]
+        end = data.xpos[model.body(f"{distal}{suffix}").id]
+        axis = end - start
+        out[segment] = {
+            "model": round(float((com - start) @ axis / (axis @ axis)), 4),
+            "de_leva": table[segment],
+        }
+    return out
+
+
+def joint_ranges_deg(human: HumanModel) -> dict[str, list[float]]:
+    """Independent hinge joint -> [lower, upper] limit [deg]."""
+    model = human.model
+    out = {}
+    for dof in human.coupling.independent_dofs:
+        joint = model.dof_jntid[dof]
+        if model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_HINGE:
+            out[model.joint(joint).name] = [
+                round(float(x), 1) for x in np.rad2deg(model.jnt_range[joint])
+            ]
+    return out
+
+
+def model_report(human: HumanModel) -> dict:
+    """The whole report as plain data (moment arms in mm, masses in kg, ranges in deg)."""
+    model = human.model
+    subject = human.options.subject
+    return {
+        "subject": {"height_m": subject.height_m, "mass_kg": subject.mass_kg, "sex": subject.sex},
+        "sizes": {
+            "nq": model.nq,
+            "nv": model.nv,
+            "muscles": model.nu,
+            "independent_dofs": int(human.coupling.independent_dofs.size),
+        },
+        "deltoid_moment_arms_mm": {
+            "elevation_deg": list(ELEVATION_ANGLES_DEG),
+            **deltoid_moment_arms_mm(human),
+        },
+        "mobl_delt2_plane60_mm": {str(k): v for k, v in MOBL_DELT2_PLANE60_MM.items()},
+        "segment_masses_kg": {
+            r.segment: {"model": r.model_kg, "de_leva": r.de_leva_kg}
+            for r in segment_mass_rows(human)
+        },
+        "total_mass_kg": round(float(model.body_subtreemass[0]), 3),
+        "centre_of_mass_fraction": centre_of_mass_fractions(human),
+        "joint_ranges_deg": joint_ranges_deg(human),
+    }
+
+
+def report_lines(report: dict) -> list[str]:
+    """The report as text lines for the terminal."""
+    s = report["subject"]
+    lines = [f"exosim human model: {s['sex']}, {s['height_m']} m, {s['mass_kg']} kg; "
+             f"{report['sizes']['muscles']} muscles, {report['sizes']['independent_dofs']} independent dofs"]  # fmt: skip
+    arms = report["deltoid_moment_arms_mm"]
+    lines.append("")
+    lines.append(
+        "Deltoid moment arms about shoulder elevation [mm], right arm, elevation "
+        + " ".join(f"{a:>5}" for a in arms["elevation_deg"])
+    )
+    for plane in PLANES_DEG:
+        for muscle in DELTOIDS:
+            lines.append(
+                f"  {plane:<10} {muscle:<6} " + " ".join(f"{v:5.1f}" for v in arms[plane][muscle])
+            )
+    mobl = report["mobl_delt2_plane60_mm"]
+    lines.append(
+        "  MoBL-ARMS DELT2, plane 60: " + ", ".join(f"{v} mm at {k}°" for k, v in mobl.items())
+    )
+    lines.append("")
+    lines.append(f"Segment masses [kg] (de Leva 1996): total {report['total_mass_kg']}")
+    for segment, row in report["segment_masses_kg"].items():
+        lines.append(f"  {segment:<12} model {row['model']:7.3f}   de Leva {row['de_leva']:7.3f}")
+    for segment, row in report["centre_of_mass_fraction"].items():
+        lines.append(
+            f"  {segment} centre of mass at {row['model']:.3f} of its length (de Leva {row['de_leva']:.3f})"
+        )
+    lines.append("")
+    lines.append("Joint ranges [deg]")
+    for joint, (lo, hi) in report["joint_ranges_deg"].items():
+        lines.append(f"  {joint:<18} {lo:7.1f} {hi:7.1f}")
+    return lines
