@@ -1,7 +1,8 @@
 """A disk cache of compiled human models, keyed by everything that shapes them.
 
 The key hashes the build options, the contents of the data files the build reads
-(muscle table, marker set, anthropometry) and the versions of exosim, myo-sim and
+(muscle table, marker set, anthropometry), the source of the modules that build
+the model (every module of `exosim.model`) and the versions of exosim, myo-sim and
 MuJoCo. A cached model is MuJoCo's binary model file (.mjb), written to a
 temporary name and renamed into place. The directory is ``$EXOSIM_CACHE_DIR``, or
 ``~/.cache/exosim``.
@@ -31,12 +32,15 @@ def cache_dir() -> Path:
 
 def cache_key(options: HumanOptions) -> str:
     """Hex digest identifying the model `options` build."""
-    files = [Path(options.muscles_path), marker_set_path(options.marker_set), ANTHROPOMETRY_PATH]
+    data_files = [Path(options.muscles_path), marker_set_path(options.marker_set)]
+    builder = sorted(Path(__file__).parent.glob("*.py"))
     payload = {
         "options": dataclasses.asdict(options),
-        "files": [hashlib.sha256(path.read_bytes()).hexdigest() for path in files],
+        "files": [
+            hashlib.sha256(path.read_bytes()).hexdigest()
+            for path in [*data_files, ANTHROPOMETRY_PATH, *builder]
+        ],
         "versions": [version(p) for p in ("exosim", "myo-sim", "mujoco")],
-        "builder": hashlib.sha256(Path(__file__).with_name("human.py").read_bytes()).hexdigest(),
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[
         :24

@@ -38,7 +38,7 @@ from exosim.model.muscle_paths import fix_middle_deltoid
 from exosim.model.muscles import DEFAULT_MUSCLES_PATH, apply_muscle_table, load_muscle_table
 from exosim.model.myoarm import SIDES, load_base_spec, quiet_mujoco, side_name
 from exosim.model.scaling import Subject, scale_spec
-from exosim.model.segments import body_segments
+from exosim.model.segments import body_segments, segment_roots
 
 PELVIS_JOINT = "pelvis"
 LUMBAR_JOINTS = {  # name: (axis in the lumbar5 frame, range [rad]) from myo-sim's myotorso
@@ -256,24 +256,12 @@ def build_human_spec(options: HumanOptions) -> tuple[mujoco.MjSpec, MarkerSet]:
 
 
 def _check_marker_set(marker_set: MarkerSet, model: mujoco.MjModel) -> None:
-    segments = body_segments(model)
-    roots = {
-        segment: model.body(body).id
-        for body, segment in segments.items()
-        if body == _root(model, segments, body)
-    }
+    roots = {segment: model.body(body).id for segment, body in segment_roots().items()}
     distal = {
-        segment: {
-            other for other, root in roots.items() if _is_descendant(model, root, roots[segment])
-        }
-        for segment in roots
+        segment: {other for other, root in roots.items() if _is_descendant(model, root, top)}
+        for segment, top in roots.items()
     }
-    check_markers_fix_segments(marker_set, segments, distal)
-
-
-def _root(model: mujoco.MjModel, segments: dict[str, str], body: str) -> str:
-    parent = model.body(model.body_parentid[model.body(body).id]).name
-    return body if segments.get(parent) != segments[body] else _root(model, segments, parent)
+    check_markers_fix_segments(marker_set, body_segments(model), distal)
 
 
 def build_human(options: HumanOptions | None = None) -> HumanModel:

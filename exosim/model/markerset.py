@@ -53,7 +53,8 @@ def marker_set_path(name_or_path: str | Path) -> Path:
     if not bundled.exists():
         names = ", ".join(sorted(p.stem for p in MARKERSETS_DIR.glob("*.toml")))
         raise ModelError(
-            f"There is no bundled marker set {name_or_path!r}; choose one of {names}, or give a .toml path."
+            f"There is no bundled marker set {name_or_path!r}; choose one of {names}, or give a "
+            ".toml path."
         )
     return bundled
 
@@ -78,20 +79,24 @@ def load_marker_set(name_or_path: str | Path, spec: mujoco.MjSpec) -> MarkerSet:
         unknown = set(entry) - _MARKER_KEYS
         if unknown:
             raise ModelError(
-                f"{where}: marker {label} has unknown keys {sorted(unknown)}; allowed are {sorted(_MARKER_KEYS)}."
+                f"{where}: marker {label} has unknown keys {sorted(unknown)}; allowed are "
+                f"{sorted(_MARKER_KEYS)}."
             )
         if "site" in entry:
             site = spec.site(entry["site"])
             if site is None:
                 raise ModelError(
-                    f"{where}: marker {label} names site {entry['site']!r}, which the model does not have."
+                    f"{where}: marker {label} names site {entry['site']!r}, which the model does "
+                    "not have."
                 )
             body, pos = site.parent.name, tuple(float(x) for x in site.pos)
         else:
             body = entry.get("body")
             if body is None or spec.body(body) is None:
-                raise ModelError(f"{where}: marker {label} is on body {body!r}, which the model does not have; "
-                                 "use a body name from `exosim model report`.")  # fmt: skip
+                raise ModelError(
+                    f"{where}: marker {label} is on body {body!r}, which the model does not "
+                    "have; use a body name from `exosim model report`."
+                )
             pos = np.asarray(entry.get("pos_m", ()), dtype=float)
             if pos.shape != (3,) or not np.all(np.isfinite(pos)):
                 raise ModelError(f"{where}: marker {label} needs pos_m = [x, y, z] in metres.")
@@ -126,7 +131,8 @@ def check_markers_fix_segments(
         needed = MARKERS_TO_FIX[segment_kind(segment)]
         if available < needed:
             raise ModelError(
-                f"Marker set {marker_set.name!r}: segment {segment} has {available} marker(s) on it and "
+                f"Marker set {marker_set.name!r}: segment {segment} has {available} marker(s) on "
+                "it and "
                 f"beyond, too few to fix it (needs {needed}); add markers or set their weight to 0."
             )
 
@@ -135,9 +141,12 @@ def add_marker_sites(spec: mujoco.MjSpec, marker_set: MarkerSet) -> None:
     """Add one site ``marker_LABEL`` per marker to `spec`."""
     for marker in marker_set.markers:
         spec.body(marker.body).add_site(
-            name=MARKER_SITE_PREFIX + marker.label, pos=list(marker.pos_m), size=[0.008], group=4,
+            name=MARKER_SITE_PREFIX + marker.label,
+            pos=list(marker.pos_m),
+            size=[0.008],
+            group=4,
             rgba=[0.1, 0.8, 0.1, 1.0],
-        )  # fmt: skip
+        )
 
 
 def marker_set_in_model(model: mujoco.MjModel, name_or_path: str | Path) -> MarkerSet:

@@ -97,11 +97,21 @@ def apply_muscle_table(
         if lo <= 0.0:
             raise ModelError(
                 f"Muscle {actuator.name}: the tendon slack length {slack:.4f} m is longer than "
-                f"the shortest musculotendon length {shortest:.4f} m; check models/human/muscles.toml."
+                f"the shortest musculotendon length {shortest:.4f} m; check "
+                "models/human/muscles.toml."
             )
         prm = np.zeros(10)
-        prm[:9] = [lo, hi, params.force_along_tendon_N, 1.0, table.lmin, table.lmax, table.vmax,
-                   table.fpmax, table.fvmax]  # fmt: skip
+        prm[:9] = [
+            lo,
+            hi,
+            params.force_along_tendon_N,
+            1.0,
+            table.lmin,
+            table.lmax,
+            table.vmax,
+            table.fpmax,
+            table.fvmax,
+        ]
         actuator.gainprm = prm
         actuator.biasprm = prm
         actuator.lengthrange = [shortest, longest]

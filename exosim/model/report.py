@@ -20,9 +20,19 @@ PLANES_DEG = {"abduction": 0.0, "scaption": 30.0, "plane 60": 60.0, "flexion": 9
 MOBL_DELT2_PLANE60_MM = {0: 47.0, 30: 33.0}
 
 
-def set_arm_pose(human: HumanModel, data: mujoco.MjData, side: str, *, elevation_rad: float,
-                 plane_rad: float, rotation_rad: float = 0.0) -> None:  # fmt: skip
-    """Default pose, with one arm's shoulder at the given angles; couplings applied, kinematics run."""
+def set_arm_pose(
+    human: HumanModel,
+    data: mujoco.MjData,
+    side: str,
+    *,
+    elevation_rad: float,
+    plane_rad: float,
+    rotation_rad: float = 0.0,
+) -> None:
+    """Default pose with one arm's shoulder at the given angles [rad].
+
+    Couplings are applied and the position stage (kinematics, tendons) is run.
+    """
     model = human.model
     qpos = model.qpos0.copy()
     for joint, value in (
@@ -42,8 +52,9 @@ def moment_arms_m(human: HumanModel, data: mujoco.MjData, coordinate: str) -> np
     """
     model = human.model
     moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
-                            data.moment_colind)  # fmt: skip
+    mujoco.mju_sparse2dense(
+        moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
+    )
     jac = human.coupling.jacobian(data.qpos)
     dof = model.jnt_dofadr[model.joint(coordinate).id]
     column = int(np.flatnonzero(human.coupling.independent_dofs == dof)[0])
@@ -96,14 +107,13 @@ def centre_of_mass_fractions(human: HumanModel, side: str = "r") -> dict[str, di
     model = human.model
     suffix = "_r" if side == "r" else "_l"
     table = load_anthropometry(human.options.subject.sex).com_fraction
+    data = mujoco.MjData(model)
+    data.qpos[:] = human.default_qpos()
+    mujoco.mj_kinematics(model, data)
+    segments = body_segments(model)
     out = {}
     for segment, body, distal in (("upper_arm", "humerus", "ulna"), ("forearm", "ulna", "lunate")):
-        data = mujoco.MjData(model)
-        data.qpos[:] = human.default_qpos()
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        segment_bodies = [b for b, s in body_segments(model).items() if s == f"{segment}{suffix}"]
-        ids = [model.body(b).id for b in segment_bodies]
+        ids = [model.body(b).id for b, s in segments.items() if s == f"{segment}{suffix}"]
         com = (data.xipos[ids] * model.body_mass[ids, None]).sum(0) / model.body_mass[ids].sum()
         start = data.xpos[model.body(f"{body}{suffix}").id]
         end = data.xpos[model.body(f"{distal}{suffix}").id]
@@ -158,8 +168,11 @@ def model_report(human: HumanModel) -> dict:
 def report_lines(report: dict) -> list[str]:
     """The report as text lines for the terminal."""
     s = report["subject"]
-    lines = [f"exosim human model: {s['sex']}, {s['height_m']} m, {s['mass_kg']} kg; "
-             f"{report['sizes']['muscles']} muscles, {report['sizes']['independent_dofs']} independent dofs"]  # fmt: skip
+    sizes = report["sizes"]
+    lines = [
+        f"exosim human model: {s['sex']}, {s['height_m']} m, {s['mass_kg']} kg; "
+        f"{sizes['muscles']} muscles, {sizes['independent_dofs']} independent dofs"
+    ]
     arms = report["deltoid_moment_arms_mm"]
     lines.append("")
     lines.append(
@@ -181,7 +194,8 @@ def report_lines(report: dict) -> list[str]:
         lines.append(f"  {segment:<12} model {row['model']:7.3f}   de Leva {row['de_leva']:7.3f}")
     for segment, row in report["centre_of_mass_fraction"].items():
         lines.append(
-            f"  {segment} centre of mass at {row['model']:.3f} of its length (de Leva {row['de_leva']:.3f})"
+            f"  {segment} centre of mass at {row['model']:.3f} of its length (de Leva "
+            f"{row['de_leva']:.3f})"
         )
     lines.append("")
     lines.append("Joint ranges [deg]")

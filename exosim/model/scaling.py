@@ -4,8 +4,8 @@ Geometry scales uniformly per segment: positions of child bodies, sites, joints,
 geoms and meshes of a segment's bodies, and the sizes of its wrap geoms, by the
 segment's factor. From body height alone every segment gets height / reference
 height, where the reference height is the model's upper-arm length divided by de
-Leva's (1996) upper-arm-to-stature ratio. A static trial can give per-segment
-factors instead (`segment_scales_from_lengths`).
+Leva's (1996) upper-arm-to-stature ratio. Per-segment factors (from a static
+trial, say) can replace it segment by segment (`Subject.segment_scales`).
 
 Masses follow de Leva's (1996) fractions of body mass per segment, shared among
 a segment's bodies in the proportions myo-sim gives them; inertias scale with
@@ -50,12 +50,14 @@ class Subject:
         lo, hi = HEIGHT_RANGE_M
         if not lo <= self.height_m <= hi:
             raise ModelError(
-                f"Subject height {self.height_m} m is not a human adult's; give a height between {lo} and {hi} m."
+                f"Subject height {self.height_m} m is not a human adult's; give a height between "
+                f"{lo} and {hi} m."
             )
         lo, hi = MASS_RANGE_KG
         if not lo <= self.mass_kg <= hi:
             raise ModelError(
-                f"Subject mass {self.mass_kg} kg is outside {lo}-{hi} kg; check the value and its unit."
+                f"Subject mass {self.mass_kg} kg is outside {lo}-{hi} kg; check the value and its "
+                "unit."
             )
         if self.sex not in ("male", "female"):
             raise ModelError(
@@ -65,7 +67,8 @@ class Subject:
         for segment, factor in self.segment_scales:
             if not lo <= factor <= hi:
                 raise ModelError(
-                    f"Scale factor {factor:.3f} for {segment} is outside {lo}-{hi}; check the static trial's markers."
+                    f"Scale factor {factor:.3f} for {segment} is outside {lo}-{hi}; check the "
+                    "static trial's markers."
                 )
 
 

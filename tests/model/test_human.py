@@ -169,16 +169,25 @@ def test_unknown_marker_body_is_named(tmp_path):
 def test_too_few_markers_on_a_segment_is_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("EXOSIM_CACHE_DIR", str(tmp_path))
     path = tmp_path / "lab.toml"
-    path.write_text('[markers.RASI]\nbody = "sacrum"\npos_m = [0.015, 0.0, 0.125]\n'
-                    '[markers.LASI]\nbody = "sacrum"\npos_m = [0.015, 0.0, -0.125]\n')  # fmt: skip
+    path.write_text(
+        '[markers.RASI]\nbody = "sacrum"\npos_m = [0.015, 0.0, 0.125]\n'
+        '[markers.LASI]\nbody = "sacrum"\npos_m = [0.015, 0.0, -0.125]\n'
+    )
     with pytest.raises(ModelError, match="segment pelvis has 2 marker"):
         build_human(HumanOptions(marker_set=str(path)))
 
 
 def test_wheelchair_landmarks_resolve():
     markers = load_marker_set("wheelchair_landmarks", load_base_spec())
-    assert {"AcromionR", "LateralEpicondyleR", "MedialEpicondyleR", "OlecraneR", "RadialStyloidR",
-            "UlnarStyloidR", "Sternum"} == set(markers.labels)  # fmt: skip
+    assert {
+        "AcromionR",
+        "LateralEpicondyleR",
+        "MedialEpicondyleR",
+        "OlecraneR",
+        "RadialStyloidR",
+        "UlnarStyloidR",
+        "Sternum",
+    } == set(markers.labels)
 
 
 @pytest.mark.parametrize(
