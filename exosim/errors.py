@@ -1,6 +1,6 @@
 """The project's exceptions: each message says what is wrong and what to do."""
 
-__all__ = ["ExosimError", "ModelError", "SettingError", "SolverError"]
+__all__ = ["ExosimError", "ModelError", "SettingError", "SolverError", "TrialError"]
 
 
 class ExosimError(Exception):
@@ -17,3 +17,7 @@ class SettingError(ExosimError):
 
 class SolverError(ExosimError):
     """A solve did not converge; the message names the case."""
+
+
+class TrialError(ExosimError):
+    """A motion-capture trial cannot be read or used (a truncated file, no shared labels)."""
