@@ -93,19 +93,37 @@ def _parser() -> argparse.ArgumentParser:
     report = model_commands.add_parser(
         "report", help="deltoid moment arms, segment masses and joint ranges of the human model"
     )
-    report.add_argument("--subject-height-m", type=float, default=1.75, help="body height [m]")
-    report.add_argument("--subject-mass-kg", type=float, default=75.0, help="body mass [kg]")
-    report.add_argument("--sex", choices=("male", "female"), default="male")
+    _subject_arguments(report)
     report.add_argument("--json", action="store_true", help="print the report as JSON")
+    export = model_commands.add_parser(
+        "export", help="write the scaled human model as MJCF, with its meshes beside it"
+    )
+    _subject_arguments(export)
+    export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
     return parser
+
+
+def _subject_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--subject-height-m", type=float, default=1.75, help="body height [m]")
+    parser.add_argument("--subject-mass-kg", type=float, default=75.0, help="body mass [kg]")
+    parser.add_argument("--sex", choices=("male", "female"), default="male")
 
 
 def _model(args: argparse.Namespace) -> None:
     from exosim.model import HumanOptions, Subject, load_human
-    from exosim.model.report import model_report, report_lines
 
     subject = Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex)
-    report = model_report(load_human(HumanOptions(subject=subject)))
+    options = HumanOptions(subject=subject)
+    if args.model_command == "export":
+        from exosim.model.export import assets_dir_for, export_human
+
+        export_human(args.out, options)
+        print(f"wrote {args.out} and {assets_dir_for(args.out)}/")
+        print(f"view it with: python -m mujoco.viewer --mjcf {args.out}")
+        return
+    from exosim.model.report import model_report, report_lines
+
+    report = model_report(load_human(options))
     print(json.dumps(report, indent=2) if args.json else "\n".join(report_lines(report)))
 
 

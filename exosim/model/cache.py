@@ -54,9 +54,8 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
     if key in _memory:
         return _memory[key]
     path = cache_dir() / f"human-{key}.mjb"
-    if path.exists():
-        model = mujoco.MjModel.from_binary_path(str(path))
-    else:
+    model = _read_cached(path)
+    if model is None:
         spec, _ = build_human_spec(options)
         with quiet_mujoco():
             model = spec.compile()
@@ -67,3 +66,19 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
     human = human_from_model(model, options)
     _memory[key] = human
     return human
+
+
+def _read_cached(path: Path) -> mujoco.MjModel | None:
+    """The cached model at `path`, or None if it is absent or unreadable (then rebuilt).
+
+    MuJoCo's warnings about a damaged file are dropped: the model is rebuilt anyway.
+    """
+    if not path.exists():
+        return None
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        return mujoco.MjModel.from_binary_path(str(path))
+    except ValueError:
+        return None
+    finally:
+        mujoco.set_mju_user_warning(None)

@@ -37,7 +37,7 @@ from exosim.model.markerset import (
 from exosim.model.muscle_paths import fix_middle_deltoid
 from exosim.model.muscles import DEFAULT_MUSCLES_PATH, apply_muscle_table, load_muscle_table
 from exosim.model.myoarm import SIDES, load_base_spec, quiet_mujoco, side_name
-from exosim.model.scaling import Subject, scale_spec
+from exosim.model.scaling import Subject, scale_spec, segment_factors
 from exosim.model.segments import body_segments, segment_roots
 
 PELVIS_JOINT = "pelvis"
@@ -48,7 +48,7 @@ LUMBAR_JOINTS = {  # name: (axis in the lumbar5 frame, range [rad]) from myo-sim
 }
 # Standing facing +x: the model's y-up body frames turn to MuJoCo's z-up world.
 STANDING_QUAT = (np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0)
-PELVIS_HEIGHT_M = 1.0  # myo-sim's; scaled with the subject
+PELVIS_HEIGHT_M = 1.0  # myo-sim's, for its 1.80 m reference stature; scaled with the pelvis
 LENGTH_RANGE_SAMPLES = 2048
 LENGTH_RANGE_SEED = 20051101
 
@@ -240,7 +240,8 @@ def build_human_spec(options: HumanOptions) -> tuple[mujoco.MjSpec, MarkerSet]:
     _check_marker_set(marker_set, unscaled)
     lengths_before = default_lengths_m(unscaled)
     scale_spec(spec, unscaled, options.subject)
-    spec.body("Full Body").pos = [0.0, 0.0, PELVIS_HEIGHT_M * options.subject.height_m / 1.75]
+    pelvis_factor = segment_factors(unscaled, options.subject)["pelvis"]
+    spec.body("Full Body").pos = [0.0, 0.0, PELVIS_HEIGHT_M * pelvis_factor]
     with quiet_mujoco():
         scaled = spec.compile()
     ratio = default_lengths_m(scaled) / lengths_before

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from exosim.model.human import HumanModel
+from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.scaling import segment_masses_kg
 from exosim.model.segments import body_segments, load_anthropometry, mass_group
 
@@ -16,7 +17,8 @@ DELTOIDS = ("DELT1", "DELT2", "DELT3")
 ELEVATION_ANGLES_DEG = tuple(range(0, 151, 30))
 PLANES_DEG = {"abduction": 0.0, "scaption": 30.0, "plane 60": 60.0, "flexion": 90.0}
 # MoBL-ARMS (OpenSim) DELT2 moment arm about elevation, plane of elevation 60°,
-# shoulder-girdle coupling applied [mm], as quoted in exosim's issue on the bug.
+# shoulder-girdle coupling applied [mm], computed by OpenSim from MoBL-ARMS (Saul et al.
+# 2015); exosim does not recompute them (myo-sim ships no MoBL-ARMS model file).
 MOBL_DELT2_PLANE60_MM = {0: 47.0, 30: 33.0}
 
 
@@ -84,22 +86,28 @@ def deltoid_moment_arms_mm(human: HumanModel, side: str = "r") -> dict[str, dict
 
 @dataclass(frozen=True)
 class MassRow:
-    """One de Leva segment: the model's mass and the table's, for the model's subject [kg]."""
+    """One de Leva segment: the model's mass, the table's and myo-sim's as shipped [kg]."""
 
     segment: str
     model_kg: float
     de_leva_kg: float
+    myo_sim_kg: float
 
 
 def segment_mass_rows(human: HumanModel) -> list[MassRow]:
     model = human.model
     expected = segment_masses_kg(model, human.options.subject)
+    with quiet_mujoco():
+        shipped = load_base_spec().compile()
     totals: dict[str, list[float]] = {}
     for body, segment in body_segments(model).items():
-        row = totals.setdefault(mass_group(body, segment), [0.0, 0.0])
+        row = totals.setdefault(mass_group(body, segment), [0.0, 0.0, 0.0])
         row[0] += float(model.body(body).mass[0])
         row[1] += expected[body]
-    return [MassRow(group, round(m, 3), round(e, 3)) for group, (m, e) in totals.items()]
+        row[2] += float(shipped.body(body).mass[0])
+    return [
+        MassRow(group, round(m, 3), round(e, 3), round(s, 3)) for group, (m, e, s) in totals.items()
+    ]
 
 
 def centre_of_mass_fractions(human: HumanModel, side: str = "r") -> dict[str, dict[str, float]]:
@@ -156,7 +164,7 @@ def model_report(human: HumanModel) -> dict:
         },
         "mobl_delt2_plane60_mm": {str(k): v for k, v in MOBL_DELT2_PLANE60_MM.items()},
         "segment_masses_kg": {
-            r.segment: {"model": r.model_kg, "de_leva": r.de_leva_kg}
+            r.segment: {"model": r.model_kg, "de_leva": r.de_leva_kg, "myo_sim": r.myo_sim_kg}
             for r in segment_mass_rows(human)
         },
         "total_mass_kg": round(float(model.body_subtreemass[0]), 3),
@@ -191,7 +199,10 @@ def report_lines(report: dict) -> list[str]:
     lines.append("")
     lines.append(f"Segment masses [kg] (de Leva 1996): total {report['total_mass_kg']}")
     for segment, row in report["segment_masses_kg"].items():
-        lines.append(f"  {segment:<12} model {row['model']:7.3f}   de Leva {row['de_leva']:7.3f}")
+        lines.append(
+            f"  {segment:<12} model {row['model']:7.3f}   de Leva {row['de_leva']:7.3f}   "
+            f"myo-sim as shipped {row['myo_sim']:7.3f}"
+        )
     for segment, row in report["centre_of_mass_fraction"].items():
         lines.append(
             f"  {segment} centre of mass at {row['model']:.3f} of its length (de Leva "

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from exosim.errors import ModelError
-from exosim.model import HumanOptions, Subject, build_human
+from exosim.model import HumanOptions, Subject, build_human, cache
 from exosim.model.glenoid import glenoid_components
 from exosim.model.markerset import load_marker_set
 from exosim.model.myoarm import load_base_spec
@@ -197,3 +197,10 @@ def test_wheelchair_landmarks_resolve():
 def test_impossible_subject_is_refused(height_m, mass_kg, message):
     with pytest.raises(ModelError, match=message):
         Subject(height_m=height_m, mass_kg=mass_kg)
+
+
+def test_unreadable_cache_file_is_rebuilt_not_raised(tmp_path):
+    broken = tmp_path / "human-0.mjb"
+    broken.write_bytes(b"half-written")
+    assert cache._read_cached(broken) is None
+    assert cache._read_cached(tmp_path / "absent.mjb") is None

@@ -1,0 +1,108 @@
+"""Writing the scaled human model as a self-contained MJCF file with its assets.
+
+MuJoCo's XML writer prints numbers with six significant digits. That is enough for
+positions (a micrometre) but not for inertias: a body whose principal moments lie on
+the triangle bound (A + B = C, a flat mass distribution such as myo-sim's lumbar5)
+can round to A + B < C, which the compiler rejects. The inertial elements are
+therefore rewritten from the compiled model at full precision, so the exported model
+has exactly the masses and inertias exosim computes with.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from myo_sim.build.compose import sanitize_spec_xml
+
+from exosim.errors import ModelError
+from exosim.model.human import HumanOptions, build_human_spec
+from exosim.model.myoarm import quiet_mujoco
+
+__all__ = ["assets_dir_for", "export_human"]
+
+
+def assets_dir_for(out_xml: Path) -> Path:
+    """The folder the meshes and textures of `out_xml` are written to (``NAME_assets``)."""
+    return out_xml.with_name(out_xml.stem + "_assets")
+
+
+def export_human(out_xml: Path, options: HumanOptions | None = None) -> mujoco.MjModel:
+    """Write the scaled human model to `out_xml` and its assets beside it.
+
+    Returns the model compiled from the written file. Nothing is left half-written:
+    the assets and the XML are written to temporary names and renamed at the end.
+
+    Raises:
+        ModelError: if the output folder does not exist or the file does not reload.
+    """
+    out_xml = Path(out_xml)
+    if out_xml.suffix.lower() != ".xml":
+        raise ModelError(
+            f"{out_xml} does not end in .xml; give an MJCF file name such as human.xml"
+        )
+    if not out_xml.parent.is_dir():
+        raise ModelError(f"the folder {out_xml.parent} does not exist; create it first")
+    spec, _ = build_human_spec(options or HumanOptions())
+    with quiet_mujoco():
+        compiled = spec.compile()
+        xml = spec.to_xml()
+    source_dir = Path(spec.meshdir)
+    assets = assets_dir_for(out_xml)
+    root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
+    _write_full_precision_inertials(root, compiled)
+    staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
+    try:
+        _copy_assets(root, source_dir, staging / assets.name)
+        staged_xml = staging / out_xml.name
+        staged_xml.write_text(ET.tostring(root, encoding="unicode") + "\n")
+        try:
+            with quiet_mujoco():
+                reloaded = mujoco.MjModel.from_xml_path(str(staged_xml))
+        except ValueError as exc:
+            raise ModelError(f"the exported model does not compile: {exc}") from None
+        if assets.exists():
+            shutil.rmtree(assets)
+        os.replace(staging / assets.name, assets)
+        os.replace(staged_xml, out_xml)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return reloaded
+
+
+def _write_full_precision_inertials(root: ET.Element, model: mujoco.MjModel) -> None:
+    """Replace every named body's <inertial> by the compiled model's, at 17 digits."""
+    for element in root.iter("body"):
+        name = element.get("name")
+        if name is None:
+            continue
+        body = model.body(name).id
+        inertial = element.find("inertial")
+        if inertial is None:
+            inertial = ET.Element("inertial")
+            element.insert(0, inertial)
+        inertial.attrib.clear()
+        inertial.set("pos", _numbers(model.body_ipos[body]))
+        inertial.set("quat", _numbers(model.body_iquat[body]))
+        inertial.set("mass", _numbers([model.body_mass[body]]))
+        inertial.set("diaginertia", _numbers(model.body_inertia[body]))
+
+
+def _numbers(values: np.ndarray | list[float]) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _copy_assets(root: ET.Element, source_dir: Path, target_dir: Path) -> None:
+    """Copy every file a mesh or texture refers to, keeping its relative path."""
+    for element in [*root.iter("mesh"), *root.iter("texture")]:
+        relative = element.get("file")
+        if relative is None:
+            continue
+        target = target_dir / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source_dir / relative, target)
