@@ -7,7 +7,9 @@ import sys
 import pytest
 
 
-@pytest.mark.parametrize("package", ["exosim", "exosim.exo", "exosim.review"])
+@pytest.mark.parametrize(
+    "package", ["exosim", "exosim.exo", "exosim.mocap", "exosim.model", "exosim.review"]
+)
 def test_all_names_import(package):
     module = importlib.import_module(package)
     for name in module.__all__:

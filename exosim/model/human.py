@@ -33,6 +33,7 @@ from exosim.model.markerset import (
     check_markers_fix_segments,
     load_marker_set,
     marker_set_in_model,
+    underfixed_segments,
 )
 from exosim.model.muscle_paths import fix_middle_deltoid
 from exosim.model.muscles import DEFAULT_MUSCLES_PATH, apply_muscle_table, load_muscle_table
@@ -237,7 +238,7 @@ def build_human_spec(options: HumanOptions) -> tuple[mujoco.MjSpec, MarkerSet]:
         lock_fingers(spec, unscaled)
         with quiet_mujoco():
             unscaled = spec.compile()
-    _check_marker_set(marker_set, unscaled)
+    check_marker_set(marker_set, unscaled)
     lengths_before = default_lengths_m(unscaled)
     scale_spec(spec, unscaled, options.subject)
     pelvis_factor = segment_factors(unscaled, options.subject)["pelvis"]
@@ -256,13 +257,22 @@ def build_human_spec(options: HumanOptions) -> tuple[mujoco.MjSpec, MarkerSet]:
     return spec, marker_set
 
 
-def _check_marker_set(marker_set: MarkerSet, model: mujoco.MjModel) -> None:
+def check_marker_set(marker_set: MarkerSet, model: mujoco.MjModel) -> None:
+    """Raise ModelError if a segment carrying markers of `marker_set` is not fixed by them."""
+    check_markers_fix_segments(marker_set, body_segments(model), _distal_segments(model))
+
+
+def marker_set_gaps(marker_set: MarkerSet, model: mujoco.MjModel) -> list[tuple[str, int, int]]:
+    """(segment, available, needed) of each segment `marker_set` leaves unfixed on `model`."""
+    return underfixed_segments(marker_set, body_segments(model), _distal_segments(model))
+
+
+def _distal_segments(model: mujoco.MjModel) -> dict[str, set[str]]:
     roots = {segment: model.body(body).id for segment, body in segment_roots().items()}
-    distal = {
+    return {
         segment: {other for other, root in roots.items() if _is_descendant(model, root, top)}
         for segment, top in roots.items()
     }
-    check_markers_fix_segments(marker_set, body_segments(model), distal)
 
 
 def build_human(options: HumanOptions | None = None) -> HumanModel:

@@ -4,7 +4,9 @@ A marker-set file (TOML, ``models/human/markersets/*.toml``) has a
 ``[marker_set]`` table (``name``, ``description``) and one ``[markers.LABEL]``
 table per marker with ``body`` and ``pos_m`` (position in that body's frame
 [m]), or ``site`` (a site of the model whose body and position the marker
-takes), and an optional inverse-kinematics ``weight`` (default 1).
+takes), and an optional inverse-kinematics ``weight`` (default 1). An optional
+``[scaling]`` table lists, per segment, marker pairs whose distance measures the
+segment's length: ``upper_arm_r = [["RSHO", "RELB"]]``.
 """
 
 import tomllib
@@ -15,11 +17,12 @@ import mujoco
 import numpy as np
 
 from exosim.errors import ModelError
-from exosim.model.segments import MARKERS_TO_FIX, segment_kind
+from exosim.model.segments import MARKERS_TO_FIX, segment_kind, segment_roots
 
 MARKERSETS_DIR = Path(__file__).resolve().parents[2] / "models" / "human" / "markersets"
 MARKER_SITE_PREFIX = "marker_"
 _MARKER_KEYS = {"body", "pos_m", "site", "weight"}
+_TOP_LEVEL_KEYS = {"marker_set", "markers", "scaling"}
 
 
 @dataclass(frozen=True)
@@ -34,10 +37,18 @@ class Marker:
 
 @dataclass(frozen=True)
 class MarkerSet:
-    """A named set of markers, in file order."""
+    """A named set of markers, in file order.
+
+    Attributes:
+        name: the set's name.
+        markers: the markers.
+        scaling_pairs: segment -> marker pairs whose distance gives the segment's
+            length factor from a trial (`exosim.mocap.calibration`).
+    """
 
     name: str
     markers: tuple[Marker, ...]
+    scaling_pairs: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = ()
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -105,13 +116,44 @@ def load_marker_set(name_or_path: str | Path, spec: mujoco.MjSpec) -> MarkerSet:
         if not weight >= 0.0:
             raise ModelError(f"{where}: marker {label} has weight {weight}; weights must be ≥ 0.")
         markers.append(Marker(label, body, pos, weight))
-    return MarkerSet(name=data.get("marker_set", {}).get("name", path.stem), markers=tuple(markers))
+    return MarkerSet(
+        name=data.get("marker_set", {}).get("name", path.stem),
+        markers=tuple(markers),
+        scaling_pairs=_scaling_pairs(data, where, set(entries)),
+    )
 
 
-def check_markers_fix_segments(
+def _scaling_pairs(
+    data: dict, where: str, labels: set[str]
+) -> tuple[tuple[str, tuple[tuple[str, str], ...]], ...]:
+    """The optional ``[scaling]`` table: ``segment = [["A", "B"], ...]``."""
+    unknown = set(data) - _TOP_LEVEL_KEYS
+    if unknown:
+        raise ModelError(
+            f"{where} has unknown tables {sorted(unknown)}; allowed are {sorted(_TOP_LEVEL_KEYS)}."
+        )
+    out = []
+    for segment, pairs in data.get("scaling", {}).items():
+        if segment not in segment_roots():
+            raise ModelError(
+                f"{where}: [scaling] names segment {segment!r}; segments are "
+                f"{', '.join(segment_roots())}."
+            )
+        checked = []
+        for pair in pairs:
+            if len(pair) != 2 or not set(pair) <= labels:
+                raise ModelError(
+                    f"{where}: [scaling] {segment} pair {pair} must name two markers of the set."
+                )
+            checked.append((str(pair[0]), str(pair[1])))
+        out.append((segment, tuple(checked)))
+    return tuple(out)
+
+
+def underfixed_segments(
     marker_set: MarkerSet, segments: dict[str, str], distal: dict[str, set[str]]
-) -> None:
-    """Raise ModelError if a segment carrying markers cannot be fixed by them.
+) -> list[tuple[str, int, int]]:
+    """(segment, markers available, markers needed) of each segment its markers cannot fix.
 
     A segment with markers on it needs, on itself and the segments distal to it,
     as many markers as its joint requires (`MARKERS_TO_FIX`). A segment with no
@@ -126,15 +168,25 @@ def check_markers_fix_segments(
     for marker in marker_set.markers:
         if marker.weight > 0:
             on_segment[segments[marker.body]] = on_segment.get(segments[marker.body], 0) + 1
+    out = []
     for segment in sorted(on_segment):
         available = sum(on_segment.get(s, 0) for s in distal[segment])
         needed = MARKERS_TO_FIX[segment_kind(segment)]
         if available < needed:
-            raise ModelError(
-                f"Marker set {marker_set.name!r}: segment {segment} has {available} marker(s) on "
-                "it and "
-                f"beyond, too few to fix it (needs {needed}); add markers or set their weight to 0."
-            )
+            out.append((segment, available, needed))
+    return out
+
+
+def check_markers_fix_segments(
+    marker_set: MarkerSet, segments: dict[str, str], distal: dict[str, set[str]]
+) -> None:
+    """Raise ModelError if a segment carrying markers cannot be fixed by them."""
+    for segment, available, needed in underfixed_segments(marker_set, segments, distal):
+        raise ModelError(
+            f"Marker set {marker_set.name!r}: segment {segment} has {available} marker(s) on "
+            "it and "
+            f"beyond, too few to fix it (needs {needed}); add markers or set their weight to 0."
+        )
 
 
 def add_marker_sites(spec: mujoco.MjSpec, marker_set: MarkerSet) -> None:
@@ -161,4 +213,8 @@ def marker_set_in_model(model: mujoco.MjModel, name_or_path: str | Path) -> Mark
         markers.append(
             Marker(label, body, tuple(float(x) for x in site.pos), float(entry.get("weight", 1.0)))
         )
-    return MarkerSet(name=data.get("marker_set", {}).get("name", path.stem), markers=tuple(markers))
+    return MarkerSet(
+        name=data.get("marker_set", {}).get("name", path.stem),
+        markers=tuple(markers),
+        scaling_pairs=_scaling_pairs(data, f"Marker set {path.name}", set(data["markers"])),
+    )

@@ -27,6 +27,7 @@ Sex = Literal["male", "female"]
 HEIGHT_RANGE_M = (1.0, 2.3)  # chosen: adult statures well outside the 1st-99th percentiles
 MASS_RANGE_KG = (30.0, 250.0)  # chosen likewise; the upper bound admits heavy workers
 SCALE_RANGE = (0.6, 1.5)  # per-segment factor: a larger change means a mislabelled marker
+SCALE_NUMERIC_PREFIX = "exosim_scale_"  # model numerics recording each segment's factor
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,16 @@ class Subject:
                     f"Scale factor {factor:.3f} for {segment} is outside {lo}-{hi}; check the "
                     "static trial's markers."
                 )
+
+
+def applied_segment_factors(model: mujoco.MjModel) -> dict[str, float]:
+    """Segment name -> the length factor `scale_spec` gave it (stored in the model)."""
+    out = {}
+    for i in range(model.nnumeric):
+        name = model.numeric(i).name
+        if name.startswith(SCALE_NUMERIC_PREFIX):
+            out[name.removeprefix(SCALE_NUMERIC_PREFIX)] = float(model.numeric(i).data[0])
+    return out
 
 
 def upper_arm_length_m(model: mujoco.MjModel, side: str = "r") -> float:
@@ -116,6 +127,8 @@ def scale_spec(spec: mujoco.MjSpec, model: mujoco.MjModel, subject: Subject) -> 
             f"Unknown segment(s) {sorted(unknown)}; segments are {sorted(set(segments.values()))}."
         )
     factors = segment_factors(model, subject)
+    for segment, factor in sorted(factors.items()):
+        spec.add_numeric(name=SCALE_NUMERIC_PREFIX + segment, data=[factor])
     masses = segment_masses_kg(model, subject)
     mesh_factor: dict[str, float] = {}
     for body in spec.bodies:

@@ -1,0 +1,186 @@
+"""Fitting the model to a subject's markers: segment lengths and marker placement.
+
+What OpenSim's Scale tool does with a static trial, in two steps:
+
+1. **Segment scales** (`segment_scales_from_markers`): for each segment the marker
+   set lists pairs for (``[scaling]``), the median distance between the two
+   markers over the trial, against the same distance on the model, gives the
+   segment's length factor. The model is then rebuilt with these factors
+   (`Subject.segment_scales`): bones, joints, muscle paths and inertias follow.
+2. **Marker registration** (`register_markers`): where each marker sits on its
+   segment depends on the lab's placement and on the soft tissue under it. The
+   model's marker positions move, in their bodies' frames, to the mean of the
+   measured markers expressed in those frames over inverse-kinematics frames,
+   and the inverse kinematics is solved again, a few times. At each inverse
+   kinematics optimum the residuals have no component along the joint motions,
+   so the update moves markers without shifting the joint angles.
+
+Either works on a static trial or, lacking one, on the movement trial itself.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exosim.errors import TrialError
+from exosim.mocap.ik import IKSettings, MarkerIK, rigid_fit, rotation_about_origin
+from exosim.mocap.io import Trial
+from exosim.model import HumanModel
+from exosim.model.scaling import SCALE_RANGE, applied_segment_factors
+from exosim.model.segments import body_segments
+
+__all__ = ["Registration", "register_markers", "segment_scales_from_markers"]
+
+REGISTRATION_ITERATIONS = 4
+MAX_MARKER_MOVE_M = 0.1  # chosen: a broad trunk moves its markers 70 mm, a mislabel far more
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Marker registration of a human model to a trial.
+
+    Attributes:
+        human: the model with its marker sites moved.
+        moved_mm: marker label -> how far the marker moved [mm].
+        rms_before_mm: mean RMS marker error of inverse kinematics before [mm].
+        rms_after_mm: the same after registration [mm].
+    """
+
+    human: HumanModel
+    moved_mm: dict[str, float]
+    rms_before_mm: float
+    rms_after_mm: float
+
+
+def segment_scales_from_markers(human: HumanModel, trial: Trial) -> dict[str, float]:
+    """Segment name -> length factor (of the unscaled model) from the trial's marker pairs.
+
+    Pairs with a marker missing from the trial are skipped; a segment with no usable
+    pair keeps the model's factor and is left out of the result.
+
+    Raises:
+        TrialError: a factor outside the plausible range (a mislabelled marker).
+    """
+    model = human.model
+    solver = MarkerIK(human, human.marker_set.labels)
+    on_model = dict(zip(solver.labels, solver.marker_positions(human.default_qpos()), strict=True))
+    applied = applied_segment_factors(model)
+    factors = {}
+    for segment, pairs in human.marker_set.scaling_pairs:
+        ratios = []
+        for a, b in pairs:
+            if a not in trial.marker_labels or b not in trial.marker_labels:
+                continue
+            distance = np.linalg.norm(trial.marker(a) - trial.marker(b), axis=1)
+            if np.count_nonzero(np.isfinite(distance)) == 0:
+                continue
+            ratios.append(np.nanmedian(distance) / np.linalg.norm(on_model[a] - on_model[b]))
+        if not ratios:
+            continue
+        factor = applied[segment] * float(np.mean(ratios))
+        low, high = SCALE_RANGE
+        if not low <= factor <= high:
+            raise TrialError(
+                f"The markers of {segment} ({', '.join('–'.join(p) for p in pairs)}) give it a "
+                f"length factor of {factor:.2f}, outside {low}–{high}; check their labels."
+            )
+        factors[segment] = factor
+    return factors
+
+
+def register_markers(
+    human: HumanModel,
+    trial: Trial,
+    *,
+    settings: IKSettings | None = None,
+    iterations: int = REGISTRATION_ITERATIONS,
+) -> Registration:
+    """Move the model's marker sites to where the trial puts them on their segments.
+
+    Args:
+        human: the (scaled) model.
+        trial: a static trial, or the movement trial itself (already gap-filled and
+            filtered if it is to be used so).
+        settings: inverse-kinematics settings.
+        iterations: registration passes; each solves inverse kinematics on every frame.
+
+    Returns:
+        The registered model (a copy; `human` is unchanged) and what moved.
+
+    Raises:
+        TrialError: a marker would move more than 100 mm (most likely a mislabel).
+    """
+    model = copy.copy(human.model)
+    registered = dataclasses.replace(human, model=model)
+    solver = MarkerIK(registered, trial.marker_labels, settings=settings)
+    targets = trial.markers_m[:, solver.columns]
+    original = model.site_pos[solver.sites].copy()
+    result = solver.solve(trial.markers_m, trial.times_s)
+    rms_before = float(np.nanmean(result.rms_m)) * 1000.0
+    data = mujoco.MjData(model)
+    segments = body_segments(model)
+    for _ in range(iterations):
+        local = np.zeros((solver.sites.size, 3))
+        count = np.zeros(solver.sites.size)
+        for frame in range(targets.shape[0]):
+            data.qpos[:] = result.qpos[frame]
+            mujoco.mj_kinematics(model, data)
+            visible = np.all(np.isfinite(targets[frame]), axis=1)
+            bodies = solver.bodies[visible]
+            rotation = data.xmat[bodies].reshape(-1, 3, 3)
+            offset = targets[frame, visible] - data.xpos[bodies]
+            local[visible] += np.einsum("kji,kj->ki", rotation, offset)
+            count[visible] += 1
+        seen = count > 0
+        proposed = model.site_pos[solver.sites].copy()
+        proposed[seen] = local[seen] / count[seen, None]
+        model.site_pos[solver.sites] = _without_trunk_turn(
+            original, proposed, [segments[model.body(b).name] for b in solver.bodies]
+        )
+        result = solver.solve(trial.markers_m, trial.times_s, qpos_start=result.qpos)
+    moved = np.linalg.norm(model.site_pos[solver.sites] - original, axis=1)
+    if moved.max() > MAX_MARKER_MOVE_M:
+        worst = solver.labels[int(np.argmax(moved))]
+        raise TrialError(
+            f"Registration would move marker {worst} by {moved.max() * 1000:.0f} mm on its "
+            "segment; check its label in the trial, or register on a static trial."
+        )
+    return Registration(
+        human=registered,
+        moved_mm={label: float(m * 1000.0) for label, m in zip(solver.labels, moved, strict=True)},
+        rms_before_mm=rms_before,
+        rms_after_mm=float(np.nanmean(result.rms_m)) * 1000.0,
+    )
+
+
+def _without_trunk_turn(
+    original: np.ndarray, proposed: np.ndarray, segment_of: list[str]
+) -> np.ndarray:
+    """`proposed` marker positions (k, 3) [m] with the pelvis's and thorax's turns undone.
+
+    Turning all of the pelvis's markers together, or all of the thorax's, is
+    indistinguishable from turning that segment with the three-axis joint below it
+    taking up the difference (the lumbar joint for the pelvis, the shoulder for the
+    thorax): registration must not do it, or it would shift those joints' angles.
+    Arm segments have no such freedom (the elbow and wrist cannot take up a turn of
+    the upper arm or forearm), so their markers move freely. Positions are in each
+    marker's body frame; the thorax's joint is at its origin, so its best rotation
+    about the origin (Kabsch, no translation) is taken out; the pelvis has a free
+    joint, so its best rigid motion is.
+    """
+    out = proposed.copy()
+    for segment in set(segment_of):
+        rows = [i for i, s in enumerate(segment_of) if s == segment]
+        if len(rows) < 2 or segment not in ("pelvis", "thorax"):
+            continue
+        if segment == "pelvis":
+            rotation, translation = rigid_fit(original[rows], proposed[rows])
+            out[rows] = (proposed[rows] - translation) @ rotation
+        else:
+            out[rows] = proposed[rows] @ rotation_about_origin(original[rows], proposed[rows])
+    return out

@@ -1,0 +1,167 @@
+"""A trial's joint motion: q, q̇, q̈ from markers (through inverse kinematics) or a .mot.
+
+Markers: short gaps filled by spline, a zero-lag low-pass, then inverse
+kinematics (`exosim.mocap.ik`); markers still missing after the fill take no part
+in that frame's fit. Joint angles: the named coordinates are low-pass filtered
+(the same zero-lag Butterworth), then differentiated by central differences
+(`mj_differentiatePos`, so that the pelvis's rotation is differentiated on the
+rotation group); the first and last frames use one-sided differences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from exosim.errors import TrialError
+from exosim.mocap.ik import IKResult, IKSettings, MarkerIK
+from exosim.mocap.io import Trial
+from exosim.mocap.markers import DEFAULT_MAX_GAP_S, fill_gaps, lowpass
+from exosim.mocap.opensim_files import JointAngles
+from exosim.model import HumanModel
+from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
+
+__all__ = [
+    "MotionProcessing",
+    "TrialKinematics",
+    "differentiate",
+    "kinematics_from_angles",
+    "kinematics_from_markers",
+]
+
+
+@dataclass(frozen=True)
+class MotionProcessing:
+    """How markers and joint angles are cleaned before use.
+
+    Attributes:
+        max_gap_s: longest marker gap filled by spline [s]; longer gaps stay out.
+        marker_cutoff_hz: low-pass cut-off for markers [Hz] (zero-lag, 4th order).
+        angle_cutoff_hz: low-pass cut-off for joint angles before differentiation [Hz].
+        ik: inverse-kinematics settings.
+    """
+
+    max_gap_s: float = DEFAULT_MAX_GAP_S
+    marker_cutoff_hz: float = 6.0
+    angle_cutoff_hz: float = 6.0
+    ik: IKSettings = field(default_factory=IKSettings)
+
+    def __post_init__(self) -> None:
+        if not self.max_gap_s >= 0.0:
+            raise TrialError(f"max_gap_s must be zero or positive, not {self.max_gap_s}.")
+        for name in ("marker_cutoff_hz", "angle_cutoff_hz"):
+            if not getattr(self, name) > 0.0:
+                raise TrialError(f"{name} must be positive, not {getattr(self, name)}.")
+
+
+@dataclass(frozen=True)
+class TrialKinematics:
+    """Joint motion of a trial on the human model.
+
+    Attributes:
+        times_s: (n_frames,) [s].
+        qpos: (n_frames, nq) positions, couplings satisfied.
+        qvel: (n_frames, nv) velocities (MuJoCo's convention) [rad/s, m/s].
+        qacc: (n_frames, nv) accelerations [rad/s², m/s²].
+        ik: the inverse kinematics result, or None when angles were given.
+    """
+
+    times_s: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    ik: IKResult | None
+
+    def angles(self, model: mujoco.MjModel) -> JointAngles:
+        """The positions as named coordinates [m, rad] (as a .mot file holds them)."""
+        return JointAngles(
+            names=coordinate_names(model),
+            times_s=self.times_s,
+            values=coordinates_from_qpos(model, self.qpos),
+        )
+
+
+def differentiate(
+    model: mujoco.MjModel, qpos: np.ndarray, rate_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(qvel, qacc), each (n_frames, nv), of a position trajectory (n_frames, nq).
+
+    Central differences inside, one-sided at the ends; needs at least 3 frames.
+    """
+    n = qpos.shape[0]
+    if n < 3:
+        raise TrialError(f"A trial needs at least 3 frames to differentiate, not {n}.")
+    dt = 1.0 / rate_hz
+    step = np.empty((n - 1, model.nv))  # qpos[i+1] ⊖ qpos[i] / dt
+    for i in range(n - 1):
+        mujoco.mj_differentiatePos(model, step[i], dt, qpos[i], qpos[i + 1])
+    qvel = np.empty((n, model.nv))
+    qvel[1:-1] = 0.5 * (step[:-1] + step[1:])
+    qvel[0], qvel[-1] = step[0], step[-1]
+    qacc = np.empty_like(qvel)
+    qacc[1:-1] = (step[1:] - step[:-1]) / dt
+    qacc[0], qacc[-1] = qacc[1], qacc[-2]
+    return qvel, qacc
+
+
+def _smoothed(human: HumanModel, qpos: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
+    """`qpos` with every named coordinate low-pass filtered, couplings re-applied."""
+    model = human.model
+    coordinates = coordinates_from_qpos(model, qpos)
+    rotations = slice(3, 6)  # the pelvis angles: unwrap before filtering
+    coordinates[:, rotations] = np.unwrap(coordinates[:, rotations], axis=0)
+    filtered = lowpass(coordinates, rate_hz=rate_hz, cutoff_hz=cutoff_hz)
+    return qpos_from_coordinates(
+        model, human.coupling, coordinate_names(model), filtered, default_qpos=qpos[0]
+    )
+
+
+def kinematics_from_angles(
+    human: HumanModel, angles: JointAngles, *, processing: MotionProcessing | None = None
+) -> TrialKinematics:
+    """Joint motion from named coordinates (a .mot file), skipping inverse kinematics.
+
+    Raises:
+        TrialError: the times are not evenly spaced, or a name is not a coordinate.
+    """
+    processing = processing or MotionProcessing()
+    times = angles.times_s
+    if times.size < 3:
+        raise TrialError(f"The joint angles have {times.size} frames; at least 3 are needed.")
+    spacing = np.diff(times)
+    if np.ptp(spacing) > 1e-6 * spacing.mean():
+        raise TrialError(
+            "The joint angles are not evenly spaced in time; resample them to a constant rate."
+        )
+    rate_hz = 1.0 / spacing.mean()
+    qpos = qpos_from_coordinates(
+        human.model,
+        human.coupling,
+        angles.names,
+        angles.values,
+        default_qpos=human.default_qpos(),
+    )
+    qpos = _smoothed(human, qpos, rate_hz, processing.angle_cutoff_hz)
+    qvel, qacc = differentiate(human.model, qpos, rate_hz)
+    return TrialKinematics(times_s=times - times[0], qpos=qpos, qvel=qvel, qacc=qacc, ik=None)
+
+
+def kinematics_from_markers(
+    human: HumanModel, trial: Trial, *, processing: MotionProcessing | None = None
+) -> TrialKinematics:
+    """Joint motion from a trial's markers: fill, filter, inverse kinematics, derivatives.
+
+    Raises:
+        TrialError: the trial and marker set share no label, a segment is left without
+            markers, or frames have no visible marker.
+    """
+    processing = processing or MotionProcessing()
+    solver = MarkerIK(human, trial.marker_labels, settings=processing.ik)
+    filled, _ = fill_gaps(trial.markers_m, rate_hz=trial.rate_hz, max_gap_s=processing.max_gap_s)
+    markers = lowpass(filled, rate_hz=trial.rate_hz, cutoff_hz=processing.marker_cutoff_hz)
+    ik = solver.solve(markers, trial.times_s)
+    qpos = _smoothed(human, ik.qpos, trial.rate_hz, processing.angle_cutoff_hz)
+    qvel, qacc = differentiate(human.model, qpos, trial.rate_hz)
+    return TrialKinematics(times_s=trial.times_s, qpos=qpos, qvel=qvel, qacc=qacc, ik=ik)

@@ -1,0 +1,162 @@
+"""Marker trajectories: filling short gaps and zero-lag low-pass filtering.
+
+Both work on arrays with time first, (n_frames, n_markers, 3) for a trial's
+`markers_m`, one coordinate at a time, and leave NaN (occluded) samples alone
+except where a gap is filled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+from scipy import signal
+from scipy.interpolate import CubicSpline
+
+from exosim.errors import TrialError
+
+__all__ = ["DEFAULT_MAX_GAP_S", "fill_gaps", "lowpass", "lowpass_gain"]
+
+DEFAULT_MAX_GAP_S = 0.1
+"""Longest gap `fill_gaps` fills [s]: about half a period at 6 Hz, the usual cut-off
+of human marker motion; over longer gaps a cubic no longer follows the movement."""
+
+
+def fill_gaps(
+    markers_m: npt.ArrayLike, *, rate_hz: float, max_gap_s: float = DEFAULT_MAX_GAP_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fill short interior gaps by a cubic spline through the visible samples.
+
+    For each coordinate of each marker, a not-a-knot cubic spline (scipy's
+    `CubicSpline`) through all its visible samples gives the missing ones, in gaps of
+    at most `max_gap_s`, as Vicon Nexus' spline fill does. Longer gaps, and gaps at
+    the start or end of the trial, stay NaN: nothing is extrapolated.
+
+    Args:
+        markers_m: (n_frames, n_markers, 3) positions [m] (any shape with time first),
+            NaN where missing.
+        rate_hz: frame rate [Hz].
+        max_gap_s: longest gap to fill [s]; a gap of k missing frames lasts k/rate_hz.
+
+    Returns:
+        The filled copy, same shape, and the mask of samples still missing.
+
+    Raises:
+        TrialError: rate_hz not > 0 or max_gap_s < 0.
+    """
+    data = _time_first(markers_m)
+    if not rate_hz > 0.0:
+        raise TrialError(f"fill_gaps: rate_hz must be > 0, got {rate_hz}.")
+    if not max_gap_s >= 0.0:
+        raise TrialError(f"fill_gaps: max_gap_s must be >= 0, got {max_gap_s}.")
+    max_gap_frames = math.floor(max_gap_s * rate_hz + 1e-9)
+    columns = data.reshape(data.shape[0], -1)
+    frames = np.arange(data.shape[0], dtype=np.float64)
+    for column in columns.T:
+        missing = ~np.isfinite(column)
+        fill = np.zeros_like(missing)
+        for start, stop in _runs(missing):
+            if start > 0 and stop < missing.size and stop - start <= max_gap_frames:
+                fill[start:stop] = True
+        if fill.any():
+            spline = CubicSpline(frames[~missing], column[~missing])
+            column[fill] = spline(frames[fill])
+    return data, ~np.isfinite(data)
+
+
+def lowpass(
+    markers_m: npt.ArrayLike, *, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4
+) -> np.ndarray:
+    """Zero-lag Butterworth low-pass, as in Winter's biomechanics practice.
+
+    A Butterworth of order `order`/2 runs forward and backward (scipy's
+    `sosfiltfilt`), which cancels its phase lag and squares its gain: the result is
+    an `order`-th order zero-lag response. Two passes would move the −3 dB point
+    below the design cut-off, so the design cut-off is raised by Winter's correction
+    C = (2^(1/2) − 1)^(1/order) (0.802 for order 4), applied to the pre-warped
+    frequency: tan(π·f_design/rate) = tan(π·cutoff/rate)/C. The −3 dB point of the
+    result is then exactly `cutoff_hz` (see `lowpass_gain`). Source: D. A. Winter,
+    Biomechanics and Motor Control of Human Movement, 4th ed., Wiley, 2009, §3.4.
+
+    Each contiguous run of visible samples is filtered on its own (odd padding at
+    its ends); NaN samples stay NaN. Runs no longer than the edge padding,
+    3·(2·n_sections + 1) samples (scipy's default; 9 for order 4), are returned
+    unfiltered.
+
+    Args:
+        markers_m: (n_frames, n_markers, 3) positions [m] (any shape with time first).
+        rate_hz: frame rate [Hz].
+        cutoff_hz: −3 dB frequency of the zero-lag response [Hz], below rate_hz/2.
+        order: order of the zero-lag response, even (twice the designed order).
+
+    Returns:
+        The filtered copy, same shape.
+
+    Raises:
+        TrialError: rate_hz not > 0, cutoff_hz not in (0, rate_hz/2), or order not a
+            positive even number.
+    """
+    data = _time_first(markers_m)
+    sos = _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
+    padlen = 3 * (2 * sos.shape[0] + 1)
+    columns = data.reshape(data.shape[0], -1)
+    complete = np.all(np.isfinite(columns), axis=0)
+    if complete.any() and columns.shape[0] > padlen:
+        columns[:, complete] = signal.sosfiltfilt(sos, columns[:, complete], axis=0, padlen=padlen)
+    for index in np.flatnonzero(~complete):
+        column = columns[:, index]
+        for start, stop in _runs(np.isfinite(column)):
+            if stop - start > padlen:
+                column[start:stop] = signal.sosfiltfilt(sos, column[start:stop], padlen=padlen)
+    return data
+
+
+def lowpass_gain(
+    frequency_hz: npt.ArrayLike, *, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4
+) -> np.ndarray:
+    """Closed-form amplitude gain of `lowpass` at the given frequencies.
+
+    |H(f)| = 1 / (1 + (√2 − 1)·(tan(πf/rate)/tan(π·cutoff/rate))^order): the square
+    of the bilinear Butterworth gain at the corrected design cut-off; 1/√2 at cutoff.
+    """
+    _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
+    ratio = np.tan(np.pi * np.asarray(frequency_hz, dtype=float) / rate_hz) / np.tan(
+        np.pi * cutoff_hz / rate_hz
+    )
+    return 1.0 / (1.0 + (math.sqrt(2.0) - 1.0) * ratio**order)
+
+
+def _design(*, rate_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
+    """Second-order sections of the one-pass filter, with Winter's correction."""
+    if not rate_hz > 0.0:
+        raise TrialError(f"lowpass: rate_hz must be > 0, got {rate_hz}.")
+    if not 0.0 < cutoff_hz < rate_hz / 2.0:
+        raise TrialError(
+            f"lowpass: cutoff_hz must be between 0 and half the rate ({rate_hz / 2.0} Hz), "
+            f"got {cutoff_hz}."
+        )
+    if order < 1 or order % 2:
+        raise TrialError(
+            f"lowpass: order must be a positive even number (the zero-lag order, twice the "
+            f"designed order), got {order}."
+        )
+    correction = (math.sqrt(2.0) - 1.0) ** (1.0 / order)
+    warped = math.tan(math.pi * cutoff_hz / rate_hz) / correction
+    design_hz = rate_hz / math.pi * math.atan(warped)
+    return signal.butter(order // 2, design_hz, btype="low", fs=rate_hz, output="sos")
+
+
+def _time_first(markers_m: npt.ArrayLike) -> np.ndarray:
+    data = np.array(markers_m, dtype=np.float64, order="C")  # reshape below must be a view
+    if data.ndim == 0 or data.shape[0] == 0:
+        raise TrialError(f"marker data must have frames along its first axis, got {data.shape}.")
+    return data
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in a 1-D mask, stop exclusive."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1).tolist()
+    stops = np.flatnonzero(edges == -1).tolist()
+    return list(zip(starts, stops, strict=True))

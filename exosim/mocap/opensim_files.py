@@ -1,0 +1,332 @@
+"""OpenSim's text files: TRC marker trajectories and MOT/STO coordinate tables.
+
+TRC (tab-separated): a "PathFileType" line; a line of keys (DataRate, CameraRate,
+NumFrames, NumMarkers, Units, OrigDataRate, OrigDataStartFrame, OrigNumFrames) and
+a line of their values; "Frame#", "Time" and the marker labels, each label heading
+three columns; "X1 Y1 Z1 X2 ..."; then one row per frame. An empty field is a
+missing coordinate (NaN).
+
+MOT/STO: a name line, key=value lines (version, nRows, nColumns, inDegrees), the
+line "endheader", a column-name line starting with "time", then one row per time.
+Rotational coordinates are in degrees when inDegrees=yes; translations are always
+in metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable, Collection, Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from exosim.errors import TrialError
+from exosim.mocap.io import UNIT_TO_M, Trial, atomic_path, select_subject, unit_to_m
+
+__all__ = [
+    "TRANSLATION_SUFFIXES",
+    "JointAngles",
+    "is_rotational",
+    "read_mot",
+    "read_trc",
+    "write_mot",
+    "write_trc",
+]
+
+TRANSLATION_SUFFIXES = ("_tx", "_ty", "_tz")
+"""OpenSim's names for translational coordinates end so (pelvis_tx, ...)."""
+
+TRC_KEYS = (
+    "DataRate",
+    "CameraRate",
+    "NumFrames",
+    "NumMarkers",
+    "Units",
+    "OrigDataRate",
+    "OrigDataStartFrame",
+    "OrigNumFrames",
+)
+
+Rotational = Callable[[str], bool] | Collection[str]
+"""Which coordinates are angles: a predicate on the name, or the set of their names."""
+
+
+def is_rotational(name: str) -> bool:
+    """True unless the name ends in _tx, _ty or _tz (OpenSim's translations)."""
+    return not name.endswith(TRANSLATION_SUFFIXES)
+
+
+@dataclasses.dataclass(frozen=True)
+class JointAngles:
+    """Generalised coordinates over time, in SI units.
+
+    Attributes:
+        names: (n_coords,) coordinate names, unique.
+        times_s: (n_times,) strictly increasing times [s].
+        values: (n_times, n_coords) values: [rad] for rotations, [m] for translations.
+    """
+
+    names: tuple[str, ...]
+    times_s: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        times = np.asarray(self.times_s, dtype=np.float64)
+        values = np.asarray(self.values, dtype=np.float64)
+        object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "times_s", times)
+        object.__setattr__(self, "values", values)
+        if times.ndim != 1 or values.shape != (times.size, len(self.names)):
+            raise TrialError(
+                f"joint angles: values must be (n_times, n_coords) = ({times.size}, "
+                f"{len(self.names)}) with times_s (n_times,), got {values.shape} and "
+                f"{times.shape}."
+            )
+        if len(set(self.names)) != len(self.names):
+            repeated = sorted({n for n in self.names if self.names.count(n) > 1})
+            raise TrialError(f"joint angles: duplicate coordinate names: {', '.join(repeated)}.")
+        if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0.0):
+            raise TrialError("joint angles: times_s must be finite and strictly increasing.")
+
+    def coordinate(self, name: str) -> np.ndarray:
+        """(n_times,) values of one coordinate [rad] or [m].
+
+        Raises:
+            TrialError: no coordinate of that name.
+        """
+        if name not in self.names:
+            raise TrialError(
+                f"no coordinate {name!r}; the coordinates are: {', '.join(self.names)}."
+            )
+        return self.values[:, self.names.index(name)]
+
+
+def _rotational_mask(names: Sequence[str], rotational: Rotational) -> np.ndarray:
+    if callable(rotational):
+        return np.array([bool(rotational(name)) for name in names], dtype=bool)
+    chosen = set(rotational)
+    return np.array([name in chosen for name in names], dtype=bool)
+
+
+def _number(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise TrialError(f"{where}: {text!r} is not a number.") from None
+
+
+def read_trc(path: str | os.PathLike[str], *, subject: str | None = None) -> Trial:
+    """Read an OpenSim TRC file into a trial in metres.
+
+    Args:
+        path: the `.trc` file.
+        subject: whose markers to keep if the labels carry several subject prefixes.
+
+    Raises:
+        TrialError: a missing or malformed file (the message names the line), units
+            other than mm or m, or an ambiguous subject.
+    """
+    file = Path(path)
+    lines = _read_lines(file)
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise TrialError(f"{file} is not a TRC file: it does not start with a PathFileType line.")
+    keys = lines[1].rstrip("\r\n").split("\t")
+    values = lines[2].rstrip("\r\n").split("\t")
+    header = dict(zip((k.strip() for k in keys), (v.strip() for v in values), strict=False))
+    for key in ("DataRate", "NumMarkers", "Units"):
+        if not header.get(key):
+            raise TrialError(f"{file}, line 2-3: the header has no {key} value.")
+    rate_hz = _number(header["DataRate"], f"{file}, line 3 (DataRate)")
+    n_markers = int(_number(header["NumMarkers"], f"{file}, line 3 (NumMarkers)"))
+    to_m = unit_to_m(header["Units"], source=f"{file}, line 3")
+    label_fields = lines[3].rstrip("\r\n").split("\t")
+    if [f.strip() for f in label_fields[:2]] != ["Frame#", "Time"]:
+        raise TrialError(f"{file}, line 4: expected 'Frame#' and 'Time' before the labels.")
+    labels = tuple(field.strip() for field in label_fields[2:] if field.strip())
+    if len(labels) != n_markers:
+        raise TrialError(
+            f"{file}, line 4: {len(labels)} marker labels but NumMarkers is {n_markers}."
+        )
+    n_columns = 2 + 3 * n_markers
+    rows: list[np.ndarray] = []
+    for number, line in enumerate(lines[5:], start=6):
+        if not line.strip():
+            continue
+        fields = line.rstrip("\r\n").split("\t")
+        if len(fields) > n_columns and any(f.strip() for f in fields[n_columns:]):
+            raise TrialError(
+                f"{file}, line {number}: {len(fields)} columns, more than the "
+                f"{n_columns} of Frame#, Time and {n_markers} markers."
+            )
+        row = np.full(n_columns, np.nan)
+        for column, text in enumerate(fields[:n_columns]):
+            if text.strip():
+                row[column] = _number(text.strip(), f"{file}, line {number}")
+        rows.append(row)
+    if not rows:
+        raise TrialError(f"{file} holds no frames.")
+    if header.get("NumFrames"):
+        n_frames = int(_number(header["NumFrames"], f"{file}, line 3 (NumFrames)"))
+        if n_frames != len(rows):
+            raise TrialError(
+                f"{file}: the header says {n_frames} frames but the file has {len(rows)} rows."
+            )
+    table = np.vstack(rows)
+    markers_m = table[:, 2:].reshape(len(rows), n_markers, 3) * to_m
+    trial = Trial(name=file.stem, marker_labels=labels, markers_m=markers_m, rate_hz=rate_hz)
+    return select_subject(trial, subject, source=str(file))
+
+
+def write_trc(
+    path: str | os.PathLike[str], trial: Trial, *, units: Literal["mm", "m"] = "mm"
+) -> None:
+    """Write a trial as an OpenSim TRC file, atomically.
+
+    Coordinates are written with 1 nm resolution (6 decimals in mm, 9 in m); NaN as
+    empty fields. Labels are written without subject prefix.
+
+    Raises:
+        TrialError: units other than mm or m.
+    """
+    if units not in UNIT_TO_M:
+        raise TrialError(f"cannot write TRC in units {units!r}; use mm or m.")
+    file = Path(path)
+    n_markers = len(trial.marker_labels)
+    decimals = 6 if units == "mm" else 9
+    rate = repr(float(trial.rate_hz))
+    values = (
+        rate,
+        rate,
+        str(trial.n_frames),
+        str(n_markers),
+        units,
+        rate,
+        "1",
+        str(trial.n_frames),
+    )
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{file.name}",
+        "\t".join(TRC_KEYS),
+        "\t".join(values),
+        "\t".join(["Frame#", "Time"] + [f"{label}\t\t" for label in trial.marker_labels]),
+        "\t\t" + "\t".join(f"X{i}\tY{i}\tZ{i}" for i in range(1, n_markers + 1)),
+        "",
+    ]
+    coordinates = trial.markers_m.reshape(trial.n_frames, 3 * n_markers) / UNIT_TO_M[units]
+    for frame, (time_s, row) in enumerate(zip(trial.times_s, coordinates, strict=True)):
+        fields = ("" if math.isnan(v) else f"{v:.{decimals}f}" for v in row.tolist())
+        lines.append("\t".join([str(frame + 1), f"{time_s:.9f}", *fields]))
+    _write_text(file, lines)
+
+
+def read_mot(
+    path: str | os.PathLike[str], *, rotational: Rotational = is_rotational
+) -> JointAngles:
+    """Read an OpenSim .mot or .sto coordinate table into SI units.
+
+    Args:
+        path: the file.
+        rotational: which columns are angles, converted from degrees when the file
+            says inDegrees=yes; translations by default end in _tx, _ty, _tz.
+
+    Raises:
+        TrialError: a missing endheader or inDegrees line, a wrong nRows or nColumns,
+            ragged rows or text that is not a number (the message names the line).
+    """
+    file = Path(path)
+    lines = _read_lines(file)
+    try:
+        end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
+    except StopIteration:
+        raise TrialError(f"{file} has no 'endheader' line; it is not an OpenSim table.") from None
+    header: dict[str, str] = {}
+    for line in lines[:end]:
+        if "=" in line:
+            key, _, value = line.partition("=")
+            header[key.strip().lower()] = value.strip()
+    in_degrees = header.get("indegrees", "").lower()
+    if in_degrees not in ("yes", "no"):
+        raise TrialError(
+            f"{file}: the header must say inDegrees=yes or inDegrees=no, above line {end + 1}."
+        )
+    body = [(n, line) for n, line in enumerate(lines[end + 1 :], start=end + 2) if line.strip()]
+    if not body:
+        raise TrialError(f"{file} has no column names after endheader (line {end + 1}).")
+    names_line, names_text = body[0]
+    columns = names_text.split()
+    if not columns or columns[0].lower() != "time":
+        raise TrialError(f"{file}, line {names_line}: the first column must be 'time'.")
+    rows = []
+    for number, line in body[1:]:
+        fields = line.split()
+        if len(fields) != len(columns):
+            raise TrialError(
+                f"{file}, line {number}: {len(fields)} values for {len(columns)} columns."
+            )
+        rows.append([_number(field, f"{file}, line {number}") for field in fields])
+    if "ncolumns" in header and int(_number(header["ncolumns"], f"{file} (nColumns)")) != len(
+        columns
+    ):
+        raise TrialError(
+            f"{file}: nColumns={header['ncolumns']} but line {names_line} has {len(columns)}."
+        )
+    if "nrows" in header and int(_number(header["nrows"], f"{file} (nRows)")) != len(rows):
+        raise TrialError(f"{file}: nRows={header['nrows']} but the table has {len(rows)} rows.")
+    table = np.array(rows, dtype=float).reshape(len(rows), len(columns))
+    names = tuple(columns[1:])
+    values = table[:, 1:]
+    if in_degrees == "yes":
+        values = np.where(_rotational_mask(names, rotational), np.radians(values), values)
+    return JointAngles(names=names, times_s=table[:, 0], values=values)
+
+
+def write_mot(
+    path: str | os.PathLike[str],
+    angles: JointAngles,
+    *,
+    in_degrees: bool = True,
+    rotational: Rotational = is_rotational,
+) -> None:
+    """Write coordinates as an OpenSim .mot (or .sto) file, atomically.
+
+    Values are written with 10 decimals; rotational ones in degrees if `in_degrees`.
+
+    Args:
+        path: the file; its stem becomes the name line.
+        angles: the coordinates in SI units.
+        in_degrees: write rotations in degrees (inDegrees=yes), else radians.
+        rotational: which coordinates are angles (see `read_mot`).
+    """
+    file = Path(path)
+    values = angles.values
+    if in_degrees:
+        values = np.where(_rotational_mask(angles.names, rotational), np.degrees(values), values)
+    lines = [
+        file.stem,
+        "version=1",
+        f"nRows={angles.times_s.size}",
+        f"nColumns={len(angles.names) + 1}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        "endheader",
+        "\t".join(("time", *angles.names)),
+    ]
+    for time_s, row in zip(angles.times_s.tolist(), values.tolist(), strict=True):
+        lines.append("\t".join(f"{v:.10f}" for v in (time_s, *row)))
+    _write_text(file, lines)
+
+
+def _read_lines(file: Path) -> list[str]:
+    if not file.is_file():
+        raise TrialError(f"{file} does not exist.")
+    try:
+        return file.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as error:
+        raise TrialError(f"cannot read {file}: {error.strerror}.") from error
+
+
+def _write_text(file: Path, lines: Sequence[str]) -> None:
+    with atomic_path(file) as temporary:
+        temporary.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -1,0 +1,101 @@
+"""The model's named coordinates, as OpenSim joint-angle files list them.
+
+Every hinge of the model is a coordinate under its own joint name (MoBL-ARMS and
+MyoArm names: ``shoulder_elv_r``, ``elbow_flexion_l``, ...), coupled ones included.
+The pelvis free joint becomes six coordinates in the lab frame (MuJoCo's world:
+x forward, y left, z up): ``pelvis_tx``, ``pelvis_ty``, ``pelvis_tz`` [m], the
+position of the pelvis origin, and three angles [rad] of the pelvis relative to
+standing upright facing +x, applied in the order rotation (about the vertical,
+positive turning left), tilt (about the lateral axis, positive leaning forward),
+list (about the forward axis, positive dropping the right side):
+``R_world_pelvis = Rz(rotation) · Ry(tilt) · Rx(list) · R_standing``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from exosim.errors import TrialError
+from exosim.model.coupling import CoupledCoordinates
+from exosim.model.human import PELVIS_JOINT, STANDING_QUAT
+
+__all__ = [
+    "PELVIS_TRANSLATIONS",
+    "coordinate_names",
+    "coordinates_from_qpos",
+    "qpos_from_coordinates",
+]
+
+PELVIS_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+_SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+PELVIS_ROTATIONS = ("pelvis_rotation", "pelvis_tilt", "pelvis_list")  # Z, Y, X order
+_R_STANDING = Rotation.from_quat(STANDING_QUAT, scalar_first=True)
+
+
+def coordinate_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The pelvis coordinates, then every hinge and slide joint in model order."""
+    joints = [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] in _SCALAR_JOINTS]
+    return (*PELVIS_TRANSLATIONS, *PELVIS_ROTATIONS, *joints)
+
+
+def _free_adr(model: mujoco.MjModel) -> int:
+    return int(model.jnt_qposadr[model.joint(PELVIS_JOINT).id])
+
+
+def coordinates_from_qpos(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """(n_frames, n_coordinates) in `coordinate_names` order [m, rad] from (n_frames, nq)."""
+    qpos = np.atleast_2d(qpos)
+    adr = _free_adr(model)
+    rotation = Rotation.from_quat(qpos[:, adr + 3 : adr + 7], scalar_first=True)
+    relative = (rotation * _R_STANDING.inv()).as_euler("ZYX")
+    joints = [
+        model.jnt_qposadr[j] for j in range(model.njnt) if model.jnt_type[j] in _SCALAR_JOINTS
+    ]
+    return np.hstack([qpos[:, adr : adr + 3], relative, qpos[:, joints]])
+
+
+def qpos_from_coordinates(
+    model: mujoco.MjModel,
+    coupling: CoupledCoordinates,
+    names: tuple[str, ...],
+    values: np.ndarray,
+    *,
+    default_qpos: np.ndarray,
+) -> np.ndarray:
+    """(n_frames, nq) from named coordinates (n_frames, len(names)) [m, rad].
+
+    Coordinates not given keep `default_qpos`; coupled coordinates are recomputed
+    from their drivers, whatever the file says.
+
+    Raises:
+        TrialError: a name that is not a coordinate of the model.
+    """
+    values = np.atleast_2d(np.asarray(values, dtype=float))
+    known = coordinate_names(model)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise TrialError(
+            f"Coordinates {unknown} are not in the model; its coordinates are MoBL-ARMS names "
+            f"such as shoulder_elv_r, and pelvis_tx..pelvis_list."
+        )
+    column = {name: i for i, name in enumerate(names)}
+    qpos = np.tile(np.asarray(default_qpos, dtype=float), (values.shape[0], 1))
+    adr = _free_adr(model)
+    for axis, name in enumerate(PELVIS_TRANSLATIONS):
+        if name in column:
+            qpos[:, adr + axis] = values[:, column[name]]
+    if any(name in column for name in PELVIS_ROTATIONS):
+        default = coordinates_from_qpos(model, default_qpos)[0, 3:6]
+        angles = np.tile(default, (values.shape[0], 1))
+        for axis, name in enumerate(PELVIS_ROTATIONS):
+            if name in column:
+                angles[:, axis] = values[:, column[name]]
+        rotation = Rotation.from_euler("ZYX", angles) * _R_STANDING
+        qpos[:, adr + 3 : adr + 7] = rotation.as_quat(scalar_first=True)
+    for name, i in column.items():
+        if name in PELVIS_TRANSLATIONS or name in PELVIS_ROTATIONS:
+            continue
+        qpos[:, model.jnt_qposadr[model.joint(name).id]] = values[:, i]
+    return coupling.apply(qpos)
