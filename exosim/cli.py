@@ -12,12 +12,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
 
 __all__ = ["main"]
 
 DEFAULT_PROFILE_DIR = Path("results") / "profile"
+DEFAULT_IK_DIR = Path("results") / "ik"
 
 
 def _mm_list(text: str) -> list[float]:
@@ -100,6 +103,28 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(export)
     export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
+    ik = commands.add_parser("ik", help="inverse kinematics of a motion-capture trial")
+    ik.add_argument("trial", type=Path, help="a C3D, TRC or MCAP file")
+    ik.add_argument(
+        "--markerset",
+        default=None,
+        help="bundled marker set name or a .toml file (default: found from the file's labels)",
+    )
+    ik.add_argument("--subject", default=None, help="the subject to use in a multi-subject file")
+    ik.add_argument(
+        "--static", type=Path, default=None, help="a static trial: scale segments, place markers"
+    )
+    ik.add_argument(
+        "--no-register",
+        action="store_true",
+        help="keep the marker set's positions (do not register the markers to the subject)",
+    )
+    ik.add_argument(
+        "--max-gap-s", type=float, default=None, help="longest gap filled [s] (default 0.1)"
+    )
+    ik.add_argument("--cutoff-hz", type=float, default=6.0, help="marker low-pass cut-off [Hz]")
+    _subject_arguments(ik)
+    ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
     return parser
 
 
@@ -125,6 +150,46 @@ def _model(args: argparse.Namespace) -> None:
 
     report = model_report(load_human(options))
     print(json.dumps(report, indent=2) if args.json else "\n".join(report_lines(report)))
+
+
+def _ik(args: argparse.Namespace) -> None:
+    from exosim.ik_job import IKJob, run_ik_job, write_ik_outputs
+    from exosim.mocap.kinematics import MotionProcessing
+    from exosim.model import Subject
+
+    gap = {} if args.max_gap_s is None else {"max_gap_s": args.max_gap_s}
+    job = IKJob(
+        trial_path=args.trial,
+        marker_set=args.markerset,
+        subject_name=args.subject,
+        subject=Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex),
+        static_path=args.static,
+        register=not args.no_register,
+        processing=MotionProcessing(marker_cutoff_hz=args.cutoff_hz, **gap),
+    )
+    result = run_ik_job(job)
+    written = write_ik_outputs(result, args.out)
+    ik = result.kinematics.ik
+    print(
+        f"trial {result.trial.name}: {ik.rms_m.size} frames at {result.trial.rate_hz:g} Hz, "
+        f"marker set {result.marker_set} ({len(ik.marker_labels)} markers used)"
+    )
+    if result.fit.registration is not None:
+        registration = result.fit.registration
+        print(
+            f"markers registered: RMS {registration.rms_before_mm:.1f} -> "
+            f"{registration.rms_after_mm:.1f} mm, largest move "
+            f"{max(registration.moved_mm.values()):.0f} mm"
+        )
+    print(
+        f"mean RMS marker error {np.nanmean(ik.rms_m) * 1e3:.1f} mm, "
+        f"largest {np.nanmax(ik.max_m) * 1e3:.1f} mm; "
+        f"{int(ik.flagged.sum())} frames flagged (RMS over "
+        f"{job.processing.ik.flag_rms_mm:g} mm or not converged)"
+    )
+    if ik.held_coordinates:
+        print(f"held (no marker determines them): {', '.join(ik.held_coordinates)}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
 
 
 def _profile(args: argparse.Namespace) -> None:
@@ -173,7 +238,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        {"profile": _profile, "calibrate": _calibrate, "model": _model}[args.command](args)
+        commands = {"profile": _profile, "calibrate": _calibrate, "model": _model, "ik": _ik}
+        commands[args.command](args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)
         return 1

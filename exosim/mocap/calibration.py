@@ -15,7 +15,10 @@ What OpenSim's Scale tool does with a static trial, in two steps:
    kinematics optimum the residuals have no component along the joint motions,
    so the update moves markers without shifting the joint angles.
 
-Either works on a static trial or, lacking one, on the movement trial itself.
+Registration works on a static trial or, lacking one, on the movement trial
+itself. Scaling needs a static trial with the arms hanging: pairs that span a
+joint (acromion to elbow) shorten as the arm rises, so medians over a movement
+are biased (on the bundled screwing trial, by 10 % for the upper arm).
 """
 
 from __future__ import annotations
@@ -30,13 +33,20 @@ import numpy as np
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKSettings, MarkerIK, rigid_fit, rotation_about_origin
 from exosim.mocap.io import Trial
-from exosim.model import HumanModel
+from exosim.model import HumanModel, HumanOptions, load_human
 from exosim.model.scaling import SCALE_RANGE, applied_segment_factors
 from exosim.model.segments import body_segments
 
-__all__ = ["Registration", "register_markers", "segment_scales_from_markers"]
+__all__ = [
+    "Registration",
+    "SubjectFit",
+    "fit_subject",
+    "register_markers",
+    "segment_scales_from_markers",
+]
 
 REGISTRATION_ITERATIONS = 4
+REGISTRATION_FRAMES = 400  # frames the registration passes use, spread over the trial
 MAX_MARKER_MOVE_M = 0.1  # chosen: a broad trunk moves its markers 70 mm, a mislabel far more
 
 
@@ -55,6 +65,56 @@ class Registration:
     moved_mm: dict[str, float]
     rms_before_mm: float
     rms_after_mm: float
+
+
+@dataclass(frozen=True)
+class SubjectFit:
+    """The human model fitted to a subject's markers.
+
+    Attributes:
+        human: the scaled model, its markers registered.
+        segment_scales: segment -> length factor found from the markers (empty if not scaled).
+        registration: what the marker registration did, or None if it was not run.
+    """
+
+    human: HumanModel
+    segment_scales: dict[str, float]
+    registration: Registration | None
+
+
+def fit_subject(
+    options: HumanOptions,
+    trial: Trial,
+    *,
+    scale: bool = True,
+    register: bool = True,
+    settings: IKSettings | None = None,
+) -> SubjectFit:
+    """Scale the model's segments from `trial`'s marker pairs, then register its markers.
+
+    Args:
+        options: the model to start from (subject height and mass, marker set).
+        trial: a static trial (needed to scale), or the movement trial itself, gap-filled
+            and filtered.
+        scale: find segment lengths from the marker set's ``[scaling]`` pairs.
+        register: move the model's markers to where the trial puts them.
+        settings: inverse-kinematics settings for the registration.
+    """
+    human = load_human(options)
+    scales: dict[str, float] = {}
+    if scale and human.marker_set.scaling_pairs:
+        scales = segment_scales_from_markers(human, trial)
+        if scales:
+            subject = dataclasses.replace(
+                options.subject, segment_scales=tuple(sorted(scales.items()))
+            )
+            human = load_human(dataclasses.replace(options, subject=subject))
+    registration = register_markers(human, trial, settings=settings) if register else None
+    return SubjectFit(
+        human=registration.human if registration else human,
+        segment_scales=scales,
+        registration=registration,
+    )
 
 
 def segment_scales_from_markers(human: HumanModel, trial: Trial) -> dict[str, float]:
@@ -99,15 +159,16 @@ def register_markers(
     *,
     settings: IKSettings | None = None,
     iterations: int = REGISTRATION_ITERATIONS,
+    max_frames: int = REGISTRATION_FRAMES,
 ) -> Registration:
     """Move the model's marker sites to where the trial puts them on their segments.
 
     Args:
         human: the (scaled) model.
-        trial: a static trial, or the movement trial itself (already gap-filled and
-            filtered if it is to be used so).
+        trial: a static trial, or the movement trial itself (gap-filled and filtered).
         settings: inverse-kinematics settings.
-        iterations: registration passes; each solves inverse kinematics on every frame.
+        iterations: registration passes after the first inverse kinematics.
+        max_frames: the passes use at most this many frames, evenly spread.
 
     Returns:
         The registered model (a copy; `human` is unchanged) and what moved.
@@ -118,16 +179,20 @@ def register_markers(
     model = copy.copy(human.model)
     registered = dataclasses.replace(human, model=model)
     solver = MarkerIK(registered, trial.marker_labels, settings=settings)
-    targets = trial.markers_m[:, solver.columns]
+    frames = np.unique(np.linspace(0, trial.n_frames - 1, max_frames).astype(int))
+    markers = trial.markers_m[frames]
+    targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    result = solver.solve(trial.markers_m, trial.times_s)
-    rms_before = float(np.nanmean(result.rms_m)) * 1000.0
+    qpos = solver.solve(trial.markers_m, trial.times_s).qpos[frames]
+    before = solver.solve(markers, qpos_start=qpos)
+    result = before
     data = mujoco.MjData(model)
     segments = body_segments(model)
+    segment_of = [segments[model.body(b).name] for b in solver.bodies]
     for _ in range(iterations):
         local = np.zeros((solver.sites.size, 3))
         count = np.zeros(solver.sites.size)
-        for frame in range(targets.shape[0]):
+        for frame in range(frames.size):
             data.qpos[:] = result.qpos[frame]
             mujoco.mj_kinematics(model, data)
             visible = np.all(np.isfinite(targets[frame]), axis=1)
@@ -139,10 +204,8 @@ def register_markers(
         seen = count > 0
         proposed = model.site_pos[solver.sites].copy()
         proposed[seen] = local[seen] / count[seen, None]
-        model.site_pos[solver.sites] = _without_trunk_turn(
-            original, proposed, [segments[model.body(b).name] for b in solver.bodies]
-        )
-        result = solver.solve(trial.markers_m, trial.times_s, qpos_start=result.qpos)
+        model.site_pos[solver.sites] = _without_trunk_turn(original, proposed, segment_of)
+        result = solver.solve(markers, qpos_start=result.qpos)
     moved = np.linalg.norm(model.site_pos[solver.sites] - original, axis=1)
     if moved.max() > MAX_MARKER_MOVE_M:
         worst = solver.labels[int(np.argmax(moved))]
@@ -153,7 +216,7 @@ def register_markers(
     return Registration(
         human=registered,
         moved_mm={label: float(m * 1000.0) for label, m in zip(solver.labels, moved, strict=True)},
-        rms_before_mm=rms_before,
+        rms_before_mm=float(np.nanmean(before.rms_m)) * 1000.0,
         rms_after_mm=float(np.nanmean(result.rms_m)) * 1000.0,
     )
 

@@ -24,13 +24,16 @@ import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
-from exosim.model.human import PELVIS_JOINT, HumanModel, marker_set_gaps
+from exosim.model.human import LUMBAR_JOINTS, PELVIS_JOINT, HumanModel, marker_set_gaps
 from exosim.model.markerset import MarkerSet
-from exosim.model.segments import body_segments
+from exosim.model.segments import MARKERS_TO_FIX, body_segments
 
 __all__ = ["IKResult", "IKSettings", "MarkerIK", "solve_ik"]
 
 ARM_STARTS_RAD = (0.3, 1.6, 2.6)  # shoulder elevation of the first-frame starts
+# Converged also when an accepted step lowers the cost by less than this fraction: the
+# step then runs along a direction the markers do not see, which the proximal term holds.
+COST_TOLERANCE = 1e-6
 TRUNK_SEGMENTS = ("pelvis", "trunk", "head_neck")
 
 
@@ -79,6 +82,7 @@ class IKResult:
         iterations: (n_frames,) iterations used.
         converged: (n_frames,) the step tolerance was reached.
         flagged: (n_frames,) not converged, or RMS above the settings' threshold.
+        held_coordinates: joints the markers cannot determine, held at their start.
     """
 
     qpos: np.ndarray
@@ -89,6 +93,7 @@ class IKResult:
     iterations: np.ndarray
     converged: np.ndarray
     flagged: np.ndarray
+    held_coordinates: tuple[str, ...]
 
 
 class MarkerIK:
@@ -126,8 +131,7 @@ class MarkerIK:
         self.dof_mask = np.array([_ancestor_dofs(model, b) for b in self.bodies])  # (k, nv)
         coupling = human.coupling
         self.independent = coupling.independent_dofs
-        free = model.joint(PELVIS_JOINT).id
-        self.free_dofs = np.arange(model.jnt_dofadr[free], model.jnt_dofadr[free] + 6)
+        self.held = self._held_columns()
         self._limited = []  # (column, qpos address, low, high) of limited independent hinges
         for column, dof in enumerate(self.independent):
             joint = model.dof_jntid[dof]
@@ -136,6 +140,31 @@ class MarkerIK:
                 self._limited.append((column, model.jnt_qposadr[joint], low, high))
         self.data = mujoco.MjData(model)
         self._qvel = np.zeros(model.nv)
+
+    def _held_columns(self) -> np.ndarray:
+        """(n_independent,) coordinates the markers cannot determine, held where they start.
+
+        A coordinate no marker depends on (an arm without markers) is held, and so is
+        the lumbar joint when the pelvis carries fewer than three markers: the trunk
+        then moves as one body on the pelvis's free joint.
+        """
+        model = self.human.model
+        jacobian = self.human.coupling.jacobian(self.human.default_qpos())
+        held = ~((self.dof_mask.astype(float) @ np.abs(jacobian)) > 0).any(axis=0)
+        segments = body_segments(model)
+        on_pelvis = sum(segments.get(model.body(b).name) == "pelvis" for b in self.bodies)
+        if on_pelvis < MARKERS_TO_FIX["pelvis"]:
+            for column, dof in enumerate(self.independent):
+                if model.joint(model.dof_jntid[dof]).name in LUMBAR_JOINTS:
+                    held[column] = True
+        return held
+
+    @property
+    def held_coordinates(self) -> tuple[str, ...]:
+        """Names of the joints whose coordinates are held (see `_held_columns`)."""
+        model = self.human.model
+        names = [model.joint(model.dof_jntid[d]).name for d in self.independent[self.held]]
+        return tuple(dict.fromkeys(names))
 
     # -- one frame ---------------------------------------------------------------------
 
@@ -193,7 +222,7 @@ class MarkerIK:
         mu = self.settings.prior_weight_m2
         qpos = self._clamp(coupling.apply(qpos_start))
         residual, cost = self._residual(qpos, target, weight, qpos_reference)
-        damping = 1e-6
+        damping, growth = 1e-6, 2.0
         n = self.independent.size
         for iteration in range(1, self.settings.max_iterations + 1):
             mujoco.mj_comPos(model, data)  # kinematics is current from _residual
@@ -202,16 +231,22 @@ class MarkerIK:
             hessian = jac.T @ jac + mu * np.eye(n)
             gradient = jac.T @ residual[:-n] + np.sqrt(mu) * residual[-n:]
             step = self._bounded_step(hessian, gradient, damping, qpos)
+            predicted = -(2.0 * gradient @ step + step @ hessian @ step)
             candidate = self._clamp(self._integrate(qpos, step))
             new_residual, new_cost = self._residual(candidate, target, weight, qpos_reference)
             if new_cost <= cost:
                 moved = np.max(np.abs(step)) if step.size else 0.0
+                stalled = cost - new_cost <= COST_TOLERANCE * cost
+                gain = (cost - new_cost) / predicted if predicted > 0 else 1.0
                 qpos, residual, cost = candidate, new_residual, new_cost
-                damping = max(damping / 10.0, 1e-9)
-                if moved < self.settings.step_tolerance:
+                # Nielsen's (1999) update: less damping the better the model predicted.
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+                damping, growth = max(damping, 1e-12), 2.0
+                if moved < self.settings.step_tolerance or stalled:
                     return qpos, iteration, True, cost
             else:
-                damping *= 10.0
+                damping *= growth
+                growth *= 2.0
                 self._residual(qpos, target, weight, qpos_reference)  # restore kinematics
                 if damping > 1e8:
                     return qpos, iteration, True, cost  # no descent direction left
@@ -231,7 +266,7 @@ class MarkerIK:
         self, hessian: np.ndarray, gradient: np.ndarray, damping: float, qpos: np.ndarray
     ) -> np.ndarray:
         """Levenberg–Marquardt step; coordinates at a bound whose step points out are held."""
-        free = np.ones(gradient.size, bool)
+        free = ~self.held
         scaled = hessian + damping * np.diag(np.diag(hessian))
         for _ in range(3):
             step = np.zeros(gradient.size)
@@ -354,6 +389,7 @@ class MarkerIK:
             iterations=iterations,
             converged=converged,
             flagged=flagged,
+            held_coordinates=self.held_coordinates,
         )
 
     def _best_of(

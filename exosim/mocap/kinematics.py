@@ -10,6 +10,7 @@ rotation group); the first and last frames use one-sided differences.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import mujoco
@@ -26,6 +27,7 @@ from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qp
 __all__ = [
     "MotionProcessing",
     "TrialKinematics",
+    "clean_markers",
     "differentiate",
     "kinematics_from_angles",
     "kinematics_from_markers",
@@ -118,6 +120,14 @@ def _smoothed(human: HumanModel, qpos: np.ndarray, rate_hz: float, cutoff_hz: fl
     )
 
 
+def clean_markers(trial: Trial, processing: MotionProcessing | None = None) -> Trial:
+    """`trial` with short gaps filled and markers low-pass filtered."""
+    processing = processing or MotionProcessing()
+    filled, _ = fill_gaps(trial.markers_m, rate_hz=trial.rate_hz, max_gap_s=processing.max_gap_s)
+    markers = lowpass(filled, rate_hz=trial.rate_hz, cutoff_hz=processing.marker_cutoff_hz)
+    return dataclasses.replace(trial, markers_m=markers)
+
+
 def kinematics_from_angles(
     human: HumanModel, angles: JointAngles, *, processing: MotionProcessing | None = None
 ) -> TrialKinematics:
@@ -159,9 +169,7 @@ def kinematics_from_markers(
     """
     processing = processing or MotionProcessing()
     solver = MarkerIK(human, trial.marker_labels, settings=processing.ik)
-    filled, _ = fill_gaps(trial.markers_m, rate_hz=trial.rate_hz, max_gap_s=processing.max_gap_s)
-    markers = lowpass(filled, rate_hz=trial.rate_hz, cutoff_hz=processing.marker_cutoff_hz)
-    ik = solver.solve(markers, trial.times_s)
+    ik = solver.solve(clean_markers(trial, processing).markers_m, trial.times_s)
     qpos = _smoothed(human, ik.qpos, trial.rate_hz, processing.angle_cutoff_hz)
     qvel, qacc = differentiate(human.model, qpos, trial.rate_hz)
     return TrialKinematics(times_s=trial.times_s, qpos=qpos, qvel=qvel, qacc=qacc, ik=ik)

@@ -1,0 +1,143 @@
+"""The inverse-kinematics job: a trial's markers to joint angles, with residuals.
+
+Reads the trial, picks the marker set (given, or the bundled one sharing most labels
+with the file), builds the model for the subject, fills and filters the markers,
+registers the model's markers (on a static trial if given, which also scales the
+segments, or on the trial itself), solves inverse kinematics and writes, in the
+output folder:
+
+- ``<trial>_ik.mot``: joint angles in degrees (pelvis translations in metres),
+  the model's coordinate names, OpenSim's format;
+- ``<trial>_ik_residuals.csv``: ``time_s``, ``rms_mm``, ``max_mm``, ``flagged``.
+
+Everything is computed before anything is written, so a bad trial leaves no file.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from exosim.errors import TrialError
+from exosim.mocap.calibration import SubjectFit, fit_subject
+from exosim.mocap.io import Trial, atomic_path, read_trial
+from exosim.mocap.kinematics import (
+    MotionProcessing,
+    TrialKinematics,
+    clean_markers,
+    kinematics_from_markers,
+)
+from exosim.mocap.opensim_files import JointAngles, write_mot
+from exosim.model import HumanOptions, Subject
+from exosim.model.coordinates import coordinate_names, coordinates_from_qpos
+from exosim.model.markerset import MARKERSETS_DIR, marker_set_path
+
+__all__ = ["IKJob", "IKJobResult", "choose_marker_set", "run_ik_job", "write_ik_outputs"]
+
+RESIDUAL_COLUMNS = ("time_s", "rms_mm", "max_mm", "flagged")
+MIN_SHARED_LABELS = 3
+
+
+@dataclass(frozen=True)
+class IKJob:
+    """What to run: the trial, the marker set and subject, and how to process.
+
+    Attributes:
+        trial_path: C3D, TRC or MCAP file.
+        marker_set: bundled name or .toml path; None picks it from the file's labels.
+        subject_name: the subject to take from a file with several.
+        subject: body size of the person recorded.
+        static_path: a static trial to scale the segments and register markers on.
+        register: register the markers (on the static trial, else on the trial).
+        processing: gap filling, filtering and solver settings.
+    """
+
+    trial_path: Path
+    marker_set: str | None = None
+    subject_name: str | None = None
+    subject: Subject = dataclasses.field(default_factory=Subject)
+    static_path: Path | None = None
+    register: bool = True
+    processing: MotionProcessing = dataclasses.field(default_factory=MotionProcessing)
+
+
+@dataclass(frozen=True)
+class IKJobResult:
+    """The job's outputs before they are written."""
+
+    trial: Trial
+    marker_set: str
+    fit: SubjectFit
+    kinematics: TrialKinematics
+
+
+def choose_marker_set(labels: tuple[str, ...]) -> str:
+    """The bundled marker set sharing most labels with `labels`.
+
+    Raises:
+        TrialError: no bundled set shares at least three labels.
+    """
+    best, best_shared = None, 0
+    for path in sorted(MARKERSETS_DIR.glob("*.toml")):
+        shared = len(set(tomllib.loads(path.read_text())["markers"]) & set(labels))
+        if shared > best_shared:
+            best, best_shared = path.stem, shared
+    if best is None or best_shared < MIN_SHARED_LABELS:
+        names = ", ".join(sorted(p.stem for p in MARKERSETS_DIR.glob("*.toml")))
+        raise TrialError(
+            f"No bundled marker set ({names}) shares {MIN_SHARED_LABELS} or more labels with the "
+            "file; write a marker-set file for your lab (see the README) and pass --markerset."
+        )
+    return best
+
+
+def run_ik_job(job: IKJob) -> IKJobResult:
+    """Run inverse kinematics for `job` (nothing is written)."""
+    trial = read_trial(job.trial_path, subject=job.subject_name)
+    marker_set = job.marker_set or choose_marker_set(trial.marker_labels)
+    marker_set_path(marker_set)  # a clear error for an unknown name, before the build
+    options = HumanOptions(subject=job.subject, marker_set=str(marker_set))
+    if job.static_path is not None:
+        static = clean_markers(read_trial(job.static_path, subject=job.subject_name))
+        fit = fit_subject(options, static, scale=True, register=job.register)
+    else:
+        fit = fit_subject(
+            options,
+            clean_markers(trial, job.processing),
+            scale=False,
+            register=job.register,
+            settings=job.processing.ik,
+        )
+    kinematics = kinematics_from_markers(fit.human, trial, processing=job.processing)
+    return IKJobResult(trial=trial, marker_set=str(marker_set), fit=fit, kinematics=kinematics)
+
+
+def write_ik_outputs(result: IKJobResult, out_dir: Path) -> list[Path]:
+    """Write ``<trial>_ik.mot`` and ``<trial>_ik_residuals.csv`` into `out_dir`."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    name = result.trial.name
+    kinematics = result.kinematics
+    ik = kinematics.ik
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(RESIDUAL_COLUMNS)
+    for time_s, rms, worst, flagged in zip(
+        kinematics.times_s, ik.rms_m, ik.max_m, ik.flagged, strict=True
+    ):
+        writer.writerow([f"{time_s:.4f}", f"{rms * 1e3:.3f}", f"{worst * 1e3:.3f}", int(flagged)])
+    mot = out_dir / f"{name}_ik.mot"
+    residuals = out_dir / f"{name}_ik_residuals.csv"
+    model = result.fit.human.model
+    angles = JointAngles(  # the inverse kinematics' own angles, not the smoothed ones
+        names=coordinate_names(model),
+        times_s=kinematics.times_s,
+        values=coordinates_from_qpos(model, ik.qpos),
+    )
+    write_mot(mot, angles, in_degrees=True)
+    with atomic_path(residuals) as temporary:
+        temporary.write_text(buffer.getvalue())
+    return [mot, residuals]
