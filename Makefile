@@ -28,6 +28,7 @@ calibrate: $(STAMP)  ## refit the unpublished device parameters, rewrite calibra
 bench: $(STAMP)  ## throughput benchmarks (not timed tests)
 	$(BIN)/python benchmarks/bench_profile.py
 	$(BIN)/python benchmarks/bench_model.py
+	$(BIN)/python benchmarks/bench_ik.py
 
 lock: $(STAMP)  ## record the installed versions in constraints.txt
 	{ echo "# Exact versions of every package exosim installs (Python 3.11, x86_64 Linux)."; \

@@ -103,6 +103,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(export)
     export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
+    synthesize = commands.add_parser(
+        "synthesize", help="write the bundled synthetic trials (markers and true joint angles)"
+    )
+    synthesize.add_argument("--out", type=Path, default=Path("mocap"), help="output folder")
     ik = commands.add_parser("ik", help="inverse kinematics of a motion-capture trial")
     ik.add_argument("trial", type=Path, help="a C3D, TRC or MCAP file")
     ik.add_argument(
@@ -192,6 +196,13 @@ def _ik(args: argparse.Namespace) -> None:
     print(f"wrote {', '.join(str(p) for p in written)}")
 
 
+def _synthesize(args: argparse.Namespace) -> None:
+    from exosim.mocap.synthetic import write_bundled_trials
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"wrote {', '.join(str(p) for p in write_bundled_trials(args.out))}")
+
+
 def _profile(args: argparse.Namespace) -> None:
     from exosim.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
 
@@ -238,7 +249,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        commands = {"profile": _profile, "calibrate": _calibrate, "model": _model, "ik": _ik}
+        commands = {
+            "profile": _profile,
+            "calibrate": _calibrate,
+            "model": _model,
+            "ik": _ik,
+            "synthesize": _synthesize,
+        }
         commands[args.command](args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)

@@ -4,10 +4,13 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from exosim.cli import main
+from exosim.mocap import Trial, read_mot, read_trial, write_c3d
 from exosim.profile_job import CSV_COLUMNS
 
 
@@ -110,3 +113,84 @@ def test_calibrate_rejects_bad_counts():
     result = run("calibrate", "--workers", "0")
     assert result.returncode == 1
     assert result.stderr == "exosim: error: --workers must be at least 1, got 0.\n"
+
+
+MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def test_ik_writes_angles_and_residuals(tmp_path, capsys, human):
+    out = tmp_path / "ik"
+    trial = MOCAP_DIR / "arm_elevation_sweep.c3d"
+    assert main(["ik", str(trial), "--out", str(out), "--no-register"]) == 0
+    text = capsys.readouterr().out
+    assert "2100 frames at 100 Hz, marker set plugingait_upper" in text
+    assert "0 frames flagged" in text
+    angles = read_mot(out / "arm_elevation_sweep_ik.mot")
+    truth = read_mot(MOCAP_DIR / "arm_elevation_sweep_truth.mot")
+    assert angles.names == truth.names
+    elevation = np.degrees(angles.coordinate("shoulder_elv_r"))
+    assert elevation.min() == pytest.approx(20.0, abs=2.0)
+    assert elevation.max() == pytest.approx(180.0, abs=3.0)
+    with (out / "arm_elevation_sweep_ik_residuals.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == ("time_s", "rms_mm", "max_mm", "flagged")
+    assert len(rows) == 2100 and float(rows[-1]["time_s"]) == pytest.approx(20.99)
+    assert max(float(r["rms_mm"]) for r in rows) < 5.0
+
+
+def _trial_without(labels, tmp_path):
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    keep = [i for i, label in enumerate(trial.marker_labels) if label not in labels]
+    path = tmp_path / "trimmed.c3d"
+    write_c3d(
+        path,
+        Trial(
+            name="trimmed",
+            marker_labels=tuple(trial.marker_labels[i] for i in keep),
+            markers_m=trial.markers_m[:50, keep],
+            rate_hz=trial.rate_hz,
+        ),
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make_input", "message"),
+    [
+        (lambda d: _write(d / "notes.c3d", b"not a c3d file at all" * 40), "not a C3D file"),
+        (lambda d: SHARED_DATA / "c3d_formats" / "pc_real.c3d", "No bundled marker set"),
+        (
+            lambda d: _trial_without({"RWRA", "RWRB", "RFRM", "RFIN"}, d),
+            "Markers RFRM, RWRA, RWRB, RFIN of the marker set 'Plug-in Gait upper body' are "
+            "missing from the whole trial",
+        ),
+        (
+            lambda d: _write(
+                d / "zero_rate.trc",
+                b"PathFileType\t4\t(X/Y/Z)\tzero_rate.trc\n"
+                b"DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
+                b"OrigDataStartFrame\tOrigNumFrames\n0\t0\t2\t1\tmm\t0\t1\t2\n"
+                b"Frame#\tTime\tC7\t\t\n\t\tX1\tY1\tZ1\n1\t0\t1\t2\t3\n2\t0\t1\t2\t3\n",
+            ),
+            "rate",
+        ),
+    ],
+)
+def test_ik_bad_input_is_one_sentence_and_writes_nothing(tmp_path, capsys, make_input, message):
+    source = tmp_path / "in"
+    source.mkdir()
+    path = make_input(source)
+    if not path.exists():
+        pytest.skip(f"{path} not available")
+    out = tmp_path / "out"
+    assert main(["ik", str(path), "--out", str(out), "--no-register"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("exosim: error: ") and message in err
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def _write(path, data):
+    path.write_bytes(data)
+    return path

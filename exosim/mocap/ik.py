@@ -365,10 +365,14 @@ class MarkerIK:
                 starts = [out_qpos[frame - 1]]
             best = self._best_of(targets[frame], visible[frame], starts)
             rms = np.sqrt(best[3] / max(np.count_nonzero(visible[frame]), 1))
+            far_start = len(starts) > 1
             if frame > 0 and rms > max(2.0 * previous_rms, self.settings.flag_rms_mm / 1000.0):
                 restarts = self.first_frame_start(targets[frame], visible[frame])
                 best = min(best, self._best_of(targets[frame], visible[frame], restarts), key=_cost)
                 rms = np.sqrt(best[3] / max(np.count_nonzero(visible[frame]), 1))
+                far_start = True
+            if far_start:
+                best = self._polished(targets[frame], visible[frame], best)
             out_qpos[frame], iterations[frame], converged[frame], _ = best
             previous_rms = rms
         errors = np.full(visible.shape, np.nan)
@@ -400,6 +404,21 @@ class MarkerIK:
             (self.solve_frame(target_m, visible, start, start) for start in starts), key=_cost
         )
 
+    def _polished(
+        self,
+        target_m: np.ndarray,
+        visible: np.ndarray,
+        solution: tuple[np.ndarray, int, bool, float],
+    ) -> tuple[np.ndarray, int, bool, float]:
+        """Solve again from `solution` with itself as the reference.
+
+        A fit from a distant start is pulled towards that start by the proximal term;
+        one more pass from the solution removes that pull (it shrinks by the ratio of
+        the proximal weight to the markers' stiffness, about 1e-3 for a forearm).
+        """
+        polished = self.solve_frame(target_m, visible, solution[0], solution[0])
+        return (polished[0], solution[1] + polished[1], polished[2], polished[3])
+
     def _check_markers_present(self, seen: np.ndarray) -> None:
         """Refuse a trial whose missing markers leave a segment unfixed, naming them."""
         marker_set = self.human.marker_set
@@ -411,7 +430,9 @@ class MarkerIK:
             name=marker_set.name,
             markers=tuple(m for m in marker_set.markers if m.label in present),
         )
-        gaps = marker_set_gaps(reduced, self.human.model)
+        segments = body_segments(self.human.model)
+        covered = {segments[m.body] for m in marker_set.markers if m.weight > 0}
+        gaps = marker_set_gaps(reduced, self.human.model, covered=covered)
         if gaps:
             segment, available, needed = gaps[0]
             raise TrialError(

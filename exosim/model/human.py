@@ -262,9 +262,16 @@ def check_marker_set(marker_set: MarkerSet, model: mujoco.MjModel) -> None:
     check_markers_fix_segments(marker_set, body_segments(model), _distal_segments(model))
 
 
-def marker_set_gaps(marker_set: MarkerSet, model: mujoco.MjModel) -> list[tuple[str, int, int]]:
-    """(segment, available, needed) of each segment `marker_set` leaves unfixed on `model`."""
-    return underfixed_segments(marker_set, body_segments(model), _distal_segments(model))
+def marker_set_gaps(
+    marker_set: MarkerSet, model: mujoco.MjModel, *, covered: set[str] | None = None
+) -> list[tuple[str, int, int]]:
+    """(segment, available, needed) of each segment `marker_set` leaves unfixed on `model`.
+
+    `covered` names the segments to check (default: those carrying a marker of the set).
+    """
+    return underfixed_segments(
+        marker_set, body_segments(model), _distal_segments(model), covered=covered
+    )
 
 
 def _distal_segments(model: mujoco.MjModel) -> dict[str, set[str]]:

@@ -151,7 +151,11 @@ def _scaling_pairs(
 
 
 def underfixed_segments(
-    marker_set: MarkerSet, segments: dict[str, str], distal: dict[str, set[str]]
+    marker_set: MarkerSet,
+    segments: dict[str, str],
+    distal: dict[str, set[str]],
+    *,
+    covered: set[str] | None = None,
 ) -> list[tuple[str, int, int]]:
     """(segment, markers available, markers needed) of each segment its markers cannot fix.
 
@@ -163,13 +167,14 @@ def underfixed_segments(
         marker_set: the markers.
         segments: body name -> segment name.
         distal: segment -> the segments distal to it (itself included).
+        covered: the segments to check (default: those carrying a marker of the set).
     """
     on_segment: dict[str, int] = {}
     for marker in marker_set.markers:
         if marker.weight > 0:
             on_segment[segments[marker.body]] = on_segment.get(segments[marker.body], 0) + 1
     out = []
-    for segment in sorted(on_segment):
+    for segment in sorted(on_segment if covered is None else covered):
         available = sum(on_segment.get(s, 0) for s in distal[segment])
         needed = MARKERS_TO_FIX[segment_kind(segment)]
         if available < needed:

@@ -1,0 +1,211 @@
+"""Inverse kinematics: Jacobians, known poses recovered, the bundled and a real trial."""
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.errors import TrialError
+from exosim.mocap import MarkerIK, read_mot, read_trial
+from exosim.mocap.calibration import fit_subject
+from exosim.mocap.kinematics import clean_markers, differentiate, kinematics_from_markers
+from exosim.model import HumanOptions
+from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
+
+MOCAP_DIR = Path(__file__).resolve().parents[2] / "mocap"
+ARM_ANGLES_2DEG = ("shoulder_elv", "elv_angle", "elbow_flexion")
+ARM_ANGLES_5DEG = ("shoulder_rot", "pro_sup")
+
+
+def random_pose(human, rng):
+    """Default standing pose with random arm angles inside the joint ranges, couplings applied."""
+    model = human.model
+    qpos = human.default_qpos()
+    for side in ("r", "l"):
+        for joint, (low, high) in {
+            "shoulder_elv": (0.2, 2.4),
+            "elv_angle": (0.2, 1.5),
+            "shoulder_rot": (-0.5, 0.5),
+            "elbow_flexion": (0.2, 1.8),
+            "pro_sup": (-1.0, 1.0),
+        }.items():
+            qpos[model.jnt_qposadr[model.joint(f"{joint}_{side}").id]] = rng.uniform(low, high)
+    qpos[model.jnt_qposadr[model.joint("lumbar_extension").id]] = rng.uniform(-0.2, 0.2)
+    return human.coupling.apply(qpos)
+
+
+def angle_rms_deg(result_angles, truth, name, select=slice(None)):
+    error = result_angles.coordinate(name)[select] - truth.coordinate(name)[select]
+    return float(np.degrees(np.sqrt(np.mean(error**2))))
+
+
+def test_jacobian_matches_finite_differences(human):
+    solver = MarkerIK(human, human.marker_set.labels)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        qpos = random_pose(human, rng)
+        analytic = solver.jacobian(qpos)
+        step = 1e-6
+        numeric = np.empty_like(analytic)
+        for column in range(solver.independent.size):
+            dv = np.zeros(solver.independent.size)
+            dv[column] = step
+            plus = solver.marker_positions(solver._integrate(qpos, dv))
+            minus = solver.marker_positions(solver._integrate(qpos, -dv))
+            numeric[:, :, column] = (plus - minus) / (2 * step)
+        np.testing.assert_allclose(analytic, numeric, atol=1e-7)
+
+
+def test_markers_of_known_poses_give_the_poses_back(human):
+    model = human.model
+    solver = MarkerIK(human, human.marker_set.labels)
+    rng = np.random.default_rng(5)
+    truth = np.array([random_pose(human, rng) for _ in range(4)])
+    hinges = [model.jnt_qposadr[j] for j in range(1, model.njnt)]  # every joint but the free one
+    for qpos in truth:  # each pose a trial of its own: the first-frame starts are tested
+        result = solver.solve(solver.marker_positions(qpos)[None])
+        assert result.converged.all() and not result.flagged.any()
+        assert result.max_m[0] < 1e-5
+        np.testing.assert_allclose(result.qpos[0, hinges], qpos[hinges], atol=np.radians(0.01))
+        # The coupled coordinates follow their drivers exactly.
+        np.testing.assert_array_equal(human.coupling.apply(result.qpos), result.qpos)
+
+
+def test_a_pose_at_a_joint_limit_is_recovered_inside_the_range(human):
+    model = human.model
+    solver = MarkerIK(human, human.marker_set.labels)
+    qpos = random_pose(human, np.random.default_rng(2))
+    elbow = model.jnt_qposadr[model.joint("elbow_flexion_r").id]
+    qpos[elbow] = model.jnt_range[model.joint("elbow_flexion_r").id][0]
+    markers = solver.marker_positions(qpos)
+    markers[labels_index(solver, "RWRA")] += [0.0, 0.0, -0.01]  # pulls towards hyperextension
+    result = solver.solve(markers[None])
+    assert result.qpos[0, elbow] == pytest.approx(qpos[elbow], abs=1e-9)
+
+
+def labels_index(solver, label):
+    return solver.labels.index(label)
+
+
+def test_bundled_screwing_trial_recovers_the_true_angles(human):
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
+    kinematics = kinematics_from_markers(human, trial)
+    angles = dataclasses.replace(
+        kinematics.angles(human.model),
+        values=coordinates_from_qpos(human.model, kinematics.ik.qpos),
+    )
+    assert np.nanmean(kinematics.ik.rms_m) < 0.003  # the trial's noise is 2 mm RMS
+    for side in ("r", "l"):
+        for name in ARM_ANGLES_2DEG:
+            assert angle_rms_deg(angles, truth, f"{name}_{side}") < 2.0, name
+        for name in ARM_ANGLES_5DEG:
+            assert angle_rms_deg(angles, truth, f"{name}_{side}") < 5.0, name
+
+
+def test_bundled_files_are_what_the_generator_makes(human):
+    from exosim.mocap.synthetic import overhead_screwing
+
+    generated = overhead_screwing(human)
+    shipped = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    np.testing.assert_allclose(
+        shipped.markers_m, generated.trial.markers_m.astype(np.float32), rtol=1e-6, atol=1e-7
+    )
+    truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
+    np.testing.assert_allclose(truth.values, generated.truth.values, atol=1e-9)
+
+
+def test_tennis_serve_residuals_are_those_of_skin_markers(human, data_dir):
+    trial = read_trial(data_dir / "tennis_serve_plugingait.c3d")
+    fit = fit_subject(HumanOptions(), clean_markers(trial), scale=False)
+    kinematics = kinematics_from_markers(fit.human, trial)
+    assert np.nanmean(kinematics.ik.rms_m) < 0.020
+    # The humerus's long axis against the vertical: the raw markers (shoulder to elbow
+    # marker) reach 146° on the right.
+    model, data = fit.human.model, mujoco.MjData(fit.human.model)
+    elevation = []
+    for qpos in kinematics.ik.qpos:
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        axis = data.xpos[model.body("ulna_r").id] - data.xpos[model.body("humerus_r").id]
+        elevation.append(np.degrees(np.arccos(-axis[2] / np.linalg.norm(axis))))
+    assert 140.0 <= max(elevation) <= 160.0
+
+
+def test_no_shared_label_is_refused(human):
+    with pytest.raises(TrialError, match="share no label with the marker set"):
+        MarkerIK(human, ("Foo", "Bar"))
+
+
+def test_missing_markers_name_themselves_and_the_set(human):
+    labels = tuple(label for label in human.marker_set.labels if label not in ("RWRA", "RWRB"))
+    solver = MarkerIK(human, labels)
+    markers = np.array([solver.marker_positions(human.default_qpos())])
+    markers[:, [labels.index("RFRM"), labels.index("RFIN")]] = np.nan
+    with pytest.raises(
+        TrialError,
+        match=r"Markers RFRM, RWRA, RWRB, RFIN of the marker set .*forearm_r with 0 of the 1",
+    ):
+        solver.solve(np.repeat(markers, 2, axis=0))
+
+
+def test_frames_without_any_marker_are_refused_with_their_times(human):
+    solver = MarkerIK(human, human.marker_set.labels)
+    markers = np.repeat(solver.marker_positions(human.default_qpos())[None], 10, axis=0)
+    markers[3:6] = np.nan
+    with pytest.raises(TrialError, match=r"frames 3–5 \(0\.03–0\.05 s\)"):
+        solver.solve(markers, np.arange(10) / 100.0)
+
+
+def test_coordinates_the_markers_cannot_see_are_held(human):
+    no_left_arm = tuple(
+        label for label in human.marker_set.labels if label[0] != "L" or label[1:] in ("ASI", "PSI")
+    )
+    held = MarkerIK(human, no_left_arm).held_coordinates
+    assert "elbow_flexion_l" in held and "shoulder_elv_l" in held
+    assert "shoulder_elv_r" not in held and "lumbar_extension" not in held
+    two_on_pelvis = tuple(label for label in no_left_arm if label not in ("LASI", "LPSI"))
+    assert "lumbar_extension" in MarkerIK(human, two_on_pelvis).held_coordinates
+
+
+def test_coordinates_round_trip(human):
+    rng = np.random.default_rng(8)
+    qpos = np.array([random_pose(human, rng) for _ in range(5)])
+    free = human.model.jnt_qposadr[human.model.joint("pelvis").id]
+    qpos[:, free : free + 3] += rng.normal(0.0, 0.2, (5, 3))
+    turn = rng.normal(0.0, 0.3, (5, 4))
+    turn[:, 0] += 1.0
+    turn /= np.linalg.norm(turn, axis=1, keepdims=True)
+    for i in range(5):
+        mujoco.mju_mulQuat(
+            qpos[i, free + 3 : free + 7], turn[i], qpos[i, free + 3 : free + 7].copy()
+        )
+    names = coordinate_names(human.model)
+    back = qpos_from_coordinates(
+        human.model,
+        human.coupling,
+        names,
+        coordinates_from_qpos(human.model, qpos),
+        default_qpos=human.default_qpos(),
+    )
+    same_sign = np.sign(back[:, free + 3])[:, None] * np.sign(qpos[:, free + 3])[:, None]
+    back[:, free + 3 : free + 7] *= same_sign
+    np.testing.assert_allclose(back, qpos, atol=1e-12)
+
+
+def test_derivatives_of_a_sine_match_the_closed_form(human):
+    model = human.model
+    rate_hz, f_hz = 200.0, 1.0
+    t = np.arange(400) / rate_hz
+    elbow = model.jnt_qposadr[model.joint("elbow_flexion_r").id]
+    dof = model.jnt_dofadr[model.joint("elbow_flexion_r").id]
+    qpos = np.tile(human.default_qpos(), (t.size, 1))
+    qpos[:, elbow] = 1.0 + 0.5 * np.sin(2 * np.pi * f_hz * t)
+    qvel, qacc = differentiate(model, qpos, rate_hz)
+    w = 2 * np.pi * f_hz
+    inner = slice(2, -2)
+    # Central differences: relative error (w dt)^2 / 6 for the velocity, /12 for acceleration.
+    np.testing.assert_allclose(qvel[inner, dof], 0.5 * w * np.cos(w * t[inner]), atol=1e-3)
+    np.testing.assert_allclose(qacc[inner, dof], -0.5 * w**2 * np.sin(w * t[inner]), atol=5e-3)
