@@ -114,7 +114,7 @@ def arm_elevation_sweep_angles(t: np.ndarray) -> dict[str, np.ndarray]:
 # (label, start [s], length [s]) of the occlusion gaps of the screwing trial: short
 # ones a spline fills, and one (RFIN, 0.3 s) longer than the default fill limit.
 SCREWING_GAPS = (
-    ("RFIN", 7.3, 0.12),
+    ("RFIN", 7.3, 0.09),
     ("LWRB", 9.1, 0.08),
     ("RELB", 12.4, 0.05),
     ("RFIN", 14.0, 0.3),

@@ -209,3 +209,33 @@ def test_derivatives_of_a_sine_match_the_closed_form(human):
     # Central differences: relative error (w dt)^2 / 6 for the velocity, /12 for acceleration.
     np.testing.assert_allclose(qvel[inner, dof], 0.5 * w * np.cos(w * t[inner]), atol=1e-3)
     np.testing.assert_allclose(qacc[inner, dof], -0.5 * w**2 * np.sin(w * t[inner]), atol=5e-3)
+
+
+def test_long_gaps_stay_out_of_the_fit_and_short_ones_are_filled(human):
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    rfin = trial.marker_labels.index("RFIN")
+    times = trial.times_s
+    long_gap = (times >= 14.0) & (times < 14.3)
+    short_gap = (times >= 7.3) & (times < 7.39)
+    assert np.isnan(trial.markers_m[long_gap | short_gap, rfin]).all()
+    cleaned = clean_markers(trial)
+    assert np.isnan(cleaned.markers_m[long_gap, rfin]).all()  # 0.3 s: never invented
+    assert np.isfinite(cleaned.markers_m[short_gap, rfin]).all()
+    kinematics = kinematics_from_markers(human, trial)
+    column = kinematics.ik.marker_labels.index("RFIN")
+    assert np.isnan(kinematics.ik.marker_error_m[long_gap, column]).all()
+    assert np.isfinite(kinematics.ik.marker_error_m[short_gap, column]).all()
+
+
+def test_a_mot_file_drives_the_model_to_the_recorded_markers(human):
+    from exosim.mocap.kinematics import kinematics_from_angles
+
+    truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    kinematics = kinematics_from_angles(human, truth)
+    solver = MarkerIK(human, trial.marker_labels)
+    model_markers = np.array([solver.marker_positions(q) for q in kinematics.qpos])
+    error = np.linalg.norm(model_markers - trial.markers_m[:, solver.columns], axis=2)
+    # The markers are the model's plus 2 mm RMS noise; the 6 Hz filter of the angles
+    # takes off little of a motion this slow.
+    assert np.sqrt(np.nanmean(error**2)) < 0.0025
