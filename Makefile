@@ -27,6 +27,7 @@ calibrate: $(STAMP)  ## refit the unpublished device parameters, rewrite calibra
 
 bench: $(STAMP)  ## throughput benchmarks (not timed tests)
 	$(BIN)/python benchmarks/bench_profile.py
+	$(BIN)/python benchmarks/bench_chain.py
 	$(BIN)/python benchmarks/bench_model.py
 	$(BIN)/python benchmarks/bench_ik.py
 
