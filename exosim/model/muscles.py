@@ -14,6 +14,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from scipy.optimize import least_squares
 
 from exosim.errors import ModelError
 
@@ -115,3 +116,36 @@ def apply_muscle_table(
         actuator.gainprm = prm
         actuator.biasprm = prm
         actuator.lengthrange = [shortest, longest]
+
+
+def thelen_curves(length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Thelen's (2003) active force–length and passive force at normalised `length`."""
+    x = np.asarray(length, dtype=float)
+    active = np.exp(-((x - 1.0) ** 2) / 0.45)
+    passive = np.where(x > 1.0, (np.exp(4.0 * (x - 1.0) / 0.6) - 1.0) / (np.exp(4.0) - 1.0), 0.0)
+    return active, passive
+
+
+def mujoco_curves(
+    length: np.ndarray, *, lmin: float, lmax: float, fpmax: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's active force–length and passive force [F0] at normalised `length`."""
+    lengthrange = np.array([0.0, 1.0])
+    prm = np.array([0.0, 1.0, 1.0, 1.0, lmin, lmax, 10.0, fpmax, 1.4])
+    points = [float(x) for x in np.asarray(length)]
+    active = np.array([-mujoco.mju_muscleGain(x, 0.0, lengthrange, 1.0, prm) for x in points])
+    passive = np.array([-mujoco.mju_muscleBias(x, lengthrange, 1.0, prm) for x in points])
+    return active, passive
+
+
+def fit_curve_shape() -> tuple[float, float, float]:
+    """(lmin, lmax, fpmax) of MuJoCo's curves closest to Thelen's over 0.4–1.6 L0."""
+    length = np.linspace(0.4, 1.6, 121)
+    target = np.concatenate(thelen_curves(length))
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        lmin, lmax, fpmax = p
+        return np.concatenate(mujoco_curves(length, lmin=lmin, lmax=lmax, fpmax=fpmax)) - target
+
+    fit = least_squares(residual, [0.1, 2.0, 1.0], bounds=([0.0, 1.01, 0.01], [0.99, 3.0, 3.0]))
+    return tuple(float(v) for v in fit.x)

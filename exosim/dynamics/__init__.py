@@ -1,0 +1,1 @@
+"""Dynamics: inverse dynamics, static optimisation, the glenohumeral reaction."""

@@ -1,0 +1,259 @@
+"""One condition of a trial, frame by frame: inverse dynamics, muscles, joint reaction.
+
+For each frame: the generalized forces the motion needs (`inverse.py`), less what
+the device supplies; per arm, the activations that supply the rest
+(`recruitment.py`), with the glenohumeral reaction kept inside the glenoid
+(`reaction.py`); the reaction itself in the glenoid frame. The two arms are
+separate problems: no muscle of one arm acts on the other's coordinates.
+
+A frame is flagged when its optimisation did not converge or a reserve actuator
+carries more than `FLAG_RESERVE_NM` (chosen: 1 N·m, about 2 % of the shoulder's
+elevation torque holding the arm forward), so that frames the muscles cannot
+balance are counted, never hidden.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exosim.dynamics.inverse import (
+    BodyWrench,
+    dynamics_model,
+    inverse_dynamics,
+    wrench_generalized_force,
+)
+from exosim.dynamics.reaction import (
+    REACTION_BODY,
+    PathGeometry,
+    glenoid_rotation,
+    path_pull_directions,
+    stability_facets,
+    subtree_mask,
+)
+from exosim.dynamics.recruitment import (
+    FrameProblem,
+    RecruitmentSettings,
+    SolveStatus,
+    solve_frame,
+)
+from exosim.model import HumanModel
+from exosim.model.glenoid import glenoid_components
+from exosim.model.myoarm import SIDES, side_name
+
+__all__ = ["ARM_JOINTS", "ConditionResult", "IdealTorque", "analyse_condition"]
+
+ARM_JOINTS = (
+    "elv_angle_r",
+    "shoulder_elv_r",
+    "shoulder_rot_r",
+    "elbow_flexion_r",
+    "pro_sup_r",
+    "deviation_r",
+    "flexion_r",
+)
+FLAG_RESERVE_NM = 1.0
+
+
+@dataclass(frozen=True)
+class IdealTorque:
+    """A support torque about each shoulder's elevation coordinate (the `ideal` mode).
+
+    Attributes:
+        torque_Nm: T(θ) [N·m] of the elevation θ [deg], vectorised.
+    """
+
+    torque_Nm: Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ConditionResult:
+    """Per-frame results of one condition (Free or Exo).
+
+    Attributes:
+        times_s: (n,) [s].
+        muscles: actuator names, in column order of `activations`.
+        activations: (n, n_muscles) in [0, 1].
+        reserves_Nm: (n, 2, 7) reserve torques per side and arm coordinate.
+        status: (n, 2) `SolveStatus` values per side.
+        residual_Nm: (n, 2) largest equation error per side.
+        gh_N: (n, 2, 3) glenohumeral reaction per side: infero-superior,
+            antero-posterior (anterior +), distraction [N].
+        exo_torque_Nm: (n, 2) the device's torque about each shoulder's elevation [N·m].
+        shoulder_elevation_deg: (n, 2) [deg].
+        flagged: (n,) a side did not converge or leaned on its reserves.
+    """
+
+    times_s: np.ndarray
+    muscles: tuple[str, ...]
+    activations: np.ndarray
+    reserves_Nm: np.ndarray
+    status: np.ndarray
+    residual_Nm: np.ndarray
+    gh_N: np.ndarray
+    exo_torque_Nm: np.ndarray
+    shoulder_elevation_deg: np.ndarray
+    flagged: np.ndarray
+
+    @property
+    def gh_magnitude_N(self) -> np.ndarray:
+        """(n, 2) [N]."""
+        return np.linalg.norm(self.gh_N, axis=2)
+
+
+class _ArmProblem:
+    """The fixed parts of one arm's problem: rows, muscles, reaction body, facets."""
+
+    def __init__(self, human: HumanModel, model: mujoco.MjModel, side: str) -> None:
+        self.side = side
+        dofs = [model.jnt_dofadr[model.joint(side_name(j, side)).id] for j in ARM_JOINTS]
+        independent = list(human.coupling.independent_dofs)
+        self.rows = np.array([independent.index(d) for d in dofs])
+        self.elevation_row = self.rows[1]
+        self.elevation_qpos = model.jnt_qposadr[model.joint(side_name("shoulder_elv_r", side)).id]
+        self.muscles = np.array(
+            [a for a in range(model.nu) if _side_of(model.actuator(a).name) == side]
+        )
+        self.root = model.body(side_name(REACTION_BODY, side)).id
+        self.inside = subtree_mask(model, self.root)
+        self.facets = stability_facets()
+
+
+def _side_of(name: str) -> str:
+    return "l" if name.endswith("_l") else "r"
+
+
+def analyse_condition(
+    human: HumanModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    qacc: np.ndarray,
+    times_s: np.ndarray,
+    *,
+    settings: RecruitmentSettings,
+    wrenches: tuple[BodyWrench, ...] = (),
+    ideal: IdealTorque | None = None,
+) -> ConditionResult:
+    """Inverse dynamics, static optimisation and joint reaction for every frame.
+
+    Args:
+        human: the human model.
+        qpos, qvel, qacc: (n, nq), (n, nv), (n, nv) the motion.
+        times_s: (n,) frame times [s].
+        settings: the recruitment settings.
+        wrenches: the device's loads on the body (profile and mechanism modes).
+        ideal: a torque about the shoulder elevation instead (the ideal mode).
+    """
+    model = dynamics_model(human)
+    needed = inverse_dynamics(human, qpos, qvel, qacc, wrenches=wrenches, model=model)
+    arms = [_ArmProblem(human, model, side) for side in SIDES]
+    n = qpos.shape[0]
+    exo_torque = np.zeros((n, 2))
+    if ideal is not None:
+        for i, arm in enumerate(arms):
+            exo_torque[:, i] = ideal.torque_Nm(np.degrees(qpos[:, arm.elevation_qpos]))
+            needed[:, arm.elevation_row] -= exo_torque[:, i]
+    data = mujoco.MjData(model)
+    geometry = PathGeometry(model)
+    moment = np.zeros((model.nu, model.nv))
+    activations = np.zeros((n, model.nu))
+    reserves = np.zeros((n, 2, len(ARM_JOINTS)))
+    status = np.empty((n, 2), dtype=object)
+    residual = np.zeros((n, 2))
+    gh = np.zeros((n, 2, 3))
+    warm = [(None, ()) for _ in arms]
+    bodies = [model.body(w.body).id for w in wrenches]
+    for frame in range(n):
+        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[frame], qvel[frame], qacc[frame]
+        data.xfrc_applied[:] = 0.0
+        for wrench, body in zip(wrenches, bodies, strict=True):
+            data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        data.act[:] = 1.0
+        mujoco.mj_fwdActuation(model, data)
+        full = data.actuator_force.copy()
+        data.act[:] = 0.0
+        mujoco.mj_fwdActuation(model, data)
+        bias = data.actuator_force.copy()
+        gain = full - bias
+        mujoco.mju_sparse2dense(
+            moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
+        )
+        projected = (moment @ human.coupling.jacobian(qpos[frame])).T  # (n_ind, nu)
+        data.actuator_force[:] = 0.0
+        mujoco.mj_rnePostConstraint(model, data)
+        for i, arm in enumerate(arms):
+            block = projected[np.ix_(arm.rows, arm.muscles)]
+            target = needed[frame, arm.rows] - block @ bias[arm.muscles]
+            to_glenoid = _glenoid_map(model, data, arm.side)
+            pull = path_pull_directions(geometry, data, arm.inside)[arm.muscles]  # (m, 3)
+            inertial = data.cfrc_int[arm.root][3:]
+            base = to_glenoid @ (inertial + pull.T @ bias[arm.muscles])
+            per_activation = to_glenoid @ (pull.T * gain[arm.muscles])
+            problem = FrameProblem(
+                gain=block * gain[arm.muscles],
+                target=target,
+                stability=(arm.facets @ per_activation, -arm.facets @ base),
+            )
+            solution = solve_frame(problem, settings, warm_dual=warm[i][0], warm_active=warm[i][1])
+            warm[i] = (solution.dual, solution.active)
+            activations[frame, arm.muscles] = solution.activations
+            reserves[frame, i] = solution.reserves_Nm
+            status[frame, i] = solution.status
+            residual[frame, i] = solution.residual_Nm
+            gh[frame, i] = base + per_activation @ solution.activations
+    flagged = (status != SolveStatus.CONVERGED).any(axis=1) | (
+        np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM
+    )
+    if wrenches:
+        exo_torque = _elevation_torque(human, model, qpos, wrenches, arms)
+    return ConditionResult(
+        times_s=times_s,
+        muscles=tuple(model.actuator(a).name for a in range(model.nu)),
+        activations=activations,
+        reserves_Nm=reserves,
+        status=status,
+        residual_Nm=residual,
+        gh_N=gh,
+        exo_torque_Nm=exo_torque,
+        shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
+        flagged=flagged,
+    )
+
+
+def _glenoid_map(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.ndarray:
+    """(3, 3) from a world force to (infero-superior, antero-posterior, distraction)."""
+    # comps = P(Rᵀ f) for the site axes R: applying P to the rows of R gives (P Rᵀ)ᵀ.
+    return glenoid_components(glenoid_rotation(model, data, side), side).T
+
+
+def _at_com(data: mujoco.MjData, body: int, wrench: BodyWrench, frame: int) -> np.ndarray:
+    """The wrench as MuJoCo's xfrc_applied wants it: force, and torque about the body's COM."""
+    arm = wrench.point_m[frame] - data.xipos[body]
+    return np.concatenate(
+        [wrench.force_N[frame], wrench.torque_Nm[frame] + np.cross(arm, wrench.force_N[frame])]
+    )
+
+
+def _elevation_torque(
+    human: HumanModel,
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    wrenches: tuple[BodyWrench, ...],
+    arms: list[_ArmProblem],
+) -> np.ndarray:
+    """(n, 2) generalized force of the device's loads on each shoulder's elevation [N·m]."""
+    data = mujoco.MjData(model)
+    out = np.zeros((qpos.shape[0], 2))
+    for frame in range(qpos.shape[0]):
+        data.qpos[:] = qpos[frame]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        total = sum(wrench_generalized_force(model, data, w, frame) for w in wrenches)
+        projected = human.coupling.jacobian(qpos[frame]).T @ total
+        out[frame] = [projected[arm.elevation_row] for arm in arms]
+    return out

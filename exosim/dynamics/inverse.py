@@ -1,0 +1,111 @@
+"""Inverse dynamics: the generalized forces a motion needs, on the independent coordinates.
+
+`mj_inverse` on a copy of the human model made for it (`dynamics_model`):
+- the scapulohumeral couplings are switched off as constraints; the motion already
+  satisfies them (inverse kinematics solved in independent coordinates), and the
+  forces project onto the independent coordinates with the coupling Jacobian,
+  ``τ_independent = Gᵀ τ`` (virtual work: the coupling does no work along G), as
+  OpenSim's inverse dynamics does with CoordinateCouplerConstraints;
+- myo-sim's joint damping (up to 1.05 N·m·s/rad) and armature (0.01 kg·m²) are set to
+  zero: they steady its forward simulations and are not body properties (OpenSim's
+  inverse dynamics has neither);
+- gravity is MuJoCo's, −9.81 m/s² along z.
+
+Loads the device puts on the body (wrenches on bodies, world frame) enter as
+``τ_needed = τ_inverse − Jᵀ w``: what the muscles must supply is what the motion
+needs less what the device gives.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exosim.errors import ModelError
+from exosim.model import HumanModel
+
+__all__ = ["BodyWrench", "dynamics_model", "inverse_dynamics", "wrench_generalized_force"]
+
+
+@dataclass(frozen=True)
+class BodyWrench:
+    """A wrench on one body over a trial, world frame, acting at a point of the body.
+
+    Attributes:
+        body: the body's name.
+        force_N: (n_frames, 3) force.
+        torque_Nm: (n_frames, 3) torque about `point_m`.
+        point_m: (n_frames, 3) where the force acts.
+    """
+
+    body: str
+    force_N: np.ndarray
+    torque_Nm: np.ndarray
+    point_m: np.ndarray
+
+
+def dynamics_model(human: HumanModel) -> mujoco.MjModel:
+    """A copy of the human model for inverse dynamics (couplings off, no damping)."""
+    model = copy.copy(human.model)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
+    model.dof_damping[:] = 0.0
+    model.dof_armature[:] = 0.0
+    return model
+
+
+def wrench_generalized_force(
+    model: mujoco.MjModel, data: mujoco.MjData, wrench: BodyWrench, frame: int
+) -> np.ndarray:
+    """(nv,) generalized force of one frame of `wrench`, at data's (current) pose."""
+    out = np.zeros(model.nv)
+    body = model.body(wrench.body).id
+    mujoco.mj_applyFT(
+        model,
+        data,
+        wrench.force_N[frame],
+        wrench.torque_Nm[frame],
+        wrench.point_m[frame],
+        body,
+        out,
+    )
+    return out
+
+
+def inverse_dynamics(
+    human: HumanModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    qacc: np.ndarray,
+    *,
+    wrenches: tuple[BodyWrench, ...] = (),
+    model: mujoco.MjModel | None = None,
+) -> np.ndarray:
+    """(n_frames, n_independent) generalized forces the body must supply [N·m, N].
+
+    Args:
+        human: the human model.
+        qpos, qvel, qacc: (n_frames, nq), (n_frames, nv), (n_frames, nv) the motion.
+        wrenches: loads from outside (the device) on bodies of the model.
+        model: a `dynamics_model(human)` to reuse.
+
+    Raises:
+        ModelError: a wrench names a body the model does not have.
+    """
+    model = model or dynamics_model(human)
+    for wrench in wrenches:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wrench.body) < 0:
+            raise ModelError(f"The device loads body {wrench.body!r}, which the model lacks.")
+    data = mujoco.MjData(model)
+    coupling = human.coupling
+    out = np.empty((qpos.shape[0], coupling.independent_dofs.size))
+    for frame in range(qpos.shape[0]):
+        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[frame], qvel[frame], qacc[frame]
+        mujoco.mj_inverse(model, data)
+        needed = data.qfrc_inverse.copy()
+        for wrench in wrenches:
+            needed -= wrench_generalized_force(model, data, wrench, frame)
+        out[frame] = coupling.jacobian(qpos[frame]).T @ needed
+    return out

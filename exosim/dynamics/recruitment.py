@@ -1,0 +1,302 @@
+"""Static optimisation: muscle activations that make the needed generalized forces.
+
+Per frame and per arm, with muscle tension ``T = F0·(FL(l)·FV(v)·a + FP(l))`` (MuJoCo's
+muscle model: force–length, force–velocity and passive force), the problem is
+
+    minimise   Σ aᵢᵖ  + w Σ xⱼ²           (p = 3: AnyBody's polynomial criterion, AMMR's
+                                            default; p = 2: OpenSim's default)
+    subject to A a + r x = τ − b           (the arm's independent coordinates)
+               C a ≤ h                     (glenohumeral stability, `reaction.py`)
+               0 ≤ a ≤ 1,
+
+where A and b are the generalized forces of unit activation and of the passive
+forces, x are reserve actuators of strength r = 1 N·m on every equation, penalised
+with w = 1000 (chosen: a 1 N·m reserve costs as much as a thousand fully active
+muscles under p = 2, so reserves carry only what the muscles cannot).
+
+It is convex and separable, so its dual has few unknowns (one per equation and per
+active stability facet) and the primal minimiser is closed-form per muscle:
+``aᵢ = clip((sᵢ/p)^(1/(p−1)), 0, 1)`` with ``s = Aᵀλ − Cᵀν``. The dual is maximised
+by Newton's method with a backtracking line search, warm-started from the previous
+frame; the stability facets are handled by an active set (a violated facet joins as
+an equality, a facet whose multiplier turns negative leaves). The min/max criterion
+(minimise the largest activation) is a linear programme, solved by HiGHS.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linprog
+
+from exosim.errors import SettingError
+
+__all__ = [
+    "Criterion",
+    "FrameProblem",
+    "FrameSolution",
+    "RecruitmentSettings",
+    "SolveStatus",
+    "solve_frame",
+]
+
+
+class Criterion(enum.Enum):
+    """The recruitment criterion."""
+
+    POLY3 = "poly3"
+    POLY2 = "poly2"
+    MINMAX = "minmax"
+
+
+class SolveStatus(enum.Enum):
+    """How a frame's optimisation ended."""
+
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class RecruitmentSettings:
+    """Static optimisation settings.
+
+    Attributes:
+        criterion: the cost of activation.
+        stability: keep the glenohumeral reaction inside the glenoid (`reaction.py`).
+        reserve_Nm: strength of the reserve actuator on each coordinate [N·m].
+        reserve_weight: cost weight of a reserve's squared activation.
+        tolerance_Nm: the equations hold to this [N·m].
+        max_iterations: Newton iterations per active set.
+    """
+
+    criterion: Criterion = Criterion.POLY3
+    stability: bool = True
+    reserve_Nm: float = 1.0
+    reserve_weight: float = 1e3
+    tolerance_Nm: float = 1e-6
+    max_iterations: int = 60
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.criterion, Criterion):
+            raise SettingError(
+                f"criterion must be one of {', '.join(c.value for c in Criterion)}, "
+                f"not {self.criterion!r}."
+            )
+        for name in ("reserve_Nm", "reserve_weight", "tolerance_Nm"):
+            if not getattr(self, name) > 0:
+                raise SettingError(f"{name} must be positive, not {getattr(self, name)}.")
+
+
+@dataclass(frozen=True)
+class FrameProblem:
+    """One arm's static optimisation in one frame.
+
+    Attributes:
+        gain: (k, m) generalized force of each muscle's active force at full activation
+            [N·m per unit activation].
+        target: (k,) the generalized force needed less that of the muscles' passive
+            forces [N·m].
+        stability: (n_c, m) and (n_c,): the facets ``stability[0] @ a <= stability[1]``.
+    """
+
+    gain: np.ndarray
+    target: np.ndarray
+    stability: tuple[np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class FrameSolution:
+    """The solution of a `FrameProblem`.
+
+    Attributes:
+        activations: (m,) in [0, 1].
+        reserves_Nm: (k,) reserve torques.
+        status: how the solve ended.
+        iterations: Newton iterations (or HiGHS iterations).
+        residual_Nm: largest error in the equations.
+        dual: (k,) multipliers, to warm-start the next frame.
+        active: facets that ended active.
+    """
+
+    activations: np.ndarray
+    reserves_Nm: np.ndarray
+    status: SolveStatus
+    iterations: int
+    residual_Nm: float
+    dual: np.ndarray
+    active: tuple[int, ...] = field(default=())
+
+
+def solve_frame(
+    problem: FrameProblem,
+    settings: RecruitmentSettings,
+    *,
+    warm_dual: np.ndarray | None = None,
+    warm_active: tuple[int, ...] = (),
+) -> FrameSolution:
+    """Solve one frame; never raises for a frame, reports its status instead."""
+    if settings.criterion is Criterion.MINMAX:
+        return _solve_minmax(problem, settings)
+    power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
+    facets, limits = problem.stability if problem.stability else (np.zeros((0, 0)), np.zeros(0))
+    active = list(warm_active) if settings.stability and problem.stability else []
+    dual = np.zeros(problem.target.size) if warm_dual is None else warm_dual
+    total_iterations = 0
+    for _ in range(2 * len(limits) + 4):
+        solver = _DualNewton(problem, facets[active], limits[active], power, settings)
+        start = np.concatenate([dual, np.zeros(len(active))])
+        z, iterations, converged = solver.maximise(start)
+        total_iterations += iterations
+        dual, multipliers = z[: problem.target.size], z[problem.target.size :]
+        activations = solver.primal(z)
+        if multipliers.size and multipliers.min() < -1e-9:
+            active.pop(int(np.argmin(multipliers)))
+            continue
+        if settings.stability and problem.stability:
+            violation = facets @ activations - limits
+            violation[active] = -np.inf
+            worst = int(np.argmax(violation)) if violation.size else -1
+            if worst >= 0 and violation[worst] > 1e-6 * max(1.0, np.abs(limits).max()):
+                active.append(worst)
+                continue
+        reserves = settings.reserve_Nm * solver.reserve(dual)
+        residual = problem.gain @ activations + reserves - problem.target
+        return FrameSolution(
+            activations=activations,
+            reserves_Nm=reserves,
+            status=SolveStatus.CONVERGED if converged else SolveStatus.MAX_ITERATIONS,
+            iterations=total_iterations,
+            residual_Nm=float(np.abs(residual).max()),
+            dual=dual,
+            active=tuple(active),
+        )
+    return FrameSolution(
+        activations=activations,
+        reserves_Nm=settings.reserve_Nm * solver.reserve(dual),
+        status=SolveStatus.FAILED,
+        iterations=total_iterations,
+        residual_Nm=float("nan"),
+        dual=dual,
+        active=tuple(active),
+    )
+
+
+class _DualNewton:
+    """The dual of the poly-p problem with some stability facets held as equalities."""
+
+    def __init__(
+        self,
+        problem: FrameProblem,
+        facets: np.ndarray,
+        limits: np.ndarray,
+        power: float,
+        settings: RecruitmentSettings,
+    ) -> None:
+        self.rows = np.vstack([problem.gain, -facets]) if facets.size else problem.gain
+        self.rhs = np.concatenate([problem.target, -limits])
+        self.k = problem.target.size
+        self.power = power
+        self.settings = settings
+        # Reserves: x = r λ / (2 w), contributing r² / (2 w) to the dual curvature.
+        self.reserve_curvature = settings.reserve_Nm**2 / (2.0 * settings.reserve_weight)
+
+    def primal(self, z: np.ndarray) -> np.ndarray:
+        s = self.rows.T @ z
+        return np.clip((np.maximum(s, 0.0) / self.power) ** (1.0 / (self.power - 1.0)), 0.0, 1.0)
+
+    def reserve(self, dual: np.ndarray) -> np.ndarray:
+        return self.settings.reserve_Nm * dual / (2.0 * self.settings.reserve_weight)
+
+    def value(self, z: np.ndarray) -> float:
+        a = self.primal(z)
+        x = self.reserve(z[: self.k])
+        w = self.settings.reserve_weight
+        constraint = self.rhs - self.rows @ a
+        constraint[: self.k] -= self.settings.reserve_Nm * x
+        return float(np.sum(a**self.power) + w * x @ x + z @ constraint)
+
+    def gradient(self, z: np.ndarray) -> np.ndarray:
+        g = self.rhs - self.rows @ self.primal(z)
+        g[: self.k] -= self.settings.reserve_Nm * self.reserve(z[: self.k])
+        return g
+
+    def curvature(self, z: np.ndarray) -> np.ndarray:
+        """Negative Hessian of the dual (positive definite)."""
+        s = self.rows.T @ z
+        a = self.primal(z)
+        interior = (s > 0.0) & (a < 1.0)
+        slope = np.zeros_like(s)
+        if self.power == 2.0:
+            slope[interior] = 0.5
+        else:  # a = sqrt(s / 3): da/ds = 1 / (6 a), capped where a is near 0
+            slope[interior] = 1.0 / (6.0 * np.maximum(a[interior], 1e-4))
+        hessian = (self.rows * slope) @ self.rows.T
+        hessian[np.diag_indices(self.k)] += self.reserve_curvature
+        hessian[np.diag_indices_from(hessian)] += 1e-12
+        return hessian
+
+    def maximise(self, z: np.ndarray) -> tuple[np.ndarray, int, bool]:
+        tolerance = self.settings.tolerance_Nm * max(1.0, float(np.abs(self.rhs).max()))
+        value = self.value(z)
+        for iteration in range(1, self.settings.max_iterations + 1):
+            g = self.gradient(z)
+            if np.abs(g).max() < tolerance:
+                return z, iteration - 1, True
+            step = np.linalg.solve(self.curvature(z), g)
+            t, slope = 1.0, float(g @ step)
+            while True:  # Armijo backtracking on the concave dual
+                candidate = z + t * step
+                candidate_value = self.value(candidate)
+                if candidate_value >= value + 1e-4 * t * slope or t < 1e-10:
+                    break
+                t *= 0.5
+            z, value = candidate, candidate_value
+        return z, self.settings.max_iterations, bool(np.abs(self.gradient(z)).max() < tolerance)
+
+
+def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> FrameSolution:
+    """min t + w Σ|x| subject to the equations, a ≤ t, stability; a linear programme."""
+    k, m = problem.gain.shape
+    r = settings.reserve_Nm
+    # variables: a (m), t (1), x+ (k), x- (k)
+    cost = np.concatenate([np.zeros(m), [1.0], np.full(2 * k, settings.reserve_weight)])
+    equality = np.hstack([problem.gain, np.zeros((k, 1)), r * np.eye(k), -r * np.eye(k)])
+    upper = [np.hstack([np.eye(m), -np.ones((m, 1)), np.zeros((m, 2 * k))])]
+    bound = [np.zeros(m)]
+    if settings.stability and problem.stability is not None:
+        facets, limits = problem.stability
+        upper.append(np.hstack([facets, np.zeros((facets.shape[0], 1 + 2 * k))]))
+        bound.append(limits)
+    bounds = [(0.0, 1.0)] * m + [(0.0, None)] + [(0.0, None)] * (2 * k)
+    result = linprog(
+        cost,
+        A_ub=np.vstack(upper),
+        b_ub=np.concatenate(bound),
+        A_eq=equality,
+        b_eq=problem.target,
+        bounds=bounds,
+        method="highs",
+    )
+    if result.status != 0:
+        return FrameSolution(
+            activations=np.full(m, np.nan),
+            reserves_Nm=np.full(k, np.nan),
+            status=SolveStatus.FAILED,
+            iterations=int(result.nit),
+            residual_Nm=float("nan"),
+            dual=np.zeros(k),
+        )
+    a = result.x[:m]
+    reserves = r * (result.x[m + 1 : m + 1 + k] - result.x[m + 1 + k :])
+    residual = problem.gain @ a + reserves - problem.target
+    return FrameSolution(
+        activations=a,
+        reserves_Nm=reserves,
+        status=SolveStatus.CONVERGED,
+        iterations=int(result.nit),
+        residual_Nm=float(np.abs(residual).max()),
+        dual=np.zeros(k),
+    )

@@ -1,0 +1,215 @@
+"""One trial, Free against Exo: the study's comparison for any motion.
+
+The trial's joint motion (inverse kinematics of its markers, or a .mot of joint
+angles) is analysed twice (`exosim.dynamics.analysis`): without the device (Free)
+and with it at one setting (Exo). The summary gives, for the anterior deltoid
+(DELT1) and each glenohumeral force component, the mean in both conditions and
+the reduction in % as the mean and SD over the window's frames of the per-frame
+relative reduction 100·(|Free| − |Exo|)/|Free|, components by absolute value (the
+study's way, its section 3.2).
+
+Support modes:
+- ``ideal``: T(θ) about each shoulder's elevation coordinate, θ the elevation in
+  degrees held inside the device's range 20°–200° (below 20° the device rests on
+  its mechanical stop, paper section 3.1). T is the device model's five-term
+  Gaussian fit at the setting, or a file in `gauss5.json`'s format.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condition
+from exosim.dynamics.recruitment import Criterion, RecruitmentSettings
+from exosim.errors import SettingError, TrialError
+from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
+from exosim.exo.skelex import DeviceSetting
+from exosim.mocap.kinematics import TrialKinematics
+
+__all__ = [
+    "SIDE_PREFIX",
+    "ComparisonResult",
+    "SupportMode",
+    "TrialSettings",
+    "compare",
+    "summary",
+    "support_torque",
+]
+
+DEVICE_RANGE_DEG = (20.0, 200.0)  # paper 3.1: mechanical stop at 20°; recorded to 200°
+SIDE_PREFIX = {"r": "", "l": "_l"}
+GH_COMPONENTS = ("infero_superior", "antero_posterior", "distraction")
+
+
+class SupportMode(enum.Enum):
+    """How the device's support reaches the body."""
+
+    IDEAL = "ideal"
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """The comparison's settings.
+
+    Attributes:
+        bc_mm, ba_mm: the device setting [mm].
+        support_mode: how the support acts.
+        criterion, stability: static optimisation (see `RecruitmentSettings`).
+        window_s: (start, end) of the frames summarised [s]; None for all.
+        support_profile: a gauss5.json-format file to use as T(θ) instead of the
+            device model's fit (ideal mode).
+    """
+
+    bc_mm: float = 35.0
+    ba_mm: float = 160.0
+    support_mode: SupportMode = SupportMode.IDEAL
+    criterion: Criterion = Criterion.POLY3
+    stability: bool = True
+    window_s: tuple[float, float] | None = None
+    support_profile: Path | None = None
+
+    def __post_init__(self) -> None:
+        DeviceSetting.from_mm(self.bc_mm, self.ba_mm)  # raises SettingError out of range
+        if self.window_s is not None and not self.window_s[0] < self.window_s[1]:
+            raise SettingError(
+                f"The window {self.window_s[0]}–{self.window_s[1]} s is empty; give START < END."
+            )
+
+
+@dataclass(frozen=True)
+class ComparisonResult:
+    """Both conditions of one trial, and what was compared."""
+
+    name: str
+    settings: TrialSettings
+    kinematics: TrialKinematics
+    free: ConditionResult
+    exo: ConditionResult
+    window: np.ndarray  # (n,) frames inside the window
+    sides: tuple[str, ...]
+
+
+def support_torque(settings: TrialSettings) -> Gauss5:
+    """T(θ) for the ideal mode: the given file's fit, or the device model's at the setting.
+
+    Raises:
+        SettingError: the file cannot be read or is not in gauss5.json's format.
+    """
+    if settings.support_profile is not None:
+        path = Path(settings.support_profile)
+        try:
+            data = json.loads(path.read_text())
+            entry = data[0] if isinstance(data, list) else data
+            return Gauss5.from_terms(entry["terms"])
+        except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+            raise SettingError(
+                f"Cannot read the support profile {path} ({exc}); give a gauss5.json from "
+                "`exosim profile` or a file with the same 'terms' list."
+            ) from None
+    setting = DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm)
+    angles = np.arange(DEVICE_RANGE_DEG[0], DEVICE_RANGE_DEG[1] + 0.5, 1.0)
+    profile = support_profile(setting, angles)
+    return fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
+
+
+def compare(
+    human,
+    kinematics: TrialKinematics,
+    name: str,
+    settings: TrialSettings,
+    *,
+    sides: tuple[str, ...] = ("r", "l"),
+) -> ComparisonResult:
+    """Analyse the motion without and with the device.
+
+    Raises:
+        TrialError: the window holds no frame of the trial.
+    """
+    times = kinematics.times_s
+    window = np.ones(times.size, bool)
+    if settings.window_s is not None:
+        start, end = settings.window_s
+        window = (times >= start) & (times <= end)
+        if not window.any():
+            raise TrialError(
+                f"The window {start}–{end} s holds no frame of the trial, which runs "
+                f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
+            )
+    recruitment = RecruitmentSettings(criterion=settings.criterion, stability=settings.stability)
+    motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
+    free = analyse_condition(human, *motion, settings=recruitment)
+    fit = support_torque(settings)
+    low, high = DEVICE_RANGE_DEG
+    ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
+    exo = analyse_condition(human, *motion, settings=recruitment, ideal=ideal)
+    return ComparisonResult(
+        name=name,
+        settings=settings,
+        kinematics=kinematics,
+        free=free,
+        exo=exo,
+        window=window,
+        sides=sides,
+    )
+
+
+def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
+    """Means and the per-frame relative reduction [%] of |free| → |exo| (mean, SD)."""
+    free_abs, exo_abs = np.abs(free), np.abs(exo)
+    valid = free_abs > 1e-9
+    per_frame = 100.0 * (free_abs[valid] - exo_abs[valid]) / free_abs[valid]
+    return {
+        "free_mean": float(np.mean(free)),
+        "exo_mean": float(np.mean(exo)),
+        "reduction_pct_mean": float(np.mean(per_frame)) if per_frame.size else float("nan"),
+        "reduction_pct_sd": float(np.std(per_frame, ddof=1)) if per_frame.size > 1 else 0.0,
+    }
+
+
+def summary(result: ComparisonResult) -> dict:
+    """The summary.json contents (keys as documented in the README)."""
+    w = result.window
+    times = result.kinematics.times_s[w]
+    out: dict = {
+        "trial": result.name,
+        "frames": int(w.sum()),
+        "window_s": [float(times[0]), float(times[-1])],
+        "setting": {
+            "bc_mm": result.settings.bc_mm,
+            "ba_mm": result.settings.ba_mm,
+            "support_mode": result.settings.support_mode.value,
+        },
+        "criterion": result.settings.criterion.value,
+        "stability": result.settings.stability,
+    }
+    for i, side in enumerate(("r", "l")):
+        if side not in result.sides:
+            continue
+        suffix = SIDE_PREFIX[side]
+        deltoid = result.free.muscles.index(f"DELT1{suffix}")
+        out[f"anterior_deltoid{suffix}"] = _reduction(
+            result.free.activations[w, deltoid], result.exo.activations[w, deltoid]
+        )
+        gh = "gh" if side == "r" else "gh_l"
+        for c, component in enumerate(GH_COMPONENTS):
+            out[f"{gh}_{component}"] = _reduction(
+                result.free.gh_N[w, i, c], result.exo.gh_N[w, i, c]
+            )
+        out[f"{gh}_magnitude"] = _reduction(
+            result.free.gh_magnitude_N[w, i], result.exo.gh_magnitude_N[w, i]
+        )
+    out["flagged_frames"] = {
+        "free": int(result.free.flagged[w].sum()),
+        "exo": int(result.exo.flagged[w].sum()),
+    }
+    out["reserve_max_Nm"] = {
+        "free": float(np.abs(result.free.reserves_Nm[w]).max()),
+        "exo": float(np.abs(result.exo.reserves_Nm[w]).max()),
+    }
+    return out
+
