@@ -212,4 +212,3 @@ def summary(result: ComparisonResult) -> dict:
         "exo": float(np.abs(result.exo.reserves_Nm[w]).max()),
     }
     return out
-
