@@ -44,7 +44,14 @@ from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
 from exosim.model.myoarm import SIDES, side_name
 
-__all__ = ["ARM_JOINTS", "ConditionResult", "IdealTorque", "analyse_condition"]
+__all__ = [
+    "ARM_JOINTS",
+    "ArmFrame",
+    "ConditionResult",
+    "FrameBuilder",
+    "IdealTorque",
+    "analyse_condition",
+]
 
 ARM_JOINTS = (
     "elv_angle_r",
@@ -149,63 +156,35 @@ def analyse_condition(
     """
     model = dynamics_model(human)
     needed = inverse_dynamics(human, qpos, qvel, qacc, wrenches=wrenches, model=model)
-    arms = [_ArmProblem(human, model, side) for side in SIDES]
+    builder = FrameBuilder(human, model, wrenches)
+    arms = builder.arms
     n = qpos.shape[0]
     exo_torque = np.zeros((n, 2))
     if ideal is not None:
         for i, arm in enumerate(arms):
             exo_torque[:, i] = ideal.torque_Nm(np.degrees(qpos[:, arm.elevation_qpos]))
             needed[:, arm.elevation_row] -= exo_torque[:, i]
-    data = mujoco.MjData(model)
-    geometry = PathGeometry(model)
-    moment = np.zeros((model.nu, model.nv))
     activations = np.zeros((n, model.nu))
     reserves = np.zeros((n, 2, len(ARM_JOINTS)))
     status = np.empty((n, 2), dtype=object)
     residual = np.zeros((n, 2))
     gh = np.zeros((n, 2, 3))
     warm = [(None, ()) for _ in arms]
-    bodies = [model.body(w.body).id for w in wrenches]
     for frame in range(n):
-        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[frame], qvel[frame], qacc[frame]
-        data.xfrc_applied[:] = 0.0
-        for wrench, body in zip(wrenches, bodies, strict=True):
-            data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
-        mujoco.mj_fwdPosition(model, data)
-        mujoco.mj_fwdVelocity(model, data)
-        data.act[:] = 1.0
-        mujoco.mj_fwdActuation(model, data)
-        full = data.actuator_force.copy()
-        data.act[:] = 0.0
-        mujoco.mj_fwdActuation(model, data)
-        bias = data.actuator_force.copy()
-        gain = full - bias
-        mujoco.mju_sparse2dense(
-            moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
-        )
-        projected = (moment @ human.coupling.jacobian(qpos[frame])).T  # (n_ind, nu)
-        data.actuator_force[:] = 0.0
-        mujoco.mj_rnePostConstraint(model, data)
-        for i, arm in enumerate(arms):
-            block = projected[np.ix_(arm.rows, arm.muscles)]
-            target = needed[frame, arm.rows] - block @ bias[arm.muscles]
-            to_glenoid = _glenoid_map(model, data, arm.side)
-            pull = path_pull_directions(geometry, data, arm.inside)[arm.muscles]  # (m, 3)
-            inertial = data.cfrc_int[arm.root][3:]
-            base = to_glenoid @ (inertial + pull.T @ bias[arm.muscles])
-            per_activation = to_glenoid @ (pull.T * gain[arm.muscles])
-            problem = FrameProblem(
-                gain=block * gain[arm.muscles],
-                target=target,
-                stability=(arm.facets @ per_activation, -arm.facets @ base),
+        state = (qpos[frame], qvel[frame], qacc[frame])
+        for i, arm_frame in enumerate(builder.arm_frames(state, needed[frame], frame)):
+            arm = arms[i]
+            solution = solve_frame(
+                arm_frame.problem, settings, warm_dual=warm[i][0], warm_active=warm[i][1]
             )
-            solution = solve_frame(problem, settings, warm_dual=warm[i][0], warm_active=warm[i][1])
             warm[i] = (solution.dual, solution.active)
             activations[frame, arm.muscles] = solution.activations
             reserves[frame, i] = solution.reserves_Nm
             status[frame, i] = solution.status
             residual[frame, i] = solution.residual_Nm
-            gh[frame, i] = base + per_activation @ solution.activations
+            gh[frame, i] = (
+                arm_frame.gh_base_N + arm_frame.gh_per_activation_N @ solution.activations
+            )
     flagged = (status != SolveStatus.CONVERGED).any(axis=1) | (
         np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM
     )
@@ -223,6 +202,79 @@ def analyse_condition(
         shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
         flagged=flagged,
     )
+
+
+@dataclass(frozen=True)
+class ArmFrame:
+    """One arm's static optimisation in one frame, and its reaction as R₀ + K a.
+
+    Attributes:
+        problem: the optimisation.
+        gh_base_N: (3,) the glenohumeral reaction with the muscles inactive (passive
+            forces acting), in glenoid components [N].
+        gh_per_activation_N: (3, m) its change per unit activation of each muscle [N].
+    """
+
+    problem: FrameProblem
+    gh_base_N: np.ndarray
+    gh_per_activation_N: np.ndarray
+
+
+class FrameBuilder:
+    """Builds each frame's per-arm problems from MuJoCo's quantities at that frame."""
+
+    def __init__(
+        self, human: HumanModel, model: mujoco.MjModel, wrenches: tuple[BodyWrench, ...] = ()
+    ) -> None:
+        self.human, self.model, self.wrenches = human, model, wrenches
+        self.arms = [_ArmProblem(human, model, side) for side in SIDES]
+        self.data = mujoco.MjData(model)
+        self.geometry = PathGeometry(model)
+        self.moment = np.zeros((model.nu, model.nv))
+        self.bodies = [model.body(w.body).id for w in wrenches]
+
+    def arm_frames(
+        self, state: tuple[np.ndarray, np.ndarray, np.ndarray], needed: np.ndarray, frame: int
+    ) -> list[ArmFrame]:
+        """The problems of both arms at `state` (qpos, qvel, qacc), needing `needed`."""
+        model, data = self.model, self.data
+        data.qpos[:], data.qvel[:], data.qacc[:] = state
+        data.xfrc_applied[:] = 0.0
+        for wrench, body in zip(self.wrenches, self.bodies, strict=True):
+            data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        data.act[:] = 1.0
+        mujoco.mj_fwdActuation(model, data)
+        full = data.actuator_force.copy()
+        data.act[:] = 0.0
+        mujoco.mj_fwdActuation(model, data)
+        bias = data.actuator_force.copy()
+        gain = full - bias
+        mujoco.mju_sparse2dense(
+            self.moment,
+            data.actuator_moment,
+            data.moment_rownnz,
+            data.moment_rowadr,
+            data.moment_colind,
+        )
+        projected = (self.moment @ self.human.coupling.jacobian(state[0])).T  # (n_ind, nu)
+        data.actuator_force[:] = 0.0  # the reaction without muscles; they enter as K a
+        mujoco.mj_rnePostConstraint(model, data)
+        out = []
+        for arm in self.arms:
+            block = projected[np.ix_(arm.rows, arm.muscles)]
+            to_glenoid = _glenoid_map(model, data, arm.side)
+            pull = path_pull_directions(self.geometry, data, arm.inside)[arm.muscles]  # (m, 3)
+            base = to_glenoid @ (data.cfrc_int[arm.root][3:] + pull.T @ bias[arm.muscles])
+            per_activation = to_glenoid @ (pull.T * gain[arm.muscles])
+            problem = FrameProblem(
+                gain=block * gain[arm.muscles],
+                target=needed[arm.rows] - block @ bias[arm.muscles],
+                stability=(arm.facets @ per_activation, -arm.facets @ base),
+            )
+            out.append(ArmFrame(problem, base, per_activation))
+        return out
 
 
 def _glenoid_map(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.ndarray:

@@ -1,0 +1,89 @@
+"""The glenohumeral reaction: MuJoCo's cfrc_int against hand computations."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.dynamics.inverse import dynamics_model
+from exosim.dynamics.reaction import (
+    GLENOID_HALF_ANGLES_RAD,
+    PathGeometry,
+    path_pull_directions,
+    stability_facets,
+    subtree_mask,
+)
+
+ONE_MUSCLE = """
+<mujoco>
+  <worldbody>
+    <body name="scapula">
+      <site name="origin" pos="0.1 0 0.05"/>
+      <body name="humerus">
+        <joint name="shoulder" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="2"/>
+        <site name="insertion" pos="0.15 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><spatial name="muscle"><site site="origin"/><site site="insertion"/></spatial></tendon>
+  <actuator><motor name="muscle" tendon="muscle"/></actuator>
+</mujoco>
+"""
+
+
+def test_cfrc_int_is_bone_on_bone_for_a_spatial_tendon():
+    model = mujoco.MjModel.from_xml_string(ONE_MUSCLE)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    # The tension that holds the horizontal arm: its moment balances gravity's.
+    data.ctrl[0] = data.qfrc_bias[0] / data.ten_J[0]
+    mujoco.mj_forward(model, data)
+    assert abs(data.qacc[0]) < 1e-9
+    mujoco.mj_rnePostConstraint(model, data)
+    tension = -data.ctrl[0]
+    origin, insertion = data.site_xpos[0], data.site_xpos[1]
+    pull = tension * (origin - insertion) / np.linalg.norm(origin - insertion)
+    weight = np.array([0.0, 0.0, -9.81 * 2.0])
+    by_hand = -(pull + weight)  # the joint carries what the muscle and gravity leave
+    np.testing.assert_allclose(data.cfrc_int[model.body("humerus").id][3:], by_hand, atol=1e-9)
+    assert np.linalg.norm(by_hand) > 10.0  # the muscle presses the head into the joint
+
+
+def test_the_reaction_is_affine_in_the_muscle_forces_on_the_real_model(human):
+    model = dynamics_model(human)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    qpos = human.default_qpos()
+    for joint, value in {"shoulder_elv_r": 1.2, "elv_angle_r": 1.0, "elbow_flexion_r": 1.0}.items():
+        qpos[model.jnt_qposadr[model.joint(joint).id]] = value
+    data.qpos[:] = human.coupling.apply(qpos)
+    data.qvel[:] = rng.normal(0.0, 0.5, model.nv)
+    data.act[:] = rng.uniform(0.0, 0.5, model.na)
+    mujoco.mj_forward(model, data)
+    data.qacc[:] = rng.normal(0.0, 2.0, model.nv)
+    mujoco.mj_rnePostConstraint(model, data)
+    root = model.body("scapphant_r").id
+    with_muscles = data.cfrc_int[root][3:].copy()
+    tension = -data.actuator_force.copy()
+    pull = path_pull_directions(PathGeometry(model), data, subtree_mask(model, root))
+    data.actuator_force[:] = 0.0
+    mujoco.mj_rnePostConstraint(model, data)
+    without = data.cfrc_int[root][3:].copy()
+    assert np.linalg.norm(tension @ pull) > 100.0
+    np.testing.assert_allclose(without - tension @ pull, with_muscles, atol=1e-6)
+
+
+def test_stability_polygon_lies_inside_the_rim_ellipse():
+    facets = stability_facets()
+    tan_is, tan_ap = np.tan(GLENOID_HALF_ANGLES_RAD)
+    assert np.degrees(GLENOID_HALF_ANGLES_RAD) == pytest.approx([33.0, 25.8], abs=0.05)
+    # A force along the rim ellipse's boundary (unit compression) violates or touches a
+    # facet; one at 98 % of the rim's inscribed polygon radius does not.
+    for phi in np.linspace(0, 2 * np.pi, 73):
+        on_rim = np.array([np.cos(phi) * tan_is, np.sin(phi) * tan_ap, 1.0])
+        assert (facets @ on_rim).max() >= -1e-12
+        assert (facets @ np.array([0.0, 0.0, 1.0])).max() < 0
+        inside = np.array(
+            [0.98 * np.cos(np.pi / 16) * on_rim[0], 0.98 * np.cos(np.pi / 16) * on_rim[1], 1.0]
+        )
+        assert (facets @ inside).max() < 0

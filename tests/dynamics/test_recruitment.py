@@ -1,0 +1,124 @@
+"""Static optimisation against closed forms and a general convex solver."""
+
+from pathlib import Path
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
+from exosim.dynamics.recruitment import (
+    Criterion,
+    FrameProblem,
+    RecruitmentSettings,
+    SolveStatus,
+    solve_frame,
+)
+from exosim.mocap import read_trial
+from exosim.mocap.kinematics import kinematics_from_markers
+
+GAINS = np.array([[30.0, 10.0]])  # N·m per unit activation of two muscles on one joint
+
+
+def test_two_muscles_poly3_closed_form():
+    # min a1³ + a2³ + w x²  s.t.  g·a + r x = τ:  aᵢ = sqrt(λ gᵢ / 3), x = r λ / (2 w).
+    settings = RecruitmentSettings(criterion=Criterion.POLY3, stability=False)
+    tau = 12.0
+    g = GAINS[0]
+    r, w = settings.reserve_Nm, settings.reserve_weight
+
+    def total(lam):
+        return g @ np.sqrt(lam * g / 3) + r * r * lam / (2 * w) - tau
+
+    lam = brentq(total, 0.0, 1e3, xtol=1e-15)
+    solution = solve_frame(FrameProblem(gain=GAINS, target=np.array([tau])), settings)
+    assert solution.status is SolveStatus.CONVERGED
+    np.testing.assert_allclose(solution.activations, np.sqrt(lam * g / 3), rtol=1e-8)
+    assert solution.activations[0] / solution.activations[1] == pytest.approx(np.sqrt(3.0))
+
+
+def test_two_muscles_poly2_closed_form():
+    settings = RecruitmentSettings(criterion=Criterion.POLY2, stability=False)
+    tau, g = 12.0, GAINS[0]
+    r, w = settings.reserve_Nm, settings.reserve_weight
+    lam = tau / (g @ g / 2 + r * r / (2 * w))
+    solution = solve_frame(FrameProblem(gain=GAINS, target=np.array([tau])), settings)
+    np.testing.assert_allclose(solution.activations, lam * g / 2, rtol=1e-9)
+    np.testing.assert_allclose(solution.reserves_Nm, r * r * lam / (2 * w), rtol=1e-9)
+
+
+def test_a_saturated_muscle_stops_at_one_and_the_reserve_takes_the_rest():
+    settings = RecruitmentSettings(criterion=Criterion.POLY3, stability=False)
+    solution = solve_frame(FrameProblem(gain=GAINS, target=np.array([45.0])), settings)
+    np.testing.assert_allclose(solution.activations, [1.0, 1.0])
+    assert solution.reserves_Nm[0] == pytest.approx(5.0, rel=1e-6)
+    # Inside capacity: poly3 loads the stronger muscle more, so it reaches 1 first and
+    # the weaker one takes the rest: 36 = 30·1 + 10·0.6.
+    inside = solve_frame(FrameProblem(gain=GAINS, target=np.array([36.0])), settings)
+    assert inside.activations[0] == pytest.approx(1.0, abs=1e-9)
+    assert inside.activations[1] == pytest.approx(0.6, abs=1e-4)
+
+
+def test_minmax_closed_form():
+    settings = RecruitmentSettings(criterion=Criterion.MINMAX, stability=False)
+    solution = solve_frame(FrameProblem(gain=GAINS, target=np.array([12.0])), settings)
+    np.testing.assert_allclose(solution.activations, [0.3, 0.3], atol=1e-9)
+
+
+def test_a_stability_facet_is_kept():
+    settings = RecruitmentSettings(criterion=Criterion.POLY2, stability=True)
+    facet = (np.array([[1.0, -1.0]]), np.array([0.0]))  # a1 ≤ a2
+    problem = FrameProblem(gain=GAINS, target=np.array([12.0]), stability=facet)
+    solution = solve_frame(problem, settings)
+    # Held at a1 = a2 = a: min 2a² + w x², 40 a + r x = 12, so a = 10 λ with
+    # λ = 12 / (400 + r² / (2 w)).
+    r, w = settings.reserve_Nm, settings.reserve_weight
+    expected = 10 * 12 / (400 + r * r / (2 * w))
+    np.testing.assert_allclose(solution.activations, [expected, expected], rtol=1e-9)
+    assert solution.active == (0,)
+
+
+def _cvxpy_solution(problem, settings, power):
+    a = cp.Variable(problem.gain.shape[1])
+    x = cp.Variable(problem.gain.shape[0])
+    cost = cp.sum(cp.power(a, power)) + settings.reserve_weight * cp.sum_squares(x)
+    constraints = [problem.gain @ a + settings.reserve_Nm * x == problem.target, a >= 0, a <= 1]
+    if settings.stability:
+        constraints.append(problem.stability[0] @ a <= problem.stability[1])
+    optimum = cp.Problem(cp.Minimize(cost), constraints)
+    optimum.solve(solver=cp.CLARABEL)
+    return a.value, optimum.value
+
+
+def _cost(solution, settings, power):
+    reserves = solution.reserves_Nm / settings.reserve_Nm
+    return np.sum(solution.activations**power) + settings.reserve_weight * reserves @ reserves
+
+
+@pytest.mark.parametrize(("criterion", "power"), [(Criterion.POLY3, 3), (Criterion.POLY2, 2)])
+def test_real_frames_match_a_general_convex_solver(human, criterion, power):
+    trial = read_trial(Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d")
+    frames = slice(300, 1300, 97)  # arms rising, raised, forearm turning
+    kinematics = kinematics_from_markers(human, trial)
+    qpos, qvel, qacc = kinematics.qpos[frames], kinematics.qvel[frames], kinematics.qacc[frames]
+    model = dynamics_model(human)
+    needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
+    builder = FrameBuilder(human, model)
+    settings = RecruitmentSettings(criterion=criterion, stability=True)
+    compared = 0
+    for frame in range(qpos.shape[0]):
+        state = (qpos[frame], qvel[frame], qacc[frame])
+        for arm_frame in builder.arm_frames(state, needed[frame], frame):
+            ours = solve_frame(arm_frame.problem, settings)
+            assert ours.status is SolveStatus.CONVERGED
+            activations, optimum = _cvxpy_solution(arm_frame.problem, settings, power)
+            # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
+            assert _cost(ours, settings, power) == pytest.approx(optimum, rel=1e-6, abs=1e-8)
+            if np.abs(ours.reserves_Nm).max() < 0.1:
+                # Where reserves carry load the cost is flat in the small activations,
+                # so they are compared only where the muscles carry it all.
+                np.testing.assert_allclose(ours.activations, activations, atol=2e-4)
+                compared += 1
+    assert compared >= 10
