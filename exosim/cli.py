@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
+from exosim.pipeline import SupportMode
 
 __all__ = ["main"]
 
@@ -103,6 +105,33 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(export)
     export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
+    trial = commands.add_parser(
+        "trial", help="Free against Exo for a trial: muscles and glenohumeral forces"
+    )
+    trial.add_argument("trial", type=Path, help="a C3D, TRC or MCAP file, or a .mot of angles")
+    trial.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm]")
+    trial.add_argument("--ba-mm", type=float, default=160.0, help="support arm B_a [mm]")
+    trial.add_argument("--criterion", choices=[c.value for c in Criterion], default="poly3")
+    trial.add_argument("--support-mode", choices=[m.value for m in SupportMode], default="ideal")
+    trial.add_argument(
+        "--support-profile", type=Path, default=None, help="T(θ) as gauss5.json (ideal mode)"
+    )
+    trial.add_argument(
+        "--window-s",
+        type=float,
+        nargs=2,
+        metavar=("START", "END"),
+        default=None,
+        help="summarise only these frames [s]",
+    )
+    trial.add_argument(
+        "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
+    )
+    trial.add_argument("--markerset", default=None, help="marker set name or .toml file")
+    trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
+    trial.add_argument("--static", type=Path, default=None, help="a static trial to scale on")
+    _subject_arguments(trial)
+    trial.add_argument("--out", type=Path, default=None, help="output folder (results/<trial>)")
     synthesize = commands.add_parser(
         "synthesize", help="write the bundled synthetic trials (markers and true joint angles)"
     )
@@ -196,6 +225,35 @@ def _ik(args: argparse.Namespace) -> None:
     print(f"wrote {', '.join(str(p) for p in written)}")
 
 
+def _trial(args: argparse.Namespace) -> None:
+    from exosim.model import Subject
+    from exosim.pipeline import TrialSettings
+    from exosim.trial_job import TrialJob, run_trial_job, summary_lines, write_trial_outputs
+
+    settings = TrialSettings(
+        bc_mm=args.bc_mm,
+        ba_mm=args.ba_mm,
+        support_mode=SupportMode(args.support_mode),
+        criterion=Criterion(args.criterion),
+        stability=not args.no_stability,
+        window_s=tuple(args.window_s) if args.window_s else None,
+        support_profile=args.support_profile,
+    )
+    job = TrialJob(
+        trial_path=args.trial,
+        settings=settings,
+        marker_set=args.markerset,
+        subject_name=args.subject,
+        subject=Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex),
+        static_path=args.static,
+    )
+    human, result = run_trial_job(job)
+    out = args.out or Path("results") / args.trial.stem
+    written = write_trial_outputs(human, result, out)
+    print("\n".join(summary_lines(result)))
+    print(f"wrote {len(written)} files to {out}/")
+
+
 def _synthesize(args: argparse.Namespace) -> None:
     from exosim.mocap.synthetic import write_bundled_trials
 
@@ -255,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "model": _model,
             "ik": _ik,
             "synthesize": _synthesize,
+            "trial": _trial,
         }
         commands[args.command](args)
     except ExosimError as exc:

@@ -1,0 +1,66 @@
+"""Figures of a Free-vs-Exo comparison, in the manner of the study's Figures 8–10."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+if TYPE_CHECKING:
+    from exosim.pipeline import ComparisonResult
+
+__all__ = ["plot_comparison"]
+
+COMPONENTS = ("infero-superior", "antero-posterior", "distraction")
+
+
+def plot_comparison(result: ComparisonResult, folder: Path) -> list[str]:
+    """Write shoulder_angle.png, anterior_deltoid.png and gh_forces.png; return their names."""
+    t = result.kinematics.times_s
+    sides = [(i, s) for i, s in enumerate(("r", "l")) if s in result.sides]
+    names = []
+
+    figure, ax = plt.subplots(figsize=(7, 3.5))
+    for i, side in sides:
+        ax.plot(t, result.free.shoulder_elevation_deg[:, i], label=f"Free, {side}")
+        ax.plot(t, result.exo.shoulder_elevation_deg[:, i], "--", label=f"Exo, {side}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("shoulder elevation [deg]")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    names.append(_save(figure, folder / "shoulder_angle.png"))
+
+    figure, ax = plt.subplots(figsize=(7, 3.5))
+    for _, side in sides:
+        column = result.free.muscles.index("DELT1" if side == "r" else "DELT1_l")
+        ax.plot(t, result.free.activations[:, column], label=f"Free, {side}")
+        ax.plot(t, result.exo.activations[:, column], label=f"Exo, {side}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("anterior deltoid activation")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    names.append(_save(figure, folder / "anterior_deltoid.png"))
+
+    figure, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    for c, (ax, label) in enumerate(zip(axes, COMPONENTS, strict=True)):
+        for i, side in sides:
+            ax.plot(t, result.free.gh_N[:, i, c], label=f"Free, {side}")
+            ax.plot(t, result.exo.gh_N[:, i, c], label=f"Exo, {side}")
+        ax.set_ylabel(f"{label} [N]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    names.append(_save(figure, folder / "gh_forces.png"))
+    return names
+
+
+def _save(figure: plt.Figure, path: Path) -> str:
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path.name

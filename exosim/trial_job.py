@@ -1,0 +1,182 @@
+"""The trial job: a recording (or a .mot of joint angles), Free against Exo, to files.
+
+In the output folder:
+- ``frames_free.csv``, ``frames_exo.csv``: per frame ``time_s``, the independent
+  joint angles [deg], ``shoulder_flexion_deg`` (and ``_l``), every muscle's
+  activation (column named after the muscle), the glenohumeral force components
+  ``gh_infero_superior_N``, ``gh_antero_posterior_N``, ``gh_distraction_N``,
+  ``gh_magnitude_N`` (and ``gh_l_...``), ``exo_torque_Nm`` (and ``_l``), the reserve
+  torques ``reserve_<coordinate>_Nm``, ``status_r``/``status_l``,
+  ``residual_r_Nm``/``residual_l_Nm`` and ``flagged``;
+- ``summary.json`` (`exosim.pipeline.summary`);
+- ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
+  Figures 8, 9 and 10).
+
+Everything is computed before anything is written; the files are then written to a
+staging folder that replaces the output folder's files at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
+from exosim.errors import TrialError
+from exosim.ik_job import IKJob, run_ik_job
+from exosim.mocap.kinematics import MotionProcessing, kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot
+from exosim.model import HumanModel, HumanOptions, Subject, load_human
+from exosim.model.myoarm import side_name
+from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
+from exosim.review.comparison_figures import plot_comparison
+
+__all__ = ["TrialJob", "run_trial_job", "summary_lines", "write_trial_outputs"]
+
+GH_COLUMNS = ("infero_superior", "antero_posterior", "distraction")
+
+
+@dataclass(frozen=True)
+class TrialJob:
+    """What to compare: a trial, how to read it, and the comparison's settings."""
+
+    trial_path: Path
+    settings: TrialSettings = field(default_factory=TrialSettings)
+    marker_set: str | None = None
+    subject_name: str | None = None
+    subject: Subject = field(default_factory=Subject)
+    static_path: Path | None = None
+    processing: MotionProcessing = field(default_factory=MotionProcessing)
+
+
+def run_trial_job(job: TrialJob) -> tuple[HumanModel, ComparisonResult]:
+    """Read the trial, find its motion and run the comparison (nothing is written)."""
+    path = Path(job.trial_path)
+    if path.suffix.lower() in (".mot", ".sto"):
+        human = load_human(HumanOptions(subject=job.subject))
+        angles = _with_model_names(read_mot(path), human)
+        kinematics = kinematics_from_angles(human, angles, processing=job.processing)
+        sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
+    else:
+        ik = run_ik_job(
+            IKJob(
+                trial_path=path,
+                marker_set=job.marker_set,
+                subject_name=job.subject_name,
+                subject=job.subject,
+                static_path=job.static_path,
+                processing=job.processing,
+            )
+        )
+        human, kinematics = ik.fit.human, ik.kinematics
+        held = set(kinematics.ik.held_coordinates)
+        sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
+    if not sides:
+        raise TrialError(
+            f"{path.name} moves neither shoulder (no shoulder_elv_r or _l); nothing to compare."
+        )
+    return human, compare(human, kinematics, path.stem, job.settings, sides=sides)
+
+
+def _with_model_names(angles: JointAngles, human: HumanModel) -> JointAngles:
+    """MoBL-ARMS names (``shoulder_elv``) become the model's right-side names."""
+    model = human.model
+    names = tuple(
+        f"{name}_r" if not _has_joint(model, name) and _has_joint(model, f"{name}_r") else name
+        for name in angles.names
+    )
+    return JointAngles(names=names, times_s=angles.times_s, values=angles.values)
+
+
+def _has_joint(model: mujoco.MjModel, name: str) -> bool:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
+
+
+def _frames_csv(human: HumanModel, result: ComparisonResult, condition: ConditionResult) -> str:
+    model = human.model
+    coupling = human.coupling
+    joints = [
+        model.joint(model.dof_jntid[d]).name
+        for d in coupling.independent_dofs
+        if model.jnt_type[model.dof_jntid[d]] == mujoco.mjtJoint.mjJNT_HINGE
+    ]
+    columns = ["time_s", *(f"{j}_deg" for j in joints)]
+    columns += ["shoulder_flexion_deg", "shoulder_flexion_l_deg", *condition.muscles]
+    for prefix in ("gh", "gh_l"):
+        columns += [f"{prefix}_{c}_N" for c in GH_COLUMNS] + [f"{prefix}_magnitude_N"]
+    columns += ["exo_torque_Nm", "exo_torque_l_Nm"]
+    columns += [f"reserve_{side_name(j, s)}_Nm" for s in ("r", "l") for j in ARM_JOINTS]
+    columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm", "flagged"]
+    qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in joints]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for frame in range(condition.times_s.size):
+        row = [f"{condition.times_s[frame]:.4f}"]
+        row += [f"{v:.4f}" for v in np.degrees(result.kinematics.qpos[frame, qpos_columns])]
+        row += [f"{v:.4f}" for v in condition.shoulder_elevation_deg[frame]]
+        row += [f"{v:.6f}" for v in condition.activations[frame]]
+        for i in range(2):
+            row += [f"{v:.3f}" for v in condition.gh_N[frame, i]]
+            row.append(f"{condition.gh_magnitude_N[frame, i]:.3f}")
+        row += [f"{v:.4f}" for v in condition.exo_torque_Nm[frame]]
+        row += [f"{v:.5f}" for v in condition.reserves_Nm[frame].ravel()]
+        row += [s.value for s in condition.status[frame]]
+        row += [f"{v:.2e}" for v in condition.residual_Nm[frame]]
+        row.append(str(int(condition.flagged[frame])))
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+def write_trial_outputs(human: HumanModel, result: ComparisonResult, out_dir: Path) -> list[Path]:
+    """Write the tables, summary and figures into `out_dir` (created if needed)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
+    names = ["frames_free.csv", "frames_exo.csv", "summary.json"]
+    try:
+        (staging / names[0]).write_text(_frames_csv(human, result, result.free))
+        (staging / names[1]).write_text(_frames_csv(human, result, result.exo))
+        (staging / names[2]).write_text(json.dumps(summary(result), indent=2) + "\n")
+        names += plot_comparison(result, staging)
+        for name in names:
+            os.replace(staging / name, out_dir / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [out_dir / name for name in names]
+
+
+def summary_lines(result: ComparisonResult) -> list[str]:
+    """The summary as a table for the terminal."""
+    data = summary(result)
+    s = data["setting"]
+    lines = [
+        f"{data['trial']}: {data['frames']} frames, {data['window_s'][0]:.2f}–"
+        f"{data['window_s'][1]:.2f} s; B_c {s['bc_mm']:g} mm, B_a {s['ba_mm']:g} mm, "
+        f"{s['support_mode']} support, {data['criterion']}"
+        + (", stability constraint" if data["stability"] else ""),
+        f"{'':26}{'Free':>10}{'Exo':>10}{'reduction %':>14}{'SD':>8}",
+    ]
+    for side in result.sides:
+        suffix = SIDE_PREFIX[side]
+        gh = "gh" if side == "r" else "gh_l"
+        rows = [(f"anterior deltoid{suffix}", f"anterior_deltoid{suffix}")]
+        rows += [(f"{gh} {c.replace('_', '-')} N", f"{gh}_{c}") for c in (*GH_COLUMNS, "magnitude")]
+        for label, key in rows:
+            row = data[key]
+            lines.append(
+                f"{label:26}{row['free_mean']:10.3f}{row['exo_mean']:10.3f}"
+                f"{row['reduction_pct_mean']:14.1f}{row['reduction_pct_sd']:8.1f}"
+            )
+    flagged = data["flagged_frames"]
+    lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}")
+    return lines
