@@ -155,7 +155,7 @@ def kinematics_from_angles(
     )
     qpos = _smoothed(human, qpos, rate_hz, processing.angle_cutoff_hz)
     qvel, qacc = differentiate(human.model, qpos, rate_hz)
-    return TrialKinematics(times_s=times - times[0], qpos=qpos, qvel=qvel, qacc=qacc, ik=None)
+    return TrialKinematics(times_s=times, qpos=qpos, qvel=qvel, qacc=qacc, ik=None)
 
 
 def kinematics_from_markers(
