@@ -204,35 +204,41 @@ class _DualNewton:
         self.reserve_curvature = settings.reserve_Nm**2 / (2.0 * settings.reserve_weight)
 
     def primal(self, z: np.ndarray) -> np.ndarray:
-        s = self.rows.T @ z
-        return np.clip((np.maximum(s, 0.0) / self.power) ** (1.0 / (self.power - 1.0)), 0.0, 1.0)
+        """(m,) the activations minimising the Lagrangian at multipliers `z`."""
+        return self._activations(self.rows.T @ z)
+
+    def _activations(self, s: np.ndarray) -> np.ndarray:
+        if self.power == 2.0:
+            return np.clip(0.5 * s, 0.0, 1.0)
+        return np.minimum(np.sqrt(np.maximum(s, 0.0) / 3.0), 1.0)
 
     def reserve(self, dual: np.ndarray) -> np.ndarray:
+        """(k,) reserve activations at the equations' multipliers."""
         return self.settings.reserve_Nm * dual / (2.0 * self.settings.reserve_weight)
 
-    def value(self, z: np.ndarray) -> float:
-        a = self.primal(z)
+    def _evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """The dual's value, the equations' residual (its gradient) and the primal."""
+        a = self._activations(self.rows.T @ z)
         x = self.reserve(z[: self.k])
-        w = self.settings.reserve_weight
-        constraint = self.rhs - self.rows @ a
-        constraint[: self.k] -= self.settings.reserve_Nm * x
-        return float(np.sum(a**self.power) + w * x @ x + z @ constraint)
+        gradient = self.rhs - self.rows @ a
+        gradient[: self.k] -= self.settings.reserve_Nm * x
+        cost = a @ a if self.power == 2.0 else a @ (a * a)
+        value = float(cost + self.settings.reserve_weight * (x @ x) + z @ gradient)
+        return value, gradient, a
+
+    def value(self, z: np.ndarray) -> float:
+        return self._evaluate(z)[0]
 
     def gradient(self, z: np.ndarray) -> np.ndarray:
-        g = self.rhs - self.rows @ self.primal(z)
-        g[: self.k] -= self.settings.reserve_Nm * self.reserve(z[: self.k])
-        return g
+        return self._evaluate(z)[1]
 
-    def curvature(self, z: np.ndarray) -> np.ndarray:
-        """Negative Hessian of the dual (positive definite)."""
-        s = self.rows.T @ z
-        a = self.primal(z)
-        interior = (s > 0.0) & (a < 1.0)
-        slope = np.zeros_like(s)
+    def curvature(self, z: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Negative Hessian of the dual at `z` (positive definite); `a` its primal."""
+        interior = (a > 0.0) & (a < 1.0)
         if self.power == 2.0:
-            slope[interior] = 0.5
+            slope = np.where(interior, 0.5, 0.0)
         else:  # a = sqrt(s / 3): da/ds = 1 / (6 a), capped where a is near 0
-            slope[interior] = 1.0 / (6.0 * np.maximum(a[interior], 1e-4))
+            slope = np.where(interior, 1.0 / (6.0 * np.maximum(a, 1e-4)), 0.0)
         hessian = (self.rows * slope) @ self.rows.T
         hessian[np.diag_indices(self.k)] += self.reserve_curvature
         hessian[np.diag_indices_from(hessian)] += 1e-12
@@ -240,21 +246,20 @@ class _DualNewton:
 
     def maximise(self, z: np.ndarray) -> tuple[np.ndarray, int, bool]:
         tolerance = self.settings.tolerance_Nm * max(1.0, float(np.abs(self.rhs).max()))
-        value = self.value(z)
+        value, g, a = self._evaluate(z)
         for iteration in range(1, self.settings.max_iterations + 1):
-            g = self.gradient(z)
             if np.abs(g).max() < tolerance:
                 return z, iteration - 1, True
-            step = np.linalg.solve(self.curvature(z), g)
+            step = np.linalg.solve(self.curvature(z, a), g)
             t, slope = 1.0, float(g @ step)
             while True:  # Armijo backtracking on the concave dual
                 candidate = z + t * step
-                candidate_value = self.value(candidate)
+                candidate_value, candidate_g, candidate_a = self._evaluate(candidate)
                 if candidate_value >= value + 1e-4 * t * slope or t < 1e-10:
                     break
                 t *= 0.5
-            z, value = candidate, candidate_value
-        return z, self.settings.max_iterations, bool(np.abs(self.gradient(z)).max() < tolerance)
+            z, value, g, a = candidate, candidate_value, candidate_g, candidate_a
+        return z, self.settings.max_iterations, bool(np.abs(g).max() < tolerance)
 
 
 def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> FrameSolution:
