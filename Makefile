@@ -30,6 +30,7 @@ bench: $(STAMP)  ## throughput benchmarks (not timed tests)
 	$(BIN)/python benchmarks/bench_chain.py
 	$(BIN)/python benchmarks/bench_model.py
 	$(BIN)/python benchmarks/bench_ik.py
+	$(BIN)/python benchmarks/bench_trial.py
 
 lock: $(STAMP)  ## record the installed versions in constraints.txt
 	{ echo "# Exact versions of every package exosim installs (Python 3.11, x86_64 Linux)."; \
