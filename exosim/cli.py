@@ -130,6 +130,16 @@ def _parser() -> argparse.ArgumentParser:
     trial.add_argument("--markerset", default=None, help="marker set name or .toml file")
     trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
     trial.add_argument("--static", type=Path, default=None, help="a static trial to scale on")
+    trial.add_argument(
+        "--no-register", action="store_true", help="keep the marker set's marker positions"
+    )
+    trial.add_argument(
+        "--emg",
+        action="append",
+        default=[],
+        metavar="CHANNEL=MUSCLE",
+        help="compare an EMG channel with a muscle's activation (repeatable)",
+    )
     _subject_arguments(trial)
     trial.add_argument("--out", type=Path, default=None, help="output folder (results/<trial>)")
     synthesize = commands.add_parser(
@@ -246,12 +256,21 @@ def _trial(args: argparse.Namespace) -> None:
         subject_name=args.subject,
         subject=Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex),
         static_path=args.static,
+        register=not args.no_register,
+        emg_map=tuple(_emg_pair(text) for text in args.emg),
     )
-    human, result = run_trial_job(job)
+    outcome = run_trial_job(job)
     out = args.out or Path("results") / args.trial.stem
-    written = write_trial_outputs(human, result, out)
-    print("\n".join(summary_lines(result)))
+    written = write_trial_outputs(outcome, out)
+    print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
+
+
+def _emg_pair(text: str) -> tuple[str, str]:
+    channel, sep, muscle = text.partition("=")
+    if not sep or not channel or not muscle:
+        raise SettingError(f"--emg {text!r} is not CHANNEL=MUSCLE (e.g. Delt_ant=DELT1).")
+    return channel, muscle
 
 
 def _synthesize(args: argparse.Namespace) -> None:

@@ -19,6 +19,7 @@ staging folder that replaces the output folder's files at the end.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -33,6 +34,8 @@ import numpy as np
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.ik_job import IKJob, run_ik_job
+from exosim.mocap.emg import compare_to_activation, emg_envelope
+from exosim.mocap.io import Trial, read_trial
 from exosim.mocap.kinematics import MotionProcessing, kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
@@ -40,14 +43,19 @@ from exosim.model.myoarm import side_name
 from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
 from exosim.review.comparison_figures import plot_comparison
 
-__all__ = ["TrialJob", "run_trial_job", "summary_lines", "write_trial_outputs"]
+__all__ = ["TrialJob", "TrialOutcome", "run_trial_job", "summary_lines", "write_trial_outputs"]
 
 GH_COLUMNS = ("infero_superior", "antero_posterior", "distraction")
 
 
 @dataclass(frozen=True)
 class TrialJob:
-    """What to compare: a trial, how to read it, and the comparison's settings."""
+    """What to compare: a trial, how to read it, and the comparison's settings.
+
+    Attributes:
+        register: register the model's markers to the subject (see `exosim.ik_job`).
+        emg_map: (analog channel, muscle) pairs to compare with the activations.
+    """
 
     trial_path: Path
     settings: TrialSettings = field(default_factory=TrialSettings)
@@ -55,18 +63,41 @@ class TrialJob:
     subject_name: str | None = None
     subject: Subject = field(default_factory=Subject)
     static_path: Path | None = None
+    register: bool = True
     processing: MotionProcessing = field(default_factory=MotionProcessing)
+    emg_map: tuple[tuple[str, str], ...] = ()
 
 
-def run_trial_job(job: TrialJob) -> tuple[HumanModel, ComparisonResult]:
+@dataclass(frozen=True)
+class TrialOutcome:
+    """The comparison, the model it ran on, and the EMG comparison rows."""
+
+    human: HumanModel
+    comparison: ComparisonResult
+    emg: tuple[dict, ...] = ()
+
+    def summary(self) -> dict:
+        """summary.json: `exosim.pipeline.summary` and, with EMG mapped, an ``emg`` list."""
+        data = summary(self.comparison)
+        if self.emg:
+            data["emg"] = list(self.emg)
+        return data
+
+
+def run_trial_job(job: TrialJob) -> TrialOutcome:
     """Read the trial, find its motion and run the comparison (nothing is written)."""
     path = Path(job.trial_path)
+    trial = None
+    if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
+        raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
     if path.suffix.lower() in (".mot", ".sto"):
         human = load_human(HumanOptions(subject=job.subject))
         angles = _with_model_names(read_mot(path), human)
         kinematics = kinematics_from_angles(human, angles, processing=job.processing)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
     else:
+        if job.emg_map:
+            _check_emg_map(job.emg_map, read_trial(path, subject=job.subject_name))
         ik = run_ik_job(
             IKJob(
                 trial_path=path,
@@ -74,17 +105,51 @@ def run_trial_job(job: TrialJob) -> tuple[HumanModel, ComparisonResult]:
                 subject_name=job.subject_name,
                 subject=job.subject,
                 static_path=job.static_path,
+                register=job.register,
                 processing=job.processing,
             )
         )
-        human, kinematics = ik.fit.human, ik.kinematics
+        human, kinematics, trial = ik.fit.human, ik.kinematics, ik.trial
         held = set(kinematics.ik.held_coordinates)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
     if not sides:
         raise TrialError(
             f"{path.name} moves neither shoulder (no shoulder_elv_r or _l); nothing to compare."
         )
-    return human, compare(human, kinematics, path.stem, job.settings, sides=sides)
+    comparison = compare(human, kinematics, path.stem, job.settings, sides=sides)
+    emg = tuple(_emg_row(trial, comparison, channel, muscle) for channel, muscle in job.emg_map)
+    return TrialOutcome(human=human, comparison=comparison, emg=emg)
+
+
+def _check_emg_map(emg_map: tuple[tuple[str, str], ...], trial: Trial) -> None:
+    muscles = set(load_human().muscles)  # every subject's model has the same muscles
+    for channel, muscle in emg_map:
+        if channel not in trial.analog_labels:
+            found = ", ".join(trial.analog_labels) or "none"
+            raise TrialError(
+                f"The EMG mapping names channel {channel!r}, which {trial.name} does not have "
+                f"(its analog channels: {found})."
+            )
+        if muscle not in muscles:
+            raise TrialError(
+                f"The EMG mapping names muscle {muscle!r}, which the model does not have; use "
+                "the model's names (DELT1, DELT1_l, ...)."
+            )
+
+
+def _emg_row(trial: Trial, comparison: ComparisonResult, channel: str, muscle: str) -> dict:
+    signal = trial.analogs[:, trial.analog_labels.index(channel)]
+    envelope = emg_envelope(signal, trial.analog_rate_hz)
+    column = comparison.free.muscles.index(muscle)
+    window = comparison.window
+    times = comparison.kinematics.times_s[window]
+    row: dict = {"channel": channel, "muscle": muscle}
+    for label, condition in (("free", comparison.free), ("exo", comparison.exo)):
+        result = compare_to_activation(
+            envelope, trial.analog_rate_hz, condition.activations[window, column], times
+        )
+        row[label] = dataclasses.asdict(result)
+    return row
 
 
 def _with_model_names(angles: JointAngles, human: HumanModel) -> JointAngles:
@@ -137,8 +202,9 @@ def _frames_csv(human: HumanModel, result: ComparisonResult, condition: Conditio
     return buffer.getvalue()
 
 
-def write_trial_outputs(human: HumanModel, result: ComparisonResult, out_dir: Path) -> list[Path]:
+def write_trial_outputs(outcome: TrialOutcome, out_dir: Path) -> list[Path]:
     """Write the tables, summary and figures into `out_dir` (created if needed)."""
+    human, result = outcome.human, outcome.comparison
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
@@ -146,7 +212,7 @@ def write_trial_outputs(human: HumanModel, result: ComparisonResult, out_dir: Pa
     try:
         (staging / names[0]).write_text(_frames_csv(human, result, result.free))
         (staging / names[1]).write_text(_frames_csv(human, result, result.exo))
-        (staging / names[2]).write_text(json.dumps(summary(result), indent=2) + "\n")
+        (staging / names[2]).write_text(json.dumps(outcome.summary(), indent=2) + "\n")
         names += plot_comparison(result, staging)
         for name in names:
             os.replace(staging / name, out_dir / name)
@@ -155,9 +221,10 @@ def write_trial_outputs(human: HumanModel, result: ComparisonResult, out_dir: Pa
     return [out_dir / name for name in names]
 
 
-def summary_lines(result: ComparisonResult) -> list[str]:
+def summary_lines(outcome: TrialOutcome) -> list[str]:
     """The summary as a table for the terminal."""
-    data = summary(result)
+    result = outcome.comparison
+    data = outcome.summary()
     s = data["setting"]
     lines = [
         f"{data['trial']}: {data['frames']} frames, {data['window_s'][0]:.2f}–"
@@ -179,4 +246,11 @@ def summary_lines(result: ComparisonResult) -> list[str]:
             )
     flagged = data["flagged_frames"]
     lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}")
+    for row in data.get("emg", []):
+        for label in ("free", "exo"):
+            c = row[label]
+            lines.append(
+                f"EMG {row['channel']} vs {row['muscle']} ({label}): r = {c['correlation']:.2f}, "
+                f"lag {c['lag_s'] * 1000:.0f} ms, RMS difference {c['rms_difference']:.3f}"
+            )
     return lines

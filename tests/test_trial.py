@@ -118,3 +118,41 @@ def test_a_bad_support_profile_file_is_refused(held_arms_mot, tmp_path, capsys):
     )
     assert "Cannot read the support profile" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_emg_mapping_compares_a_channel_and_refuses_a_missing_one(tmp_path, capsys, human):
+    from exosim.mocap import Trial, read_trial, write_c3d
+
+    source = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    frames = slice(800, 1000)  # arms raised
+    rate = 1000.0
+    t = np.arange(200 * 10) / rate
+    rng = np.random.default_rng(0)
+    emg = rng.standard_normal(t.size) * (1.0 + 0.5 * np.sin(2 * np.pi * 1.0 * t))
+    trial = Trial(
+        name="with_emg",
+        marker_labels=source.marker_labels,
+        markers_m=source.markers_m[frames],
+        rate_hz=source.rate_hz,
+        analog_labels=("Delt_ant",),
+        analogs=emg[:, None],
+        analog_rate_hz=rate,
+    )
+    path = tmp_path / "with_emg.c3d"
+    write_c3d(path, trial)
+    out = tmp_path / "missing"
+    assert main(["trial", str(path), "--emg", "Delt_post=DELT3", "--out", str(out)]) == 1
+    assert "channel 'Delt_post', which with_emg does not have (its analog channels: Delt_ant)" in (
+        capsys.readouterr().err
+    )
+    assert not out.exists()
+    out = tmp_path / "out"
+    assert (
+        main(["trial", str(path), "--emg", "Delt_ant=DELT1", "--no-register", "--out", str(out)])
+        == 0
+    )
+    data = json.loads((out / "summary.json").read_text())
+    row = data["emg"][0]
+    assert (row["channel"], row["muscle"]) == ("Delt_ant", "DELT1")
+    assert set(row["free"]) == {"correlation", "lag_s", "rms_difference"}
+    assert -1.0 <= row["free"]["correlation"] <= 1.0 and abs(row["exo"]["lag_s"]) <= 0.2
