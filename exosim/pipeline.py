@@ -30,6 +30,7 @@ from exosim.errors import SettingError, TrialError
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.kinematics import TrialKinematics
+from exosim.model import HumanModel
 
 __all__ = [
     "SIDE_PREFIX",
@@ -37,6 +38,7 @@ __all__ = [
     "SupportMode",
     "TrialSettings",
     "compare",
+    "free_condition",
     "summary",
     "support_torque",
 ]
@@ -117,15 +119,35 @@ def support_torque(settings: TrialSettings) -> Gauss5:
     return fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
 
 
+def free_condition(human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings):
+    """The Free condition: the motion without the device (shared by every setting)."""
+    return analyse_condition(
+        human,
+        kinematics.qpos,
+        kinematics.qvel,
+        kinematics.qacc,
+        kinematics.times_s,
+        settings=_recruitment(settings),
+    )
+
+
+def _recruitment(settings: TrialSettings) -> RecruitmentSettings:
+    return RecruitmentSettings(criterion=settings.criterion, stability=settings.stability)
+
+
 def compare(
-    human,
+    human: HumanModel,
     kinematics: TrialKinematics,
     name: str,
     settings: TrialSettings,
     *,
     sides: tuple[str, ...] = ("r", "l"),
+    free: ConditionResult | None = None,
 ) -> ComparisonResult:
     """Analyse the motion without and with the device.
+
+    Args:
+        free: the Free condition if already computed (same criterion and stability).
 
     Raises:
         TrialError: the window holds no frame of the trial.
@@ -140,13 +162,12 @@ def compare(
                 f"The window {start}–{end} s holds no frame of the trial, which runs "
                 f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
             )
-    recruitment = RecruitmentSettings(criterion=settings.criterion, stability=settings.stability)
-    motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
-    free = analyse_condition(human, *motion, settings=recruitment)
+    free = free if free is not None else free_condition(human, kinematics, settings)
     fit = support_torque(settings)
     low, high = DEVICE_RANGE_DEG
     ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
-    exo = analyse_condition(human, *motion, settings=recruitment, ideal=ideal)
+    motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
+    exo = analyse_condition(human, *motion, settings=_recruitment(settings), ideal=ideal)
     return ComparisonResult(
         name=name,
         settings=settings,

@@ -36,14 +36,23 @@ from exosim.errors import TrialError
 from exosim.ik_job import IKJob, run_ik_job
 from exosim.mocap.emg import compare_to_activation, emg_envelope
 from exosim.mocap.io import Trial, read_trial
-from exosim.mocap.kinematics import MotionProcessing, kinematics_from_angles
+from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
 from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
 from exosim.review.comparison_figures import plot_comparison
 
-__all__ = ["TrialJob", "TrialOutcome", "run_trial_job", "summary_lines", "write_trial_outputs"]
+__all__ = [
+    "PreparedTrial",
+    "TrialJob",
+    "TrialOutcome",
+    "compare_prepared",
+    "prepare_trial",
+    "run_trial_job",
+    "summary_lines",
+    "write_trial_outputs",
+]
 
 GH_COLUMNS = ("infero_superior", "antero_posterior", "distraction")
 
@@ -84,10 +93,28 @@ class TrialOutcome:
         return data
 
 
-def run_trial_job(job: TrialJob) -> TrialOutcome:
-    """Read the trial, find its motion and run the comparison (nothing is written)."""
+@dataclass(frozen=True)
+class PreparedTrial:
+    """A trial's motion on its model, ready to compare at any device setting.
+
+    Attributes:
+        name: the trial's name (file stem).
+        human: the model the motion was fitted on.
+        kinematics: the joint motion.
+        sides: the arms the trial moves.
+        trial: the recording (None for a .mot), for its EMG.
+    """
+
+    name: str
+    human: HumanModel
+    kinematics: TrialKinematics
+    sides: tuple[str, ...]
+    trial: Trial | None
+
+
+def prepare_trial(job: TrialJob) -> PreparedTrial:
+    """Read the trial and find its motion: inverse kinematics, or the .mot's angles."""
     path = Path(job.trial_path)
-    trial = None
     if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
     if path.suffix.lower() in (".mot", ".sto"):
@@ -95,6 +122,7 @@ def run_trial_job(job: TrialJob) -> TrialOutcome:
         angles = _with_model_names(read_mot(path), human)
         kinematics = kinematics_from_angles(human, angles, processing=job.processing)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
+        trial = None
     else:
         if job.emg_map:
             _check_emg_map(job.emg_map, read_trial(path, subject=job.subject_name))
@@ -116,9 +144,34 @@ def run_trial_job(job: TrialJob) -> TrialOutcome:
         raise TrialError(
             f"{path.name} moves neither shoulder (no shoulder_elv_r or _l); nothing to compare."
         )
-    comparison = compare(human, kinematics, path.stem, job.settings, sides=sides)
-    emg = tuple(_emg_row(trial, comparison, channel, muscle) for channel, muscle in job.emg_map)
-    return TrialOutcome(human=human, comparison=comparison, emg=emg)
+    return PreparedTrial(path.stem, human, kinematics, sides, trial)
+
+
+def run_trial_job(job: TrialJob) -> TrialOutcome:
+    """Read the trial, find its motion and run the comparison (nothing is written)."""
+    return compare_prepared(prepare_trial(job), job.settings, emg_map=job.emg_map)
+
+
+def compare_prepared(
+    prepared: PreparedTrial,
+    settings: TrialSettings,
+    *,
+    emg_map: tuple[tuple[str, str], ...] = (),
+    free: ConditionResult | None = None,
+) -> TrialOutcome:
+    """The comparison of a prepared trial at one setting (Free reused when given)."""
+    comparison = compare(
+        prepared.human,
+        prepared.kinematics,
+        prepared.name,
+        settings,
+        sides=prepared.sides,
+        free=free,
+    )
+    emg = tuple(
+        _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
+    )
+    return TrialOutcome(human=prepared.human, comparison=comparison, emg=emg)
 
 
 def _check_emg_map(emg_map: tuple[tuple[str, str], ...], trial: Trial) -> None:
