@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint calibrate bench lock clean
+.PHONY: demo profile test lint calibrate bench lock clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -12,7 +12,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet --constraint constraints.txt --editable ".[dev]"
 	touch $@
 
-demo: $(STAMP)  ## the Skelex 360 support profile for every setting, into results/profile/
+demo: $(STAMP)  ## the bundled trial Free vs Exo beside the study, into results/demo/
+	$(BIN)/exosim demo --out results/demo
+
+profile: $(STAMP)  ## the Skelex 360 support profile for every setting, into results/profile/
 	$(BIN)/exosim profile
 
 test: $(STAMP) lint  ## lint, format check and the test suite

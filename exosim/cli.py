@@ -142,6 +142,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(trial)
     trial.add_argument("--out", type=Path, default=None, help="output folder (results/<trial>)")
+    demo = commands.add_parser(
+        "demo", help="the bundled overhead-screwing trial, Free against Exo, beside the study"
+    )
+    demo.add_argument("--out", type=Path, default=Path("results") / "demo", help="output folder")
     synthesize = commands.add_parser(
         "synthesize", help="write the bundled synthetic trials (markers and true joint angles)"
     )
@@ -266,6 +270,17 @@ def _trial(args: argparse.Namespace) -> None:
     print(f"wrote {len(written)} files to {out}/")
 
 
+def _demo(args: argparse.Namespace) -> None:
+    from exosim.demo import comparison_lines, run_demo
+    from exosim.trial_job import summary_lines
+
+    outcome, written = run_demo(args.out)
+    print("\n".join(summary_lines(outcome)))
+    print()
+    print("\n".join(comparison_lines(outcome)))
+    print(f"wrote {len(written)} files to {args.out}/")
+
+
 def _emg_pair(text: str) -> tuple[str, str]:
     channel, sep, muscle = text.partition("=")
     if not sep or not channel or not muscle:
@@ -333,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "ik": _ik,
             "synthesize": _synthesize,
             "trial": _trial,
+            "demo": _demo,
         }
         commands[args.command](args)
     except ExosimError as exc:
