@@ -239,3 +239,26 @@ def test_a_mot_file_drives_the_model_to_the_recorded_markers(human):
     # The markers are the model's plus 2 mm RMS noise; the 6 Hz filter of the angles
     # takes off little of a motion this slow.
     assert np.sqrt(np.nanmean(error**2)) < 0.0025
+
+
+def test_segment_scales_from_a_static_trial_are_recovered(human):
+    from exosim.mocap import Trial
+    from exosim.mocap.calibration import segment_scales_from_markers
+    from exosim.model import HumanOptions, Subject, load_human
+    from exosim.model.scaling import applied_segment_factors
+
+    uniform = applied_segment_factors(human.model)["upper_arm_r"]
+    subject = Subject(segment_scales=(("upper_arm_r", 1.1 * uniform), ("forearm_l", 0.9 * uniform)))
+    longer = load_human(HumanOptions(subject=subject))
+    solver = MarkerIK(longer, longer.marker_set.labels)
+    standing = solver.marker_positions(longer.default_qpos())  # a static trial, arms hanging
+    static = Trial(
+        name="static",
+        marker_labels=solver.labels,
+        markers_m=np.repeat(standing[None], 5, axis=0),
+        rate_hz=100.0,
+    )
+    scales = segment_scales_from_markers(human, static)
+    assert scales["upper_arm_r"] == pytest.approx(1.1 * uniform, rel=0.01)
+    assert scales["forearm_l"] == pytest.approx(0.9 * uniform, rel=0.01)
+    assert scales["upper_arm_l"] == pytest.approx(uniform, rel=0.01)
