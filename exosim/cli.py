@@ -142,6 +142,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(trial)
     trial.add_argument("--out", type=Path, default=None, help="output folder (results/<trial>)")
+    trial.add_argument(
+        "--rerun", type=Path, default=None, metavar="FILE.rrd", help="write a rerun recording"
+    )
+    trial.add_argument(
+        "--rerun-every", type=int, default=None, help="3D frames: every Nth (default: 25 Hz)"
+    )
+    view = commands.add_parser("view", help="open a rerun recording (.rrd)")
+    view.add_argument("path", type=Path, help="the recording")
     demo = commands.add_parser(
         "demo", help="the bundled overhead-screwing trial, Free against Exo, beside the study"
     )
@@ -242,7 +250,13 @@ def _ik(args: argparse.Namespace) -> None:
 def _trial(args: argparse.Namespace) -> None:
     from exosim.model import Subject
     from exosim.pipeline import TrialSettings
-    from exosim.trial_job import TrialJob, run_trial_job, summary_lines, write_trial_outputs
+    from exosim.trial_job import (
+        TrialJob,
+        compare_prepared,
+        prepare_trial,
+        summary_lines,
+        write_trial_outputs,
+    )
 
     settings = TrialSettings(
         bc_mm=args.bc_mm,
@@ -263,11 +277,34 @@ def _trial(args: argparse.Namespace) -> None:
         register=not args.no_register,
         emg_map=tuple(_emg_pair(text) for text in args.emg),
     )
-    outcome = run_trial_job(job)
+    prepared = prepare_trial(job)
+    outcome = compare_prepared(prepared, job.settings, emg_map=job.emg_map)
     out = args.out or Path("results") / args.trial.stem
     written = write_trial_outputs(outcome, out)
+    if args.rerun is not None:
+        written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
+
+
+def _write_recording(outcome, prepared, path: Path, every: int | None) -> Path:
+    from exosim.review.recording import write_review
+
+    trial = prepared.trial
+    return write_review(
+        outcome.human,
+        outcome.comparison,
+        path,
+        markers_m=trial.markers_m if trial is not None else None,
+        marker_labels=trial.marker_labels if trial is not None else (),
+        every=every,
+    )
+
+
+def _view(args: argparse.Namespace) -> None:
+    from exosim.review.viewer import view
+
+    print(view(args.path))
 
 
 def _demo(args: argparse.Namespace) -> None:
@@ -349,6 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "synthesize": _synthesize,
             "trial": _trial,
             "demo": _demo,
+            "view": _view,
         }
         commands[args.command](args)
     except ExosimError as exc:

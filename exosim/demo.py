@@ -1,6 +1,6 @@
 """The demo: the bundled overhead-screwing trial, Free against Exo, beside the study.
 
-Runs `exosim trial` on ``mocap/overhead_screwing.c3d`` at the study's setting
+Runs `exosim trial ... --rerun` on ``mocap/overhead_screwing.c3d`` at the study's setting
 (B_c = 35 mm, B_a = 160 mm), summarising the arms-raised hold (6–15 s), and prints
 the reductions beside the study's (its abstract and section 3.2: anterior deltoid
 activation −36.0 % (SD 10.7); glenohumeral force −41.9 % antero-posterior, −33.8 %
@@ -12,7 +12,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from exosim.pipeline import TrialSettings
-from exosim.trial_job import TrialJob, TrialOutcome, run_trial_job, write_trial_outputs
+from exosim.review.recording import write_review
+from exosim.trial_job import (
+    TrialJob,
+    TrialOutcome,
+    compare_prepared,
+    prepare_trial,
+    write_trial_outputs,
+)
 
 __all__ = ["DEMO_TRIAL", "STUDY_REDUCTIONS_PCT", "comparison_lines", "run_demo"]
 
@@ -28,10 +35,21 @@ STUDY_REDUCTIONS_PCT = {
 
 
 def run_demo(out_dir: Path) -> tuple[TrialOutcome, list[Path]]:
-    """Run the demo comparison and write its files into `out_dir`."""
+    """Run the demo comparison; write its files and ``review.rrd`` into `out_dir`."""
     settings = TrialSettings(bc_mm=35.0, ba_mm=160.0, window_s=DEMO_WINDOW_S)
-    outcome = run_trial_job(TrialJob(trial_path=DEMO_TRIAL, settings=settings))
-    return outcome, write_trial_outputs(outcome, out_dir)
+    prepared = prepare_trial(TrialJob(trial_path=DEMO_TRIAL, settings=settings))
+    outcome = compare_prepared(prepared, settings)
+    written = write_trial_outputs(outcome, out_dir)
+    written.append(
+        write_review(
+            outcome.human,
+            outcome.comparison,
+            Path(out_dir) / "review.rrd",
+            markers_m=prepared.trial.markers_m,
+            marker_labels=prepared.trial.marker_labels,
+        )
+    )
+    return outcome, written
 
 
 def comparison_lines(outcome: TrialOutcome) -> list[str]:
