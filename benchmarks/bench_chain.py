@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from exosim.exo.chain import (
+from exosim.exo.chain_fit import (
     FIT_ANGLES_DEG,
     SINGLE_REVOLUTE_ARC_M,
     deflection_error_table,

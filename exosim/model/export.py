@@ -24,7 +24,7 @@ from exosim.errors import ModelError
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import quiet_mujoco
 
-__all__ = ["assets_dir_for", "export_human"]
+__all__ = ["assets_dir_for", "copy_assets", "export_human", "write_full_precision_inertials"]
 
 
 def assets_dir_for(out_xml: Path) -> Path:
@@ -55,10 +55,10 @@ def export_human(out_xml: Path, options: HumanOptions | None = None) -> mujoco.M
     source_dir = Path(spec.meshdir)
     assets = assets_dir_for(out_xml)
     root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
-    _write_full_precision_inertials(root, compiled)
+    write_full_precision_inertials(root, compiled)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
     try:
-        _copy_assets(root, source_dir, staging / assets.name)
+        copy_assets(root, source_dir, staging / assets.name)
         staged_xml = staging / out_xml.name
         staged_xml.write_text(ET.tostring(root, encoding="unicode") + "\n")
         try:
@@ -75,7 +75,7 @@ def export_human(out_xml: Path, options: HumanOptions | None = None) -> mujoco.M
     return reloaded
 
 
-def _write_full_precision_inertials(root: ET.Element, model: mujoco.MjModel) -> None:
+def write_full_precision_inertials(root: ET.Element, model: mujoco.MjModel) -> None:
     """Replace every named body's <inertial> by the compiled model's, at 17 digits."""
     for element in root.iter("body"):
         name = element.get("name")
@@ -97,7 +97,7 @@ def _numbers(values: np.ndarray | list[float]) -> str:
     return " ".join(repr(float(v)) for v in values)
 
 
-def _copy_assets(root: ET.Element, source_dir: Path, target_dir: Path) -> None:
+def copy_assets(root: ET.Element, source_dir: Path, target_dir: Path) -> None:
     """Copy every file a mesh or texture refers to, keeping its relative path."""
     for element in [*root.iter("mesh"), *root.iter("texture")]:
         relative = element.get("file")

@@ -9,14 +9,14 @@ from scipy.special import ellipk
 
 from exosim.errors import ModelError, SettingError
 from exosim.exo import chain as chain_module
+from exosim.exo import chain_fit as chain_fit_module
 from exosim.exo.beam import CoRotationalBeam, Support
-from exosim.exo.chain import (
+from exosim.exo.chain import HingeChain, energy_balance
+from exosim.exo.chain_fit import (
     SINGLE_REVOLUTE_ARC_M,
-    HingeChain,
     chain_along_beam,
     deflection_error_table,
     device_loads,
-    energy_balance,
     fit_hinge_chain,
     hinge_layout_m,
 )
@@ -69,9 +69,10 @@ def table(params, fitted):
     return deflection_error_table(params, chain=chain, single_revolute=single, settings=settings)
 
 
-def test_every_exported_name_exists():
-    for name in chain_module.__all__:
-        assert getattr(chain_module, name) is not None
+@pytest.mark.parametrize("module", [chain_module, chain_fit_module])
+def test_every_exported_name_exists(module):
+    for name in module.__all__:
+        assert getattr(module, name) is not None
 
 
 # -- closed forms ----------------------------------------------------------------------

@@ -1,0 +1,942 @@
+"""The Skelex 360 worn by the human model: one MJCF, and the device's equilibrium per frame.
+
+Attachment (paper 2.4: belt on the sacrum frame, cuffs on the upper arms):
+
+- Belt. Body ``skelex_belt``, a child of ``sacrum`` with six joints about and along
+  the sacrum's axes (x anterior, y superior, z to the right): rotation about the
+  vertical nearly free (the paper's free rotation about y, with a weak spring that
+  keeps the statics determinate, see BeltStiffness), rotation about the forward axis
+  soft (the paper's soft rotational constraint), and, as the paper made every other
+  direction soft, the three translations and the rotation about the lateral axis on
+  stiff springs (BeltStiffness; chosen values). The springs are joint springs, not
+  soft MuJoCo constraints: a constraint's stiffness is per unit of effective mass
+  (solref is a time constant), so on a light belt it would depend on chosen masses.
+- Frames. Each side's frame base (the clamped bottom of the back frame) is fixed to
+  the belt at ±frame_lateral_m from the midline. The base is placed so that the
+  device's shoulder centre O_r lies on the glenohumeral centre, in the sagittal plane,
+  as well as one placement can over pure flexion 30°–180°: the mean of GH(θ) − O_r(θ)
+  over that range, GH from the human model (the scapulohumeral rhythm moves it back and
+  up by about 5 cm), O_r from the standalone MJCF device in the same support mode at
+  the reference setting (B_c 35 mm, the paper's recorded subject, 3.3; B_a 180 mm).
+  The paper's equations turn the arm about O_r, so this is where the device works as
+  designed. What remains, the frame's deflection against the scapula's motion, is
+  taken up by the arm link's telescopic travel: in pure flexion 20°–180°, measured
+  −23 to −3 mm in mechanism mode at the corner settings (the cable bends the frame so
+  that O_r follows the glenohumeral centre), −26 to +51 mm in profile mode (the frame,
+  not bent by a cable, stays put). With the calibrated geometry the base lands 21 cm
+  behind and 16 cm above the sacrum origin, over the lower back (17 and 11 cm in
+  profile mode), and the top of the frame some 19 cm behind O_r: the calibrated offset
+  of the shoulder centre from the frame's top is 189 mm across it (calibrated.toml).
+- Arm links and cuffs. The shoulder element's hinge axis is the sacrum's lateral axis
+  through O_r; the arm link's swing hinge crosses it at the mean lateral position of
+  the glenohumeral centre, so the device's shoulder is a spherical mechanism centred
+  on the glenohumeral centre (exosim.model.device.add_device_side). The cuff sits on
+  the humerus long axis (glenohumeral centre to elbow centre) at B_a from the
+  glenohumeral centre, where the paper's arm link reaches the arm. It turns on the
+  arm link's end on a ball: about the humerus long axis this is the paper's revolute;
+  the two tilts, which the paper made soft, are free, so the cuff carries a force
+  and no moment. The weld ``skelex_{r,l}_cuff`` between the cuff and the humerus
+  closes the loop (solref 5 ms for forward simulation; the statics enforce it rigidly).
+
+Equilibrium (solve_frames). The human's coordinates are prescribed; the device's (belt,
+frame hinges, shoulder hinges, swing hinges, telescopic slides, cuff balls) are solved
+by static equilibrium with the cuff welds and the cables as rigid closures
+(exosim.model.statics), each frame warm-started from the last. Reported
+per frame: the device's angles, the equilibrium residual and closure violation, a
+convergence flag, and the device's wrench on the human at each cuff and at the belt
+(force and moment, world frame).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import os
+import shutil
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+from myo_sim.build.compose import sanitize_spec_xml
+
+from exosim.errors import ModelError, SettingError
+from exosim.exo.chain import HingeChain
+from exosim.exo.params import SkelexParameters, load_parameters
+from exosim.exo.profile import Gauss5
+from exosim.exo.skelex import DeviceSetting, SkelexChain
+from exosim.model.coupling import CoupledCoordinates
+from exosim.model.device import (
+    DeviceOptions,
+    SideNames,
+    SupportMode,
+    add_device_side,
+    add_gauss5_numeric,
+    build_device,
+    check_setting,
+    fitted_frame,
+    profile_gauss5,
+    shoulder_angle_rad,
+    solve_device,
+)
+from exosim.model.export import assets_dir_for, copy_assets, write_full_precision_inertials
+from exosim.model.human import HumanOptions, build_human_spec
+from exosim.model.myoarm import SIDES, quiet_mujoco, side_name
+from exosim.model.statics import (
+    ConstraintRows,
+    StaticsProblem,
+    StaticsStatus,
+    cable_row,
+    joint_springs,
+    site_jacobians,
+    solve_statics,
+    spring_energy_J,
+)
+
+__all__ = [
+    "REFERENCE_SETTING",
+    "BeltStiffness",
+    "ComposeOptions",
+    "ComposedModel",
+    "FrameEquilibrium",
+    "FrameStatus",
+    "Trajectory",
+    "build_composed",
+    "export_composed",
+    "flexion_pose",
+    "solve_frames",
+]
+
+REFERENCE_SETTING = DeviceSetting.from_mm(35.0, 180.0)
+"""The setting the frames are placed for: B_c 35 mm (the paper's subject, 3.3), B_a
+the middle of its range (params.toml)."""
+
+PLACEMENT_ANGLES_DEG = np.arange(30.0, 181.0, 5.0)
+"""Pure flexion over which O_r is placed on the glenohumeral centre [deg]."""
+
+BELT = "skelex_belt"
+BELT_JOINTS = ("x", "y", "z", "yaw", "roll", "pitch")
+"""Belt joints (``skelex_belt_x`` …): slides along the sacrum's x (anterior), y
+(superior), z (right), hinges about y (yaw), x (roll), z (pitch)."""
+
+CUFF_SOLREF = (0.005, 1.0)
+"""Cuff weld time constant and damping ratio for forward simulation (chosen: the
+stiffest MuJoCo allows at its 2 ms step, 2.5 steps); the statics weld rigidly."""
+
+_REQUIRED_BODIES = ("sacrum", "humerus_r", "humerus_l", "ulna_r", "ulna_l")
+_REQUIRED_SITES = ("glenoid_r", "glenoid_l")
+_REQUIRED_JOINTS = (
+    "elv_angle_r",
+    "shoulder_elv_r",
+    "elv_angle_l",
+    "shoulder_elv_l",
+    "elbow_flexion_r",
+    "elbow_flexion_l",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class BeltStiffness:
+    """The belt's springs on the sacrum (all chosen; the paper gives none).
+
+    Attributes:
+        translation_N_per_m: each translation. A hip belt cinched over clothing and
+            soft tissue: 20 kN/m moves it 2 mm under the 40 N the device can put on it.
+        pitch_Nm_per_rad: rotation about the lateral axis. The frames and the belt's
+            back plate rest on the lower back, which takes the device's pitching moment
+            (up to about 15 N·m with both arms supported): 2000 N·m/rad keeps it below
+            half a degree.
+        roll_Nm_per_rad: rotation about the forward axis, soft as in the paper: 200
+            N·m/rad, a few degrees under an asymmetric load. (The paper's "rotational
+            constraint around the z-axis defined as soft" is in AnyBody's axes, where z
+            is lateral; issue 4 reads it as the forward axis, which is followed here.)
+        yaw_Nm_per_rad: rotation about the vertical, free in the paper. Nearly free
+            here, 20 N·m/rad (a belt cinched on the waist turns on it against friction
+            and tissue): with the device's many passive joints, a free yaw leaves the
+            statics a direction no spring fixes, and in the bundled overhead-screwing
+            trial the belt then turned 46° and the arm links flipped to another branch
+            (267 of 400 frames flagged). Measured there: 5 N·m/rad still flags 89
+            frames; 20 flags none and keeps the yaw within 3°. 0 is allowed.
+    """
+
+    translation_N_per_m: float = 2.0e4
+    pitch_Nm_per_rad: float = 2.0e3
+    roll_Nm_per_rad: float = 2.0e2
+    yaw_Nm_per_rad: float = 20.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ModelError(f"belt stiffness {field.name} must be >= 0, got {value}.")
+
+
+@dataclasses.dataclass(frozen=True)
+class ComposeOptions:
+    """How the device is put on the human.
+
+    Attributes:
+        device: links per frame and support mode.
+        human: the human model's options.
+        belt: the belt's springs.
+        frame_lateral_m: each frame's distance from the midline [m]. Chosen: the
+            frames run over the medial edges of the shoulder blades.
+        base_in_sacrum_m: (x anterior, y superior) of the frame bases in the sacrum
+            frame [m]; None places them by the rule in the module docstring.
+        max_link_travel_m: the arm link's telescopic travel either way [m]. The travel
+            stands in for the cuff's sliding on the arm and the device's misalignment
+            (the real arm link only adjusts B_a over 40 mm, params.toml). Chosen: the
+            most the placement needs in pure flexion and the bundled trials, 54 mm
+            (profile mode), with a margin; a frame that needs more is flagged as one
+            where the cuff cannot reach the arm.
+        max_swing_deg: largest swing of the arm link out of the device's plane [deg];
+            chosen: beyond 75° the support force grows as 1/cos(swing) and the device
+            cannot hold the arm.
+    """
+
+    device: DeviceOptions = dataclasses.field(default_factory=DeviceOptions)
+    human: HumanOptions = dataclasses.field(default_factory=HumanOptions)
+    belt: BeltStiffness = dataclasses.field(default_factory=BeltStiffness)
+    frame_lateral_m: float = 0.08
+    base_in_sacrum_m: tuple[float, float] | None = None
+    max_link_travel_m: float = 0.06
+    max_swing_deg: float = 75.0
+
+    def __post_init__(self) -> None:
+        for name in ("frame_lateral_m", "max_link_travel_m", "max_swing_deg"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ModelError(f"{name} must be positive, got {value}.")
+
+
+# -- the composed model -----------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ComposedModel:
+    """The human with the device attached, and the indices the statics use.
+
+    The human's joints keep their qpos and dof addresses (the device's bodies come
+    after the human's in the kinematic tree), so a human qpos is the first
+    human_nq entries of the composed model's.
+
+    Attributes:
+        model: the compiled composed model.
+        spec: the spec it was compiled from.
+        setting: B_c and B_a.
+        options: how the device was put on.
+        params: device parameters.
+        chain: the fitted hinge chain of the frames.
+        gauss5: T(θ) of the profile mode (custom numeric ``skelex_support_gauss5``).
+        names: side ("r", "l") → the side's element names (prefix ``skelex_r_``, ...).
+        human_nq: the human's qpos size.
+        human_nv: the human's dof count.
+        device_dofs: (n,) the device's dofs, indices into qvel (all after human_nv).
+        coupling: the human's coupled coordinates.
+        base_in_sacrum_m: (2,) the frame bases in the sacrum frame (x, y) [m].
+        arm_lateral_m: side → the swing centre's lateral offset from its frame [m].
+    """
+
+    model: mujoco.MjModel
+    spec: mujoco.MjSpec
+    setting: DeviceSetting
+    options: ComposeOptions
+    params: SkelexParameters
+    chain: HingeChain
+    gauss5: Gauss5
+    names: dict[str, SideNames]
+    human_nq: int
+    human_nv: int
+    device_dofs: np.ndarray
+    coupling: CoupledCoordinates
+    base_in_sacrum_m: np.ndarray
+    arm_lateral_m: dict[str, float]
+
+    @property
+    def mode(self) -> SupportMode:
+        """How the support is made."""
+        return self.options.device.support_mode
+
+
+def flexion_pose(
+    model: mujoco.MjModel,
+    elevation_deg: float,
+    *,
+    plane_deg: float = 90.0,
+    sides: tuple[str, ...] = SIDES,
+    qpos: np.ndarray | None = None,
+) -> np.ndarray:
+    """A human qpos with the arms elevated, couplings applied.
+
+    Args:
+        model: the human (or composed) model.
+        elevation_deg: shoulder elevation, ``shoulder_elv`` [deg].
+        plane_deg: plane of elevation, ``elv_angle`` [deg]: 90 is flexion in the
+            sagittal plane, 0 abduction in the frontal plane, about 60 the scapular
+            plane (MoBL-ARMS convention).
+        sides: the arms to move.
+        qpos: (nq,) the rest of the pose; model.qpos0 by default.
+    """
+    out = np.array(model.qpos0 if qpos is None else qpos, dtype=float)
+    for side in sides:
+        out[model.jnt_qposadr[model.joint(side_name("elv_angle_r", side)).id]] = math.radians(
+            plane_deg
+        )
+        out[model.jnt_qposadr[model.joint(side_name("shoulder_elv_r", side)).id]] = math.radians(
+            elevation_deg
+        )
+    return CoupledCoordinates.from_model(model).apply(out)
+
+
+def _check_human(spec: mujoco.MjSpec) -> None:
+    missing = [
+        *(f"body {b}" for b in _REQUIRED_BODIES if spec.body(b) is None),
+        *(f"site {s}" for s in _REQUIRED_SITES if spec.site(s) is None),
+        *(f"joint {j}" for j in _REQUIRED_JOINTS if spec.joint(j) is None),
+    ]
+    if missing:
+        raise ModelError(
+            f"the human model lacks the device's attachments ({', '.join(missing)}); build "
+            f"it with exosim.model.human.build_human_spec, which adds the glenoid sites."
+        )
+    if spec.body(BELT) is not None:
+        raise ModelError("the human model already wears a device (body skelex_belt exists).")
+
+
+def _sacrum_points(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> np.ndarray:
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    sacrum = model.body("sacrum").id
+    R = data.xmat[sacrum].reshape(3, 3)
+    return R.T @ (data.site_xpos[model.site(site).id] - data.xpos[sacrum])
+
+
+def _placement(
+    human: mujoco.MjModel,
+    params: SkelexParameters,
+    device: DeviceOptions,
+    frame_lateral_m: float,
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Frame base (x, y) in the sacrum frame and each side's swing centre offset [m].
+
+    O_r(θ) comes from the standalone MJCF device in the same mode at the reference
+    setting, so that the frame is placed for the way it moves in that mode: bent by
+    the cable in mechanism mode, nearly unloaded in profile mode, where the cable
+    does not act.
+    """
+    standalone = build_device(REFERENCE_SETTING, options=device, params=params)
+    centre = solve_device(standalone, PLACEMENT_ANGLES_DEG).column("shoulder_centre_m")
+    offsets, lateral = [], {}
+    for side, sign in zip(SIDES, (1.0, -1.0), strict=True):
+        gh = np.array(
+            [
+                _sacrum_points(human, flexion_pose(human, a, sides=(side,)), f"glenoid_{side}")
+                for a in PLACEMENT_ANGLES_DEG
+            ]
+        )
+        offsets.append(gh[:, :2] - centre)
+        lateral[side] = float(np.mean(gh[:, 2])) - sign * frame_lateral_m
+    return np.mean(np.concatenate(offsets), axis=0), lateral
+
+
+def _cuff_in_humerus(human: mujoco.MjModel, side: str, ba_m: float) -> np.ndarray:
+    """The cuff point in the humerus frame: B_a from the GH centre towards the elbow."""
+    ulna = human.body(side_name("ulna_r", side)).id
+    elbow = human.joint(side_name("elbow_flexion_r", side)).id
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, human.body_quat[ulna])
+    elbow_centre = human.body_pos[ulna] + R.reshape(3, 3) @ human.jnt_pos[elbow]
+    return ba_m * elbow_centre / np.linalg.norm(elbow_centre)
+
+
+def _add_belt(spec: mujoco.MjSpec, pos: np.ndarray, belt: BeltStiffness) -> mujoco.MjsBody:
+    body = spec.body("sacrum").add_body(name=BELT, pos=[float(pos[0]), float(pos[1]), 0.0])
+    body.gravcomp = 1.0
+    axes = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}
+    stiffness = {
+        "yaw": belt.yaw_Nm_per_rad,
+        "roll": belt.roll_Nm_per_rad,
+        "pitch": belt.pitch_Nm_per_rad,
+    }
+    rotation_axis = {"yaw": "y", "roll": "x", "pitch": "z"}
+    for name in BELT_JOINTS:
+        slide = name in axes
+        joint = body.add_joint(
+            name=f"{BELT}_{name}",
+            type=mujoco.mjtJoint.mjJNT_SLIDE if slide else mujoco.mjtJoint.mjJNT_HINGE,
+            axis=list(axes[name if slide else rotation_axis[name]]),
+            stiffness=[belt.translation_N_per_m if slide else stiffness[name], 0.0, 0.0],
+            damping=[50.0 if slide else 5.0, 0.0, 0.0],  # chosen, simulation only
+        )
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    geom = body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.015, 0.04, 0.12], mass=0.5, rgba=[0.2, 0.2, 0.2, 1]
+    )  # chosen: a 0.5 kg back plate; gravcomp = 1 as for the whole device
+    geom.contype = 0
+    geom.conaffinity = 0
+    return body
+
+
+def build_composed(
+    setting: DeviceSetting,
+    options: ComposeOptions | None = None,
+    *,
+    params: SkelexParameters | None = None,
+    human_spec: mujoco.MjSpec | None = None,
+) -> ComposedModel:
+    """The human model wearing the device, compiled.
+
+    Args:
+        setting: B_c and B_a.
+        options: how the device is put on.
+        params: device parameters; the project's calibrated Skelex 360 by default.
+        human_spec: the human's uncompiled spec, changed in place (pass spec.copy()
+            to keep it); build_human_spec(options.human) by default (about 5 s).
+
+    Raises:
+        SettingError: B_c or B_a outside the device's range.
+        ModelError: the human model lacks the bodies, sites or joints the device
+            attaches to, or the device would move the human's coordinates.
+    """
+    options = options or ComposeOptions()
+    params = params if params is not None else load_parameters()
+    check_setting(setting, params)
+    spec = human_spec if human_spec is not None else build_human_spec(options.human)[0]
+    _check_human(spec)
+    with quiet_mujoco():
+        human = spec.compile()
+    base, lateral = _placement(human, params, options.device, options.frame_lateral_m)
+    if options.base_in_sacrum_m is not None:
+        base = np.asarray(options.base_in_sacrum_m, dtype=float)
+    chain, _ = fitted_frame(params, options.device.n_links)
+    gauss5 = profile_gauss5(setting, params)
+    belt = _add_belt(spec, base, options.belt)
+    names = {}
+    for side, sign in zip(SIDES, (1.0, -1.0), strict=True):
+        names[side] = add_device_side(
+            spec,
+            belt,
+            prefix=f"skelex_{side}_",
+            setting=setting,
+            params=params,
+            chain=chain,
+            mode=options.device.support_mode,
+            pos=(0.0, 0.0, sign * options.frame_lateral_m),
+            arm_lateral_m=lateral[side],
+        )
+        cuff = _cuff_in_humerus(human, side, setting.ba_m)
+        spec.add_equality(
+            name=f"skelex_{side}_cuff",
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=side_name("humerus_r", side),
+            name2=names[side].cuff_body,
+            data=[0.0, 0.0, 0.0, *cuff, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            solref=list(CUFF_SOLREF),
+        )
+    add_gauss5_numeric(spec, "skelex_support_gauss5", gauss5)
+    with quiet_mujoco():
+        model = spec.compile()
+    _check_layout(human, model)
+    return ComposedModel(
+        model=model,
+        spec=spec,
+        setting=setting,
+        options=options,
+        params=params,
+        chain=chain,
+        gauss5=gauss5,
+        names=names,
+        human_nq=human.nq,
+        human_nv=human.nv,
+        device_dofs=np.arange(human.nv, model.nv),
+        coupling=CoupledCoordinates.from_model(human),
+        base_in_sacrum_m=base,
+        arm_lateral_m=lateral,
+    )
+
+
+def _check_layout(human: mujoco.MjModel, model: mujoco.MjModel) -> None:
+    """Raise ModelError unless every human joint keeps its qpos and dof address."""
+    for j in range(human.njnt):
+        name = human.joint(j).name
+        k = model.joint(name).id
+        same = (
+            model.jnt_qposadr[k] == human.jnt_qposadr[j]
+            and model.jnt_dofadr[k] == human.jnt_dofadr[j]
+        )
+        if not same:
+            raise ModelError(
+                f"attaching the device moved the human joint {name!r} in qpos; the device "
+                f"must come after the human in the kinematic tree."
+            )
+    first = human.nv
+    device_bodies = {model.jnt_bodyid[j] for j in range(model.njnt) if model.jnt_dofadr[j] >= first}
+    belt = model.body(BELT).id
+    for body in device_bodies:
+        while body not in (0, belt):
+            body = model.body_parentid[body]
+        if body != belt:
+            raise ModelError("a dof after the human's does not belong to the device.")
+
+
+# -- equilibrium per frame ----------------------------------------------------------------
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (3,) of a rotation matrix [rad]."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, R.reshape(-1))
+    if quat[0] < 0.0:
+        quat = -quat
+    sin_half = float(np.linalg.norm(quat[1:]))
+    if sin_half < 1e-12:
+        return 2.0 * quat[1:]
+    return 2.0 * math.atan2(sin_half, quat[0]) * quat[1:] / sin_half
+
+
+class _Side:
+    """Indices of one side in the compiled composed model."""
+
+    def __init__(self, composed: ComposedModel, side: str) -> None:
+        model, names = composed.model, composed.names[side]
+        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
+
+        def dof(joint: str) -> int:
+            return column[int(model.jnt_dofadr[model.joint(joint).id])]
+
+        def qadr(joint: str) -> int:
+            return int(model.jnt_qposadr[model.joint(joint).id])
+
+        self.names = names
+        self.base = model.body(names.frame_base).id
+        self.shoulder = model.body(names.shoulder).id
+        self.shoulder_dof = dof(names.shoulder)
+        self.shoulder_q = qadr(names.shoulder)
+        self.hinge_q = np.array([qadr(h) for h in names.hinges])
+        swing, slide, ball = names.arm_joints
+        self.swing_q, self.slide_q, self.ball_q = qadr(swing), qadr(slide), qadr(ball)
+        self.swing_body = model.body(names.arm_swing).id
+        self.arm_link = model.body(names.arm_link).id
+        self.cuff = model.site(names.cuff).id
+        self.point = model.site(names.cable_point).id
+        self.anchor = model.site(names.cable_anchor).id
+        weld = model.equality(f"skelex_{side}_cuff").id
+        self.humerus = int(model.eq_obj1id[weld])
+        self.rel_pos = model.eq_data[weld][3:6].copy()
+        rel = np.zeros(9)
+        mujoco.mju_quat2Mat(rel, model.eq_data[weld][6:10])
+        self.rel_R = rel.reshape(3, 3)
+        self.glenoid = model.site(f"glenoid_{side}").id
+        self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
+
+    def target(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """The cuff's place on the humerus: point (3,) and orientation (3, 3), world."""
+        R_h = data.xmat[self.humerus].reshape(3, 3)
+        return data.xpos[self.humerus] + R_h @ self.rel_pos, R_h @ self.rel_R
+
+
+class _ComposedProblem(StaticsProblem):
+    """The device's coordinates with the human's held: springs, profile torques, the
+    cuff welds (3 translations, 3 rotations each) and, in mechanism mode, the cables."""
+
+    def __init__(self, composed: ComposedModel) -> None:
+        self.model = composed.model
+        self.data = mujoco.MjData(self.model)
+        self.dofs = composed.device_dofs
+        self.mechanism = composed.mode is SupportMode.MECHANISM
+        self.sides = [_Side(composed, side) for side in SIDES]
+        self.one_sided = np.array([False] * 12 + [True] * (2 * self.mechanism))
+        self.springs = joint_springs(self.model, self.dofs)
+        column = {int(dof): i for i, dof in enumerate(self.dofs)}
+        self.belt_columns = np.array(
+            [
+                column[int(self.model.jnt_dofadr[self.model.joint(f"{BELT}_{j}").id])]
+                for j in BELT_JOINTS
+            ]
+        )
+        self.gauss5 = composed.gauss5
+        self.cable_length = composed.params.cable_length_m
+
+    def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
+        model, data, dofs = self.model, self.data, self.dofs
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        force = self.springs(qpos)
+        values, gradients = [], []
+        for side in self.sides:
+            if not self.mechanism:
+                theta = shoulder_angle_rad(data, side.base, side.shoulder)
+                force[side.shoulder_dof] += float(self.gauss5.torque_Nm(math.degrees(theta)))
+            point, R_target = side.target(data)
+            jp, jr = site_jacobians(model, data, side.cuff, dofs)
+            R_cuff = data.site_xmat[side.cuff].reshape(3, 3)
+            values += [data.site_xpos[side.cuff] - point]
+            values += [R_target @ _rotation_vector(R_target.T @ R_cuff)]
+            gradients += [jp, jr]
+        value, gradient = np.concatenate(values), np.vstack(gradients)
+        force_jacobian = gradient
+        if self.mechanism:
+            rows = [cable_row(model, data, s.point, s.anchor, dofs) for s in self.sides]
+            value = np.concatenate([value, [length - self.cable_length for length, _ in rows]])
+            cable = np.array([g for _, g in rows])
+            gradient = np.vstack([gradient, cable])
+            force_jacobian = np.vstack([force_jacobian, -cable])
+        return ConstraintRows(force, value, gradient, force_jacobian)
+
+
+class FrameStatus(enum.Enum):
+    """What became of a frame's equilibrium."""
+
+    CONVERGED = "converged"
+    NOT_CONVERGED = "not converged"
+    CUFF_UNREACHABLE = "cuff cannot reach the arm"
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameEquilibrium:
+    """The device's static equilibrium at one human pose. Sides are (right, left).
+
+    Wrenches are the device's on the human, world frame: force [N] then moment [N·m]
+    about the point given beside them.
+
+    Attributes:
+        flag: converged, not converged, or converged with the cuff out of reach.
+        message: why the frame is flagged; empty when it is not.
+        status: the static solve's status (iterations, residual, violation).
+        device_qpos: (nq − human_nq,) the device's coordinates.
+        shoulder_angle_deg: (2,) shoulder element angle θ in the device's frame [deg].
+        in_device_range: (2,) θ within the device's range (20°–200°, params.toml).
+        swing_deg: (2,) the arm link's swing out of the device's plane [deg].
+        link_extension_m: (2,) the arm link's telescopic extension beyond B_a [m].
+        hinge_angles_rad: (2, N) frame hinge angles [rad].
+        belt_displacement: (6,) the belt's joints (x, y, z [m], yaw, roll, pitch [rad]).
+        cable_force_N: (2,) cable tension [N]; 0 when slack or in profile mode.
+        cable_slack: (2,) the cable is slack (mechanism mode).
+        cuff_point_m: (2, 3) the cuff, world [m].
+        cuff_wrench: (2, 6) the device's wrench on each humerus about its cuff point.
+        belt_point_m: (3,) the belt's origin, world [m].
+        belt_wrench: (6,) the device's wrench on the sacrum about the belt's origin.
+        glenoid_m: (2, 3) the glenohumeral centres, world [m].
+        shoulder_centre_m: (2, 3) the device's shoulder centres O_r, world [m].
+        shoulder_moment_Nm: (2, 3) the cuff wrench's moment about the glenohumeral
+            centre, world [N·m].
+        elevation_moment_Nm: (2,) its component along the shoulder_elv joint axis: the
+            support about the shoulder elevation axis [N·m], positive raising the arm.
+        device_torque_Nm: (2,) the cuff force's moment about the shoulder element's
+            hinge axis (through O_r, the device's lateral axis) [N·m]: the support torque
+            as the device makes it, T(θ) itself in profile mode (the element's balance).
+        elastic_energy_J: energy in the frame hinges and belt springs [J].
+        multipliers: (m,) the closures' multipliers (warm start).
+        active: (m,) the closures' active set.
+        seconds: wall time of the frame's solve [s].
+    """
+
+    flag: FrameStatus
+    message: str
+    status: StaticsStatus
+    device_qpos: np.ndarray
+    shoulder_angle_deg: np.ndarray
+    in_device_range: np.ndarray
+    swing_deg: np.ndarray
+    link_extension_m: np.ndarray
+    hinge_angles_rad: np.ndarray
+    belt_displacement: np.ndarray
+    cable_force_N: np.ndarray
+    cable_slack: np.ndarray
+    cuff_point_m: np.ndarray
+    cuff_wrench: np.ndarray
+    belt_point_m: np.ndarray
+    belt_wrench: np.ndarray
+    glenoid_m: np.ndarray
+    shoulder_centre_m: np.ndarray
+    shoulder_moment_Nm: np.ndarray
+    elevation_moment_Nm: np.ndarray
+    device_torque_Nm: np.ndarray
+    elastic_energy_J: float
+    multipliers: np.ndarray
+    active: np.ndarray
+    seconds: float
+
+    @property
+    def converged(self) -> bool:
+        """The static solve converged (the cuff may still be flagged out of reach)."""
+        return self.status.converged
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Equilibria along a sequence of human poses.
+
+    Attributes:
+        frames: (n_frames,) one equilibrium per pose.
+    """
+
+    frames: tuple[FrameEquilibrium, ...]
+
+    def column(self, name: str) -> np.ndarray:
+        """One FrameEquilibrium field over the frames, (n_frames, ...)."""
+        return np.array([getattr(frame, name) for frame in self.frames])
+
+    @property
+    def converged(self) -> np.ndarray:
+        """(n_frames,) each frame's solve converged."""
+        return np.array([frame.converged for frame in self.frames])
+
+    @property
+    def flagged(self) -> np.ndarray:
+        """(n_frames,) frames not cleanly converged (not converged or cuff out of reach)."""
+        return np.array([frame.flag is not FrameStatus.CONVERGED for frame in self.frames])
+
+    @property
+    def cuff_wrench(self) -> np.ndarray:
+        """(n_frames, 2, 6) the device's wrench on the humeri about the cuff points."""
+        return self.column("cuff_wrench")
+
+    @property
+    def belt_wrench(self) -> np.ndarray:
+        """(n_frames, 6) the device's wrench on the sacrum about the belt's origin."""
+        return self.column("belt_wrench")
+
+
+def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.ndarray):
+    """A closed configuration to start from: each frame bent as the analytic device bends
+    it at the shoulder angle the arm gives, the arm link pointed at the cuff's place."""
+    model, data, params = composed.model, problem.data, composed.params
+    analytic = SkelexChain(params)
+    lo, hi = params.angle_range_rad
+    offset = params.shoulder_centre_in_top_frame_m
+    n = params.n_elements
+    q = np.concatenate([human_qpos, model.qpos0[composed.human_nq :]])
+    multipliers = np.zeros(problem.one_sided.size)
+    active = np.ones(problem.one_sided.size, dtype=bool)
+    for _ in range(2):  # bending the frame moves the swing centre: close twice
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for k, side in enumerate(problem.sides):
+            R_D = data.xmat[side.base].reshape(3, 3)
+            point, _ = side.target(data)
+            v = R_D.T @ (point - data.xpos[side.swing_body])
+            reach = float(np.linalg.norm(v))
+            theta = math.atan2(v[0], -v[1])
+            swing = math.asin(max(-1.0, min(1.0, -v[2] / reach)))
+            if problem.mechanism:
+                state = analytic.solve(composed.setting, min(max(theta, lo), hi))
+                chain_eq = composed.chain.equilibrium(
+                    state.unknowns[n : n + 2], load_offset_m=offset
+                )
+                angles = chain_eq.angles_rad
+                support, cable = state.support_force_N, state.cable_force_N
+                active[12 + k] = not state.cable_slack
+                multipliers[12 + k] = cable
+            else:
+                angles = composed.chain.rest_angles_rad
+                support = float(problem.gauss5.torque_Nm(math.degrees(theta))) / reach
+            q[side.hinge_q] = angles
+            q[side.shoulder_q] = theta - float(np.sum(angles - composed.chain.rest_angles_rad))
+            q[side.swing_q] = swing
+            q[side.slide_q] = reach - composed.setting.ba_m
+            normal = R_D @ np.array([math.cos(theta), math.sin(theta), 0.0])
+            multipliers[6 * k : 6 * k + 3] = -support / max(math.cos(swing), 0.2) * normal
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    for side in problem.sides:
+        _, R_target = side.target(data)
+        R_ball = data.xmat[side.arm_link].reshape(3, 3).T @ R_target
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R_ball.reshape(-1))
+        q[side.ball_q : side.ball_q + 4] = quat
+    return q, multipliers, active
+
+
+def _frame(
+    composed: ComposedModel, problem: _ComposedProblem, solution, seconds: float
+) -> FrameEquilibrium:
+    model, data, params = composed.model, problem.data, composed.params
+    q = solution.qpos
+    problem.evaluate(q)  # leaves problem.data at the solution
+    lam, active = solution.multipliers, solution.active
+    lo, hi = params.angle_range_rad
+    theta, swing, extension, hinges, tension, slack = [], [], [], [], [], []
+    cuff_point, cuff_wrench, glenoid, moment, elevation, device = [], [], [], [], [], []
+    centres = []
+    for k, side in enumerate(problem.sides):
+        theta.append(shoulder_angle_rad(data, side.base, side.shoulder))
+        swing.append(float(q[side.swing_q]))
+        extension.append(float(q[side.slide_q]))
+        hinges.append(q[side.hinge_q])
+        taut = bool(problem.mechanism and active[12 + k])
+        tension.append(float(lam[12 + k]) if taut else 0.0)
+        slack.append(problem.mechanism and not taut)
+        force, torque = -lam[6 * k : 6 * k + 3], -lam[6 * k + 3 : 6 * k + 6]
+        point = data.site_xpos[side.cuff].copy()
+        centre = data.site_xpos[side.glenoid].copy()
+        about_gh = np.cross(point - centre, force) + torque
+        cuff_point.append(point)
+        cuff_wrench.append(np.concatenate([force, torque]))
+        glenoid.append(centre)
+        moment.append(about_gh)
+        elevation.append(float(about_gh @ data.xaxis[side.elevation_joint]))
+        hinge_axis = data.xmat[side.base].reshape(3, 3)[:, 2]
+        centres.append(data.xpos[side.shoulder].copy())
+        lever = point - data.xpos[side.shoulder]
+        device.append(float((np.cross(lever, force) + torque) @ hinge_axis))
+    # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
+    belt = model.body(BELT).id
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jacBody(model, data, jacp, jacr, belt)
+    columns = composed.device_dofs[problem.belt_columns]
+    J_belt = np.vstack([jacp[:, columns], jacr[:, columns]])
+    on_belt = np.linalg.solve(J_belt.T, problem.springs(q)[problem.belt_columns])
+    belt_q = np.array([q[model.jnt_qposadr[model.joint(f"{BELT}_{j}").id]] for j in BELT_JOINTS])
+    joints = [f"{BELT}_{j}" for j in BELT_JOINTS] + [
+        h for side in problem.sides for h in side.names.hinges
+    ]
+    flag, message = FrameStatus.CONVERGED, ""
+    travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
+    if not solution.status.converged:
+        flag, message = FrameStatus.NOT_CONVERGED, solution.status.message
+    else:
+        for side, ext, sw in zip(SIDES, extension, swing, strict=True):
+            if abs(ext) > travel or abs(math.degrees(sw)) > most_swing:
+                flag = FrameStatus.CUFF_UNREACHABLE
+                message = (
+                    f"the {side} cuff cannot reach the arm: the arm link would extend "
+                    f"{ext * 1000:+.0f} mm (travel ±{travel * 1000:.0f} mm) and swing "
+                    f"{math.degrees(sw):+.0f}° (at most ±{most_swing:.0f}°)"
+                )
+                break
+    return FrameEquilibrium(
+        flag=flag,
+        message=message,
+        status=solution.status,
+        device_qpos=q[composed.human_nq :].copy(),
+        shoulder_angle_deg=np.degrees(theta),
+        in_device_range=np.array([lo - 1e-9 <= t <= hi + 1e-9 for t in theta]),
+        swing_deg=np.degrees(swing),
+        link_extension_m=np.array(extension),
+        hinge_angles_rad=np.array(hinges),
+        belt_displacement=belt_q,
+        cable_force_N=np.array(tension),
+        cable_slack=np.array(slack),
+        cuff_point_m=np.array(cuff_point),
+        cuff_wrench=np.array(cuff_wrench),
+        belt_point_m=data.xpos[belt].copy(),
+        belt_wrench=-on_belt,
+        glenoid_m=np.array(glenoid),
+        shoulder_centre_m=np.array(centres),
+        shoulder_moment_Nm=np.array(moment),
+        elevation_moment_Nm=np.array(elevation),
+        device_torque_Nm=np.array(device),
+        elastic_energy_J=spring_energy_J(model, q, joints),
+        multipliers=lam.copy(),
+        active=active.copy(),
+        seconds=seconds,
+    )
+
+
+def solve_frames(
+    composed: ComposedModel, human_qpos: npt.ArrayLike, *, warm_start: bool = True
+) -> Trajectory:
+    """The device's static equilibrium at each human pose, in order.
+
+    Every human coordinate is prescribed (couplings applied); the device's are solved.
+    Each frame starts from the previous frame's equilibrium (warm_start) or, for the
+    first frame and after a failure, from a closed configuration built from the
+    analytic device; a frame that does not converge is retried from that and, if it
+    still fails, kept with flag NOT_CONVERGED. Nothing is raised for a frame.
+
+    Args:
+        composed: the human wearing the device.
+        human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
+        warm_start: start each frame from the last.
+
+    Raises:
+        SettingError: the poses have the wrong shape or are not finite.
+    """
+    poses = np.asarray(human_qpos, dtype=float)
+    if poses.ndim == 1:
+        poses = poses[None]
+    if poses.ndim != 2 or poses.shape[1] != composed.human_nq:
+        raise SettingError(
+            f"human poses must have shape (n_frames, {composed.human_nq}), got shape "
+            f"{np.shape(human_qpos)}; give the human model's qpos per frame."
+        )
+    if not np.all(np.isfinite(poses)):
+        raise SettingError("a human pose is not finite; fill or drop the frame first.")
+    poses = composed.coupling.apply(poses)
+    problem = _ComposedProblem(composed)
+    frames: list[FrameEquilibrium] = []
+    for pose in poses:
+        started = time.perf_counter()
+        starts = []
+        if warm_start and frames and frames[-1].converged:
+            last = frames[-1]
+            starts.append((np.concatenate([pose, last.device_qpos]), last.multipliers, last.active))
+        starts.append(None)
+        for start in starts:
+            q, multipliers, active = start if start is not None else _guess(composed, problem, pose)
+            solution = solve_statics(problem, q, multipliers, active)
+            if solution.status.converged:
+                break
+        frames.append(_frame(composed, problem, solution, time.perf_counter() - started))
+    return Trajectory(tuple(frames))
+
+
+# -- export ---------------------------------------------------------------------------------
+
+
+def export_composed(
+    out_xml: Path | str,
+    options: ComposeOptions | None = None,
+    setting: DeviceSetting = REFERENCE_SETTING,
+    *,
+    params: SkelexParameters | None = None,
+    human_spec: mujoco.MjSpec | None = None,
+) -> mujoco.MjModel:
+    """Write the human wearing the device as one MJCF, its meshes beside it.
+
+    As exosim.model.export.export_human: full-precision inertials, assets in
+    ``NAME_assets``, everything written to temporary names and renamed at the end.
+    Returns the model compiled from the written file. human_spec as in build_composed.
+
+    Raises:
+        ModelError: the name does not end in .xml, the folder does not exist, or the
+            written file does not compile.
+        SettingError: B_c or B_a outside the device's range.
+    """
+    out_xml = Path(out_xml)
+    if out_xml.suffix.lower() != ".xml":
+        raise ModelError(f"{out_xml} does not end in .xml; give an MJCF file name such as exo.xml")
+    if not out_xml.parent.is_dir():
+        raise ModelError(f"the folder {out_xml.parent} does not exist; create it first")
+    composed = build_composed(setting, options, params=params, human_spec=human_spec)
+    spec = composed.spec
+    with quiet_mujoco():
+        xml = spec.to_xml()
+    assets = assets_dir_for(out_xml)
+    root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
+    write_full_precision_inertials(root, composed.model)
+    staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
+    try:
+        copy_assets(root, Path(spec.meshdir), staging / assets.name)
+        staged_xml = staging / out_xml.name
+        staged_xml.write_text(ET.tostring(root, encoding="unicode") + "\n")
+        try:
+            with quiet_mujoco():
+                reloaded = mujoco.MjModel.from_xml_path(str(staged_xml))
+        except ValueError as exc:
+            raise ModelError(f"the exported model does not compile: {exc}") from None
+        if assets.exists():
+            shutil.rmtree(assets)
+        os.replace(staging / assets.name, assets)
+        os.replace(staged_xml, out_xml)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return reloaded

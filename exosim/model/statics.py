@@ -1,0 +1,308 @@
+"""Static equilibrium of a MuJoCo mechanism with rigid closures (Newton on the KKT system).
+
+MuJoCo's constraints are soft, with a stiffness per unit of effective mass (solref is a
+time constant), so the closures of a light mechanism (a cable, a cuff weld) would
+stretch by an amount its chosen masses set. These statics take the model's joints,
+springs and geometry from the compiled MJCF and enforce the closures rigidly with
+Lagrange multipliers, the limit MuJoCo's soft constraints tend to:
+
+    force(q) + Σ_k J_f,k(q)ᵀ λ_k = 0        on the solved coordinates,
+    g_k(q) = 0                              for the active closures,
+
+force(q) being what acts without the closures (springs, applied torques), J_f,k the
+direction a multiplier acts in (the closure's gradient for a reaction, its negative
+for a cable's tension) and one-sided closures (cables: g ≤ 0, λ ≥ 0) in an active
+set. A problem (StaticsProblem) supplies the evaluation; exosim.model.device and
+exosim.model.compose define theirs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from exosim.errors import ModelError
+
+__all__ = [
+    "ConstraintRows",
+    "StaticsProblem",
+    "StaticsSolution",
+    "StaticsStatus",
+    "cable_row",
+    "joint_springs",
+    "site_jacobians",
+    "solve_statics",
+    "spring_energy_J",
+]
+
+_FD_STEP = 1e-7  # finite-difference step of the stiffness [rad or m]
+_SPRUNG_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+@dataclasses.dataclass(frozen=True)
+class StaticsStatus:
+    """Outcome of a static solve.
+
+    Attributes:
+        converged: force residual and closure violation below their tolerances, with
+            every one-sided constraint (cable) taut and pulling or slack and short.
+        iterations: Newton steps taken, over all active-set passes.
+        residual: max |Σ generalized force| on the solved coordinates [N or N·m].
+        violation: max |closure residual| of the active constraints [m or rad].
+        message: why it did not converge; empty when it did.
+    """
+
+    converged: bool
+    iterations: int
+    residual: float
+    violation: float
+    message: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstraintRows:
+    """A statics problem evaluated at one configuration (n coordinates, m constraints).
+
+    Attributes:
+        force: (n,) generalized force on the solved coordinates without the
+            constraints: springs, applied torques [N or N·m].
+        value: (m,) constraint residuals g(q) [m or rad]; a one-sided one is g ≤ 0.
+        gradient: (m, n) ∂g/∂q.
+        force_jacobian: (m, n): multiplier λ_k adds force_jacobian[k]·λ_k to the force
+            (the gradient for a reaction, its negative for a cable's tension λ ≥ 0).
+    """
+
+    force: np.ndarray
+    value: np.ndarray
+    gradient: np.ndarray
+    force_jacobian: np.ndarray
+
+
+class StaticsProblem(Protocol):
+    """What solve_statics needs: a model, the coordinates solved, and an evaluation.
+
+    Attributes:
+        model: the compiled model (its qpos layout; mj_integratePos moves along dofs).
+        dofs: (n,) indices into qvel of the solved coordinates; the others are held.
+        one_sided: (m,) True for a constraint that only pulls (a cable).
+    """
+
+    model: mujoco.MjModel
+    dofs: np.ndarray
+    one_sided: np.ndarray
+
+    def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
+        """The forces and closures at configuration qpos (nq,)."""
+        ...
+
+
+@dataclasses.dataclass(frozen=True)
+class StaticsSolution:
+    """Configuration, multipliers (m,), active set (m,) and status of a static solve."""
+
+    qpos: np.ndarray
+    multipliers: np.ndarray
+    active: np.ndarray
+    status: StaticsStatus
+
+
+def _moved(model: mujoco.MjModel, qpos: np.ndarray, dofs: np.ndarray, step: np.ndarray):
+    velocity = np.zeros(model.nv)
+    velocity[dofs] = step
+    out = qpos.copy()
+    mujoco.mj_integratePos(model, out, velocity, 1.0)
+    return out
+
+
+def solve_statics(
+    problem: StaticsProblem,
+    qpos: np.ndarray,
+    multipliers: np.ndarray,
+    active: np.ndarray,
+    *,
+    force_tol: float = 1e-8,
+    closure_tol: float = 1e-10,
+    max_iterations: int = 40,
+    max_step: float = 0.2,
+) -> StaticsSolution:
+    """Static equilibrium with rigid closures: Newton on the KKT system.
+
+    Solves force(q) + Σ force_jacobian_kᵀ λ_k = 0 and g_k(q) = 0 for the active
+    constraints, with the stiffness ∂/∂q by forward differences and the closure
+    rows from the analytic gradients; backtracking on the scaled residual. A
+    one-sided constraint is released when its multiplier turns negative (the cable
+    would push) and taken up when its residual turns positive (the cable would be
+    longer than L_c), and the solve repeats.
+
+    Args:
+        problem: model, solved coordinates, and evaluation.
+        qpos: (nq,) starting configuration; the coordinates not solved are held.
+        multipliers: (m,) starting multipliers.
+        active: (m,) starting active set (two-sided constraints are always active).
+        force_tol: tolerance on the force residual [N or N·m].
+        closure_tol: tolerance on the closure violation [m or rad].
+        max_iterations: Newton steps per active-set pass.
+        max_step: largest change of one coordinate in one step [rad or m].
+
+    Returns:
+        The solution and its status; never raises for non-convergence.
+    """
+    dofs = np.asarray(problem.dofs)
+    one_sided = np.asarray(problem.one_sided, dtype=bool)
+    active = np.asarray(active, dtype=bool) | ~one_sided
+    lam = np.where(active, np.asarray(multipliers, dtype=float), 0.0)
+    q = np.array(qpos, dtype=float)
+    n = dofs.size
+    total = 0
+    status = StaticsStatus(False, 0, math.inf, math.inf, "no iteration")
+    for _ in range(4):  # active-set passes
+        q, lam, status, steps = _newton(
+            problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step
+        )
+        total += steps
+        if not status.converged:
+            break
+        rows = problem.evaluate(q)
+        release = one_sided & active & (lam < 0.0)
+        take_up = one_sided & ~active & (rows.value > closure_tol)
+        if not (release.any() or take_up.any()):
+            break
+        active = (active & ~release) | take_up
+        lam = np.where(active, lam, 0.0)
+    else:
+        status = dataclasses.replace(
+            status, converged=False, message="the cable kept switching between taut and slack"
+        )
+    return StaticsSolution(q, lam, active, dataclasses.replace(status, iterations=total))
+
+
+def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step):
+    model, dofs = problem.model, np.asarray(problem.dofs)
+    rows_on = np.flatnonzero(active)
+    length_scale = 1e-3  # a closure error of 1 mm weighs like 1 N of force residual
+
+    def residual(rows: ConstraintRows, lam_on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r1 = rows.force + rows.force_jacobian[rows_on].T @ lam_on
+        return r1, rows.value[rows_on]
+
+    def merit(r1, r2) -> float:
+        return float(np.sum(r1**2) + np.sum((r2 / length_scale) ** 2))
+
+    lam_on = lam[rows_on].copy()
+    rows = problem.evaluate(q)
+    r1, r2 = residual(rows, lam_on)
+    for iteration in range(max_iterations + 1):
+        res, viol = float(np.max(np.abs(r1), initial=0.0)), float(np.max(np.abs(r2), initial=0.0))
+        if not (np.isfinite(res) and np.isfinite(viol)):
+            break
+        if res < force_tol and viol < closure_tol:
+            lam = lam.copy()
+            lam[rows_on] = lam_on
+            return q, lam, StaticsStatus(True, iteration, res, viol), iteration
+        if iteration == max_iterations:
+            break
+        stiffness = np.empty((n, n))
+        for j in range(n):
+            step = np.zeros(n)
+            step[j] = _FD_STEP
+            r1_j, _ = residual(problem.evaluate(_moved(model, q, dofs, step)), lam_on)
+            stiffness[:, j] = (r1_j - r1) / _FD_STEP
+        m = rows_on.size
+        kkt = np.zeros((n + m, n + m))
+        kkt[:n, :n] = stiffness
+        kkt[:n, n:] = rows.force_jacobian[rows_on].T
+        kkt[n:, :n] = rows.gradient[rows_on]
+        rhs = -np.concatenate([r1, r2])
+        try:
+            delta = np.linalg.solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            delta = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+        dq, dlam = delta[:n], delta[n:]
+        alpha = min(1.0, max_step / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+        current = merit(r1, r2)
+        for _ in range(30):
+            q_try = _moved(model, q, dofs, alpha * dq)
+            rows_try = problem.evaluate(q_try)
+            r1_try, r2_try = residual(rows_try, lam_on + alpha * dlam)
+            if merit(r1_try, r2_try) < current * (1 - 1e-4 * alpha):
+                break
+            alpha /= 2
+        else:
+            break
+        q, lam_on, rows, r1, r2 = q_try, lam_on + alpha * dlam, rows_try, r1_try, r2_try
+    lam = lam.copy()
+    lam[rows_on] = lam_on
+    res = float(np.max(np.abs(r1), initial=0.0))
+    viol = float(np.max(np.abs(r2), initial=0.0))
+    message = (
+        f"no static equilibrium after {iteration} Newton steps (force residual {res:.1e}, "
+        f"closure violation {viol:.1e})"
+    )
+    return q, lam, StaticsStatus(False, iteration, res, viol, message), iteration
+
+
+def joint_springs(model: mujoco.MjModel, dofs: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """Spring force −k(q − q_spring) on the hinge and slide dofs among `dofs`, (n,).
+
+    Read from the compiled model (jnt_stiffness, qpos_spring): what mj_passive puts in
+    qfrc_spring for joint springs.
+    """
+    dofs = np.asarray(dofs)
+    position = {int(model.jnt_dofadr[j]): j for j in range(model.njnt)}
+    columns, qadr, stiffness, spring = [], [], [], []
+    for column, dof in enumerate(dofs):
+        joint = position.get(int(dof))
+        if joint is None or model.jnt_stiffness[joint] == 0.0:
+            continue
+        if model.jnt_type[joint] not in _SPRUNG_JOINTS:
+            raise ModelError(
+                f"joint {model.joint(joint).name!r} has a spring but is not a hinge or slide; "
+                f"the device statics support hinge and slide springs only."
+            )
+        columns.append(column)
+        qadr.append(int(model.jnt_qposadr[joint]))
+        stiffness.append(float(model.jnt_stiffness[joint]))
+        spring.append(float(model.qpos_spring[model.jnt_qposadr[joint]]))
+    columns, qadr = np.array(columns, dtype=int), np.array(qadr, dtype=int)
+    stiffness, spring = np.array(stiffness), np.array(spring)
+
+    def force(qpos: np.ndarray) -> np.ndarray:
+        out = np.zeros(dofs.size)
+        out[columns] = -stiffness * (qpos[qadr] - spring)
+        return out
+
+    return force
+
+
+def spring_energy_J(model: mujoco.MjModel, qpos: np.ndarray, joints: Sequence[str]) -> float:
+    """½Σk(q − q_spring)² over the named hinge or slide joints [J]."""
+    total = 0.0
+    for name in joints:
+        j = model.joint(name).id
+        strain = qpos[model.jnt_qposadr[j]] - model.qpos_spring[model.jnt_qposadr[j]]
+        total += 0.5 * float(model.jnt_stiffness[j]) * float(strain) ** 2
+    return total
+
+
+def site_jacobians(model, data, site: int, dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Translational and rotational Jacobians (3, n) of a site on the columns `dofs`."""
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp, jacr, site)
+    return jacp[:, dofs], jacr[:, dofs]
+
+
+def cable_row(model, data, point: int, anchor: int, dofs) -> tuple[float, np.ndarray]:
+    """Length [m] of the straight two-site cable and its gradient (n,) on `dofs`.
+
+    The MJCF tendon runs straight between these two sites, so this is ten_length.
+    """
+    jp, _ = site_jacobians(model, data, point, dofs)
+    ja, _ = site_jacobians(model, data, anchor, dofs)
+    span = data.site_xpos[point] - data.site_xpos[anchor]
+    length = float(np.linalg.norm(span))
+    return length, (span / length) @ (jp - ja)
