@@ -112,7 +112,13 @@ def _parser() -> argparse.ArgumentParser:
     trial.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm]")
     trial.add_argument("--ba-mm", type=float, default=160.0, help="support arm B_a [mm]")
     trial.add_argument("--criterion", choices=[c.value for c in Criterion], default="poly3")
-    trial.add_argument("--support-mode", choices=[m.value for m in SupportMode], default="ideal")
+    trial.add_argument(
+        "--support-mode",
+        choices=[m.value for m in SupportMode],
+        default="profile",
+        help="profile (the study's: T(θ) at the worn device's shoulder hinge), mechanism "
+        "(cable and frame), ideal (T(θ) about the shoulder elevation)",
+    )
     trial.add_argument(
         "--support-profile", type=Path, default=None, help="T(θ) as gauss5.json (ideal mode)"
     )

@@ -9,6 +9,12 @@ relative reduction 100·(|Free| − |Exo|)/|Free|, components by absolute value 
 study's way, its section 3.2).
 
 Support modes:
+- ``profile`` (the study's method) and ``mechanism``: the device is worn
+  (`exosim.model.compose`): per frame its static equilibrium on the prescribed human
+  pose gives its wrench on each upper arm at the cuff and on the sacrum at the belt,
+  and those loads enter the inverse dynamics. In ``profile`` the five-term Gaussian
+  T(θ) acts at the shoulder-element hinge; in ``mechanism`` the cable and the
+  fitted back frame make the support.
 - ``ideal``: T(θ) about each shoulder's elevation coordinate, θ the elevation in
   degrees held inside the device's range 20°–200° (below 20° the device rests on
   its mechanical stop, paper section 3.1). T is the device model's five-term
@@ -25,12 +31,17 @@ from pathlib import Path
 import numpy as np
 
 from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condition
+from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings
 from exosim.errors import SettingError, TrialError
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel
+from exosim.model.compose import ComposeOptions, build_composed, solve_frames
+from exosim.model.device import DeviceOptions
+from exosim.model.device import SupportMode as DeviceSupportMode
+from exosim.model.myoarm import side_name
 
 __all__ = [
     "SIDE_PREFIX",
@@ -38,6 +49,7 @@ __all__ = [
     "SupportMode",
     "TrialSettings",
     "compare",
+    "device_loads",
     "free_condition",
     "summary",
     "support_torque",
@@ -51,6 +63,8 @@ GH_COMPONENTS = ("infero_superior", "antero_posterior", "distraction")
 class SupportMode(enum.Enum):
     """How the device's support reaches the body."""
 
+    PROFILE = "profile"
+    MECHANISM = "mechanism"
     IDEAL = "ideal"
 
 
@@ -69,7 +83,7 @@ class TrialSettings:
 
     bc_mm: float = 35.0
     ba_mm: float = 160.0
-    support_mode: SupportMode = SupportMode.IDEAL
+    support_mode: SupportMode = SupportMode.PROFILE
     criterion: Criterion = Criterion.POLY3
     stability: bool = True
     window_s: tuple[float, float] | None = None
@@ -77,6 +91,10 @@ class TrialSettings:
 
     def __post_init__(self) -> None:
         DeviceSetting.from_mm(self.bc_mm, self.ba_mm)  # raises SettingError out of range
+        if self.support_profile is not None and self.support_mode is not SupportMode.IDEAL:
+            raise SettingError(
+                "--support-profile sets T(θ) of the ideal mode; use --support-mode ideal with it."
+            )
         if self.window_s is not None and not self.window_s[0] < self.window_s[1]:
             raise SettingError(
                 f"The window {self.window_s[0]}–{self.window_s[1]} s is empty; give START < END."
@@ -94,6 +112,7 @@ class ComparisonResult:
     exo: ConditionResult
     window: np.ndarray  # (n,) frames inside the window
     sides: tuple[str, ...]
+    device_flagged: np.ndarray | None = None  # (n,) device equilibrium not clean (worn modes)
 
 
 def support_torque(settings: TrialSettings) -> Gauss5:
@@ -163,11 +182,16 @@ def compare(
                 f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
             )
     free = free if free is not None else free_condition(human, kinematics, settings)
-    fit = support_torque(settings)
-    low, high = DEVICE_RANGE_DEG
-    ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
-    exo = analyse_condition(human, *motion, settings=_recruitment(settings), ideal=ideal)
+    device_flagged = None
+    if settings.support_mode is SupportMode.IDEAL:
+        fit = support_torque(settings)
+        low, high = DEVICE_RANGE_DEG
+        ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
+        exo = analyse_condition(human, *motion, settings=_recruitment(settings), ideal=ideal)
+    else:
+        wrenches, device_flagged = device_loads(human, kinematics, settings)
+        exo = analyse_condition(human, *motion, settings=_recruitment(settings), wrenches=wrenches)
     return ComparisonResult(
         name=name,
         settings=settings,
@@ -176,7 +200,44 @@ def compare(
         exo=exo,
         window=window,
         sides=sides,
+        device_flagged=device_flagged,
     )
+
+
+def device_loads(
+    human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings
+) -> tuple[tuple[BodyWrench, ...], np.ndarray]:
+    """The worn device's wrenches on the humeri (cuffs) and the sacrum (belt), per frame.
+
+    Returns:
+        The three wrenches, and (n,) True where the device's equilibrium is flagged.
+    """
+    options = ComposeOptions(
+        device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
+        human=human.options,
+    )
+    composed = build_composed(DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), options)
+    trajectory = solve_frames(composed, kinematics.qpos)
+    cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
+    cuffs = trajectory.cuff_wrench  # (n, 2, 6)
+    belt = trajectory.belt_wrench  # (n, 6)
+    cuff_wrenches = [
+        BodyWrench(
+            body=side_name("humerus_r", side),
+            force_N=cuffs[:, i, :3],
+            torque_Nm=cuffs[:, i, 3:],
+            point_m=cuff_points[:, i],
+        )
+        for i, side in enumerate(("r", "l"))
+    ]
+    belt_wrench = BodyWrench(
+        body="sacrum",
+        force_N=belt[:, :3],
+        torque_Nm=belt[:, 3:],
+        point_m=trajectory.column("belt_point_m"),
+    )
+    wrenches = (*cuff_wrenches, belt_wrench)
+    return wrenches, trajectory.flagged
 
 
 def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
@@ -228,6 +289,8 @@ def summary(result: ComparisonResult) -> dict:
         "free": int(result.free.flagged[w].sum()),
         "exo": int(result.exo.flagged[w].sum()),
     }
+    if result.device_flagged is not None:
+        out["flagged_frames"]["device"] = int(result.device_flagged[w].sum())
     out["reserve_max_Nm"] = {
         "free": float(np.abs(result.free.reserves_Nm[w]).max()),
         "exo": float(np.abs(result.exo.reserves_Nm[w]).max()),

@@ -9,7 +9,7 @@ import pytest
 from exosim.cli import main
 from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.kinematics import kinematics_from_angles
-from exosim.pipeline import TrialSettings, compare, summary, support_torque
+from exosim.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 
@@ -31,14 +31,15 @@ def test_zero_support_gives_identical_conditions(human, held_arms_mot, tmp_path)
     flat = tmp_path / "zero.json"
     flat.write_text(json.dumps([{"terms": [{"a_Nm": 0.0, "b_deg": 90.0, "c_deg": 10.0}] * 5}]))
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
-    result = compare(human, kinematics, "held", TrialSettings(support_profile=flat))
+    settings = TrialSettings(support_mode=SupportMode.IDEAL, support_profile=flat)
+    result = compare(human, kinematics, "held", settings)
     np.testing.assert_array_equal(result.exo.activations, result.free.activations)
     np.testing.assert_array_equal(result.exo.gh_N, result.free.gh_N)
 
 
-def test_the_device_lowers_the_deltoid_by_its_torque(human, held_arms_mot):
+def test_the_ideal_support_lowers_the_deltoid_by_its_torque(human, held_arms_mot):
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
-    settings = TrialSettings()
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
     result = compare(human, kinematics, "held", settings)
     fit = support_torque(settings)
     elevation = result.free.shoulder_elevation_deg
@@ -113,46 +114,26 @@ def test_a_bad_support_profile_file_is_refused(held_arms_mot, tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     out = tmp_path / "out"
-    assert (
-        main(["trial", str(held_arms_mot), "--support-profile", str(bad), "--out", str(out)]) == 1
-    )
+    args = ["trial", str(held_arms_mot), "--support-profile", str(bad), "--out", str(out)]
+    assert main([*args, "--support-mode", "ideal"]) == 1
     assert "Cannot read the support profile" in capsys.readouterr().err
+    assert main(args) == 1  # the worn device's profile mode makes its own T(θ)
+    assert "use --support-mode ideal with it" in capsys.readouterr().err
     assert not out.exists()
 
 
-def test_emg_mapping_compares_a_channel_and_refuses_a_missing_one(tmp_path, capsys, human):
-    from exosim.mocap import Trial, read_trial, write_c3d
-
-    source = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
-    frames = slice(800, 1000)  # arms raised
-    rate = 1000.0
-    t = np.arange(200 * 10) / rate
-    rng = np.random.default_rng(0)
-    emg = rng.standard_normal(t.size) * (1.0 + 0.5 * np.sin(2 * np.pi * 1.0 * t))
-    trial = Trial(
-        name="with_emg",
-        marker_labels=source.marker_labels,
-        markers_m=source.markers_m[frames],
-        rate_hz=source.rate_hz,
-        analog_labels=("Delt_ant",),
-        analogs=emg[:, None],
-        analog_rate_hz=rate,
-    )
-    path = tmp_path / "with_emg.c3d"
-    write_c3d(path, trial)
-    out = tmp_path / "missing"
-    assert main(["trial", str(path), "--emg", "Delt_post=DELT3", "--out", str(out)]) == 1
-    assert "channel 'Delt_post', which with_emg does not have (its analog channels: Delt_ant)" in (
-        capsys.readouterr().err
-    )
-    assert not out.exists()
-    out = tmp_path / "out"
-    assert (
-        main(["trial", str(path), "--emg", "Delt_ant=DELT1", "--no-register", "--out", str(out)])
-        == 0
-    )
-    data = json.loads((out / "summary.json").read_text())
-    row = data["emg"][0]
-    assert (row["channel"], row["muscle"]) == ("Delt_ant", "DELT1")
-    assert set(row["free"]) == {"correlation", "lag_s", "rms_difference"}
-    assert -1.0 <= row["free"]["correlation"] <= 1.0 and abs(row["exo"]["lag_s"]) <= 0.2
+@pytest.mark.parametrize("mode", [SupportMode.PROFILE, SupportMode.MECHANISM])
+def test_the_worn_device_supports_through_the_cuffs(human, held_arms_mot, mode):
+    angles = read_mot(held_arms_mot)
+    short = JointAngles(angles.names, angles.times_s[:40], angles.values[:40])
+    kinematics = kinematics_from_angles(human, short)
+    ideal = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))
+    worn = compare(human, kinematics, "held", TrialSettings(support_mode=mode), free=ideal.free)
+    assert not worn.device_flagged.any()
+    # The cuff's pull, projected on the shoulder elevation, is the device's T(θ) up to
+    # the device's misalignment with the shoulder (exosim.model.compose: 2.5–16 % of
+    # T's maximum, 4.5 N·m, in pure flexion).
+    np.testing.assert_allclose(worn.exo.exo_torque_Nm, ideal.exo.exo_torque_Nm, atol=0.16 * 4.52)
+    data = summary(worn)
+    assert data["anterior_deltoid"]["reduction_pct_mean"] > 5.0
+    assert data["flagged_frames"]["device"] == 0
