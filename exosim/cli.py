@@ -105,6 +105,27 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(export)
     export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
+    export.add_argument(
+        "--device", choices=("skelex",), default=None, help="write the human wearing the device"
+    )
+    export.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm]")
+    export.add_argument("--ba-mm", type=float, default=160.0, help="support arm B_a [mm]")
+    export.add_argument(
+        "--support-mode", choices=("profile", "mechanism"), default="profile", help="device mode"
+    )
+    device = commands.add_parser("device", help="the device model in MJCF")
+    device_commands = device.add_subparsers(dest="device_command", required=True)
+    check = device_commands.add_parser(
+        "check", help="chain, single revolute joint, mechanism and energy checks per setting"
+    )
+    check.add_argument("--bc-mm", type=_mm_list, default=[20.0, 50.0], help="B_c values [mm]")
+    check.add_argument("--ba-mm", type=_mm_list, default=[160.0, 200.0], help="B_a values [mm]")
+    check.add_argument("--links", type=int, default=10, help="hinged links per back frame")
+    check.add_argument("--figure", type=Path, default=None, help="write Figure A1 (PNG) here")
+    check.add_argument(
+        "--human", action="store_true", help="also check the device worn in pure flexion (slow)"
+    )
+    check.add_argument("--json", action="store_true", help="print JSON")
     trial = commands.add_parser(
         "trial", help="Free against Exo for a trial: muscles and glenohumeral forces"
     )
@@ -203,7 +224,18 @@ def _model(args: argparse.Namespace) -> None:
     if args.model_command == "export":
         from exosim.model.export import assets_dir_for, export_human
 
-        export_human(args.out, options)
+        if args.device is None:
+            export_human(args.out, options)
+        else:
+            from exosim.exo.skelex import DeviceSetting
+            from exosim.model.compose import ComposeOptions, export_composed
+            from exosim.model.device import DeviceOptions
+
+            export_composed(
+                args.out,
+                ComposeOptions(device=DeviceOptions(support_mode=args.support_mode), human=options),
+                DeviceSetting.from_mm(args.bc_mm, args.ba_mm),
+            )
         print(f"wrote {args.out} and {assets_dir_for(args.out)}/")
         print(f"view it with: python -m mujoco.viewer --mjcf {args.out}")
         return
@@ -313,6 +345,20 @@ def _view(args: argparse.Namespace) -> None:
     print(view(args.path))
 
 
+def _device(args: argparse.Namespace) -> None:
+    from exosim.device_check import main_lines
+
+    lines = main_lines(
+        args.bc_mm,
+        args.ba_mm,
+        as_json=args.json,
+        n_links=args.links,
+        figure=args.figure,
+        human=args.human,
+    )
+    print("\n".join(lines))
+
+
 def _demo(args: argparse.Namespace) -> None:
     from exosim.demo import comparison_lines, run_demo
     from exosim.trial_job import summary_lines
@@ -393,6 +439,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "trial": _trial,
             "demo": _demo,
             "view": _view,
+            "device": _device,
         }
         commands[args.command](args)
     except ExosimError as exc:

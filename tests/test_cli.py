@@ -194,3 +194,21 @@ def test_ik_bad_input_is_one_sentence_and_writes_nothing(tmp_path, capsys, make_
 def _write(path, data):
     path.write_bytes(data)
     return path
+
+
+def test_device_check_json_has_the_documented_keys(capsys):
+    assert main(["device", "check", "--bc-mm", "35", "--ba-mm", "160", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [set(row) for row in rows] == [
+        {
+            "bc_mm",
+            "chain_error_pct_max",
+            "single_revolute_error_pct_max",
+            "mechanism_vs_profile_pct_max",
+            "energy_error_pct",
+        }
+    ]
+    assert rows[0]["chain_error_pct_max"] < 1.0 < rows[0]["single_revolute_error_pct_max"]
+    assert rows[0]["mechanism_vs_profile_pct_max"] < 5.0
+    assert main(["device", "check", "--bc-mm", "70"]) == 1
+    assert "outside the device's range" in capsys.readouterr().err
