@@ -4,7 +4,8 @@ The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core:
 inverse kinematics, inverse dynamics, the per-frame problem assembly (MuJoCo's
 position, velocity and actuation stages, the tendon-path pulls on the humerus and
 the reaction's affine form), static optimisation (poly3, with and without the
-stability constraint) and the whole comparison (IK once, Free and Exo).
+stability constraint), the worn device's per-frame equilibrium, and the whole
+comparison (IK once, Free and Exo) with the ideal and the worn (profile) device.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py)
 """
@@ -17,10 +18,12 @@ from pathlib import Path
 from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
+from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model import load_human
-from exosim.pipeline import TrialSettings, compare
+from exosim.model.compose import ComposeOptions, build_composed, solve_frames
+from exosim.pipeline import SupportMode, TrialSettings, compare
 
 TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
 
@@ -63,9 +66,15 @@ def main() -> None:
         so_s = time.perf_counter() - start
         label = "with" if stability else "without"
         print(f"static optimisation, poly3, {label:7s} stability: {n / so_s:6.0f} frames/s")
-    _, whole_s = timed(compare, human, kinematics, "bench", TrialSettings())
-    print(f"Free + Exo after IK:           {whole_s:8.2f} s")
-    print(f"whole comparison with IK:      {whole_s + ik_s:8.2f} s")
+    composed, build_s = timed(
+        build_composed, DeviceSetting.from_mm(35.0, 160.0), ComposeOptions(human=human.options)
+    )
+    _, equilibrium_s = timed(solve_frames, composed, kinematics.qpos[:400])
+    print(f"worn device: build {build_s:.1f} s, equilibrium {400 / equilibrium_s:6.0f} frames/s")
+    for mode in (SupportMode.IDEAL, SupportMode.PROFILE):
+        _, whole_s = timed(compare, human, kinematics, "bench", TrialSettings(support_mode=mode))
+        print(f"Free + Exo after IK, {mode.value:8s} {whole_s:8.2f} s")
+        print(f"whole comparison with IK, {mode.value:8s} {whole_s + ik_s:8.2f} s")
 
 
 if __name__ == "__main__":

@@ -298,7 +298,8 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
                 f"{row['reduction_pct_mean']:14.1f}{row['reduction_pct_sd']:8.1f}"
             )
     flagged = data["flagged_frames"]
-    lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}")
+    device = f", device equilibrium {flagged['device']}" if "device" in flagged else ""
+    lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}{device}")
     for row in data.get("emg", []):
         for label in ("free", "exo"):
             c = row[label]
