@@ -54,7 +54,7 @@ CHECK_ANGLES_DEG = np.arange(200.0, 19.99, -1.0)
 3.1), 1° steps, the path of the energy check."""
 
 COMPARE_RANGE_DEG = (30.0, 180.0)
-"""Where the mechanism must agree with the analytic profile (issue 4: within 5 % of
+"""Where the mechanism must agree with the analytic profile (within 5 % of
 the maximum across 30°–180°)."""
 
 HUMAN_ANGLES_DEG = np.arange(180.0, 19.99, -5.0)

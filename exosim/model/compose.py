@@ -152,8 +152,9 @@ class BeltStiffness:
             half a degree.
         roll_Nm_per_rad: rotation about the forward axis, soft as in the paper: 200
             N·m/rad, a few degrees under an asymmetric load. (The paper's "rotational
-            constraint around the z-axis defined as soft" is in AnyBody's axes, where z
-            is lateral; issue 4 reads it as the forward axis, which is followed here.)
+            constraint around the z-axis defined as soft" may mean AnyBody's lateral z;
+            exosim makes the forward axis the soft one and keeps the lateral one stiff,
+            because the belt's back plate bears on the lower back.)
         yaw_Nm_per_rad: rotation about the vertical, free in the paper. Nearly free
             here, 20 N·m/rad (a belt cinched on the waist turns on it against friction
             and tissue): with the device's many passive joints, a free yaw leaves the

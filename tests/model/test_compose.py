@@ -214,7 +214,7 @@ def test_aligned_shoulder_gives_the_profile_at_the_human_shoulder(human_spec, re
 
 def test_arm_work_equals_the_energy_stored(mechanism):
     # Mechanism mode, 180° → 20°: the arms' work on the cuffs equals the energy stored
-    # in the frames' hinges and the belt's springs within 2 % (issue 4). Measured 0.7 %
+    # in the frames' hinges and the belt's springs within 2 %. Measured 0.7 %
     # at 10° steps (trapezoidal rule), 0.18 % at 5°.
     _, trajectory = mechanism
     cuff = trajectory.column("cuff_point_m")

@@ -246,7 +246,7 @@ def test_slack_rope_does_not_push():
 
 @pytest.mark.parametrize(("bc", "ba"), CORNERS_MM)
 def test_mechanism_support_matches_the_analytic_profile(mechanism, params, bc, ba):
-    # Target: within 5 % of the maximum over 30°–180° (issue 4). Measured at 1° steps:
+    # Target: within 5 % of the maximum over 30°–180°. Measured at 1° steps:
     # 0.065 % (B_c 20) and 0.12 % (B_c 50), the hinge chain's fit to the beam.
     _, sweep = mechanism[bc, ba]
     assert sweep.converged.all()
@@ -281,7 +281,7 @@ def test_profile_mode_applies_the_gauss5_torque(profile_device):
 
 def test_arm_work_equals_the_energy_stored_in_the_chain(mechanism):
     # Mechanism mode, 200° → 20°: the arm's work on the cuff equals the frame's elastic
-    # energy (inextensible cable, free shoulder hinge) within 2 % (issue 4). The
+    # energy (inextensible cable, free shoulder hinge) within 2 %. The
     # mismatch is the trapezoidal rule's: it quarters when the step halves. Measured
     # 0.19 % at 5°, 0.0072 % at 1°.
     device, sweep = mechanism[50.0, 160.0]
