@@ -239,11 +239,11 @@ class FrameBuilder:
         """The problems of both arms at `state` (qpos, qvel, qacc), needing `needed`."""
         model, data = self.model, self.data
         data.qpos[:], data.qvel[:], data.qacc[:] = state
-        data.xfrc_applied[:] = 0.0
-        for wrench, body in zip(self.wrenches, self.bodies, strict=True):
-            data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
         mujoco.mj_fwdPosition(model, data)
         mujoco.mj_fwdVelocity(model, data)
+        data.xfrc_applied[:] = 0.0
+        for wrench, body in zip(self.wrenches, self.bodies, strict=True):  # about this pose's COM
+            data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
         data.act[:] = 1.0
         mujoco.mj_fwdActuation(model, data)
         full = data.actuator_force.copy()

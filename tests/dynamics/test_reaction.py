@@ -4,11 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.dynamics.inverse import dynamics_model
+from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.inverse import BodyWrench, dynamics_model
 from exosim.dynamics.reaction import (
     GLENOID_HALF_ANGLES_RAD,
     PathGeometry,
     path_pull_directions,
+    reaction_in_glenoid,
     stability_facets,
     subtree_mask,
 )
@@ -87,3 +89,25 @@ def test_stability_polygon_lies_inside_the_rim_ellipse():
             [0.98 * np.cos(np.pi / 16) * on_rim[0], 0.98 * np.cos(np.pi / 16) * on_rim[1], 1.0]
         )
         assert (facets @ inside).max() < 0
+
+
+def test_a_device_wrench_on_the_humerus_enters_the_reaction(human):
+    model = dynamics_model(human)
+    qpos = human.default_qpos()
+    qpos[model.jnt_qposadr[model.joint("shoulder_elv_r").id]] = 1.4
+    qpos = human.coupling.apply(qpos)
+    state = (qpos, np.zeros(model.nv), np.zeros(model.nv))
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    elbow = data.xpos[model.body("ulna_r").id].copy()
+    push = np.array([0.0, 0.0, 30.0])
+    lift = BodyWrench("humerus_r", push[None], np.zeros((1, 3)), elbow[None])
+    needed = np.zeros(human.coupling.independent_dofs.size)
+    plain = FrameBuilder(human, model).arm_frames(state, needed, 0)[0]
+    lifted = FrameBuilder(human, model, (lift,)).arm_frames(state, needed, 0)[0]
+    # The glenoid carries the arm's weight less what the cuff lifts: the reaction
+    # changes by minus the applied force, whatever the (identical) muscles do.
+    to_glenoid = lifted.gh_base_N - plain.gh_base_N
+    np.testing.assert_allclose(to_glenoid, reaction_in_glenoid(model, data, "r", -push), atol=1e-6)
+    np.testing.assert_array_equal(lifted.gh_per_activation_N, plain.gh_per_activation_N)
