@@ -177,6 +177,29 @@ def _parser() -> argparse.ArgumentParser:
     )
     view = commands.add_parser("view", help="open a rerun recording (.rrd)")
     view.add_argument("path", type=Path, help="the recording")
+    batch = commands.add_parser(
+        "batch", help="every (trial, device setting) of a TOML config, in parallel; reruns resume"
+    )
+    batch.add_argument("config", type=Path, help="the batch's TOML file")
+    batch.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local: a process pool (default); dask: a Dask cluster",
+    )
+    batch.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
+    )
+    batch.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
+    batch.add_argument(
+        "--out", type=Path, default=None, help="output folder (default results/batch/<name>)"
+    )
+    batch.add_argument(
+        "--quiet", action="store_true", help="a log line per finished task instead of the bar"
+    )
     demo = commands.add_parser(
         "demo", help="the bundled overhead-screwing trial, Free against Exo, beside the study"
     )
@@ -359,6 +382,19 @@ def _device(args: argparse.Namespace) -> None:
     print("\n".join(lines))
 
 
+def _batch(args: argparse.Namespace) -> int:
+    from exosim.batch import run_batch_command
+
+    return run_batch_command(
+        args.config,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        out=args.out,
+        quiet=args.quiet,
+    )
+
+
 def _demo(args: argparse.Namespace) -> None:
     from exosim.demo import comparison_lines, run_demo
     from exosim.trial_job import summary_lines
@@ -440,12 +476,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             "demo": _demo,
             "view": _view,
             "device": _device,
+            "batch": _batch,
         }
-        commands[args.command](args)
+        status = commands[args.command](args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)
         return 1
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":

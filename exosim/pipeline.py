@@ -24,10 +24,12 @@ Support modes:
 from __future__ import annotations
 
 import enum
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condition
@@ -37,10 +39,11 @@ from exosim.errors import SettingError, TrialError
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.kinematics import TrialKinematics
-from exosim.model import HumanModel
+from exosim.model import HumanModel, HumanOptions
 from exosim.model.compose import ComposeOptions, build_composed, solve_frames
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
+from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
 
 __all__ = [
@@ -216,7 +219,11 @@ def device_loads(
         device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
         human=human.options,
     )
-    composed = build_composed(DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), options)
+    composed = build_composed(
+        DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm),
+        options,
+        human_spec=_human_spec(human.options).copy(),
+    )
     trajectory = solve_frames(composed, kinematics.qpos)
     cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
     cuffs = trajectory.cuff_wrench  # (n, 2, 6)
@@ -238,6 +245,12 @@ def device_loads(
     )
     wrenches = (*cuff_wrenches, belt_wrench)
     return wrenches, trajectory.flagged
+
+
+@functools.lru_cache(maxsize=4)
+def _human_spec(options: HumanOptions) -> mujoco.MjSpec:
+    """The human's uncompiled spec, built once per process and options (about 5 s)."""
+    return build_human_spec(options)[0]
 
 
 def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
