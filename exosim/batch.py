@@ -61,6 +61,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import enum
+import fnmatch
 import functools
 import hashlib
 import io
@@ -225,6 +226,8 @@ class _ExoSpec:
     task_hash: str
     inputs: dict
     running_dir: Path
+    trial_path: Path
+    record: bool = False
 
 
 def _prepare_task(spec: _PrepareSpec) -> _Prepared | _Failure:
@@ -288,7 +291,8 @@ def _exo_task(prepared: _Prepared | _Failure, spec: _ExoSpec) -> TaskRecord:
             "attempts": attempt,
             "finished": _now(),
         }
-        _write_task_dir(outcome, spec.task_dir, task_json, timings, exo_s)
+        review = _review_writer(outcome, spec) if spec.record else None
+        _write_task_dir(outcome, spec.task_dir, task_json, timings, exo_s, review=review)
         return TaskRecord(
             spec.trial,
             spec.directory,
@@ -309,11 +313,41 @@ def _message(exc: Exception) -> str:
     return f"Unexpected {type(exc).__name__}: {exc}; please report it with the trial."
 
 
-def _write_task_dir(outcome, task_dir: Path, task_json: dict, timings: dict, since: float):
+def _review_writer(outcome, spec: _ExoSpec) -> Callable[[Path], None]:
+    """Writes the task's rerun recording into a folder (measured markers if the trial has)."""
+    from exosim.mocap.io import read_trial
+    from exosim.review.recording import write_review
+
+    trial = None
+    if spec.trial_path.suffix.lower() not in (".mot", ".sto"):
+        trial = read_trial(spec.trial_path)
+
+    def write(folder: Path) -> None:
+        write_review(
+            outcome.human,
+            outcome.comparison,
+            folder / "review.rrd",
+            markers_m=trial.markers_m if trial is not None else None,
+            marker_labels=trial.marker_labels if trial is not None else (),
+        )
+
+    return write
+
+
+def _write_task_dir(
+    outcome,
+    task_dir: Path,
+    task_json: dict,
+    timings: dict,
+    since: float,
+    *,
+    review: Callable[[Path], None] | None = None,
+):
     """The trial job's files and task.json, staged beside `task_dir` and renamed into place.
 
     `timings` gains ``write_s``, the time from `since` (a `time.perf_counter` value) to
-    the files being written; task.json holds the timings.
+    the files being written; task.json holds the timings. `review`, if given, writes
+    the recording into the staging folder too.
     """
     from exosim.trial_job import write_trial_outputs  # its figures import matplotlib
 
@@ -324,6 +358,8 @@ def _write_task_dir(outcome, task_dir: Path, task_json: dict, timings: dict, sin
     try:
         staging.chmod(0o755)
         write_trial_outputs(outcome, staging)
+        if review is not None:
+            review(staging)
         timings["write_s"] = time.perf_counter() - since
         task_json = {**task_json, "timings_s": timings}
         (staging / "task.json").write_text(json.dumps(task_json, indent=2) + "\n")
@@ -496,7 +532,8 @@ def _plan(
         exos = []
         for settings in config.settings:
             directory = f"{name}/{setting_dirname(settings)}"
-            inputs = _task_inputs(shared, trial_sha256, settings)
+            record = any(fnmatch.fnmatch(directory, pattern) for pattern in config.record)
+            inputs = {**_task_inputs(shared, trial_sha256, settings), "record": record}
             task_hash = _inputs_hash(inputs)
             found = _reused_summary(out_dir / directory, task_hash)
             if found is not None:
@@ -522,6 +559,8 @@ def _plan(
                     task_hash=task_hash,
                     inputs={**inputs, "trial_path": str(trial_path)},
                     running_dir=running_dir,
+                    trial_path=trial_path,
+                    record=record,
                 )
             )
         if exos:

@@ -59,6 +59,7 @@ _BATCH_KEYS = (
     "stability",
     "markerset",
     "register",
+    "record",
     "device",
     "subject",
 )
@@ -81,6 +82,8 @@ class BatchConfig:
         marker_set: a bundled marker-set name, an absolute .toml path, or None to
             choose per trial.
         register: register the model's markers to each trial.
+        record: glob patterns over task folders (``<trial>/<setting>``, e.g.
+            ``"*/bc35_ba160_profile"``) whose tasks also write a rerun ``review.rrd``.
     """
 
     path: Path
@@ -91,6 +94,7 @@ class BatchConfig:
     subject_name: str | None = None
     marker_set: str | None = None
     register: bool = True
+    record: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         """The configuration as resolved (trials expanded), for batch.json."""
@@ -152,6 +156,11 @@ def load_batch_config(path: str | Path) -> BatchConfig:
     criterion = _choice(batch, "criterion", Criterion, at, TrialSettings().criterion)
     stability = _get(batch, "stability", bool, "true or false", at, TrialSettings().stability)
     register = _get(batch, "register", bool, "true or false", at, True)
+    record = _get(batch, "record", list, "a list of task-folder patterns", at, [])
+    if not all(isinstance(pattern, str) for pattern in record):
+        raise SettingError(
+            f'record in {at} must list task-folder patterns, e.g. ["*/bc35_ba160_profile"].'
+        )
     window = _window(batch, at)
     marker_set = _marker_set(batch, path.parent, at)
     trials = _trials(batch, path.parent, at)
@@ -179,6 +188,7 @@ def load_batch_config(path: str | Path) -> BatchConfig:
         subject_name=subject_name,
         marker_set=marker_set,
         register=register,
+        record=tuple(record),
     )
 
 

@@ -462,3 +462,28 @@ def test_a_stale_lock_is_taken_over(tmp_path):
     with batch_lock(tmp_path):
         assert json.loads(lock.read_text())["pid"] == os.getpid()
     assert not lock.exists()
+
+
+def test_chosen_tasks_write_a_rerun_recording(folder, tmp_path):
+    text = CONFIG.replace(
+        'trials = ["trials/*.mot", "bad.c3d"]',
+        'trials = ["trials/*.mot"]\nrecord = ["*/bc20_*"]',
+    )
+    config = folder / "record.toml"  # beside the trials; batch.toml stays as it is
+    config.write_text(text)
+    result = run_batch(config, out_dir=tmp_path / "out", workers=1, quiet=True)
+    assert not result.failed
+    recorded = sorted(p.parent.name for p in (tmp_path / "out").rglob("review.rrd"))
+    assert recorded == ["bc20_ba160_ideal"]
+    assert (tmp_path / "out" / "held_arms" / "bc20_ba160_ideal" / "review.rrd").read_bytes()[
+        :3
+    ] == (b"RRF")
+
+
+def test_record_patterns_must_be_strings(folder, tmp_path):
+    config = tmp_path / "record.toml"
+    config.write_text(
+        CONFIG.replace("window_s = [8.2, 10.2]", "window_s = [8.2, 10.2]\nrecord = [35]")
+    )
+    with pytest.raises(SettingError, match=r"record in .* must list task-folder patterns"):
+        load_batch_config(config)
