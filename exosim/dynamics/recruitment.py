@@ -226,12 +226,6 @@ class _DualNewton:
         value = float(cost + self.settings.reserve_weight * (x @ x) + z @ gradient)
         return value, gradient, a
 
-    def value(self, z: np.ndarray) -> float:
-        return self._evaluate(z)[0]
-
-    def gradient(self, z: np.ndarray) -> np.ndarray:
-        return self._evaluate(z)[1]
-
     def curvature(self, z: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Negative Hessian of the dual at `z` (positive definite); `a` its primal."""
         interior = (a > 0.0) & (a < 1.0)
