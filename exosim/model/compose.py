@@ -52,17 +52,12 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import os
-import shutil
-import tempfile
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
-from myo_sim.build.compose import sanitize_spec_xml
 
 from exosim.errors import ModelError, SettingError
 from exosim.exo.chain import HingeChain
@@ -83,7 +78,7 @@ from exosim.model.device import (
     shoulder_angle_rad,
     solve_device,
 )
-from exosim.model.export import assets_dir_for, copy_assets, write_full_precision_inertials
+from exosim.model.export import check_xml_path, write_spec_xml
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import SIDES, quiet_mujoco, side_name
 from exosim.model.statics import (
@@ -912,32 +907,6 @@ def export_composed(
             written file does not compile.
         SettingError: B_c or B_a outside the device's range.
     """
-    out_xml = Path(out_xml)
-    if out_xml.suffix.lower() != ".xml":
-        raise ModelError(f"{out_xml} does not end in .xml; give an MJCF file name such as exo.xml")
-    if not out_xml.parent.is_dir():
-        raise ModelError(f"the folder {out_xml.parent} does not exist; create it first")
+    out_xml = check_xml_path(out_xml)
     composed = build_composed(setting, options, params=params, human_spec=human_spec)
-    spec = composed.spec
-    with quiet_mujoco():
-        xml = spec.to_xml()
-    assets = assets_dir_for(out_xml)
-    root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
-    write_full_precision_inertials(root, composed.model)
-    staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
-    try:
-        copy_assets(root, Path(spec.meshdir), staging / assets.name)
-        staged_xml = staging / out_xml.name
-        staged_xml.write_text(ET.tostring(root, encoding="unicode") + "\n")
-        try:
-            with quiet_mujoco():
-                reloaded = mujoco.MjModel.from_xml_path(str(staged_xml))
-        except ValueError as exc:
-            raise ModelError(f"the exported model does not compile: {exc}") from None
-        if assets.exists():
-            shutil.rmtree(assets)
-        os.replace(staging / assets.name, assets)
-        os.replace(staged_xml, out_xml)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return reloaded
+    return write_spec_xml(out_xml, composed.spec, composed.model)

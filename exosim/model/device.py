@@ -64,6 +64,7 @@ from exosim.exo.chain_fit import FitReport, fit_hinge_chain
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting, SkelexChain
+from exosim.model.export import check_xml_path
 from exosim.model.statics import (
     ConstraintRows,
     StaticsProblem,
@@ -546,11 +547,7 @@ def write_device_xml(out_xml: Path | str, device: StandaloneDevice) -> mujoco.Mj
     Raises:
         ModelError: the name does not end in .xml or its folder does not exist.
     """
-    out_xml = Path(out_xml)
-    if out_xml.suffix.lower() != ".xml":
-        raise ModelError(f"{out_xml} does not end in .xml; give an MJCF file name.")
-    if not out_xml.parent.is_dir():
-        raise ModelError(f"the folder {out_xml.parent} does not exist; create it first.")
+    out_xml = check_xml_path(out_xml)
     out_xml.write_text(device.spec.to_xml())
     return mujoco.MjModel.from_xml_path(str(out_xml))
 

@@ -24,7 +24,14 @@ from exosim.errors import ModelError
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import quiet_mujoco
 
-__all__ = ["assets_dir_for", "copy_assets", "export_human", "write_full_precision_inertials"]
+__all__ = [
+    "assets_dir_for",
+    "check_xml_path",
+    "copy_assets",
+    "export_human",
+    "write_full_precision_inertials",
+    "write_spec_xml",
+]
 
 
 def assets_dir_for(out_xml: Path) -> Path:
@@ -41,6 +48,19 @@ def export_human(out_xml: Path, options: HumanOptions | None = None) -> mujoco.M
     Raises:
         ModelError: if the output folder does not exist or the file does not reload.
     """
+    out_xml = check_xml_path(out_xml)
+    spec, _ = build_human_spec(options or HumanOptions())
+    with quiet_mujoco():
+        compiled = spec.compile()
+    return write_spec_xml(out_xml, spec, compiled)
+
+
+def check_xml_path(out_xml: Path | str) -> Path:
+    """`out_xml` as a Path, refused unless it ends in .xml in a folder that exists.
+
+    Raises:
+        ModelError: naming what is wrong.
+    """
     out_xml = Path(out_xml)
     if out_xml.suffix.lower() != ".xml":
         raise ModelError(
@@ -48,17 +68,23 @@ def export_human(out_xml: Path, options: HumanOptions | None = None) -> mujoco.M
         )
     if not out_xml.parent.is_dir():
         raise ModelError(f"the folder {out_xml.parent} does not exist; create it first")
-    spec, _ = build_human_spec(options or HumanOptions())
+    return out_xml
+
+
+def write_spec_xml(out_xml: Path, spec: mujoco.MjSpec, compiled: mujoco.MjModel) -> mujoco.MjModel:
+    """Write `spec` (compiled as `compiled`) to `out_xml` with its assets; reload it.
+
+    Raises:
+        ModelError: the written file does not compile.
+    """
     with quiet_mujoco():
-        compiled = spec.compile()
         xml = spec.to_xml()
-    source_dir = Path(spec.meshdir)
     assets = assets_dir_for(out_xml)
     root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
     write_full_precision_inertials(root, compiled)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
     try:
-        copy_assets(root, source_dir, staging / assets.name)
+        copy_assets(root, Path(spec.meshdir), staging / assets.name)
         staged_xml = staging / out_xml.name
         staged_xml.write_text(ET.tostring(root, encoding="unicode") + "\n")
         try:
