@@ -22,9 +22,9 @@ import numpy as np
 
 from exosim.dynamics.inverse import (
     BodyWrench,
+    device_generalized_forces,
     dynamics_model,
     inverse_dynamics,
-    wrench_generalized_force,
 )
 from exosim.dynamics.reaction import (
     REACTION_BODY,
@@ -155,7 +155,7 @@ def analyse_condition(
         ideal: a torque about the shoulder elevation instead (the ideal mode).
     """
     model = dynamics_model(human)
-    needed = inverse_dynamics(human, qpos, qvel, qacc, wrenches=wrenches, model=model)
+    needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
     builder = FrameBuilder(human, model, wrenches)
     arms = builder.arms
     n = qpos.shape[0]
@@ -164,6 +164,10 @@ def analyse_condition(
         for i, arm in enumerate(arms):
             exo_torque[:, i] = ideal.torque_Nm(np.degrees(qpos[:, arm.elevation_qpos]))
             needed[:, arm.elevation_row] -= exo_torque[:, i]
+    if wrenches:
+        device = device_generalized_forces(human, qpos, wrenches, model=model)
+        needed -= device
+        exo_torque = device[:, [arm.elevation_row for arm in arms]]
     activations = np.zeros((n, model.nu))
     reserves = np.zeros((n, 2, len(ARM_JOINTS)))
     status = np.empty((n, 2), dtype=object)
@@ -188,8 +192,6 @@ def analyse_condition(
     flagged = (status != SolveStatus.CONVERGED).any(axis=1) | (
         np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM
     )
-    if wrenches:
-        exo_torque = _elevation_torque(human, model, qpos, wrenches, arms)
     return ConditionResult(
         times_s=times_s,
         muscles=tuple(model.actuator(a).name for a in range(model.nu)),
@@ -289,23 +291,3 @@ def _at_com(data: mujoco.MjData, body: int, wrench: BodyWrench, frame: int) -> n
     return np.concatenate(
         [wrench.force_N[frame], wrench.torque_Nm[frame] + np.cross(arm, wrench.force_N[frame])]
     )
-
-
-def _elevation_torque(
-    human: HumanModel,
-    model: mujoco.MjModel,
-    qpos: np.ndarray,
-    wrenches: tuple[BodyWrench, ...],
-    arms: list[_ArmProblem],
-) -> np.ndarray:
-    """(n, 2) generalized force of the device's loads on each shoulder's elevation [N·m]."""
-    data = mujoco.MjData(model)
-    out = np.zeros((qpos.shape[0], 2))
-    for frame in range(qpos.shape[0]):
-        data.qpos[:] = qpos[frame]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        total = sum(wrench_generalized_force(model, data, w, frame) for w in wrenches)
-        projected = human.coupling.jacobian(qpos[frame]).T @ total
-        out[frame] = [projected[arm.elevation_row] for arm in arms]
-    return out

@@ -27,7 +27,13 @@ import numpy as np
 from exosim.errors import ModelError
 from exosim.model import HumanModel
 
-__all__ = ["BodyWrench", "dynamics_model", "inverse_dynamics", "wrench_generalized_force"]
+__all__ = [
+    "BodyWrench",
+    "device_generalized_forces",
+    "dynamics_model",
+    "inverse_dynamics",
+    "wrench_generalized_force",
+]
 
 
 @dataclass(frozen=True)
@@ -95,17 +101,40 @@ def inverse_dynamics(
         ModelError: a wrench names a body the model does not have.
     """
     model = model or dynamics_model(human)
-    for wrench in wrenches:
-        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wrench.body) < 0:
-            raise ModelError(f"The device loads body {wrench.body!r}, which the model lacks.")
     data = mujoco.MjData(model)
     coupling = human.coupling
     out = np.empty((qpos.shape[0], coupling.independent_dofs.size))
     for frame in range(qpos.shape[0]):
         data.qpos[:], data.qvel[:], data.qacc[:] = qpos[frame], qvel[frame], qacc[frame]
         mujoco.mj_inverse(model, data)
-        needed = data.qfrc_inverse.copy()
-        for wrench in wrenches:
-            needed -= wrench_generalized_force(model, data, wrench, frame)
-        out[frame] = coupling.jacobian(qpos[frame]).T @ needed
+        out[frame] = coupling.jacobian(qpos[frame]).T @ data.qfrc_inverse
+    if wrenches:
+        out -= device_generalized_forces(human, qpos, wrenches, model=model)
+    return out
+
+
+def device_generalized_forces(
+    human: HumanModel,
+    qpos: np.ndarray,
+    wrenches: tuple[BodyWrench, ...],
+    *,
+    model: mujoco.MjModel | None = None,
+) -> np.ndarray:
+    """(n_frames, n_independent) generalized forces of `wrenches` at poses (n_frames, nq).
+
+    Raises:
+        ModelError: a wrench names a body the model does not have.
+    """
+    model = model or dynamics_model(human)
+    for wrench in wrenches:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wrench.body) < 0:
+            raise ModelError(f"The device loads body {wrench.body!r}, which the model lacks.")
+    data = mujoco.MjData(model)
+    out = np.empty((qpos.shape[0], human.coupling.independent_dofs.size))
+    for frame in range(qpos.shape[0]):
+        data.qpos[:] = qpos[frame]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        total = sum(wrench_generalized_force(model, data, w, frame) for w in wrenches)
+        out[frame] = human.coupling.jacobian(qpos[frame]).T @ total
     return out
