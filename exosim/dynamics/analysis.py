@@ -263,11 +263,13 @@ class FrameBuilder:
         projected = (self.moment @ self.human.coupling.jacobian(state[0])).T  # (n_ind, nu)
         data.actuator_force[:] = 0.0  # the reaction without muscles; they enter as K a
         mujoco.mj_rnePostConstraint(model, data)
+        points = self.geometry.points(data)  # the same paths for both arms' subtrees
         out = []
         for arm in self.arms:
             block = projected[np.ix_(arm.rows, arm.muscles)]
             to_glenoid = _glenoid_map(model, data, arm.side)
-            pull = path_pull_directions(self.geometry, data, arm.inside)[arm.muscles]  # (m, 3)
+            pull = path_pull_directions(self.geometry, data, arm.inside, points=points)
+            pull = pull[arm.muscles]  # (m, 3)
             base = to_glenoid @ (data.cfrc_int[arm.root][3:] + pull.T @ bias[arm.muscles])
             per_activation = to_glenoid @ (pull.T * gain[arm.muscles])
             problem = FrameProblem(

@@ -106,14 +106,19 @@ def subtree_mask(model: mujoco.MjModel, root: int) -> np.ndarray:
 
 
 def path_pull_directions(
-    geometry: PathGeometry, data: mujoco.MjData, inside: np.ndarray
+    geometry: PathGeometry,
+    data: mujoco.MjData,
+    inside: np.ndarray,
+    *,
+    points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """(n_muscles, 3) force on the subtree `inside` per newton of each muscle's tension.
 
     A path segment from a point inside the subtree to one outside pulls the inside
-    point towards the outside one; segments within either side cancel.
+    point towards the outside one; segments within either side cancel. `points` is
+    `geometry.points(data)` when already at hand (several subtrees, one pose).
     """
-    positions, bodies, owners = geometry.points(data)
+    positions, bodies, owners = points if points is not None else geometry.points(data)
     same_muscle = owners[1:] == owners[:-1]
     crossing = same_muscle & (inside[bodies[1:]] != inside[bodies[:-1]])
     first, second = np.flatnonzero(crossing), np.flatnonzero(crossing) + 1
