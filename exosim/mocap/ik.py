@@ -131,7 +131,11 @@ class MarkerIK:
         self.dof_mask = np.array([_ancestor_dofs(model, b) for b in self.bodies])  # (k, nv)
         coupling = human.coupling
         self.independent = coupling.independent_dofs
-        self.held = self._held_columns()
+        segments = body_segments(model)
+        self.on_trunk = np.array(  # (k,) markers on the pelvis or thorax
+            [segments.get(model.body(b).name, "") in TRUNK_SEGMENTS for b in self.bodies]
+        )
+        self.held = self._held_columns(segments)
         self._limited = []  # (column, qpos address, low, high) of limited independent hinges
         for column, dof in enumerate(self.independent):
             joint = model.dof_jntid[dof]
@@ -141,7 +145,7 @@ class MarkerIK:
         self.data = mujoco.MjData(model)
         self._qvel = np.zeros(model.nv)
 
-    def _held_columns(self) -> np.ndarray:
+    def _held_columns(self, segments: dict[str, str]) -> np.ndarray:
         """(n_independent,) coordinates the markers cannot determine, held where they start.
 
         A coordinate no marker depends on (an arm without markers) is held, and so is
@@ -151,7 +155,6 @@ class MarkerIK:
         model = self.human.model
         jacobian = self.human.coupling.jacobian(self.human.default_qpos())
         held = ~((self.dof_mask.astype(float) @ np.abs(jacobian)) > 0).any(axis=0)
-        segments = body_segments(model)
         on_pelvis = sum(segments.get(model.body(b).name) == "pelvis" for b in self.bodies)
         if on_pelvis < MARKERS_TO_FIX["pelvis"]:
             for column, dof in enumerate(self.independent):
@@ -303,10 +306,7 @@ class MarkerIK:
         """Starts for the first frame: trunk aligned rigidly, arms down, forward, overhead."""
         model = self.human.model
         base = self.human.default_qpos()
-        segments = body_segments(model)
-        on_trunk = np.array(
-            [segments.get(model.body(b).name, "") in TRUNK_SEGMENTS for b in self.bodies]
-        )
+        on_trunk = self.on_trunk
         use = visible & on_trunk if np.count_nonzero(visible & on_trunk) >= 3 else visible
         if np.count_nonzero(use) >= 3:
             rotation, translation = rigid_fit(self.marker_positions(base)[use], target_m[use])
