@@ -34,7 +34,7 @@ ARM_STARTS_RAD = (0.3, 1.6, 2.6)  # shoulder elevation of the first-frame starts
 # Converged also when an accepted step lowers the cost by less than this fraction: the
 # step then runs along a direction the markers do not see, which the proximal term holds.
 COST_TOLERANCE = 1e-6
-TRUNK_SEGMENTS = ("pelvis", "trunk", "head_neck")
+TRUNK_SEGMENTS = ("pelvis", "thorax")  # segment names of exosim.model.segments
 
 
 @dataclass(frozen=True)
