@@ -1,5 +1,9 @@
 """The model checked against the literature: deltoid moment arms, segment masses, ranges.
 
+Segment masses are set beside de Leva's (1996) table, which chose them, and beside
+MoBL-ARMS's, whose masses are used to check the gravity torques against OpenSim
+(`exosim.model.mobl_inertia`).
+
 `exosim model report` prints it; tests check it.
 """
 
@@ -9,8 +13,9 @@ import mujoco
 import numpy as np
 
 from exosim.model.human import HumanModel
+from exosim.model.mobl_inertia import HAND_ROOT, load_mobl_segments
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
-from exosim.model.scaling import segment_masses_kg
+from exosim.model.scaling import applied_segment_factors, segment_masses_kg
 from exosim.model.segments import body_segments, load_anthropometry, mass_group
 
 DELTOIDS = ("DELT1", "DELT2", "DELT3")
@@ -110,6 +115,55 @@ def segment_mass_rows(human: HumanModel) -> list[MassRow]:
     ]
 
 
+@dataclass(frozen=True)
+class MoblMassRow:
+    """One MoBL-ARMS body of the right arm: the model's mass and MoBL-ARMS's [kg].
+
+    The hand is every body from the wrist down (MoBL-ARMS's proximal row and hand).
+    """
+
+    segment: str
+    model_kg: float
+    mobl_arms_kg: float
+
+
+MOBL_HAND_PARTS = ("proximal_row", "hand")
+
+
+def mobl_mass_rows(human: HumanModel) -> list[MoblMassRow]:
+    """The right arm's and girdle's masses beside MoBL-ARMS's, proximal to distal."""
+    model = human.model
+    segments = body_segments(model)
+    rows, hand_kg = [], 0.0
+    for segment in load_mobl_segments():
+        if segment.name in MOBL_HAND_PARTS:
+            hand_kg += segment.mass_kg
+        elif segment.mass_kg >= 0.01:  # phantom bodies of 0.1 g are left out
+            model_kg = float(model.body(segment.body).mass[0])
+            rows.append(MoblMassRow(segment.name, round(model_kg, 3), round(segment.mass_kg, 3)))
+    model_hand_kg = sum(float(model.body(b).mass[0]) for b, s in segments.items() if s == "hand_r")
+    rows.append(MoblMassRow("hand", round(model_hand_kg, 3), round(hand_kg, 3)))
+    return rows
+
+
+def hand_com_from_wrist_mm(human: HumanModel) -> dict[str, float]:
+    """Distance of the right hand's centre of mass from the wrist centre [mm], model and
+    MoBL-ARMS (at its own size); the wrist centre is the lunate's origin."""
+    model = human.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = human.default_qpos()
+    mujoco.mj_kinematics(model, data)
+    wrist = model.body(HAND_ROOT).id
+    hand = [model.body(b).id for b, s in body_segments(model).items() if s == "hand_r"]
+    com = (data.xipos[hand] * model.body_mass[hand, None]).sum(0) / model.body_mass[hand].sum()
+    mobl = {s.name: s for s in load_mobl_segments()}["hand"]
+    hand_frame_m = model.body(mobl.body).pos / applied_segment_factors(model)["hand_r"]
+    return {
+        "model": round(float(np.linalg.norm(com - data.xpos[wrist])) * 1e3, 1),
+        "mobl_arms": round(float(np.linalg.norm(hand_frame_m + mobl.com_m)) * 1e3, 1),
+    }
+
+
 def centre_of_mass_fractions(human: HumanModel, side: str = "r") -> dict[str, dict[str, float]]:
     """Upper arm and forearm centre of mass along the segment, model and de Leva [fraction]."""
     model = human.model
@@ -168,6 +222,11 @@ def model_report(human: HumanModel) -> dict:
             for r in segment_mass_rows(human)
         },
         "total_mass_kg": round(float(model.body_subtreemass[0]), 3),
+        "mobl_arms_masses_kg": {
+            r.segment: {"model": r.model_kg, "mobl_arms": r.mobl_arms_kg}
+            for r in mobl_mass_rows(human)
+        },
+        "hand_com_from_wrist_mm": hand_com_from_wrist_mm(human),
         "centre_of_mass_fraction": centre_of_mass_fractions(human),
         "joint_ranges_deg": joint_ranges_deg(human),
     }
@@ -208,6 +267,20 @@ def report_lines(report: dict) -> list[str]:
             f"  {segment} centre of mass at {row['model']:.3f} of its length (de Leva "
             f"{row['de_leva']:.3f})"
         )
+    lines.append("")
+    lines.append(
+        "Right arm beside MoBL-ARMS [kg] (its masses serve the gravity-torque check against "
+        "OpenSim)"
+    )
+    for segment, row in report["mobl_arms_masses_kg"].items():
+        lines.append(
+            f"  {segment:<12} model {row['model']:7.3f}   MoBL-ARMS {row['mobl_arms']:7.3f}"
+        )
+    com = report["hand_com_from_wrist_mm"]
+    lines.append(
+        f"  hand centre of mass {com['model']:.1f} mm from the wrist centre (MoBL-ARMS "
+        f"{com['mobl_arms']:.1f})"
+    )
     lines.append("")
     lines.append("Joint ranges [deg]")
     for joint, (lo, hi) in report["joint_ranges_deg"].items():
