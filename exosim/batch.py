@@ -207,6 +207,7 @@ class _Prepared:
     sides: tuple[str, ...]
     free: ConditionResult
     timings_s: dict[str, float]
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,7 @@ def _prepare_task(spec: _PrepareSpec) -> _Prepared | _Failure:
             sides=prepared.sides,
             free=free,
             timings_s=timings,
+            warnings=prepared.warnings,
         )
     except Exception as exc:  # a batch records a task's failure and goes on
         return _Failure(_message(exc))
@@ -275,7 +277,9 @@ def _exo_task(prepared: _Prepared | _Failure, spec: _ExoSpec) -> TaskRecord:
         start = time.perf_counter()
         human = load_human(prepared.options)
         model_s = time.perf_counter()
-        trial = PreparedTrial(prepared.name, human, prepared.kinematics, prepared.sides, None)
+        trial = PreparedTrial(
+            prepared.name, human, prepared.kinematics, prepared.sides, None, prepared.warnings
+        )
         outcome = compare_prepared(trial, spec.settings, free=prepared.free)
         summary = outcome.summary()
         exo_s = time.perf_counter()

@@ -8,7 +8,7 @@ In the output folder:
   ``gh_magnitude_N`` (and ``gh_l_...``), ``exo_torque_Nm`` (and ``_l``), the reserve
   torques ``reserve_<coordinate>_Nm``, ``status_r``/``status_l``,
   ``residual_r_Nm``/``residual_l_Nm`` and ``flagged``;
-- ``summary.json`` (`exosim.pipeline.summary`);
+- ``summary.json`` (`exosim.pipeline.summary`, and ``warnings`` when there are any);
 - ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
   Figures 8, 9 and 10).
 
@@ -34,6 +34,7 @@ import numpy as np
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.ik_job import IKJob, run_ik_job
+from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import compare_to_activation, emg_envelope
 from exosim.mocap.io import Trial, read_trial
 from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
@@ -79,17 +80,21 @@ class TrialJob:
 
 @dataclass(frozen=True)
 class TrialOutcome:
-    """The comparison, the model it ran on, and the EMG comparison rows."""
+    """The comparison, the model it ran on, the EMG comparison rows and the trial's warnings."""
 
     human: HumanModel
     comparison: ComparisonResult
     emg: tuple[dict, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     def summary(self) -> dict:
-        """summary.json: `exosim.pipeline.summary` and, with EMG mapped, an ``emg`` list."""
+        """summary.json: `exosim.pipeline.summary`, with EMG mapped an ``emg`` list, and
+        the ``warnings`` sentences when there are any."""
         data = summary(self.comparison)
         if self.emg:
             data["emg"] = list(self.emg)
+        if self.warnings:
+            data["warnings"] = list(self.warnings)
         return data
 
 
@@ -103,6 +108,8 @@ class PreparedTrial:
         kinematics: the joint motion.
         sides: the arms the trial moves.
         trial: the recording (None for a .mot), for its EMG.
+        warnings: sentences about the input that did not stop it (a .mot's dependent
+            coordinates off their couplings).
     """
 
     name: str
@@ -110,6 +117,7 @@ class PreparedTrial:
     kinematics: TrialKinematics
     sides: tuple[str, ...]
     trial: Trial | None
+    warnings: tuple[str, ...] = ()
 
 
 def prepare_trial(job: TrialJob) -> PreparedTrial:
@@ -119,7 +127,10 @@ def prepare_trial(job: TrialJob) -> PreparedTrial:
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
     if path.suffix.lower() in (".mot", ".sto"):
         human = load_human(HumanOptions(subject=job.subject))
-        angles = _with_model_names(read_mot(path), human)
+        angles, mismatches = check_dependent_coordinates(
+            human, _with_model_names(read_mot(path), human)
+        )
+        warnings = tuple(m.sentence() for m in mismatches)
         kinematics = kinematics_from_angles(human, angles, processing=job.processing)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
         trial = None
@@ -138,13 +149,14 @@ def prepare_trial(job: TrialJob) -> PreparedTrial:
             )
         )
         human, kinematics, trial = ik.fit.human, ik.kinematics, ik.trial
+        warnings = ()
         held = set(kinematics.ik.held_coordinates)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
     if not sides:
         raise TrialError(
             f"{path.name} moves neither shoulder (no shoulder_elv_r or _l); nothing to compare."
         )
-    return PreparedTrial(path.stem, human, kinematics, sides, trial)
+    return PreparedTrial(path.stem, human, kinematics, sides, trial, warnings)
 
 
 def run_trial_job(job: TrialJob) -> TrialOutcome:
@@ -171,7 +183,9 @@ def compare_prepared(
     emg = tuple(
         _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
     )
-    return TrialOutcome(human=prepared.human, comparison=comparison, emg=emg)
+    return TrialOutcome(
+        human=prepared.human, comparison=comparison, emg=emg, warnings=prepared.warnings
+    )
 
 
 def _check_emg_map(emg_map: tuple[tuple[str, str], ...], trial: Trial) -> None:
@@ -300,6 +314,7 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
     flagged = data["flagged_frames"]
     device = f", device equilibrium {flagged['device']}" if "device" in flagged else ""
     lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}{device}")
+    lines += [f"warning: {sentence}" for sentence in outcome.warnings]
     for row in data.get("emg", []):
         for label in ("free", "exo"):
             c = row[label]

@@ -10,6 +10,8 @@ from exosim.cli import main
 from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
+from exosim.trial_job import TrialJob, prepare_trial
+from tests.mocap.test_dependent_coordinates import mobl_motion_deg, write_opensim_mot
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 
@@ -92,6 +94,27 @@ def test_mobl_names_drive_the_right_arm(human, held_arms_mot, tmp_path):
     assert main(["trial", str(path), "--out", str(out)]) == 0
     data = json.loads((out / "summary.json").read_text())
     assert "anterior_deltoid" in data and "anterior_deltoid_l" not in data
+
+
+def test_wrist_hand_columns_do_not_stop_a_mobl_trial(human, tmp_path, capsys):
+    """A MoBL-ARMS .mot with every dependent coordinate: read, checked, warned when off."""
+    columns = mobl_motion_deg(n_frames=40)
+    good = tmp_path / "good.mot"
+    write_opensim_mot(good, columns)
+    prepared = prepare_trial(TrialJob(trial_path=good))
+    assert prepared.warnings == () and prepared.sides == ("r",)
+    columns["wrist_hand_r3"][20] += 2.0
+    off = tmp_path / "off.mot"
+    write_opensim_mot(off, columns)
+    out = tmp_path / "out"
+    assert main(["trial", str(off), "--out", str(out)]) == 0
+    sentence = (
+        "wrist_hand_r3 in the file is up to 2.0° (at 0.20 s) from the value its coupling to "
+        "flexion_r gives; the model follows the coupling, so check that the motion was made "
+        "with MoBL-ARMS's couplings."
+    )
+    assert f"warning: {sentence}" in capsys.readouterr().out.splitlines()
+    assert json.loads((out / "summary.json").read_text())["warnings"] == [sentence]
 
 
 @pytest.mark.parametrize(
