@@ -113,6 +113,26 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument(
         "--support-mode", choices=("profile", "mechanism"), default="profile", help="device mode"
     )
+    fit_paths = model_commands.add_parser(
+        "fit-paths",
+        help="fit the muscle paths to MoBL-ARMS's lengths and moment arms (a few minutes each)",
+    )
+    fit_paths.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="the MoBL-ARMS reference folder (default: shared/reference/mobl-arms beside the "
+        "checkout)",
+    )
+    fit_paths.add_argument(
+        "--muscles",
+        type=lambda text: tuple(text.split(",")),
+        default=None,
+        help="comma-separated muscles to fit (default: all 22 the reference holds)",
+    )
+    fit_paths.add_argument(
+        "--write", action="store_true", help="rewrite models/human/muscle_paths.toml"
+    )
     device = commands.add_parser("device", help="the device model in MJCF")
     device_commands = device.add_subparsers(dest="device_command", required=True)
     check = device_commands.add_parser(
@@ -239,8 +259,37 @@ def _subject_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sex", choices=("male", "female"), default="male")
 
 
+def _fit_paths(args: argparse.Namespace) -> None:
+    from exosim.model.muscle_paths import DEFAULT_PATHS_PATH
+    from exosim.model.path_fit import fit_paths, write_path_table
+    from exosim.model.reference import (
+        DEFAULT_REFERENCE_DIR,
+        REFERENCE_MUSCLES,
+        load_reference_paths,
+    )
+
+    folder = args.reference or DEFAULT_REFERENCE_DIR
+    muscles = args.muscles or tuple(REFERENCE_MUSCLES)
+    unknown = sorted(set(muscles) - set(REFERENCE_MUSCLES))
+    if unknown:
+        raise SettingError(
+            f"Unknown muscle(s) {', '.join(unknown)}; the reference holds "
+            f"{', '.join(REFERENCE_MUSCLES)}."
+        )
+    if args.write and set(muscles) != set(REFERENCE_MUSCLES):
+        raise SettingError("--write rewrites the whole table; leave out --muscles to use it.")
+    fits = fit_paths(load_reference_paths(folder), folder, muscles, progress=print)
+    if args.write:
+        write_path_table(fits)
+        print(f"wrote {DEFAULT_PATHS_PATH}")
+
+
 def _model(args: argparse.Namespace) -> None:
     from exosim.model import HumanOptions, Subject, load_human
+
+    if args.model_command == "fit-paths":
+        _fit_paths(args)
+        return
 
     subject = Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex)
     options = HumanOptions(subject=subject)

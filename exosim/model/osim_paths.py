@@ -1,0 +1,369 @@
+"""MoBL-ARMS's muscle paths, read from its OpenSim model file, as MuJoCo path starts.
+
+OpenSim paths have what MuJoCo tendons do not: points that move with a coordinate
+(MovingPathPoint), points active over a coordinate range (ConditionalPathPoint),
+ellipsoid and torus wrap objects, and several wrap objects acting on one segment.
+This module maps them to MuJoCo's site–wrap–site paths as a start for the fit
+(`exosim.model.path_fit`), which then moves the geometry to MoBL-ARMS's lengths and
+moment arms:
+
+- a moving point becomes a fixed site where the point is at mid-range of its
+  coordinate's grid (shoulder elevation 75°, pronation 0°);
+- a conditional point becomes a fixed site;
+- an ellipsoid becomes a cylinder along its longest axis when that axis is at least
+  twice the others (radius the mean of the other two), else a sphere of the mean radius;
+- a torus becomes a via site at its centre (MoBL-ARMS uses it as a ring the path
+  threads);
+- each segment between two sites takes at most one wrap object, one of those whose
+  range covers the segment and whose surface the straight segment cuts in some poses
+  of the grid; the fit tries the combinations (`wrap_variants`);
+- the wrap quadrant (``+x``, ``-y``, …) becomes a side site three radii out along that
+  axis of the object; for ``all``, the side site goes three radii out on the side where
+  the straight segment passes, on average over the check grid (MuJoCo would otherwise
+  take the shorter way round, which can switch sides from one pose to the next).
+"""
+
+import itertools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+from exosim.errors import ModelError
+from exosim.model.muscle_paths import MusclePath, PathSite, PathWrap
+from exosim.model.reference import COORDINATES, GridEvaluator
+
+OSIM_FILE = "MoBL_ARMS_model_for_mujoco.osim"
+BODY_NAMES = {"thorax": "chest_r"}  # OpenSim body -> MyoArm right-arm body
+MID_RANGE_RAD = {"shoulder_elv": np.deg2rad(75.0), "pro_sup": 0.0, "elbow_flexion": 0.0}
+# Values at which a moving point is sampled to choose the body that carries it best.
+MOVING_SAMPLES_DEG = {"shoulder_elv": tuple(range(0, 151, 15))}
+ELONGATED = 2.0
+SIDE_DISTANCE_RADII = 3.0
+
+
+def myoarm_body(osim_body: str) -> str:
+    return BODY_NAMES.get(osim_body, f"{osim_body}_r")
+
+
+def _numbers(text: str | None) -> np.ndarray:
+    return np.array([float(v) for v in (text or "").split()])
+
+
+def _function_value(function: ET.Element, x: float) -> float:
+    xs, ys = _numbers(function.findtext("x")), _numbers(function.findtext("y"))
+    if function.tag == "Constant":
+        return float(function.findtext("value"))
+    if function.tag == "SimmSpline" and len(xs) > 2:
+        return float(CubicSpline(xs, ys, bc_type="natural")(x))
+    return float(np.interp(x, xs, ys))
+
+
+@dataclass(frozen=True)
+class OsimWrap:
+    """An OpenSim wrap object in its body's frame."""
+
+    name: str
+    kind: str  # WrapSphere, WrapCylinder, WrapEllipsoid, WrapTorus
+    body: str  # MyoArm body name
+    pos_m: np.ndarray
+    rotation: Rotation
+    dims_m: np.ndarray
+    length_m: float
+    quadrant: str
+
+
+def _wrap_objects(root: ET.Element) -> dict[str, OsimWrap]:
+    out = {}
+    for body in root.iter("Body"):
+        for wrap_set in body.iter("WrapObjectSet"):
+            objects = wrap_set.find("objects")
+            for w in [] if objects is None else objects:
+                dims = w.findtext("radius") or w.findtext("dimensions") or "0"
+                out[w.get("name")] = OsimWrap(
+                    name=w.get("name"),
+                    kind=w.tag,
+                    body=myoarm_body(body.get("name")),
+                    pos_m=_numbers(w.findtext("translation")),
+                    rotation=Rotation.from_euler("XYZ", _numbers(w.findtext("xyz_body_rotation"))),
+                    dims_m=_numbers(dims),
+                    length_m=float(w.findtext("length") or 0.0),
+                    quadrant=(w.findtext("quadrant") or "all").strip(),
+                )
+    return out
+
+
+def _moving_coordinate(point: ET.Element) -> str:
+    """The coordinate a MovingPathPoint follows ("" for a fixed point)."""
+    if point.tag != "MovingPathPoint":
+        return ""
+    names = {(point.findtext(f"{a}_coordinate") or "").strip() for a in "xyz"} - {""}
+    if len(names) != 1:
+        raise ModelError(f"Path point {point.get('name')} follows {sorted(names)}; expected one.")
+    return names.pop()
+
+
+def _point_location(point: ET.Element, value_rad: float | None = None) -> np.ndarray:
+    """The point's location [m] in its body; a moving point's at `value_rad` of its coordinate
+    (default mid-range)."""
+    location = _numbers(point.findtext("location"))
+    coordinate = _moving_coordinate(point)
+    if not coordinate:
+        return location
+    value = MID_RANGE_RAD.get(coordinate, 0.0) if value_rad is None else value_rad
+    for axis, name in enumerate(("x", "y", "z")):
+        holder = point.find(f"{name}_location")
+        if holder is not None and len(holder):
+            location[axis] = _function_value(holder[0], value)
+    return location
+
+
+def _as_mujoco_wrap(wrap: OsimWrap) -> PathWrap:
+    dims = wrap.dims_m if wrap.dims_m.size == 3 else np.full(3, wrap.dims_m[0])
+    rotation = wrap.rotation
+    if wrap.kind == "WrapCylinder":
+        kind, radius, half = "cylinder", float(wrap.dims_m[0]), wrap.length_m / 2
+    elif wrap.kind == "WrapEllipsoid" and dims.max() >= ELONGATED * np.sort(dims)[1]:
+        axis = int(np.argmax(dims))
+        others = [k for k in range(3) if k != axis]
+        kind, radius, half = "cylinder", float(dims[others].mean()), float(dims[axis])
+        # the geom's z along the ellipsoid's long axis
+        to_z = {
+            0: Rotation.from_euler("y", 90, degrees=True),
+            1: Rotation.from_euler("x", -90, degrees=True),
+            2: Rotation.identity(),
+        }[axis]
+        rotation = rotation * to_z
+    else:
+        kind, radius, half = "sphere", float(dims.mean()), 0.0
+    side = None
+    quadrant = wrap.quadrant.lower()
+    if quadrant not in ("all", ""):
+        sign = -1.0 if quadrant.startswith("-") else 1.0
+        axis_vector = np.zeros(3)
+        axis_vector["xyz".index(quadrant[-1])] = sign
+        side_vector = wrap.rotation.apply(axis_vector) * SIDE_DISTANCE_RADII * radius
+        side = tuple((wrap.pos_m + side_vector).tolist())
+    x, y, z, w = rotation.as_quat()
+    return PathWrap(kind, wrap.body, tuple(wrap.pos_m.tolist()), (w, x, y, z), radius, half, side)
+
+
+@dataclass(frozen=True)
+class OsimPath:
+    """A muscle's OpenSim path: its points (as sites) and wrap objects with point ranges."""
+
+    muscle: str
+    sites: tuple[PathSite, ...]
+    wraps: tuple[tuple[PathWrap, int, int], ...]  # (wrap, first point, last point), 0-based
+    moving: tuple["MovingPoint", ...] = ()
+
+
+@dataclass(frozen=True)
+class MovingPoint:
+    """A MovingPathPoint: site `index` of the path at `locations_m` (n, 3) in its body
+    when `coordinate` (a MoBL-ARMS name) is at `values_rad` (n,)."""
+
+    index: int
+    coordinate: str
+    values_rad: np.ndarray
+    locations_m: np.ndarray
+
+
+def read_osim_paths(folder: Path, muscles: tuple[str, ...]) -> dict[str, OsimPath]:
+    """The OpenSim paths of `muscles` from the model file in `folder`."""
+    try:
+        root = ET.parse(Path(folder) / OSIM_FILE).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ModelError(f"Cannot read the MoBL-ARMS model file in {folder}: {exc}.") from exc
+    wraps = _wrap_objects(root)
+    out = {}
+    for element in root.iter():
+        name = element.get("name")
+        if name not in muscles or not element.tag.endswith("Muscle_Deprecated"):
+            continue
+        path = element.find("GeometryPath")
+        points = list(path.find("PathPointSet").find("objects"))
+        sites = tuple(
+            PathSite(myoarm_body(p.findtext("body").strip()), tuple(_point_location(p).tolist()))
+            for p in points
+        )
+        used = []
+        wrap_set = path.find("PathWrapSet").find("objects")
+        for w in [] if wrap_set is None else wrap_set:
+            first, last = (int(v) for v in _numbers(w.findtext("range")))
+            if first < 0:
+                first, last = 1, len(sites)
+            used.append((wraps[w.findtext("wrap_object").strip()], first - 1, last - 1))
+        # A torus becomes a via site at its centre after the first point of its range.
+        inserted = {
+            first: PathSite(t.body, tuple(t.pos_m.tolist()))
+            for t, first, _ in used
+            if t.kind == "WrapTorus"
+        }
+        new_index, all_sites = [], []
+        for k, site in enumerate(sites):
+            new_index.append(len(all_sites))
+            all_sites.append(site)
+            if k in inserted:
+                all_sites.append(inserted[k])
+        wrap_list = tuple(
+            (_as_mujoco_wrap(w), new_index[first], new_index[last])
+            for w, first, last in used
+            if w.kind != "WrapTorus"
+        )
+        moving = []
+        for k, p in enumerate(points):
+            coordinate = _moving_coordinate(p)
+            if coordinate:
+                values = np.deg2rad(MOVING_SAMPLES_DEG.get(coordinate, (0.0,)))
+                locations = np.array([_point_location(p, v) for v in values])
+                moving.append(MovingPoint(new_index[k], coordinate, values, locations))
+        out[name] = OsimPath(name, tuple(all_sites), wrap_list, tuple(moving))
+    return out
+
+
+def assemble_path(osim: OsimPath, segment_wraps: dict[int, PathWrap]) -> MusclePath:
+    """A MuJoCo path: the OpenSim sites with wrap `segment_wraps[k]` between sites k and k+1."""
+    elements: list = []
+    for k, site in enumerate(osim.sites):
+        elements.append(site)
+        if k in segment_wraps:
+            elements.append(segment_wraps[k])
+    return MusclePath(osim.muscle, tuple(elements))
+
+
+CARRIER_BODIES = (
+    "chest_r",
+    "clavicle_r",
+    "clavphant_r",
+    "scapula_r",
+    "scapphant_r",
+    "humphant_r",
+    "humphant1_r",
+    "humerus_r",
+)
+MAX_VARIANTS = 6
+WRAPS_PER_SEGMENT = 2  # the wrap objects tried on one segment, most often cut first
+
+
+def _world(data: mujoco.MjData, model: mujoco.MjModel, body: str, pos: np.ndarray) -> np.ndarray:
+    b = model.body(body).id
+    return data.xpos[b] + data.xmat[b].reshape(3, 3) @ pos
+
+
+def carry_moving_points(
+    model: mujoco.MjModel, evaluator: GridEvaluator, osim: OsimPath
+) -> OsimPath:
+    """`osim` with each moving point fixed on the body that carries it most nearly rigidly.
+
+    Over the grid poses at each sampled value of the point's coordinate, the point is
+    expressed in each of `CARRIER_BODIES`; the body where it scatters least takes it, at
+    its mean position there. A point moving with a coordinate the grid holds fixed stays
+    at mid-range on its own body.
+    """
+    data = mujoco.MjData(model)
+    sites = list(osim.sites)
+    column = {c: k for k, c in enumerate(COORDINATES)}
+    for moving in osim.moving:
+        if moving.coordinate not in column:
+            continue
+        samples: dict[str, list[np.ndarray]] = {b: [] for b in CARRIER_BODIES}
+        for value, location in zip(moving.values_rad, moving.locations_m, strict=True):
+            at = np.isclose(np.deg2rad(evaluator.poses_deg[:, column[moving.coordinate]]), value)
+            for q in evaluator.qpos[at]:
+                data.qpos[:] = q
+                mujoco.mj_kinematics(model, data)
+                world = _world(data, model, sites[moving.index].body, location)
+                for body in CARRIER_BODIES:
+                    b = model.body(body).id
+                    samples[body].append(data.xmat[b].reshape(3, 3).T @ (world - data.xpos[b]))
+        points = {b: np.array(v) for b, v in samples.items()}
+        scatter = {
+            b: float(np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, 1)))) for b, p in points.items()
+        }
+        body = min(scatter, key=scatter.__getitem__)
+        sites[moving.index] = PathSite(body, tuple(points[body].mean(0).tolist()))
+    return replace(osim, sites=tuple(sites))
+
+
+def _closest(
+    wrap: PathWrap,
+    centre: np.ndarray,
+    axis: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    cylinder_half_length_m: float,
+) -> tuple[bool, np.ndarray]:
+    """Whether the straight segment a–b passes inside the wrap object (a cylinder as long
+    as given), and the unit vector (3,) from the centre (or axis) to its closest point."""
+    t = np.linspace(0.0, 1.0, 41)[:, None]
+    points = a + t * (b - a) - centre
+    if wrap.kind == "cylinder":
+        along = points @ axis
+        points = (points - np.outer(along, axis))[np.abs(along) <= cylinder_half_length_m]
+        if not len(points):
+            return False, np.zeros(3)
+    distance = np.linalg.norm(points, axis=1)
+    k = int(np.argmin(distance))
+    return bool(distance[k] < wrap.radius_m), points[k] / max(distance[k], 1e-9)
+
+
+def wrap_variants(model: mujoco.MjModel, qpos: np.ndarray, osim: OsimPath) -> list[MusclePath]:
+    """MuJoCo paths for `osim`: each segment takes one of the wrap objects whose range covers
+    it and that the straight segment cuts in some of the poses `qpos` (n, nq).
+
+    Cylinders are checked at their drawn length (OpenSim's), then as infinite (MuJoCo's);
+    per segment the `WRAPS_PER_SEGMENT` most often cut are tried, in every combination
+    (the most often cut first; at most `MAX_VARIANTS` in all). A wrap without a quadrant
+    gets a side site on the side the segment passes, on average over the poses where it
+    cuts.
+    """
+    variants: list[MusclePath] = []
+    for infinite in (False, True):
+        for v in _wrap_variants(model, qpos, osim, infinite=infinite):
+            if v not in variants:
+                variants.append(v)
+    return variants[:MAX_VARIANTS]
+
+
+def _wrap_variants(
+    model: mujoco.MjModel, qpos: np.ndarray, osim: OsimPath, *, infinite: bool
+) -> list[MusclePath]:
+    data = mujoco.MjData(model)
+    n_seg = len(osim.sites) - 1
+    hits = np.zeros((len(osim.wraps), n_seg), dtype=int)
+    towards = np.zeros((len(osim.wraps), n_seg, 3))
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        ends = [_world(data, model, s.body, np.array(s.pos_m)) for s in osim.sites]
+        for i, (wrap, first, last) in enumerate(osim.wraps):
+            b = model.body(wrap.body).id
+            rotation = data.xmat[b].reshape(3, 3)
+            centre = data.xpos[b] + rotation @ np.array(wrap.pos_m)
+            w, x, y, z = wrap.quat
+            axis = rotation @ Rotation.from_quat([x, y, z, w]).apply([0.0, 0.0, 1.0])
+            for k in range(first, min(last, n_seg)):
+                half = np.inf if infinite else wrap.half_length_m
+                cut, direction = _closest(wrap, centre, axis, ends[k], ends[k + 1], half)
+                if cut:
+                    hits[i, k] += 1
+                    towards[i, k] += rotation.T @ direction
+    options: list[list[tuple[int, PathWrap]]] = []
+    for k in range(n_seg):
+        ranked = [i for i in np.argsort(-hits[:, k], kind="stable") if hits[i, k] > 0]
+        choices = []
+        for i in ranked[:WRAPS_PER_SEGMENT]:
+            wrap = osim.wraps[i][0]
+            if wrap.side_m is None:
+                direction = towards[i, k] / np.linalg.norm(towards[i, k])
+                side = np.array(wrap.pos_m) + SIDE_DISTANCE_RADII * wrap.radius_m * direction
+                wrap = replace(wrap, side_m=tuple(side.tolist()))
+            choices.append((k, wrap))
+        if choices:
+            options.append(choices)
+    return [assemble_path(osim, dict(combo)) for combo in itertools.product(*options)]

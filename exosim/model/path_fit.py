@@ -1,0 +1,396 @@
+"""Fitting MuJoCo muscle paths to MoBL-ARMS's lengths and moment arms.
+
+Per muscle, the candidate starts are MoBL-ARMS's own path mapped to MuJoCo's
+site–wrap–site form in each combination of its wrap objects (`exosim.model.osim_paths`),
+and MyoArm's path. Each candidate's geometry — every via site's position, every wrap
+object's centre and radius, the side site moving with its object — is fitted by
+least squares to the reference's musculotendon lengths and −dL/dq moment arms about
+every coordinate the muscle crosses, on the reference's pose grid
+(`exosim.model.reference`); the best candidate is refined further. The fit works on
+the unscaled model, which has MoBL-ARMS's size.
+
+Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
+the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
+length by about 1 % of L0, as much as 1 mm of moment arm moves the joint moment at
+typical 20 mm arms by 5 %, the same order), under a soft-L1 loss beyond 3 units, so
+that the reference's own wrapping jumps that its discontinuity list misses do not pull
+the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
+geometry the data does not see stays where MoBL-ARMS has it. Bounds: via sites within
+15 mm of their start (about the scatter of muscle attachment centroids between
+specimens), wrap centres within 25 mm, radii 4–60 mm (or half to 1.5 times a larger
+or smaller start).
+"""
+
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.optimize import least_squares
+
+from exosim.mocap.io import atomic_path
+from exosim.model.muscle_paths import (
+    DEFAULT_PATHS_PATH,
+    MusclePath,
+    PathSite,
+    PathWrap,
+    add_path_tendon,
+    element_names,
+    muscle_paths_toml,
+)
+from exosim.model.myoarm import load_base_spec, quiet_mujoco
+from exosim.model.osim_paths import carry_moving_points, read_osim_paths, wrap_variants
+from exosim.model.reference import (
+    COORDINATES,
+    CROSSED,
+    GridEvaluator,
+    ModelPaths,
+    PathErrors,
+    ReferencePaths,
+    path_errors,
+)
+
+MOMENT_ARM_SCALE_M = 1e-3
+LENGTH_SCALE = 0.005
+PRIOR_SCALE_M = 0.02
+SITE_BOUND_M = 0.015
+WRAP_BOUND_M = 0.025
+RADIUS_BOUNDS_M = (0.004, 0.06)
+ROBUST_SCALE = 3.0
+CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap object cuts
+SCREEN_EVALUATIONS = 60
+REFINE_EVALUATIONS = 300
+_WRAP_TYPES = {
+    int(mujoco.mjtWrap.mjWRAP_SPHERE): "sphere",
+    int(mujoco.mjtWrap.mjWRAP_CYLINDER): "cylinder",
+}
+
+
+def _right_body_name(model: mujoco.MjModel, body: int) -> str:
+    return model.body(body).name
+
+
+def path_from_model(model: mujoco.MjModel, muscle: str) -> MusclePath:
+    """`muscle`'s right-arm tendon path in `model`, as a `MusclePath`."""
+    tendon = model.tendon(f"{muscle}_tendon").id
+    adr, num = model.tendon_adr[tendon], model.tendon_num[tendon]
+    elements = []
+    for k in range(adr, adr + num):
+        obj = model.wrap_objid[k]
+        if model.wrap_type[k] == mujoco.mjtWrap.mjWRAP_SITE:
+            body = _right_body_name(model, model.site_bodyid[obj])
+            elements.append(PathSite(body, tuple(model.site_pos[obj].tolist())))
+            continue
+        side = int(model.wrap_prm[k])
+        elements.append(
+            PathWrap(
+                kind=_WRAP_TYPES[int(model.wrap_type[k])],
+                body=_right_body_name(model, model.geom_bodyid[obj]),
+                pos_m=tuple(model.geom_pos[obj].tolist()),
+                quat=tuple(model.geom_quat[obj].tolist()),
+                radius_m=float(model.geom_size[obj][0]),
+                half_length_m=float(model.geom_size[obj][1]),
+                side_m=None if side < 0 else tuple(model.site_pos[side].tolist()),
+            )
+        )
+    return MusclePath(muscle, tuple(elements))
+
+
+@functools.cache
+def _bare_base_spec() -> mujoco.MjSpec:
+    """MyoArm without meshes, actuators and tendons: quick to copy and compile."""
+    spec = load_base_spec()
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    meshes = [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]
+    for element in [*meshes, *spec.meshes, *spec.actuators, *spec.tendons]:
+        spec.delete(element)
+    return spec
+
+
+def base_model() -> mujoco.MjModel:
+    """MyoArm with its own paths, unscaled (MoBL-ARMS's size)."""
+    with quiet_mujoco():
+        return load_base_spec().compile()
+
+
+def fitting_model(paths: list[MusclePath]) -> mujoco.MjModel:
+    """MyoArm, unscaled, with only the right-arm tendons of `paths`, each on its path."""
+    spec = _bare_base_spec().copy()
+    for path in paths:
+        add_path_tendon(spec, path, "r")
+    with quiet_mujoco():
+        return spec.compile()
+
+
+@dataclass
+class _Parameters:
+    """Where each parameter of one muscle's path lives in the compiled model."""
+
+    sites: list[int]  # site ids of the via sites
+    geoms: list[int]  # geom ids of the wrap objects
+    sides: list[tuple[int, np.ndarray]]  # (side site id, offset from its geom's centre)
+    side_geom: list[int]  # index into `geoms` of each side site's object
+
+
+def _locate(model: mujoco.MjModel, path: MusclePath) -> _Parameters:
+    sites, geoms, sides, side_geom = [], [], [], []
+    for k, e in enumerate(path.elements):
+        site, geom, side = element_names(path.muscle, k, "r")
+        if isinstance(e, PathSite):
+            sites.append(model.site(site).id)
+            continue
+        geoms.append(model.geom(geom).id)
+        if e.side_m is not None:
+            sid = model.site(side).id
+            sides.append((sid, model.site_pos[sid] - model.geom_pos[geoms[-1]]))
+            side_geom.append(len(geoms) - 1)
+    return _Parameters(sites, geoms, sides, side_geom)
+
+
+def _vector_of(model: mujoco.MjModel, where: _Parameters) -> np.ndarray:
+    parts = [model.site_pos[s] for s in where.sites]
+    for g in where.geoms:
+        parts += [model.geom_pos[g], model.geom_size[g][:1]]
+    return np.concatenate(parts)
+
+
+def _write(model: mujoco.MjModel, where: _Parameters, x: np.ndarray) -> None:
+    k = 0
+    for s in where.sites:
+        model.site_pos[s] = x[k : k + 3]
+        k += 3
+    for g in where.geoms:
+        model.geom_pos[g] = x[k : k + 3]
+        model.geom_size[g][0] = x[k + 3]
+        k += 4
+    for (sid, offset), g in zip(where.sides, where.side_geom, strict=True):
+        model.site_pos[sid] = model.geom_pos[where.geoms[g]] + offset
+
+
+def _bounds(where: _Parameters, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    width = np.concatenate(
+        [np.full(3 * len(where.sites), SITE_BOUND_M)]
+        + [np.array([WRAP_BOUND_M] * 3 + [np.inf]) for _ in where.geoms]
+    )
+    lo, hi = x0 - width, x0 + width
+    radius = 3 * len(where.sites) + 3 + 4 * np.arange(len(where.geoms))
+    lo[radius] = np.minimum(RADIUS_BOUNDS_M[0], 0.5 * x0[radius])
+    hi[radius] = np.maximum(RADIUS_BOUNDS_M[1], 1.5 * x0[radius])
+    return lo, hi
+
+
+def _path_of(model: mujoco.MjModel, start: MusclePath) -> MusclePath:
+    """`start` with the geometry now in `model`."""
+    elements = []
+    for k, e in enumerate(start.elements):
+        site, geom, side = element_names(start.muscle, k, "r")
+        if isinstance(e, PathSite):
+            elements.append(replace(e, pos_m=tuple(model.site_pos[model.site(site).id].tolist())))
+            continue
+        g = model.geom(geom).id
+        elements.append(
+            replace(
+                e,
+                pos_m=tuple(model.geom_pos[g].tolist()),
+                radius_m=float(model.geom_size[g][0]),
+                side_m=None
+                if e.side_m is None
+                else tuple(model.site_pos[model.site(side).id].tolist()),
+            )
+        )
+    return MusclePath(start.muscle, tuple(elements))
+
+
+@dataclass(frozen=True)
+class MuscleFit:
+    """One muscle's fit: the path, its errors before and after, the solver's function
+    evaluations and final cost, and which candidate start it came from."""
+
+    path: MusclePath
+    before: PathErrors
+    after: PathErrors
+    evaluations: int
+    cost: float
+    start: int = 0
+
+
+def _residual_function(
+    model: mujoco.MjModel,
+    evaluator: GridEvaluator,
+    reference: ReferencePaths,
+    muscle: str,
+    tendon: int,
+    where: _Parameters,
+    x0: np.ndarray,
+) -> Callable[[np.ndarray], np.ndarray]:
+    j = reference.muscle(muscle)
+    tendons = np.array([tendon])
+    columns = [COORDINATES.index(c) for c in CROSSED[muscle]]
+    valid = reference.valid[:, j, columns]
+    target_arm = reference.moment_arm_m[:, j, columns][valid]
+    length_ok = reference.length_valid[:, j]
+    target_length = reference.length_m[length_ok, j]
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        _write(model, where, x)
+        paths = evaluator.evaluate(tendons)
+        arm = paths.moment_arm_m[:, 0, columns][valid]
+        length = paths.length_m[length_ok, 0]
+        return np.concatenate(
+            [
+                (arm - target_arm) / MOMENT_ARM_SCALE_M,
+                (length - target_length) / target_length / LENGTH_SCALE,
+                (x - x0) / PRIOR_SCALE_M,
+            ]
+        )
+
+    return residual
+
+
+def fit_muscle(
+    model: mujoco.MjModel,
+    evaluator: GridEvaluator,
+    reference: ReferencePaths,
+    start: MusclePath,
+    muscle: str,
+    *,
+    max_evaluations: int,
+) -> MuscleFit:
+    """Fit `start`'s geometry in `model` (changed in place) to reference muscle `muscle`.
+
+    `start.muscle` names the tendon in `model`; the result carries `muscle`.
+    """
+    where = _locate(model, start)
+    x0 = _vector_of(model, where)
+    tendon = model.tendon(f"{start.muscle}_tendon").id
+
+    def errors() -> PathErrors:
+        return path_errors_of(evaluator, reference, tendon, muscle)
+
+    before = errors()
+    residual = _residual_function(model, evaluator, reference, muscle, tendon, where, x0)
+    solution = least_squares(
+        residual,
+        x0,
+        bounds=_bounds(where, x0),
+        x_scale=1e-3,
+        diff_step=1e-4,
+        loss="soft_l1",
+        f_scale=ROBUST_SCALE,
+        max_nfev=max_evaluations,
+    )
+    _write(model, where, solution.x)
+    fitted = _path_of(model, start)
+    return MuscleFit(
+        MusclePath(muscle, fitted.elements),
+        before,
+        errors(),
+        int(solution.nfev),
+        float(solution.cost),
+    )
+
+
+def path_errors_of(
+    evaluator: GridEvaluator, reference: ReferencePaths, tendon: int, muscle: str
+) -> PathErrors:
+    """The errors of tendon `tendon` of the evaluator's model against reference `muscle`."""
+    paths = evaluator.evaluate(np.array([tendon]))
+    shape = (len(reference.poses_deg), len(reference.muscles))
+    lengths = np.full(shape, np.nan)
+    arms = np.full((*shape, len(COORDINATES)), np.nan)
+    j = reference.muscle(muscle)
+    lengths[:, j], arms[:, j] = paths.length_m[:, 0], paths.moment_arm_m[:, 0]
+    return path_errors(reference, ModelPaths(lengths, arms), muscle)
+
+
+def _poses_for(reference: ReferencePaths, muscle: str) -> np.ndarray:
+    """The grid rows that tell about `muscle`: a muscle not crossing the elbow is the same
+    at both elbow angles of the grid, so one of them is enough."""
+    if "elbow_flexion" in CROSSED[muscle]:
+        return np.ones(len(reference.poses_deg), dtype=bool)
+    return reference.poses_deg[:, COORDINATES.index("elbow_flexion")] == 0.0
+
+
+def start_paths(
+    reference: ReferencePaths, folder: Path, muscles: tuple[str, ...]
+) -> dict[str, list[MusclePath]]:
+    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, MyoArm's."""
+    base = base_model()
+    evaluator = GridEvaluator(base, reference.poses_deg, ())
+    check_poses = evaluator.qpos[::CHECK_POSE_STRIDE]
+    osim = read_osim_paths(folder, muscles)
+    out = {}
+    for muscle in muscles:
+        carried = carry_moving_points(base, evaluator, osim[muscle])
+        out[muscle] = [*wrap_variants(base, check_poses, carried), path_from_model(base, muscle)]
+    return out
+
+
+def fit_paths(
+    reference: ReferencePaths,
+    folder: Path,
+    muscles: tuple[str, ...],
+    *,
+    progress: Callable[[str], None] = lambda line: None,
+) -> dict[str, MuscleFit]:
+    """Fit the paths of `muscles` to `reference` (read from `folder` with its model file)."""
+    starts = start_paths(reference, folder, muscles)
+    fits = {}
+    for muscle in muscles:
+        candidates = [
+            MusclePath(f"{muscle}_start{k}", path.elements) for k, path in enumerate(starts[muscle])
+        ]
+        model = fitting_model(candidates)
+        sub = reference.subset(_poses_for(reference, muscle))
+        evaluator = GridEvaluator(model, sub.poses_deg, ())
+        trials = [
+            fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
+            for c in candidates
+        ]
+        best = int(np.argmin([t.cost for t in trials]))
+        refined = fit_muscle(
+            model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
+        )
+        fits[muscle] = replace(refined, before=trials[best].before, start=best)
+        progress(
+            f"{muscle}: start {best} of {len(candidates)}, cost {refined.cost:.0f}, "
+            + ", ".join(f"{c} {v:.1f} mm" for c, v in refined.after.moment_arm_rms_mm.items())
+            + f", length {refined.after.length_rms_pct:.1f} %"
+        )
+    return fits
+
+
+def path_table_header(fits: dict[str, MuscleFit]) -> str:
+    """The comment header of ``muscle_paths.toml``: source, method, command and each fit."""
+    lines = [
+        "Muscle paths fitted to MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) as OpenSim 4.6",
+        "computes it: musculotendon lengths and -dL/dq moment arms on 330 arm poses",
+        "(shared/reference/mobl-arms, read by exosim.model.reference). Starts: MoBL-ARMS's own",
+        "paths from its model file (exosim.model.osim_paths) and MyoArm's (myo-sim);",
+        "method and weights: exosim.model.path_fit. Right arm, body frames of MyoArm (those of",
+        "MoBL-ARMS) [m]; the left arm mirrors it. The MoBL-ARMS model is under its own",
+        "licence (BSD 3-clause, non-commercial use; see the reference folder).",
+        "",
+        "Regenerate: exosim model fit-paths --write",
+        "",
+        "RMS (max) error against the reference after the fit, mm; length RMS (max) in %:",
+    ]
+    for muscle, fit in fits.items():
+        e = fit.after
+        arms = ", ".join(
+            f"{c} {e.moment_arm_rms_mm[c]:.1f} ({e.moment_arm_max_mm[c]:.1f})"
+            for c in e.moment_arm_rms_mm
+        )
+        lines.append(
+            f"  {muscle}: {arms}; length {e.length_rms_pct:.1f} ({e.length_max_pct:.1f}) %"
+        )
+    return "\n".join(lines)
+
+
+def write_path_table(fits: dict[str, MuscleFit], out: Path = DEFAULT_PATHS_PATH) -> None:
+    """Write the fitted paths to `out` (atomically)."""
+    text = muscle_paths_toml({m: f.path for m, f in fits.items()}, path_table_header(fits))
+    with atomic_path(out) as temporary:
+        temporary.write_text(text)

@@ -1,0 +1,226 @@
+"""MoBL-ARMS as OpenSim computes it, and a MuJoCo model's muscle paths measured against it.
+
+The reference folder (``shared/reference/mobl-arms`` beside the checkout, or any folder
+with the same files) holds musculotendon lengths and moment arms that OpenSim 4.6
+computed on MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) on a grid of 330 arm
+poses. A MuJoCo tendon's moment arm is −dL/dq, so the comparison uses the reference's
+−dL/dq (``fd_coupled_*``), with the shoulder-girdle coordinates following; grid rows
+that the reference marks as path discontinuities, and derivatives it marks as not
+smooth, are left out.
+"""
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from exosim.errors import ModelError
+from exosim.model.coupling import CoupledCoordinates
+from exosim.model.myoarm import side_name
+
+DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared" / "reference" / "mobl-arms"
+COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
+REFERENCE_MUSCLES = (
+    "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
+    "TRIlong TRIlat TRImed BIClong BICshort BRA BRD"
+).split()
+SHOULDER = COORDINATES[:3]
+ELBOW = COORDINATES[3:]
+# Which coordinates each muscle crosses (MoBL-ARMS's paths: shoulder muscles run from the
+# trunk or girdle to the humerus, the long heads of biceps and triceps on to the forearm).
+CROSSED = {
+    **{m: SHOULDER for m in REFERENCE_MUSCLES[:15]},
+    "TRIlong": COORDINATES,
+    "BIClong": COORDINATES,
+    "BICshort": COORDINATES,
+    **{m: ELBOW for m in ("TRIlat", "TRImed", "BRA", "BRD")},
+}
+
+
+@dataclass(frozen=True)
+class ReferencePaths:
+    """The reference's lengths and moment arms on its pose grid.
+
+    Attributes:
+        muscles: muscle names (MoBL-ARMS's, right arm).
+        poses_deg: (n_poses, 4) elv_angle, shoulder_elv, shoulder_rot, elbow_flexion [deg].
+        length_m: (n_poses, n_muscles) musculotendon length [m].
+        moment_arm_m: (n_poses, n_muscles, 4) −dL/dq about each coordinate [m].
+        valid: (n_poses, n_muscles, 4) the moment arm is smooth and the row is no
+            discontinuity.
+        length_valid: (n_poses, n_muscles) the row is no discontinuity.
+    """
+
+    muscles: tuple[str, ...]
+    poses_deg: np.ndarray
+    length_m: np.ndarray
+    moment_arm_m: np.ndarray
+    valid: np.ndarray
+    length_valid: np.ndarray
+
+    def muscle(self, name: str) -> int:
+        return self.muscles.index(name)
+
+    def subset(self, poses: np.ndarray) -> "ReferencePaths":
+        """The reference on the poses selected by the boolean mask `poses` (n_poses,)."""
+        return ReferencePaths(
+            self.muscles,
+            self.poses_deg[poses],
+            self.length_m[poses],
+            self.moment_arm_m[poses],
+            self.valid[poses],
+            self.length_valid[poses],
+        )
+
+
+def _pose_key(row: dict) -> tuple[float, ...]:
+    return tuple(float(row[f"{c}_deg"]) for c in COORDINATES)
+
+
+def _read_rows(path: Path) -> list[dict]:
+    try:
+        with open(path, newline="") as f:
+            return list(csv.DictReader(f))
+    except OSError as exc:
+        raise ModelError(
+            f"Cannot read the MoBL-ARMS reference file {path}: {exc.strerror}; give the folder "
+            "with --reference."
+        ) from exc
+
+
+def load_reference_paths(folder: Path = DEFAULT_REFERENCE_DIR) -> ReferencePaths:
+    """Read ``moment_arms.csv``, ``moment_arms_fd_check.csv`` and ``path_discontinuities.csv``."""
+    folder = Path(folder)
+    lengths = _read_rows(folder / "moment_arms.csv")
+    derivatives = _read_rows(folder / "moment_arms_fd_check.csv")
+    broken = {(_pose_key(r), r["muscle"]) for r in _read_rows(folder / "path_discontinuities.csv")}
+    poses = sorted({_pose_key(r) for r in lengths})
+    index = {p: i for i, p in enumerate(poses)}
+    muscles = tuple(m for m in REFERENCE_MUSCLES if any(r["muscle"] == m for r in lengths))
+    column = {m: j for j, m in enumerate(muscles)}
+    shape = (len(poses), len(muscles))
+    length = np.full(shape, np.nan)
+    moment = np.full((*shape, len(COORDINATES)), np.nan)
+    smooth = np.zeros((*shape, len(COORDINATES)), dtype=bool)
+    for r in lengths:
+        if r["muscle"] in column:
+            length[index[_pose_key(r)], column[r["muscle"]]] = float(r["mtu_length_m"])
+    for r in derivatives:
+        if r["muscle"] not in column:
+            continue
+        i, j = index[_pose_key(r)], column[r["muscle"]]
+        moment[i, j] = [float(r[f"fd_coupled_{c}_m"]) for c in COORDINATES]
+        smooth[i, j] = [r[f"fd_smooth_{c}"] == "1" for c in COORDINATES]
+    length_valid = np.array(
+        [
+            [(p, m) not in broken and np.isfinite(length[i, j]) for j, m in enumerate(muscles)]
+            for i, p in enumerate(poses)
+        ]
+    )
+    valid = smooth & length_valid[..., None] & np.isfinite(moment)
+    return ReferencePaths(muscles, np.array(poses), length, moment, valid, length_valid)
+
+
+@dataclass(frozen=True)
+class ModelPaths:
+    """A MuJoCo model's lengths and moment arms on the reference grid (same layout)."""
+
+    length_m: np.ndarray
+    moment_arm_m: np.ndarray
+
+
+class GridEvaluator:
+    """Lengths and moment arms (−dL/dq, couplings followed) of one arm's tendons on a pose grid.
+
+    Args:
+        model: a compiled model with MyoArm's joints and the tendons ``<muscle>_tendon``.
+        poses_deg: (n_poses, 4) values of `COORDINATES` [deg]; other joints at qpos0.
+        muscles: the muscles (right-arm names).
+        side: "r" or "l".
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        poses_deg: np.ndarray,
+        muscles: tuple[str, ...],
+        side: str = "r",
+    ) -> None:
+        self.model = model
+        self.poses_deg = np.asarray(poses_deg, dtype=float)
+        self.data = mujoco.MjData(model)
+        coupling = CoupledCoordinates.from_model(model)
+        joints = [model.joint(side_name(f"{c}_r", side)).id for c in COORDINATES]
+        qpos = np.tile(model.qpos0, (len(poses_deg), 1))
+        qpos[:, model.jnt_qposadr[joints]] = np.deg2rad(poses_deg)
+        self.qpos = coupling.apply(qpos)
+        columns = [
+            int(np.flatnonzero(coupling.independent_dofs == model.jnt_dofadr[j])[0]) for j in joints
+        ]
+        # (n_poses, nv, 4): joint velocities per unit velocity of each coordinate.
+        self.slopes = np.stack([coupling.jacobian(q)[:, columns] for q in self.qpos])
+        self.tendons = np.array([model.tendon(side_name(f"{m}_tendon", side)).id for m in muscles])
+
+    def evaluate(self, tendons: np.ndarray | None = None) -> ModelPaths:
+        """Lengths (n_poses, k) [m] and moment arms (n_poses, k, 4) [m] of `tendons` (ids)."""
+        model, data = self.model, self.data
+        tendons = self.tendons if tendons is None else tendons
+        n = len(self.qpos)
+        length = np.empty((n, len(tendons)))
+        moment = np.empty((n, len(tendons), len(COORDINATES)))
+        rowadr, rownnz = model.ten_J_rowadr[tendons], model.ten_J_rownnz[tendons]
+        for i, q in enumerate(self.qpos):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_tendon(model, data)
+            length[i] = data.ten_length[tendons]
+            for k, (adr, nnz) in enumerate(zip(rowadr, rownnz, strict=True)):
+                cols = model.ten_J_colind[adr : adr + nnz]
+                moment[i, k] = -data.ten_J[adr : adr + nnz] @ self.slopes[i, cols]
+        return ModelPaths(length, moment)
+
+
+@dataclass(frozen=True)
+class PathErrors:
+    """One muscle's path against the reference.
+
+    Attributes:
+        muscle: the name.
+        moment_arm_rms_mm, moment_arm_max_mm: coordinate -> RMS and largest error [mm],
+            for the coordinates the muscle crosses.
+        length_rms_pct, length_max_pct: musculotendon length error [% of the reference].
+        length_bias_mm: mean length error [mm].
+    """
+
+    muscle: str
+    moment_arm_rms_mm: dict[str, float]
+    moment_arm_max_mm: dict[str, float]
+    length_rms_pct: float
+    length_max_pct: float
+    length_bias_mm: float
+
+
+def path_errors(reference: ReferencePaths, paths: ModelPaths, muscle: str) -> PathErrors:
+    """The errors of `paths` (evaluated on the reference grid, reference muscle order)."""
+    j = reference.muscle(muscle)
+    rms, worst = {}, {}
+    for c in CROSSED[muscle]:
+        k = COORDINATES.index(c)
+        ok = reference.valid[:, j, k]
+        err = (paths.moment_arm_m[ok, j, k] - reference.moment_arm_m[ok, j, k]) * 1e3
+        rms[c] = float(np.sqrt(np.mean(err**2)))
+        worst[c] = float(np.abs(err).max())
+    ok = reference.length_valid[:, j]
+    ref = reference.length_m[ok, j]
+    err = paths.length_m[ok, j] - ref
+    return PathErrors(
+        muscle,
+        rms,
+        worst,
+        float(np.sqrt(np.mean((err / ref) ** 2)) * 100),
+        float(np.abs(err / ref).max() * 100),
+        float(err.mean() * 1e3),
+    )
