@@ -100,6 +100,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     _subject_arguments(report)
     report.add_argument("--json", action="store_true", help="print the report as JSON")
+    report.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="the MoBL-ARMS reference folder to compare the muscle paths with (default: "
+        "shared/reference/mobl-arms beside the checkout; skipped when that is absent)",
+    )
+    report.add_argument(
+        "--figures",
+        type=Path,
+        default=None,
+        help="write the deltoid moment-arm figures (exosim beside OpenSim) to this folder",
+    )
     export = model_commands.add_parser(
         "export", help="write the scaled human model as MJCF, with its meshes beside it"
     )
@@ -311,10 +324,38 @@ def _model(args: argparse.Namespace) -> None:
         print(f"wrote {args.out} and {assets_dir_for(args.out)}/")
         print(f"view it with: python -m mujoco.viewer --mjcf {args.out}")
         return
+    from exosim.model import reference_report
+    from exosim.model.mobl_inertia import mobl_size_options
+    from exosim.model.reference import load_reference_paths
     from exosim.model.report import model_report, report_lines
 
+    folder = reference_report.reference_folder(args.reference)
+    if folder is None and args.figures is not None:
+        raise SettingError(
+            "--figures draws the model beside the MoBL-ARMS reference, which is absent; "
+            "give its folder with --reference."
+        )
+    notes = sys.stderr if args.json else sys.stdout
     report = model_report(load_human(options))
-    print(json.dumps(report, indent=2) if args.json else "\n".join(report_lines(report)))
+    lines = report_lines(report)
+    report["mobl_arms_paths"] = None
+    if folder is None:
+        print(reference_report.skipped_line(), file=notes)
+    else:
+        reference, mobl_human = load_reference_paths(folder), load_human(mobl_size_options())
+        if args.figures is not None:
+            from exosim.review.path_figures import write_elevation_figures
+
+            curves = [
+                reference_report.elevation_curves(mobl_human, reference, c)
+                for c in ("shoulder_elv", "elv_angle")
+            ]
+            for path in write_elevation_figures(curves, args.figures):
+                print(f"wrote {path}", file=notes)
+        comparison = reference_report.compare_with_reference(mobl_human, reference)
+        report["mobl_arms_paths"] = reference_report.comparison_dict(comparison)
+        lines += ["", *reference_report.comparison_lines(report["mobl_arms_paths"])]
+    print(json.dumps(report, indent=2) if args.json else "\n".join(lines))
 
 
 def _ik(args: argparse.Namespace) -> None:
