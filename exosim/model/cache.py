@@ -32,7 +32,11 @@ def cache_dir() -> Path:
 
 def cache_key(options: HumanOptions) -> str:
     """Hex digest identifying the model `options` build."""
-    data_files = [Path(options.muscles_path), marker_set_path(options.marker_set)]
+    data_files = [
+        Path(options.muscles_path),
+        Path(options.muscle_paths_path),
+        marker_set_path(options.marker_set),
+    ]
     builder = sorted(Path(__file__).parent.glob("*.py"))
     payload = {
         "options": dataclasses.asdict(options),

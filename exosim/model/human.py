@@ -10,7 +10,8 @@ would mean writing myo-sim's spec out to XML and parsing it back. The edits:
 2. finger and thumb joints are removed (the hand is one rigid body with the
    wrist) together with the muscles that crossed only them, so actuator and
    joint indices are those of the compiled model everywhere;
-3. the middle deltoid is rerouted (`exosim.model.muscle_paths`);
+3. the paths of the shoulder and elbow muscles MoBL-ARMS's reference covers take
+   their fit to it (`exosim.model.muscle_paths`);
 4. the model is scaled to the subject (`exosim.model.scaling`);
 5. the shoulder muscles take the project's table (`exosim.model.muscles`);
 6. glenoid sites and marker sites are added; contacts are disabled (inverse
@@ -35,7 +36,7 @@ from exosim.model.markerset import (
     marker_set_in_model,
     underfixed_segments,
 )
-from exosim.model.muscle_paths import fix_middle_deltoid
+from exosim.model.muscle_paths import DEFAULT_PATHS_PATH, apply_muscle_paths, load_muscle_paths
 from exosim.model.muscles import DEFAULT_MUSCLES_PATH, apply_muscle_table, load_muscle_table
 from exosim.model.myoarm import SIDES, load_base_spec, quiet_mujoco, side_name
 from exosim.model.scaling import Subject, scale_spec, segment_factors
@@ -63,12 +64,14 @@ class HumanOptions:
         marker_set: a bundled marker-set name or a path to a marker-set file.
         lock_fingers: remove finger and thumb joints and the muscles crossing only them.
         muscles_path: the muscle parameter table.
+        muscle_paths_path: the fitted muscle path table.
     """
 
     subject: Subject = field(default_factory=Subject)
     marker_set: str = "plugingait_upper"
     lock_fingers: bool = True
     muscles_path: str = str(DEFAULT_MUSCLES_PATH)
+    muscle_paths_path: str = str(DEFAULT_PATHS_PATH)
 
 
 @dataclass(frozen=True)
@@ -228,8 +231,7 @@ def build_human_spec(options: HumanOptions) -> tuple[mujoco.MjSpec, MarkerSet]:
     spec = load_base_spec()
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     make_mobile(spec, PELVIS_HEIGHT_M)
-    for side in SIDES:
-        fix_middle_deltoid(spec, side)
+    apply_muscle_paths(spec, load_muscle_paths(Path(options.muscle_paths_path)))
     marker_set = load_marker_set(options.marker_set, spec)
     add_marker_sites(spec, marker_set)
     with quiet_mujoco():

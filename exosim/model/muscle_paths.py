@@ -24,6 +24,9 @@ from exosim.model.myoarm import side_name
 
 DEFAULT_PATHS_PATH = Path(__file__).resolve().parents[2] / "models" / "human" / "muscle_paths.toml"
 WRAP_KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
+# The thorax frame both arms hang from (its sagittal plane is z = 0, so left-arm points
+# on it mirror like those on the arm bodies).
+SHARED_BODIES = frozenset({"chest_r"})
 WRAP_GROUP = 3  # MyoArm's group for wrap geoms
 WRAP_RGBA = (0.19, 0.83, 0.78, 0.2)  # MyoArm's wrap colour
 
@@ -180,7 +183,7 @@ def add_path_tendon(
     )
     for k, e in enumerate(path.elements):
         site_name, geom_name, side_site_name = element_names(path.muscle, k, side)
-        body = spec.body(side_name(e.body, side))
+        body = spec.body(e.body if e.body in SHARED_BODIES else side_name(e.body, side))
         if body is None:
             raise ModelError(f"{path.muscle}'s path names an unknown body {e.body}.")
         if isinstance(e, PathSite):
@@ -212,32 +215,3 @@ def apply_muscle_paths(spec: mujoco.MjSpec, paths: dict[str, MusclePath]) -> Non
     for side in ("r", "l"):
         for path in paths.values():
             replace_muscle_path(spec, path, side)
-
-
-HUMERAL_HEAD_WRAP = "DELT_TMAJ_LAT_PEC_CORBhh_sphere"
-# The side site picks the lateral face of the humeral head: 50 mm along the
-# humerus' lateral axis from the head centre, well outside the 30 mm sphere.
-HEAD_SIDE_SITE_POS_M = (0.0, 0.0, 0.05)
-
-
-def fix_middle_deltoid(spec: mujoco.MjSpec, side: str) -> None:
-    """Reroute DELT2 of one arm (`side` "r" or "l") as described in the module docstring."""
-    mirror = 1.0 if side == "r" else -1.0  # myo-sim mirrors the left arm in z
-    via = spec.site(side_name("DELT2_DELT2-P2_r", side))
-    via.pos = [via.pos[0], via.pos[1], mirror * abs(via.pos[2])]
-    humerus = spec.body(side_name("humerus_r", side))
-    head_side = humerus.add_site(
-        name=side_name("DELT2_head_sidesite_r", side),
-        pos=list(np.array(HEAD_SIDE_SITE_POS_M) * [1.0, 1.0, mirror]),
-        group=3,
-    )
-    tendon_name = side_name("DELT2_tendon", side)
-    old = spec.tendon(tendon_name)
-    default, width, rgba = old.default(), old.width, list(old.rgba)
-    spec.delete(old)
-    tendon = spec.add_tendon(name=tendon_name, default=default, width=width, rgba=rgba)
-    tendon.wrap_site(side_name("DELT2_DELT2-P1_r", side))
-    tendon.wrap_site(via.name)
-    tendon.wrap_geom(side_name(HUMERAL_HEAD_WRAP, side), head_side.name)
-    tendon.wrap_site(side_name("DELT2_DELT2-P3_r", side))
-    tendon.wrap_site(side_name("DELT2_DELT2-P4_r", side))

@@ -7,8 +7,9 @@ This module maps them to MuJoCo's site–wrap–site paths as a start for the fi
 (`exosim.model.path_fit`), which then moves the geometry to MoBL-ARMS's lengths and
 moment arms:
 
-- a moving point becomes a fixed site where the point is at mid-range of its
-  coordinate's grid (shoulder elevation 75°, pronation 0°);
+- a moving point becomes a fixed site on the body that carries it most nearly
+  rigidly over the grid, at its mean position there (`carry_moving_points`; a point
+  following a coordinate the grid holds fixed stays at mid-range: pronation 0°);
 - a conditional point becomes a fixed site;
 - an ellipsoid becomes a cylinder along its longest axis when that axis is at least
   twice the others (radius the mean of the other two), else a sphere of the mean radius;
@@ -247,6 +248,7 @@ CARRIER_BODIES = (
     "humerus_r",
 )
 MAX_VARIANTS = 6
+CARRIERS_TRIED = 2  # bodies tried for each moving point, least scatter first
 WRAPS_PER_SEGMENT = 2  # the wrap objects tried on one segment, most often cut first
 
 
@@ -257,17 +259,18 @@ def _world(data: mujoco.MjData, model: mujoco.MjModel, body: str, pos: np.ndarra
 
 def carry_moving_points(
     model: mujoco.MjModel, evaluator: GridEvaluator, osim: OsimPath
-) -> OsimPath:
-    """`osim` with each moving point fixed on the body that carries it most nearly rigidly.
+) -> list[OsimPath]:
+    """`osim` with each moving point fixed on a body that carries it nearly rigidly.
 
     Over the grid poses at each sampled value of the point's coordinate, the point is
-    expressed in each of `CARRIER_BODIES`; the body where it scatters least takes it, at
-    its mean position there. A point moving with a coordinate the grid holds fixed stays
-    at mid-range on its own body.
+    expressed in each of `CARRIERS_TRIED` bodies; the `CARRIERS_TRIED` where it scatters
+    least are tried, at its mean position there, in every combination over the moving
+    points (the least scattered first). A point moving with a coordinate the grid holds
+    fixed stays at mid-range on its own body.
     """
     data = mujoco.MjData(model)
-    sites = list(osim.sites)
     column = {c: k for k, c in enumerate(COORDINATES)}
+    options: list[list[tuple[int, PathSite]]] = []
     for moving in osim.moving:
         if moving.coordinate not in column:
             continue
@@ -277,17 +280,25 @@ def carry_moving_points(
             for q in evaluator.qpos[at]:
                 data.qpos[:] = q
                 mujoco.mj_kinematics(model, data)
-                world = _world(data, model, sites[moving.index].body, location)
+                world = _world(data, model, osim.sites[moving.index].body, location)
                 for body in CARRIER_BODIES:
                     b = model.body(body).id
                     samples[body].append(data.xmat[b].reshape(3, 3).T @ (world - data.xpos[b]))
         points = {b: np.array(v) for b, v in samples.items()}
         scatter = {
-            b: float(np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, 1)))) for b, p in points.items()
+            b: float(np.sqrt(((p - p.mean(0)) ** 2).sum(1).mean())) for b, p in points.items()
         }
-        body = min(scatter, key=scatter.__getitem__)
-        sites[moving.index] = PathSite(body, tuple(points[body].mean(0).tolist()))
-    return replace(osim, sites=tuple(sites))
+        ranked = sorted(scatter, key=scatter.__getitem__)[:CARRIERS_TRIED]
+        options.append(
+            [(moving.index, PathSite(b, tuple(points[b].mean(0).tolist()))) for b in ranked]
+        )
+    variants = []
+    for combo in itertools.product(*options):
+        sites = list(osim.sites)
+        for index, site in combo:
+            sites[index] = site
+        variants.append(replace(osim, sites=tuple(sites)))
+    return variants
 
 
 def _closest(

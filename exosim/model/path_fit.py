@@ -6,8 +6,9 @@ and MyoArm's path. Each candidate's geometry — every via site's position, ever
 object's centre and radius, the side site moving with its object — is fitted by
 least squares to the reference's musculotendon lengths and −dL/dq moment arms about
 every coordinate the muscle crosses, on the reference's pose grid
-(`exosim.model.reference`); the best candidate is refined further. The fit works on
-the unscaled model, which has MoBL-ARMS's size.
+(`exosim.model.reference`); the best candidates are refined further in turn, until one
+has no jumps over fine sweeps of the grid's box (`exosim.model.path_continuity`). The fit
+works on the unscaled model, which has MoBL-ARMS's size.
 
 Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
 the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
@@ -15,7 +16,9 @@ length by about 1 % of L0, as much as 1 mm of moment arm moves the joint moment 
 typical 20 mm arms by 5 %, the same order), under a soft-L1 loss beyond 3 units, so
 that the reference's own wrapping jumps that its discontinuity list misses do not pull
 the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
-geometry the data does not see stays where MoBL-ARMS has it. Bounds: via sites within
+geometry the data does not see stays where MoBL-ARMS has it; and a steep penalty on any
+via or side site coming within 3 mm of a wrap surface at a grid pose (MuJoCo skips the
+wrap of a site inside it, and the path jumps). Bounds: via sites within
 15 mm of their start (about the scatter of muscle attachment centroids between
 specimens), wrap centres within 25 mm, radii 4–60 mm (or half to 1.5 times a larger
 or smaller start).
@@ -42,6 +45,7 @@ from exosim.model.muscle_paths import (
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.osim_paths import carry_moving_points, read_osim_paths, wrap_variants
+from exosim.model.path_continuity import PathJumps, path_jumps
 from exosim.model.reference import (
     COORDINATES,
     CROSSED,
@@ -59,9 +63,13 @@ SITE_BOUND_M = 0.015
 WRAP_BOUND_M = 0.025
 RADIUS_BOUNDS_M = (0.004, 0.06)
 ROBUST_SCALE = 3.0
+CLEARANCE_M = 3e-3  # sites stay this far outside a wrap surface: MuJoCo skips the wrap of a
+CLEARANCE_SCALE_M = 0.5e-3  # site inside it, and the path jumps
 CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap object cuts
 SCREEN_EVALUATIONS = 60
+MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
 REFINE_EVALUATIONS = 300
+REFINED_STARTS = 3  # the best screened starts refined in turn until one is continuous
 _WRAP_TYPES = {
     int(mujoco.mjtWrap.mjWRAP_SPHERE): "sphere",
     int(mujoco.mjtWrap.mjWRAP_CYLINDER): "cylinder",
@@ -214,6 +222,7 @@ class MuscleFit:
     evaluations: int
     cost: float
     start: int = 0
+    jumps: PathJumps | None = None
 
 
 def _residual_function(
@@ -233,9 +242,15 @@ def _residual_function(
     length_ok = reference.length_valid[:, j]
     target_length = reference.length_m[length_ok, j]
 
+    pairs = _wrap_neighbours(model, tendon)
+    clearance = np.empty((len(evaluator.qpos), len(pairs)))
+
+    def observe(i: int, data: mujoco.MjData) -> None:
+        clearance[i] = [_clearance(model, data, site, geom) for site, geom in pairs]
+
     def residual(x: np.ndarray) -> np.ndarray:
         _write(model, where, x)
-        paths = evaluator.evaluate(tendons)
+        paths = evaluator.evaluate(tendons, observe=observe)
         arm = paths.moment_arm_m[:, 0, columns][valid]
         length = paths.length_m[length_ok, 0]
         return np.concatenate(
@@ -243,10 +258,33 @@ def _residual_function(
                 (arm - target_arm) / MOMENT_ARM_SCALE_M,
                 (length - target_length) / target_length / LENGTH_SCALE,
                 (x - x0) / PRIOR_SCALE_M,
+                np.maximum(CLEARANCE_M - clearance.ravel(), 0.0) / CLEARANCE_SCALE_M,
             ]
         )
 
     return residual
+
+
+def _wrap_neighbours(model: mujoco.MjModel, tendon: int) -> list[tuple[int, int]]:
+    """(site, geom) ids of every site next to, or siding, a wrap geom of `tendon`."""
+    adr, num = model.tendon_adr[tendon], model.tendon_num[tendon]
+    pairs = []
+    for k in range(adr, adr + num):
+        if model.wrap_type[k] in _WRAP_TYPES:
+            geom = int(model.wrap_objid[k])
+            pairs += [(int(model.wrap_objid[k - 1]), geom), (int(model.wrap_objid[k + 1]), geom)]
+            if model.wrap_prm[k] >= 0:
+                pairs.append((int(model.wrap_prm[k]), geom))
+    return pairs
+
+
+def _clearance(model: mujoco.MjModel, data: mujoco.MjData, site: int, geom: int) -> float:
+    """Distance of `site` outside the surface of wrap geom `geom` [m] (negative inside)."""
+    offset = data.site_xpos[site] - data.geom_xpos[geom]
+    if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+        offset = offset - (offset @ axis) * axis
+    return float(np.linalg.norm(offset) - model.geom_size[geom][0])
 
 
 def fit_muscle(
@@ -323,8 +361,12 @@ def start_paths(
     osim = read_osim_paths(folder, muscles)
     out = {}
     for muscle in muscles:
-        carried = carry_moving_points(base, evaluator, osim[muscle])
-        out[muscle] = [*wrap_variants(base, check_poses, carried), path_from_model(base, muscle)]
+        variants = [
+            v
+            for carried in carry_moving_points(base, evaluator, osim[muscle])
+            for v in wrap_variants(base, check_poses, carried)
+        ]
+        out[muscle] = [*variants[:MAX_STARTS], path_from_model(base, muscle)]
     return out
 
 
@@ -349,15 +391,23 @@ def fit_paths(
             fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
             for c in candidates
         ]
-        best = int(np.argmin([t.cost for t in trials]))
-        refined = fit_muscle(
-            model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
-        )
-        fits[muscle] = replace(refined, before=trials[best].before, start=best)
+        fit = None
+        for best in np.argsort([t.cost for t in trials], kind="stable")[:REFINED_STARTS]:
+            refined = fit_muscle(
+                model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
+            )
+            jumps = path_jumps(model, model.tendon(f"{candidates[best].muscle}_tendon").id, muscle)
+            refined = replace(refined, before=trials[best].before, start=int(best), jumps=jumps)
+            if fit is None or (jumps.continuous, -refined.cost) > (fit.jumps.continuous, -fit.cost):
+                fit = refined
+            if jumps.continuous:
+                break
+        fits[muscle] = fit
         progress(
-            f"{muscle}: start {best} of {len(candidates)}, cost {refined.cost:.0f}, "
-            + ", ".join(f"{c} {v:.1f} mm" for c, v in refined.after.moment_arm_rms_mm.items())
-            + f", length {refined.after.length_rms_pct:.1f} %"
+            f"{muscle}: start {fit.start} of {len(candidates)}, cost {fit.cost:.0f}, "
+            + ", ".join(f"{c} {v:.1f} mm" for c, v in fit.after.moment_arm_rms_mm.items())
+            + f", length {fit.after.length_rms_pct:.1f} %, largest jump "
+            f"{fit.jumps.length_m * 1e3:.2f} mm"
         )
     return fits
 

@@ -5,11 +5,13 @@ with the same files) holds musculotendon lengths and moment arms that OpenSim 4.
 computed on MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) on a grid of 330 arm
 poses. A MuJoCo tendon's moment arm is −dL/dq, so the comparison uses the reference's
 −dL/dq (``fd_coupled_*``), with the shoulder-girdle coordinates following; grid rows
-that the reference marks as path discontinuities, and derivatives it marks as not
-smooth, are left out.
+that the reference marks as path discontinuities, derivatives it marks as not smooth,
+and derivatives beyond its own bound for a discontinuity (|moment arm| > 100 mm,
+applied to −dL/dq as to OpenSim's moment arm) are left out.
 """
 
 import csv
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +28,7 @@ REFERENCE_MUSCLES = (
     "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
     "TRIlong TRIlat TRImed BIClong BICshort BRA BRD"
 ).split()
+DISCONTINUITY_MOMENT_ARM_M = 0.1  # the reference README's bound for a path discontinuity
 SHOULDER = COORDINATES[:3]
 ELBOW = COORDINATES[3:]
 # Which coordinates each muscle crosses (MoBL-ARMS's paths: shoulder muscles run from the
@@ -119,7 +122,10 @@ def load_reference_paths(folder: Path = DEFAULT_REFERENCE_DIR) -> ReferencePaths
             for i, p in enumerate(poses)
         ]
     )
-    valid = smooth & length_valid[..., None] & np.isfinite(moment)
+    # The reference's own criterion for a discontinuity, |moment arm| > 100 mm, applied
+    # to −dL/dq too: a wrap switch between the difference's two points shows as a spike.
+    plausible = np.abs(np.nan_to_num(moment, nan=np.inf)) <= DISCONTINUITY_MOMENT_ARM_M
+    valid = smooth & length_valid[..., None] & plausible
     return ReferencePaths(muscles, np.array(poses), length, moment, valid, length_valid)
 
 
@@ -163,8 +169,16 @@ class GridEvaluator:
         self.slopes = np.stack([coupling.jacobian(q)[:, columns] for q in self.qpos])
         self.tendons = np.array([model.tendon(side_name(f"{m}_tendon", side)).id for m in muscles])
 
-    def evaluate(self, tendons: np.ndarray | None = None) -> ModelPaths:
-        """Lengths (n_poses, k) [m] and moment arms (n_poses, k, 4) [m] of `tendons` (ids)."""
+    def evaluate(
+        self,
+        tendons: np.ndarray | None = None,
+        *,
+        observe: Callable[[int, mujoco.MjData], None] | None = None,
+    ) -> ModelPaths:
+        """Lengths (n_poses, k) [m] and moment arms (n_poses, k, 4) [m] of `tendons` (ids).
+
+        `observe(i, data)`, if given, is called at each pose i after the position stage.
+        """
         model, data = self.model, self.data
         tendons = self.tendons if tendons is None else tendons
         n = len(self.qpos)
@@ -180,6 +194,8 @@ class GridEvaluator:
             for k, (adr, nnz) in enumerate(zip(rowadr, rownnz, strict=True)):
                 cols = model.ten_J_colind[adr : adr + nnz]
                 moment[i, k] = -data.ten_J[adr : adr + nnz] @ self.slopes[i, cols]
+            if observe is not None:
+                observe(i, data)
         return ModelPaths(length, moment)
 
 

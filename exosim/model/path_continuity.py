@@ -1,0 +1,81 @@
+"""Whether a muscle path is continuous: fine sweeps over the reference grid's box.
+
+A wrap object can make a path jump: the tendon switches sides of it, or leaves it
+with a kink, between two nearby poses. A jump moves the muscle's force direction at
+once, which static optimisation then follows from one frame to the next. Each sweep
+moves one coordinate in 1° steps through the grid's range, the others at every grid
+value; between neighbouring samples, the length must change as its moment arms say
+(trapezoidal rule) and the moment arm must not step.
+"""
+
+import itertools
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exosim.model.reference import COORDINATES, CROSSED, GridEvaluator
+
+SWEEP_STEP_DEG = 1.0
+GRID_VALUES_DEG = {
+    "elv_angle": (0.0, 30.0, 60.0, 90.0, 120.0),
+    "shoulder_elv": tuple(float(v) for v in range(0, 151, 15)),
+    "shoulder_rot": (-60.0, -30.0, 0.0),
+    "elbow_flexion": (0.0, 90.0),
+}
+# A smooth path's trapezoidal length defect over 1° is microns; a wrap switch is millimetres.
+LENGTH_JUMP_M = 0.5e-3
+MOMENT_ARM_STEP_M = 5e-3  # per 1° step: no smooth path of these muscles turns that fast
+
+
+@dataclass(frozen=True)
+class PathJumps:
+    """A path's largest discontinuities over the sweeps.
+
+    Attributes:
+        length_m: largest length change not explained by the moment arms [m].
+        moment_arm_m: largest moment-arm change between neighbouring samples [m].
+        where_deg: (4,) the pose (`COORDINATES`, deg) of the largest length jump.
+    """
+
+    length_m: float
+    moment_arm_m: float
+    where_deg: tuple[float, ...]
+
+    @property
+    def continuous(self) -> bool:
+        return self.length_m <= LENGTH_JUMP_M and self.moment_arm_m <= MOMENT_ARM_STEP_M
+
+
+def _sweeps(muscle: str) -> list[np.ndarray]:
+    """One (n, 4) pose array per sweep of each coordinate `muscle` crosses."""
+    crossed = CROSSED[muscle]
+    fixed = {c: (v[0],) for c, v in GRID_VALUES_DEG.items() if c not in crossed}
+    sweeps = []
+    for c in crossed:
+        k = COORDINATES.index(c)
+        values = GRID_VALUES_DEG[c]
+        line = np.arange(values[0], values[-1] + SWEEP_STEP_DEG / 2, SWEEP_STEP_DEG)
+        others = [fixed.get(o, GRID_VALUES_DEG[o]) for o in COORDINATES if o != c]
+        for combo in itertools.product(*others):
+            poses = np.empty((len(line), len(COORDINATES)))
+            poses[:, [i for i in range(len(COORDINATES)) if i != k]] = combo
+            poses[:, k] = line
+            sweeps.append(poses)
+    return sweeps
+
+
+def path_jumps(model: mujoco.MjModel, tendon: int, muscle: str, side: str = "r") -> PathJumps:
+    """The largest jumps of tendon `tendon` (carrying reference muscle `muscle`) in `model`."""
+    worst_length, worst_arm, where = 0.0, 0.0, (0.0,) * len(COORDINATES)
+    step = np.deg2rad(SWEEP_STEP_DEG)
+    for poses in _sweeps(muscle):
+        k = int(np.flatnonzero(np.ptp(poses, axis=0))[0])
+        paths = GridEvaluator(model, poses, (), side).evaluate(np.array([tendon]))
+        length, arm = paths.length_m[:, 0], paths.moment_arm_m[:, 0, k]
+        defect = np.abs(np.diff(length) + 0.5 * (arm[1:] + arm[:-1]) * step)
+        i = int(np.argmax(defect))
+        if defect[i] > worst_length:
+            worst_length, where = float(defect[i]), tuple(poses[i].tolist())
+        worst_arm = max(worst_arm, float(np.abs(np.diff(arm)).max()))
+    return PathJumps(worst_length, worst_arm, where)
