@@ -12,7 +12,7 @@ would mean writing myo-sim's spec out to XML and parsing it back. The edits:
    joint indices are those of the compiled model everywhere;
 3. the middle deltoid is rerouted (`exosim.model.muscle_paths`);
 4. the model is scaled to the subject (`exosim.model.scaling`);
-5. the shoulder muscles take the project's table (`exosim.model.muscles`);
+5. the muscles MoBL-ARMS has take its parameters (`exosim.model.muscles`);
 6. glenoid sites and marker sites are added; contacts are disabled (inverse
    dynamics prescribes the motion; the skin-and-bone collision geoms would only
    add spurious forces).

@@ -1,14 +1,24 @@
-"""The project's shoulder-muscle parameter table, applied to MuJoCo muscles.
+"""The project's muscle parameter table, applied to MuJoCo muscles.
 
-Data: ``models/human/muscles.toml`` (Holzbaur et al. 2005, Table 2). MuJoCo's
-muscle derives its optimal length L0 and tendon length LT from the actuator's
+Data: ``models/human/muscles.toml``, MoBL-ARMS's F0, L0, LTS and pennation for every
+MyoArm muscle the model has (written by `exosim.model.mobl_arms`). MuJoCo's muscle
+derives its optimal length L0 and tendon length LT from the actuator's
 ``lengthrange`` and operating ``range`` (both in gainprm):
 L0 = Δlengthrange / Δrange, LT = lengthrange₀ − range₀·L0. Given the
 musculotendon length range a muscle actually spans over the joint ranges, the
 table's L0·cos α and LTS fix ``range``; the force is F0·cos α.
+
+Scaling: L0 and LTS take the ratio of the scaled to the unscaled musculotendon
+length, as OpenSim's scale tool does; F0 is not scaled (nor is it by the scale tool).
+
+MuJoCo's muscle keeps the pennation constant (α0) and uses its own piecewise
+quadratic curves, fitted to MoBL-ARMS's Schutte (1993) splines; the rigid-tendon Hill
+muscle of `exosim.dynamics.hill` has pennation at constant thickness and the splines
+themselves.
 """
 
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,14 +128,6 @@ def apply_muscle_table(
         actuator.lengthrange = [shortest, longest]
 
 
-def thelen_curves(length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Thelen's (2003) active force–length and passive force at normalised `length`."""
-    x = np.asarray(length, dtype=float)
-    active = np.exp(-((x - 1.0) ** 2) / 0.45)
-    passive = np.where(x > 1.0, (np.exp(4.0 * (x - 1.0) / 0.6) - 1.0) / (np.exp(4.0) - 1.0), 0.0)
-    return active, passive
-
-
 def mujoco_curves(
     length: np.ndarray, *, lmin: float, lmax: float, fpmax: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -138,10 +140,12 @@ def mujoco_curves(
     return active, passive
 
 
-def fit_curve_shape() -> tuple[float, float, float]:
-    """(lmin, lmax, fpmax) of MuJoCo's curves closest to Thelen's over 0.4–1.6 L0."""
+def fit_curve_shape(
+    active: Callable[[np.ndarray], np.ndarray], passive: Callable[[np.ndarray], np.ndarray]
+) -> tuple[float, float, float]:
+    """(lmin, lmax, fpmax) of MuJoCo's curves closest to `active`, `passive` over 0.4–1.6 L0."""
     length = np.linspace(0.4, 1.6, 121)
-    target = np.concatenate(thelen_curves(length))
+    target = np.concatenate([np.maximum(active(length), 0.0), np.maximum(passive(length), 0.0)])
 
     def residual(p: np.ndarray) -> np.ndarray:
         lmin, lmax, fpmax = p

@@ -118,7 +118,14 @@ def test_real_frames_match_a_general_convex_solver(human, criterion, power):
             assert _cost(ours, settings, power) == pytest.approx(optimum, rel=1e-6, abs=1e-8)
             if np.abs(ours.reserves_Nm).max() < 0.1:
                 # Where reserves carry load the cost is flat in the small activations,
-                # so they are compared only where the muscles carry it all.
-                np.testing.assert_allclose(ours.activations, activations, atol=2e-4)
+                # so they are compared only where the muscles carry it all. A muscle near
+                # the foot of its force-length curve (ANC at 0.4 L0: 0.13 N·m at full
+                # activation) changes the equations by less than their tolerance over
+                # 1e-3 of activation, so its activation is only as exact as that.
+                strong = np.abs(arm_frame.problem.gain).max(axis=0) >= 1.0
+                np.testing.assert_allclose(ours.activations[strong], activations[strong], atol=2e-4)
+                np.testing.assert_allclose(
+                    ours.activations[~strong], activations[~strong], atol=1e-3
+                )
                 compared += 1
     assert compared >= 10

@@ -6,7 +6,6 @@ from exosim.errors import ModelError
 from exosim.model import HumanOptions, Subject, build_human, cache
 from exosim.model.glenoid import glenoid_components
 from exosim.model.markerset import load_marker_set
-from exosim.model.muscles import fit_curve_shape, load_muscle_table, mujoco_curves
 from exosim.model.myoarm import load_base_spec
 from exosim.model.report import deltoid_moment_arms_mm, moment_arms_m, set_arm_pose
 from exosim.model.segments import load_anthropometry
@@ -205,15 +204,3 @@ def test_unreadable_cache_file_is_rebuilt_not_raised(tmp_path):
     broken.write_bytes(b"half-written")
     assert cache._read_cached(broken) is None
     assert cache._read_cached(tmp_path / "absent.mjb") is None
-
-
-def test_muscle_curves_follow_thelen_2003():
-    table = load_muscle_table()
-    assert (table.lmin, table.lmax, table.fpmax) == pytest.approx(fit_curve_shape(), abs=1e-3)
-    x = np.linspace(0.4, 1.6, 121)
-    active, passive = mujoco_curves(x, lmin=table.lmin, lmax=table.lmax, fpmax=table.fpmax)
-    thelen_active = np.exp(-((x - 1.0) ** 2) / 0.45)  # Thelen (2003), eq. 3 with γ = 0.45
-    assert np.sqrt(np.mean((active - thelen_active) ** 2)) < 0.04
-    assert active[np.argmin(np.abs(x - 0.56))] > 0.55  # a short deltoid still pulls
-    thelen_passive = np.where(x > 1, (np.exp(4 * (x - 1) / 0.6) - 1) / (np.exp(4) - 1), 0.0)
-    assert np.sqrt(np.mean((passive - thelen_passive) ** 2)) < 0.06

@@ -2,7 +2,6 @@
 
 import csv
 import dataclasses
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -19,11 +18,8 @@ from exosim.model.mobl_inertia import (
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.report import hand_com_from_wrist_mm, mobl_mass_rows
+from tests.model.mobl_reference import REFERENCE_DIR, needs_reference
 
-REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared" / "reference" / "mobl-arms"
-needs_reference = pytest.mark.skipif(
-    not REFERENCE_DIR.is_dir(), reason="MoBL-ARMS reference folder absent"
-)
 COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion", "pro_sup")
 RELATIVE_TOLERANCE = 0.03
 # Below 0.33 N·m the 3 % bound is tighter than this floor. 0.01 N·m is 0.1 % of the
