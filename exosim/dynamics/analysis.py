@@ -4,7 +4,9 @@ For each frame: the generalized forces the motion needs (`inverse.py`), less wha
 the device supplies; per arm, the activations that supply the rest
 (`recruitment.py`), with the glenohumeral reaction kept inside the glenoid
 (`reaction.py`); the reaction itself in the glenoid frame. The two arms are
-separate problems: no muscle of one arm acts on the other's coordinates.
+separate problems: no muscle of one arm acts on the other's coordinates. Each
+muscle's force at full activation and its passive force are those of a rigid-tendon
+Hill muscle (`hill.py`) at the frame's musculotendon length and velocity.
 
 A frame is flagged when its optimisation did not converge or a reserve actuator
 carries more than `FLAG_RESERVE_NM` (chosen: 1 N·m, about 2 % of the shoulder's
@@ -16,10 +18,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from exosim.dynamics.hill import HillMuscles
 from exosim.dynamics.inverse import (
     BodyWrench,
     device_generalized_forces,
@@ -42,6 +46,7 @@ from exosim.dynamics.recruitment import (
 )
 from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
+from exosim.model.muscles import load_muscle_table
 from exosim.model.myoarm import SIDES, side_name
 
 __all__ = [
@@ -234,6 +239,8 @@ class FrameBuilder:
         self.geometry = PathGeometry(model)
         self.moment = np.zeros((model.nu, model.nv))
         self.bodies = [model.body(w.body).id for w in wrenches]
+        table = load_muscle_table(Path(human.options.muscles_path))
+        self.hill = HillMuscles.from_model(model, table)
 
     def arm_frames(
         self, state: tuple[np.ndarray, np.ndarray, np.ndarray], needed: np.ndarray, frame: int
@@ -246,13 +253,8 @@ class FrameBuilder:
         data.xfrc_applied[:] = 0.0
         for wrench, body in zip(self.wrenches, self.bodies, strict=True):  # about this pose's COM
             data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
-        data.act[:] = 1.0
-        mujoco.mj_fwdActuation(model, data)
-        full = data.actuator_force.copy()
-        data.act[:] = 0.0
-        mujoco.mj_fwdActuation(model, data)
-        bias = data.actuator_force.copy()
-        gain = full - bias
+        forces = self.hill.forces(data.actuator_length, data.actuator_velocity)
+        gain, bias = -forces.active_N, -forces.passive_N  # MuJoCo's sign: a pull is negative
         mujoco.mju_sparse2dense(
             self.moment,
             data.actuator_moment,
