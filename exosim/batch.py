@@ -34,6 +34,7 @@ In the output folder DIR:
 
 Resume: a task whose folder holds a task.json with the same hash is reused, not run.
 The hash covers the trial file's bytes, the setting, criterion, window, stability,
+passive forces,
 subject, marker set (name and file bytes), registration, the human model's cache key
 (its data files and builder source, `exosim.model.cache.cache_key`), the device
 parameters as read, and the versions of exosim, MuJoCo and myo-sim. Failed tasks
@@ -462,6 +463,7 @@ def _batch_inputs(config: BatchConfig) -> dict:
         "criterion": first.criterion.value,
         "window_s": list(first.window_s) if first.window_s is not None else None,
         "stability": first.stability,
+        "passive_forces": first.passive_forces,
         "subject": {
             "height_m": config.subject.height_m,
             "mass_kg": config.subject.mass_kg,
@@ -866,7 +868,7 @@ def _flat_figures(summary: dict | None) -> dict[str, object]:
     """summary.json's numbers as ``<object>_<field>`` columns (and ``frames``)."""
     out: dict[str, object] = {}
     for key, value in (summary or {}).items():
-        if key in ("setting", "stability"):
+        if key in ("setting", "stability", "passive_forces"):
             continue  # in the leading columns and batch.json
         if isinstance(value, dict):
             for field_name, number in value.items():

@@ -7,6 +7,7 @@ trials = ["mocap/*.c3d"]       # paths or globs, relative to this file's folder 
 criterion = "poly3"            # poly3 | poly2 | minmax (default poly3)
 window_s = [2.0, 18.0]         # frames summarised [s] (default: all)
 stability = true               # glenohumeral stability constraint (default true)
+passive_forces = false         # muscles' passive forces act (default false, as OpenSim)
 markerset = "plugingait_upper" # bundled name or .toml path (default: chosen per trial)
 register = true                # register the model's markers to the trial (default true)
 
@@ -57,6 +58,7 @@ _BATCH_KEYS = (
     "criterion",
     "window_s",
     "stability",
+    "passive_forces",
     "markerset",
     "register",
     "record",
@@ -106,6 +108,7 @@ class BatchConfig:
             "criterion": first.criterion.value,
             "window_s": list(first.window_s) if first.window_s is not None else None,
             "stability": first.stability,
+            "passive_forces": first.passive_forces,
             "markerset": self.marker_set,
             "register": self.register,
             "device": [
@@ -155,6 +158,9 @@ def load_batch_config(path: str | Path) -> BatchConfig:
         raise SettingError(f'name {name!r} in {at} must be a plain folder name, e.g. "bc-sweep".')
     criterion = _choice(batch, "criterion", Criterion, at, TrialSettings().criterion)
     stability = _get(batch, "stability", bool, "true or false", at, TrialSettings().stability)
+    passive = _get(
+        batch, "passive_forces", bool, "true or false", at, TrialSettings().passive_forces
+    )
     register = _get(batch, "register", bool, "true or false", at, True)
     record = _get(batch, "record", list, "a list of task-folder patterns", at, [])
     if not all(isinstance(pattern, str) for pattern in record):
@@ -170,7 +176,7 @@ def load_batch_config(path: str | Path) -> BatchConfig:
     bc_mm = _numbers(device, "bc_mm", at, [defaults.bc_mm])
     ba_mm = _numbers(device, "ba_mm", at, [defaults.ba_mm])
     modes = _choices(device, "support_mode", SupportMode, at, [defaults.support_mode])
-    settings = _settings(bc_mm, ba_mm, modes, criterion, stability, window, at)
+    settings = _settings(bc_mm, ba_mm, modes, criterion, stability, passive, window, at)
 
     at = where("[batch.subject]")
     subject = Subject(
@@ -311,6 +317,7 @@ def _settings(
     modes: list[SupportMode],
     criterion: Criterion,
     stability: bool,
+    passive_forces: bool,
     window: tuple[float, float] | None,
     where: str,
 ) -> tuple[TrialSettings, ...]:
@@ -325,6 +332,7 @@ def _settings(
                 support_mode=mode,
                 criterion=criterion,
                 stability=stability,
+                passive_forces=passive_forces,
                 window_s=window,
             )
             chain.check_setting(DeviceSetting.from_mm(bc, ba))

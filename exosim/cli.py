@@ -146,6 +146,9 @@ def _parser() -> argparse.ArgumentParser:
     fit_paths.add_argument(
         "--write", action="store_true", help="rewrite models/human/muscle_paths.toml"
     )
+    fit_paths.add_argument(
+        "--jobs", type=int, default=1, help="muscles fitted at once, one process each"
+    )
     device = commands.add_parser("device", help="the device model in MJCF")
     device_commands = device.add_subparsers(dest="device_command", required=True)
     check = device_commands.add_parser(
@@ -186,6 +189,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     trial.add_argument(
         "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
+    )
+    trial.add_argument(
+        "--passive-forces",
+        action="store_true",
+        help="let the muscles' passive forces act (OpenSim's static optimisation leaves them out)",
     )
     trial.add_argument("--markerset", default=None, help="marker set name or .toml file")
     trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
@@ -274,10 +282,11 @@ def _subject_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _fit_paths(args: argparse.Namespace) -> None:
     from exosim.model.muscle_paths import DEFAULT_PATHS_PATH
-    from exosim.model.path_fit import fit_paths, write_path_table
+    from exosim.model.path_fit import fit_paths, path_table_header, table_errors, write_path_table
     from exosim.model.reference import (
         DEFAULT_REFERENCE_DIR,
         REFERENCE_MUSCLES,
+        load_elbow_reference,
         load_reference_paths,
     )
 
@@ -289,11 +298,17 @@ def _fit_paths(args: argparse.Namespace) -> None:
             f"Unknown muscle(s) {', '.join(unknown)}; the reference holds "
             f"{', '.join(REFERENCE_MUSCLES)}."
         )
+    if args.jobs < 1:
+        raise SettingError(f"--jobs must be at least 1, not {args.jobs}.")
     if args.write and set(muscles) != set(REFERENCE_MUSCLES):
         raise SettingError("--write rewrites the whole table; leave out --muscles to use it.")
-    fits = fit_paths(load_reference_paths(folder), folder, muscles, progress=print)
+    reference = load_reference_paths(folder)
+    elbow = load_elbow_reference()
+    fits = fit_paths(reference, folder, muscles, extra=elbow, jobs=args.jobs, progress=print)
+    errors = table_errors({m: f.path for m, f in fits.items()}, reference, elbow)
+    print(path_table_header(fits, errors))
     if args.write:
-        write_path_table(fits)
+        write_path_table(fits, errors)
         print(f"wrote {DEFAULT_PATHS_PATH}")
 
 
@@ -415,6 +430,7 @@ def _trial(args: argparse.Namespace) -> None:
         support_mode=SupportMode(args.support_mode),
         criterion=Criterion(args.criterion),
         stability=not args.no_stability,
+        passive_forces=args.passive_forces,
         window_s=tuple(args.window_s) if args.window_s else None,
         support_profile=args.support_profile,
     )

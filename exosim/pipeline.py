@@ -78,7 +78,8 @@ class TrialSettings:
     Attributes:
         bc_mm, ba_mm: the device setting [mm].
         support_mode: how the support acts.
-        criterion, stability: static optimisation (see `RecruitmentSettings`).
+        criterion, stability, passive_forces: static optimisation (see
+            `RecruitmentSettings`).
         window_s: (start, end) of the frames summarised [s]; None for all.
         support_profile: a gauss5.json-format file to use as T(θ) instead of the
             device model's fit (ideal mode).
@@ -89,6 +90,7 @@ class TrialSettings:
     support_mode: SupportMode = SupportMode.PROFILE
     criterion: Criterion = Criterion.POLY3
     stability: bool = True
+    passive_forces: bool = False
     window_s: tuple[float, float] | None = None
     support_profile: Path | None = None
 
@@ -154,7 +156,11 @@ def free_condition(human: HumanModel, kinematics: TrialKinematics, settings: Tri
 
 
 def _recruitment(settings: TrialSettings) -> RecruitmentSettings:
-    return RecruitmentSettings(criterion=settings.criterion, stability=settings.stability)
+    return RecruitmentSettings(
+        criterion=settings.criterion,
+        stability=settings.stability,
+        passive_forces=settings.passive_forces,
+    )
 
 
 def compare(
@@ -281,6 +287,7 @@ def summary(result: ComparisonResult) -> dict:
         },
         "criterion": result.settings.criterion.value,
         "stability": result.settings.stability,
+        "passive_forces": result.settings.passive_forces,
     }
     for i, side in enumerate(("r", "l")):
         if side not in result.sides:

@@ -297,7 +297,8 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
         f"{data['trial']}: {data['frames']} frames, {data['window_s'][0]:.2f}–"
         f"{data['window_s'][1]:.2f} s; B_c {s['bc_mm']:g} mm, B_a {s['ba_mm']:g} mm, "
         f"{s['support_mode']} support, {data['criterion']}"
-        + (", stability constraint" if data["stability"] else ""),
+        + (", stability constraint" if data["stability"] else "")
+        + (", passive forces" if data["passive_forces"] else ""),
         f"{'':26}{'Free':>10}{'Exo':>10}{'reduction %':>14}{'SD':>8}",
     ]
     for side in result.sides:

@@ -161,7 +161,7 @@ def analyse_condition(
     """
     model = dynamics_model(human)
     needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
-    builder = FrameBuilder(human, model, wrenches)
+    builder = FrameBuilder(human, model, wrenches, passive_forces=settings.passive_forces)
     arms = builder.arms
     n = qpos.shape[0]
     exo_torque = np.zeros((n, 2))
@@ -231,9 +231,15 @@ class FrameBuilder:
     """Builds each frame's per-arm problems from MuJoCo's quantities at that frame."""
 
     def __init__(
-        self, human: HumanModel, model: mujoco.MjModel, wrenches: tuple[BodyWrench, ...] = ()
+        self,
+        human: HumanModel,
+        model: mujoco.MjModel,
+        wrenches: tuple[BodyWrench, ...] = (),
+        *,
+        passive_forces: bool = False,
     ) -> None:
         self.human, self.model, self.wrenches = human, model, wrenches
+        self.passive_forces = passive_forces
         self.arms = [_ArmProblem(human, model, side) for side in SIDES]
         self.data = mujoco.MjData(model)
         self.geometry = PathGeometry(model)
@@ -254,7 +260,8 @@ class FrameBuilder:
         for wrench, body in zip(self.wrenches, self.bodies, strict=True):  # about this pose's COM
             data.xfrc_applied[body] += _at_com(data, body, wrench, frame)
         forces = self.hill.forces(data.actuator_length, data.actuator_velocity)
-        gain, bias = -forces.active_N, -forces.passive_N  # MuJoCo's sign: a pull is negative
+        gain = -forces.active_N  # MuJoCo's sign: a pull is negative
+        bias = -forces.passive_N if self.passive_forces else np.zeros_like(gain)
         mujoco.mju_sparse2dense(
             self.moment,
             data.actuator_moment,

@@ -66,6 +66,13 @@ class RecruitmentSettings:
     Attributes:
         criterion: the cost of activation.
         stability: keep the glenohumeral reaction inside the glenoid (`reaction.py`).
+        passive_forces: the muscles' passive (parallel elastic) forces act on the joints
+            and load the glenohumeral joint. Off by default, as in OpenSim's static
+            optimisation, which "does not include contribution from muscles' parallel
+            elastic element" (OpenSim documentation, How Static Optimization Works): the
+            reference this model is checked against. MoBL-ARMS's passive curves then stay
+            out of poses they were not made for (overhead with the elbow flexed its long
+            triceps head stretches to 1.66 L0 and would pull 1.25 F0 passively).
         reserve_Nm: strength of the reserve actuator on each coordinate [N·m].
         reserve_weight: cost weight of a reserve's squared activation.
         tolerance_Nm: the equations hold to this [N·m].
@@ -74,6 +81,7 @@ class RecruitmentSettings:
 
     criterion: Criterion = Criterion.POLY3
     stability: bool = True
+    passive_forces: bool = False
     reserve_Nm: float = 1.0
     reserve_weight: float = 1e3
     tolerance_Nm: float = 1e-6

@@ -25,7 +25,10 @@ GRID_VALUES_DEG = {
 }
 # A smooth path's trapezoidal length defect over 1° is microns; a wrap switch is millimetres.
 LENGTH_JUMP_M = 0.5e-3
-MOMENT_ARM_STEP_M = 5e-3  # per 1° step: no smooth path of these muscles turns that fast
+# Per 1° step. OpenSim's own SUPSP path changes 5.1 mm in a degree where it starts to wrap
+# its humeral-head sphere; a path switching sides of a 10–30 mm wrap object jumps by
+# about its diameter.
+MOMENT_ARM_STEP_M = 10e-3
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,9 @@ and MyoArm's path. Each candidate's geometry — every via site's position, ever
 object's centre and radius, the side site moving with its object — is fitted by
 least squares to the reference's musculotendon lengths and −dL/dq moment arms about
 every coordinate the muscle crosses, on the reference's pose grid
-(`exosim.model.reference`); the best candidates are refined further in turn, until one
-has no jumps over fine sweeps of the grid's box (`exosim.model.path_continuity`). The fit
-works on the unscaled model, which has MoBL-ARMS's size.
+(`exosim.model.reference`); the best of them with no jump over fine sweeps of the
+grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if it
+stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
 
 Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
 the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
@@ -17,14 +17,16 @@ typical 20 mm arms by 5 %, the same order), under a soft-L1 loss beyond 3 units,
 that the reference's own wrapping jumps that its discontinuity list misses do not pull
 the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
 geometry the data does not see stays where MoBL-ARMS has it; and a steep penalty on any
-via or side site coming within 3 mm of a wrap surface at a grid pose (MuJoCo skips the
+via or side site coming within 1 mm of a wrap surface at a grid pose (MuJoCo skips the
 wrap of a site inside it, and the path jumps). Bounds: via sites within
 15 mm of their start (about the scatter of muscle attachment centroids between
 specimens), wrap centres within 25 mm, radii 4–60 mm (or half to 1.5 times a larger
 or smaller start).
 """
 
+import concurrent.futures
 import functools
+import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -63,13 +65,12 @@ SITE_BOUND_M = 0.015
 WRAP_BOUND_M = 0.025
 RADIUS_BOUNDS_M = (0.004, 0.06)
 ROBUST_SCALE = 3.0
-CLEARANCE_M = 3e-3  # sites stay this far outside a wrap surface: MuJoCo skips the wrap of a
+CLEARANCE_M = 1e-3  # sites stay this far outside a wrap surface: MuJoCo skips the wrap of a
 CLEARANCE_SCALE_M = 0.5e-3  # site inside it, and the path jumps
 CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap object cuts
-SCREEN_EVALUATIONS = 60
+SCREEN_EVALUATIONS = 40
 MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
 REFINE_EVALUATIONS = 300
-REFINED_STARTS = 3  # the best screened starts refined in turn until one is continuous
 _WRAP_TYPES = {
     int(mujoco.mjtWrap.mjWRAP_SPHERE): "sphere",
     int(mujoco.mjtWrap.mjWRAP_CYLINDER): "cylinder",
@@ -242,11 +243,23 @@ def _residual_function(
     length_ok = reference.length_valid[:, j]
     target_length = reference.length_m[length_ok, j]
 
-    pairs = _wrap_neighbours(model, tendon)
-    clearance = np.empty((len(evaluator.qpos), len(pairs)))
+    pairs = np.array(_wrap_neighbours(model, tendon), dtype=int).reshape(-1, 2)
+    sites, geoms = pairs[:, 0], pairs[:, 1]
+    n = len(evaluator.qpos)
+    site_pos, geom_pos = np.empty((n, len(sites), 3)), np.empty((n, len(sites), 3))
+    geom_axis = np.empty((n, len(sites), 3))
+    cylinder = model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CYLINDER
 
     def observe(i: int, data: mujoco.MjData) -> None:
-        clearance[i] = [_clearance(model, data, site, geom) for site, geom in pairs]
+        site_pos[i], geom_pos[i] = data.site_xpos[sites], data.geom_xpos[geoms]
+        geom_axis[i] = data.geom_xmat[geoms][:, [2, 5, 8]]
+
+    def clearance_m() -> np.ndarray:
+        """(n, pairs) distance of each site outside its wrap surface [m]."""
+        offset = site_pos - geom_pos
+        along = np.einsum("npk,npk->np", offset, geom_axis)
+        offset = offset - np.where(cylinder[None, :, None], along[..., None] * geom_axis, 0.0)
+        return np.linalg.norm(offset, axis=2) - model.geom_size[geoms, 0]
 
     def residual(x: np.ndarray) -> np.ndarray:
         _write(model, where, x)
@@ -258,7 +271,7 @@ def _residual_function(
                 (arm - target_arm) / MOMENT_ARM_SCALE_M,
                 (length - target_length) / target_length / LENGTH_SCALE,
                 (x - x0) / PRIOR_SCALE_M,
-                np.maximum(CLEARANCE_M - clearance.ravel(), 0.0) / CLEARANCE_SCALE_M,
+                np.maximum(CLEARANCE_M - clearance_m().ravel(), 0.0) / CLEARANCE_SCALE_M,
             ]
         )
 
@@ -276,15 +289,6 @@ def _wrap_neighbours(model: mujoco.MjModel, tendon: int) -> list[tuple[int, int]
             if model.wrap_prm[k] >= 0:
                 pairs.append((int(model.wrap_prm[k]), geom))
     return pairs
-
-
-def _clearance(model: mujoco.MjModel, data: mujoco.MjData, site: int, geom: int) -> float:
-    """Distance of `site` outside the surface of wrap geom `geom` [m] (negative inside)."""
-    offset = data.site_xpos[site] - data.geom_xpos[geom]
-    if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
-        offset = offset - (offset @ axis) * axis
-    return float(np.linalg.norm(offset) - model.geom_size[geom][0])
 
 
 def fit_muscle(
@@ -370,77 +374,132 @@ def start_paths(
     return out
 
 
+def fit_muscle_path(reference: ReferencePaths, muscle: str, starts: list[MusclePath]) -> MuscleFit:
+    """Fit `muscle`'s path from each of `starts`; keep the best continuous one (see above)."""
+    candidates = [MusclePath(f"{muscle}_start{k}", p.elements) for k, p in enumerate(starts)]
+    model = fitting_model(candidates)
+    sub = reference.subset(_poses_for(reference, muscle))
+    evaluator = GridEvaluator(model, sub.poses_deg, ())
+
+    def tendon(candidate: MusclePath) -> int:
+        return model.tendon(f"{candidate.muscle}_tendon").id
+
+    trials = []
+    for c in candidates:
+        screened = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
+        trials.append(replace(screened, jumps=path_jumps(model, tendon(c), muscle)))
+    # the cheapest continuous start (the cheapest of all if none is) is refined; if the
+    # refinement brings a jump, the screened path stands
+    best = min(range(len(trials)), key=lambda k: (not trials[k].jumps.continuous, trials[k].cost))
+    refined = fit_muscle(
+        model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
+    )
+    jumps = path_jumps(model, tendon(candidates[best]), muscle)
+    if trials[best].jumps.continuous and not jumps.continuous:
+        return replace(trials[best], start=best)
+    return replace(refined, before=trials[best].before, start=best, jumps=jumps)
+
+
 def fit_paths(
     reference: ReferencePaths,
     folder: Path,
     muscles: tuple[str, ...],
     *,
+    extra: ReferencePaths | None = None,
+    jobs: int = 1,
     progress: Callable[[str], None] = lambda line: None,
 ) -> dict[str, MuscleFit]:
-    """Fit the paths of `muscles` to `reference` (read from `folder` with its model file)."""
+    """Fit the paths of `muscles` to `reference` (read from `folder` with its model file).
+
+    Starts come from `reference`'s grid; the fit also uses `extra`'s poses (the denser
+    elbow grid) when given. Muscles are fitted independently, `jobs` at a time.
+    """
     starts = start_paths(reference, folder, muscles)
-    fits = {}
-    for muscle in muscles:
-        candidates = [
-            MusclePath(f"{muscle}_start{k}", path.elements) for k, path in enumerate(starts[muscle])
-        ]
-        model = fitting_model(candidates)
-        sub = reference.subset(_poses_for(reference, muscle))
-        evaluator = GridEvaluator(model, sub.poses_deg, ())
-        trials = [
-            fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
-            for c in candidates
-        ]
-        fit = None
-        for best in np.argsort([t.cost for t in trials], kind="stable")[:REFINED_STARTS]:
-            refined = fit_muscle(
-                model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
+    target = reference if extra is None else reference.joined(extra)
+    fits: dict[str, MuscleFit] = {}
+    with concurrent.futures.ProcessPoolExecutor(
+        max_workers=jobs, mp_context=multiprocessing.get_context("spawn")
+    ) as pool:
+        futures = {pool.submit(fit_muscle_path, target, m, starts[m]): m for m in muscles}
+        for future in concurrent.futures.as_completed(futures):
+            muscle = futures[future]
+            fit = fits[muscle] = future.result()
+            progress(
+                f"{muscle}: start {fit.start} of {len(starts[muscle])}, "
+                + ", ".join(f"{c} {v:.1f} mm" for c, v in fit.after.moment_arm_rms_mm.items())
+                + f", length {fit.after.length_rms_pct:.1f} %, largest jump "
+                f"{fit.jumps.length_m * 1e3:.2f} mm"
             )
-            jumps = path_jumps(model, model.tendon(f"{candidates[best].muscle}_tendon").id, muscle)
-            refined = replace(refined, before=trials[best].before, start=int(best), jumps=jumps)
-            if fit is None or (jumps.continuous, -refined.cost) > (fit.jumps.continuous, -fit.cost):
-                fit = refined
-            if jumps.continuous:
-                break
-        fits[muscle] = fit
-        progress(
-            f"{muscle}: start {fit.start} of {len(candidates)}, cost {fit.cost:.0f}, "
-            + ", ".join(f"{c} {v:.1f} mm" for c, v in fit.after.moment_arm_rms_mm.items())
-            + f", length {fit.after.length_rms_pct:.1f} %, largest jump "
-            f"{fit.jumps.length_m * 1e3:.2f} mm"
+    return {m: fits[m] for m in muscles}
+
+
+def table_errors(
+    paths: dict[str, MusclePath], reference: ReferencePaths, extra: ReferencePaths | None
+) -> dict[str, tuple[PathErrors, PathErrors | None]]:
+    """Muscle -> the errors of its path on `reference`'s grid and on `extra`'s (if it has
+    the muscle)."""
+    model = fitting_model(list(paths.values()))
+    grids = [(reference, GridEvaluator(model, reference.poses_deg, ()))]
+    if extra is not None:
+        grids.append((extra, GridEvaluator(model, extra.poses_deg, ())))
+    out = {}
+    for muscle in paths:
+        tendon = model.tendon(f"{muscle}_tendon").id
+        main, *more = (
+            path_errors_of(evaluator, grid, tendon, muscle)
+            if muscle in grid.muscles and grid.valid[:, grid.muscle(muscle)].any()
+            else None
+            for grid, evaluator in grids
         )
-    return fits
+        out[muscle] = (main, more[0] if more else None)
+    return out
 
 
-def path_table_header(fits: dict[str, MuscleFit]) -> str:
+def _error_text(e: PathErrors) -> str:
+    arms = ", ".join(
+        f"{c} {e.moment_arm_rms_mm[c]:.1f} ({e.moment_arm_max_mm[c]:.1f})"
+        for c in e.moment_arm_rms_mm
+    )
+    return f"{arms}; length {e.length_rms_pct:.1f} ({e.length_max_pct:.1f}) %"
+
+
+def path_table_header(
+    fits: dict[str, MuscleFit], errors: dict[str, tuple[PathErrors, PathErrors | None]]
+) -> str:
     """The comment header of ``muscle_paths.toml``: source, method, command and each fit."""
     lines = [
         "Muscle paths fitted to MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) as OpenSim 4.6",
         "computes it: musculotendon lengths and -dL/dq moment arms on 330 arm poses",
-        "(shared/reference/mobl-arms, read by exosim.model.reference). Starts: MoBL-ARMS's own",
-        "paths from its model file (exosim.model.osim_paths) and MyoArm's (myo-sim);",
-        "method and weights: exosim.model.path_fit. Right arm, body frames of MyoArm (those of",
-        "MoBL-ARMS) [m]; the left arm mirrors it. The MoBL-ARMS model is under its own",
-        "licence (BSD 3-clause, non-commercial use; see the reference folder).",
+        "(shared/reference/mobl-arms, read by exosim.model.reference) and, for the muscles",
+        "crossing the elbow, on 42 more poses at elbow flexion 0-130 deg",
+        "(validation/opensim/elbow_moment_arms.csv). Starts: MoBL-ARMS's own paths from its",
+        "model file (exosim.model.osim_paths) and MyoArm's (myo-sim); method and weights:",
+        "exosim.model.path_fit. Right arm, body frames of MyoArm (those of MoBL-ARMS) [m]; the",
+        "left arm mirrors it. The MoBL-ARMS model is under its own licence (BSD 3-clause,",
+        "non-commercial use; see the reference folder).",
         "",
-        "Regenerate: exosim model fit-paths --write",
+        "Regenerate: exosim model fit-paths --write --jobs 2",
         "",
-        "RMS (max) error against the reference after the fit, mm; length RMS (max) in %:",
+        "Error against the reference after the fit: moment arms RMS (max) in mm about each",
+        "coordinate crossed, length RMS (max) in %; then on the elbow grid; the start taken",
+        "(0.. MoBL-ARMS's path in a wrap combination, the last MyoArm's) and the largest",
+        "length jump over 1-deg sweeps [mm]:",
     ]
     for muscle, fit in fits.items():
-        e = fit.after
-        arms = ", ".join(
-            f"{c} {e.moment_arm_rms_mm[c]:.1f} ({e.moment_arm_max_mm[c]:.1f})"
-            for c in e.moment_arm_rms_mm
-        )
-        lines.append(
-            f"  {muscle}: {arms}; length {e.length_rms_pct:.1f} ({e.length_max_pct:.1f}) %"
-        )
+        main, elbow = errors[muscle]
+        lines.append(f"  {muscle}: {_error_text(main)}")
+        if elbow is not None:
+            lines.append(f"    elbow grid: {_error_text(elbow)}")
+        lines.append(f"    start {fit.start}, jump {fit.jumps.length_m * 1e3:.2f} mm")
     return "\n".join(lines)
 
 
-def write_path_table(fits: dict[str, MuscleFit], out: Path = DEFAULT_PATHS_PATH) -> None:
+def write_path_table(
+    fits: dict[str, MuscleFit],
+    errors: dict[str, tuple[PathErrors, PathErrors | None]],
+    out: Path = DEFAULT_PATHS_PATH,
+) -> None:
     """Write the fitted paths to `out` (atomically)."""
-    text = muscle_paths_toml({m: f.path for m, f in fits.items()}, path_table_header(fits))
+    text = muscle_paths_toml({m: f.path for m, f in fits.items()}, path_table_header(fits, errors))
     with atomic_path(out) as temporary:
         temporary.write_text(text)

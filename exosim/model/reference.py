@@ -23,6 +23,9 @@ from exosim.model.coupling import CoupledCoordinates
 from exosim.model.myoarm import side_name
 
 DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared" / "reference" / "mobl-arms"
+ELBOW_REFERENCE_PATH = (
+    Path(__file__).resolve().parents[2] / "validation" / "opensim" / "elbow_moment_arms.csv"
+)
 COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
 REFERENCE_MUSCLES = (
     "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
@@ -66,6 +69,25 @@ class ReferencePaths:
     def muscle(self, name: str) -> int:
         return self.muscles.index(name)
 
+    def joined(self, other: "ReferencePaths") -> "ReferencePaths":
+        """This reference and `other`'s poses after it (muscles `other` lacks invalid there)."""
+        index = [other.muscles.index(m) if m in other.muscles else -1 for m in self.muscles]
+        have = np.array([k >= 0 for k in index])
+        take = np.array([max(k, 0) for k in index])
+
+        def extend(mine: np.ndarray, theirs: np.ndarray, fill: object) -> np.ndarray:
+            mask = have.reshape(1, -1, *([1] * (theirs.ndim - 2)))
+            return np.concatenate([mine, np.where(mask, theirs[:, take], fill)])
+
+        return ReferencePaths(
+            self.muscles,
+            np.concatenate([self.poses_deg, other.poses_deg]),
+            extend(self.length_m, other.length_m, np.nan),
+            extend(self.moment_arm_m, other.moment_arm_m, np.nan),
+            extend(self.valid, other.valid, False),
+            extend(self.length_valid, other.length_valid, False),
+        )
+
     def subset(self, poses: np.ndarray) -> "ReferencePaths":
         """The reference on the poses selected by the boolean mask `poses` (n_poses,)."""
         return ReferencePaths(
@@ -96,9 +118,25 @@ def _read_rows(path: Path) -> list[dict]:
 def load_reference_paths(folder: Path = DEFAULT_REFERENCE_DIR) -> ReferencePaths:
     """Read ``moment_arms.csv``, ``moment_arms_fd_check.csv`` and ``path_discontinuities.csv``."""
     folder = Path(folder)
-    lengths = _read_rows(folder / "moment_arms.csv")
-    derivatives = _read_rows(folder / "moment_arms_fd_check.csv")
     broken = {(_pose_key(r), r["muscle"]) for r in _read_rows(folder / "path_discontinuities.csv")}
+    return _reference_from_rows(
+        _read_rows(folder / "moment_arms.csv"),
+        _read_rows(folder / "moment_arms_fd_check.csv"),
+        broken,
+    )
+
+
+def load_elbow_reference(path: Path = ELBOW_REFERENCE_PATH) -> ReferencePaths:
+    """The denser elbow grid (``validation/opensim/elbow_moment_arms.csv``): the muscles
+    crossing the elbow at elbow flexion 0–130° in 10° steps, at three shoulder poses,
+    computed by OpenSim as the main reference is (its README says how)."""
+    rows = _read_rows(Path(path))
+    return _reference_from_rows(rows, rows, set())
+
+
+def _reference_from_rows(
+    lengths: list[dict], derivatives: list[dict], broken: set[tuple[tuple[float, ...], str]]
+) -> ReferencePaths:
     poses = sorted({_pose_key(r) for r in lengths})
     index = {p: i for i, p in enumerate(poses)}
     muscles = tuple(m for m in REFERENCE_MUSCLES if any(r["muscle"] == m for r in lengths))

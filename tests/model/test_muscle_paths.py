@@ -1,0 +1,128 @@
+"""The fitted muscle paths: the table, what applying it changes, continuity, and OpenSim."""
+
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.errors import ModelError
+from exosim.model.coupling import CoupledCoordinates
+from exosim.model.muscle_paths import (
+    MusclePath,
+    PathSite,
+    PathWrap,
+    apply_muscle_paths,
+    load_muscle_paths,
+    muscle_paths_toml,
+)
+from exosim.model.myoarm import load_base_spec, quiet_mujoco
+from exosim.model.osim_paths import OSIM_FILE, read_osim_paths, wrap_variants
+from exosim.model.path_continuity import path_jumps
+from exosim.model.path_fit import base_model, fitting_model
+from exosim.model.reference import GridEvaluator, load_reference_paths, path_errors
+from tests.model.mobl_reference import REFERENCE_DIR, needs_reference
+
+
+def test_the_table_reads_back_what_was_written(tmp_path):
+    path = MusclePath(
+        "DELT1",
+        (
+            PathSite("humerus_r", (0.01, -0.12, 0.006)),
+            PathWrap("sphere", "humerus_r", (0.0, 0.0, 0.006), (1, 0, 0, 0), 0.03, 0.0, (0, 0, 0.1)),
+            PathWrap("cylinder", "scapula_r", (0.0, -0.1, 0.0), (0.7, 0.7, 0, 0), 0.01, 0.05, None),
+            PathSite("clavicle_r", (-0.014, 0.011, 0.08)),
+        ),
+    )
+    file = tmp_path / "paths.toml"
+    file.write_text(muscle_paths_toml({"DELT1": path}, "a header\nof two lines"))
+    back = load_muscle_paths(file)["DELT1"]
+    assert [type(e) for e in back.elements] == [type(e) for e in path.elements]
+    for a, b in zip(back.elements, path.elements, strict=True):
+        np.testing.assert_allclose(a.pos_m, b.pos_m, atol=1e-9)
+    assert back.elements[2].side_m is None and back.elements[1].radius_m == 0.03
+
+
+def test_a_path_that_does_not_end_at_a_site_is_refused(tmp_path):
+    file = tmp_path / "paths.toml"
+    file.write_text(
+        '[muscles.DELT1]\npath = [ { wrap = "sphere", body = "humerus_r", pos = [0, 0, 0], '
+        "radius = 0.03 } ]\n"
+    )
+    with pytest.raises(ModelError, match="DELT1's path must start and end at a site"):
+        load_muscle_paths(file)
+
+
+def test_the_fitted_paths_add_no_mass():
+    """Wrap geoms of the paths carry no mass: every body's inertia is MyoArm's."""
+    base = base_model()
+    spec = load_base_spec()
+    apply_muscle_paths(spec, load_muscle_paths())
+    with quiet_mujoco():
+        fitted = spec.compile()
+    names = [base.body(b).name for b in range(base.nbody)]
+    ids = [fitted.body(n).id for n in names]
+    np.testing.assert_array_equal(fitted.body_mass[ids], base.body_mass)
+    np.testing.assert_array_equal(fitted.body_inertia[ids], base.body_inertia)
+    np.testing.assert_array_equal(fitted.body_ipos[ids], base.body_ipos)
+
+
+@pytest.mark.parametrize("muscle", sorted(load_muscle_paths()))
+def test_every_fitted_path_is_continuous(muscle):
+    """No jump in length or moment arm over 1° sweeps of the reference grid's box."""
+    model = fitting_model([load_muscle_paths()[muscle]])
+    jumps = path_jumps(model, model.tendon(f"{muscle}_tendon").id, muscle)
+    assert jumps.continuous, jumps
+
+
+@needs_reference
+def test_the_shoulder_rhythm_is_mobl_arms_coupler_constraints():
+    """MyoArm's joint couplings are the slopes of MoBL-ARMS's two-point coupler splines."""
+    root = ET.parse(REFERENCE_DIR / OSIM_FILE).getroot()
+    coupling = CoupledCoordinates.from_model(base_model())
+    slopes = dict(
+        zip(
+            coupling.dependent_joints,
+            zip(coupling.driver_joints, coupling.coefficients, strict=True),
+            strict=True,
+        )
+    )
+    checked = 0
+    for constraint in root.iter("CoordinateCouplerConstraint"):
+        dependent = constraint.findtext("dependent_coordinate_name").strip()
+        if dependent.startswith("wrist_hand"):
+            continue  # MyoArm has no such joints (exosim.mocap.dependent_coordinates)
+        function = constraint.find("coupled_coordinates_function")[0]
+        x = np.array(function.findtext("x").split(), dtype=float)
+        y = np.array(function.findtext("y").split(), dtype=float)
+        assert len(x) == 2
+        driver, coefficients = slopes[f"{dependent}_r"]
+        independent = constraint.findtext("independent_coordinate_names").strip()
+        assert driver == f"{independent}_r"
+        assert coefficients[1] == pytest.approx((y[1] - y[0]) / (x[1] - x[0]), abs=5e-4)
+        assert coefficients[0] == pytest.approx(y[0] - coefficients[1] * x[0], abs=5e-4)
+        np.testing.assert_array_equal(coefficients[2:], 0.0)
+        checked += 1
+    assert checked == 11
+
+
+@needs_reference
+def test_a_path_mujoco_can_hold_exactly_reproduces_opensim():
+    """SUPSP in MoBL-ARMS is three points and one sphere (an ellipsoid of equal axes):
+    taken from the model file unfitted, MuJoCo's lengths and −dL/dq moment arms are
+    OpenSim's on the whole grid. This checks the kinematic chain, the couplings, the
+    body frames and the evaluator against OpenSim."""
+    reference = load_reference_paths()
+    base = base_model()
+    osim = read_osim_paths(REFERENCE_DIR, ("SUPSP",))["SUPSP"]
+    grid = GridEvaluator(base, reference.poses_deg, ())
+    (start,) = wrap_variants(base, grid.qpos[::3], osim)
+    model = fitting_model([start])
+    paths = GridEvaluator(model, reference.poses_deg, ("SUPSP",)).evaluate()
+    lengths = np.full(reference.length_m.shape, np.nan)
+    arms = np.full(reference.moment_arm_m.shape, np.nan)
+    j = reference.muscle("SUPSP")
+    lengths[:, j], arms[:, j] = paths.length_m[:, 0], paths.moment_arm_m[:, 0]
+    errors = path_errors(reference, type(paths)(lengths, arms), "SUPSP")
+    assert max(errors.moment_arm_max_mm.values()) < 0.2
+    assert errors.length_max_pct < 0.01
