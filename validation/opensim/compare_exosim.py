@@ -1,0 +1,93 @@
+"""Set `exosim trial` results beside this folder's OpenSim reference (standard library only).
+
+    python compare_exosim.py [--max-elevation-deg 120] CASE=RESULTS_DIR [CASE=RESULTS_DIR ...]
+
+RESULTS_DIR is the `--out` folder of `exosim trial CASE.mot --support-mode ideal
+--support-profile support_gauss.json --criterion poly2 ...` (frames_free.csv,
+frames_exo.csv); CASE may carry a suffix after `_` (`overhead_reclined`) to tell
+variants apart. Prints a Markdown table: per case, the right arm's mean DELT1 and INFSP
+activation, mean GH force magnitude and largest reserve, Free and Exo, and the
+reduction 1 − mean Exo / mean Free [%], for OpenSim (frames.csv) and exosim. With
+--max-elevation-deg, only frames with shoulder_elv at or below it count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+# label, OpenSim frames.csv column, exosim frames_*.csv column
+QUANTITIES = (
+    ("DELT1", "DELT1", "DELT1"),
+    ("INFSP", "INFSP", "INFSP"),
+    ("GH force N", "gh_force_N", "gh_magnitude_N"),
+)
+
+
+def _mean(values: list[float]) -> float:
+    return sum(values) / len(values)
+
+
+def opensim_means(case: str, condition: str, max_elv_deg: float) -> dict[str, float]:
+    with open(HERE / "frames.csv", encoding="utf-8") as fh:
+        rows = [
+            r
+            for r in csv.DictReader(fh)
+            if r["case"] == case
+            and r["condition"] == condition
+            and float(r["shoulder_elv_deg"]) <= max_elv_deg
+        ]
+    out = {label: _mean([float(r[col]) for r in rows]) for label, col, _ in QUANTITIES}
+    out["reserve"] = max(float(r["reserve_max_abs_Nm"]) for r in rows)
+    out["frames"] = len(rows)
+    return out
+
+
+def exosim_means(results: Path, condition: str, max_elv_deg: float) -> dict[str, float]:
+    with open(results / f"frames_{condition}.csv", encoding="utf-8") as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["shoulder_elv_r_deg"]) <= max_elv_deg]
+    out = {label: _mean([float(r[col]) for r in rows]) for label, _, col in QUANTITIES}
+    reserves = [c for c in rows[0] if c.startswith("reserve_") and c.endswith("_r_Nm")]
+    out["reserve"] = max(abs(float(r[c])) for r in rows for c in reserves)
+    out["frames"] = len(rows)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", metavar="CASE=RESULTS_DIR")
+    parser.add_argument("--max-elevation-deg", type=float, default=math.inf)
+    args = parser.parse_args()
+    print(
+        "| case | quantity | OpenSim Free | OpenSim Exo | OpenSim red. % "
+        "| exosim Free | exosim Exo | exosim red. % |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for run in args.runs:
+        case, _, folder = run.partition("=")
+        base = case.split("_")[0]
+        limit = args.max_elevation_deg
+        of, oe = opensim_means(base, "free", limit), opensim_means(base, "exo", limit)
+        ef, ee = exosim_means(Path(folder), "free", limit), exosim_means(Path(folder), "exo", limit)
+        for label, _, _ in QUANTITIES:
+            fmt = "{:.0f}" if label.startswith("GH") else "{:.3f}"
+            cells = [fmt.format(x) for x in (of[label], oe[label], ef[label], ee[label])]
+            red_o = 100 * (1 - oe[label] / of[label])
+            red_e = 100 * (1 - ee[label] / ef[label])
+            print(
+                f"| {case} | {label} | {cells[0]} | {cells[1]} | {red_o:.0f} "
+                f"| {cells[2]} | {cells[3]} | {red_e:.0f} |"
+            )
+        print(
+            f"| {case} | largest reserve N·m | {of['reserve']:.2f} | {oe['reserve']:.2f} | "
+            f"| {ef['reserve']:.2f} | {ee['reserve']:.2f} | |"
+        )
+        if of["frames"] != ef["frames"]:
+            print(f"| {case} | frames | {of['frames']} | | | {ef['frames']} | | |")
+
+
+if __name__ == "__main__":
+    main()
