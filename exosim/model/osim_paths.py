@@ -12,12 +12,16 @@ moment arms:
   following a coordinate the grid holds fixed stays at mid-range: pronation 0°);
 - a conditional point becomes a fixed site;
 - an ellipsoid becomes a cylinder along its longest axis when that axis is at least
-  twice the others (radius the mean of the other two), else a sphere of the mean radius;
+  twice the others (radius the mean of the other two) — and, as a second choice, the
+  sphere of that radius —, else a sphere of the mean radius;
 - a torus becomes a via site at its centre (MoBL-ARMS uses it as a ring the path
   threads);
 - each segment between two sites takes at most one wrap object, one of those whose
-  range covers the segment and whose surface the straight segment cuts in some poses
-  of the grid; the fit tries the combinations (`wrap_variants`);
+  range covers the segment, that sits on the body of one of the segment's two ends,
+  and whose surface the straight segment cuts in some poses of the grid; the fit tries
+  the combinations (`wrap_variants`). An object on a third body moves against both
+  ends, and MuJoCo's cylinders are infinite where OpenSim's have a length: a humeral
+  cylinder then catches an acromion-to-clavicle segment overhead, and the path jumps;
 - the wrap quadrant (``+x``, ``-y``, …) becomes a side site three radii out along that
   axis of the object; for ``all``, the side site goes three radii out on the side where
   the straight segment passes, on average over the check grid (MuJoCo would otherwise
@@ -123,6 +127,21 @@ def _point_location(point: ET.Element, value_rad: float | None = None) -> np.nda
     return location
 
 
+def _as_mujoco_wraps(wrap: OsimWrap) -> list[PathWrap]:
+    """MuJoCo objects standing for `wrap`: an elongated ellipsoid gives its cylinder and
+    the sphere of its two shorter axes' mean radius, for the fit to choose from."""
+    first = _as_mujoco_wrap(wrap)
+    if first.kind == "sphere" or wrap.kind != "WrapEllipsoid":
+        return [first]
+    radius = float(np.sort(wrap.dims_m)[:2].mean())
+    sphere = replace(first, kind="sphere", quat=(1.0, 0.0, 0.0, 0.0), radius_m=radius)
+    if first.side_m is not None:
+        direction = np.array(first.side_m) - np.array(first.pos_m)
+        side = np.array(first.pos_m) + direction * radius / first.radius_m
+        sphere = replace(sphere, side_m=tuple(side.tolist()))
+    return [first, replace(sphere, half_length_m=0.0)]
+
+
 def _as_mujoco_wrap(wrap: OsimWrap) -> PathWrap:
     dims = wrap.dims_m if wrap.dims_m.size == 3 else np.full(3, wrap.dims_m[0])
     rotation = wrap.rotation
@@ -212,9 +231,10 @@ def read_osim_paths(folder: Path, muscles: tuple[str, ...]) -> dict[str, OsimPat
             if k in inserted:
                 all_sites.append(inserted[k])
         wrap_list = tuple(
-            (_as_mujoco_wrap(w), new_index[first], new_index[last])
+            (mujoco_wrap, new_index[first], new_index[last])
             for w, first, last in used
             if w.kind != "WrapTorus"
+            for mujoco_wrap in _as_mujoco_wraps(w)
         )
         moving = []
         for k, p in enumerate(points):
@@ -359,6 +379,8 @@ def _wrap_variants(
             w, x, y, z = wrap.quat
             axis = rotation @ Rotation.from_quat([x, y, z, w]).apply([0.0, 0.0, 1.0])
             for k in range(first, min(last, n_seg)):
+                if wrap.body not in (osim.sites[k].body, osim.sites[k + 1].body):
+                    continue  # on a third body: see the module docstring
                 half = np.inf if infinite else wrap.half_length_m
                 cut, direction = _closest(wrap, centre, axis, ends[k], ends[k + 1], half)
                 if cut:

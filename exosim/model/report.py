@@ -21,10 +21,6 @@ from exosim.model.segments import body_segments, load_anthropometry, mass_group
 DELTOIDS = ("DELT1", "DELT2", "DELT3")
 ELEVATION_ANGLES_DEG = tuple(range(0, 151, 30))
 PLANES_DEG = {"abduction": 0.0, "scaption": 30.0, "plane 60": 60.0, "flexion": 90.0}
-# MoBL-ARMS (OpenSim) DELT2 moment arm about elevation, plane of elevation 60°,
-# shoulder-girdle coupling applied [mm], computed by OpenSim from MoBL-ARMS (Saul et al.
-# 2015); exosim does not recompute them (myo-sim ships no MoBL-ARMS model file).
-MOBL_DELT2_PLANE60_MM = {0: 47.0, 30: 33.0}
 
 
 def set_arm_pose(
@@ -216,7 +212,6 @@ def model_report(human: HumanModel) -> dict:
             "elevation_deg": list(ELEVATION_ANGLES_DEG),
             **deltoid_moment_arms_mm(human),
         },
-        "mobl_delt2_plane60_mm": {str(k): v for k, v in MOBL_DELT2_PLANE60_MM.items()},
         "segment_masses_kg": {
             r.segment: {"model": r.model_kg, "de_leva": r.de_leva_kg, "myo_sim": r.myo_sim_kg}
             for r in segment_mass_rows(human)
@@ -251,10 +246,6 @@ def report_lines(report: dict) -> list[str]:
             lines.append(
                 f"  {plane:<10} {muscle:<6} " + " ".join(f"{v:5.1f}" for v in arms[plane][muscle])
             )
-    mobl = report["mobl_delt2_plane60_mm"]
-    lines.append(
-        "  MoBL-ARMS DELT2, plane 60: " + ", ".join(f"{v} mm at {k}°" for k, v in mobl.items())
-    )
     lines.append("")
     lines.append(f"Segment masses [kg] (de Leva 1996): total {report['total_mass_kg']}")
     for segment, row in report["segment_masses_kg"].items():
