@@ -144,7 +144,9 @@ def _parser() -> argparse.ArgumentParser:
         help="comma-separated muscles to fit (default: all 22 the reference holds)",
     )
     fit_paths.add_argument(
-        "--write", action="store_true", help="rewrite models/human/muscle_paths.toml"
+        "--write",
+        action="store_true",
+        help="write the fitted paths into models/human/muscle_paths.toml (the others kept)",
     )
     fit_paths.add_argument(
         "--jobs", type=int, default=1, help="muscles fitted at once, one process each"
@@ -281,8 +283,8 @@ def _subject_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _fit_paths(args: argparse.Namespace) -> None:
-    from exosim.model.muscle_paths import DEFAULT_PATHS_PATH
-    from exosim.model.path_fit import fit_paths, path_table_header, table_errors, write_path_table
+    from exosim.model.muscle_paths import DEFAULT_PATHS_PATH, load_muscle_paths
+    from exosim.model.path_fit import fit_paths, path_reports, path_table_header, write_path_table
     from exosim.model.reference import (
         DEFAULT_REFERENCE_DIR,
         REFERENCE_MUSCLES,
@@ -300,15 +302,19 @@ def _fit_paths(args: argparse.Namespace) -> None:
         )
     if args.jobs < 1:
         raise SettingError(f"--jobs must be at least 1, not {args.jobs}.")
-    if args.write and set(muscles) != set(REFERENCE_MUSCLES):
-        raise SettingError("--write rewrites the whole table; leave out --muscles to use it.")
     reference = load_reference_paths(folder)
     elbow = load_elbow_reference()
     fits = fit_paths(reference, folder, muscles, extra=elbow, jobs=args.jobs, progress=print)
-    errors = table_errors({m: f.path for m, f in fits.items()}, reference, elbow)
-    print(path_table_header(fits, errors))
+    kept = load_muscle_paths() if DEFAULT_PATHS_PATH.exists() else {}
+    paths = {
+        m: fits[m].path if m in fits else kept[m]
+        for m in REFERENCE_MUSCLES
+        if m in fits or m in kept
+    }
+    reports = path_reports(paths, reference, elbow)
+    print(path_table_header({m: reports[m] for m in muscles}))
     if args.write:
-        write_path_table(fits, errors)
+        write_path_table(paths, reports)
         print(f"wrote {DEFAULT_PATHS_PATH}")
 
 

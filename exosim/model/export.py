@@ -22,6 +22,7 @@ from myo_sim.build.compose import sanitize_spec_xml
 
 from exosim.errors import ModelError
 from exosim.model.human import HumanOptions, build_human_spec
+from exosim.model.muscle_paths import PATH_ELEMENT_MARK
 from exosim.model.myoarm import quiet_mujoco
 
 __all__ = [
@@ -82,6 +83,7 @@ def write_spec_xml(out_xml: Path, spec: mujoco.MjSpec, compiled: mujoco.MjModel)
     assets = assets_dir_for(out_xml)
     root = ET.fromstring(sanitize_spec_xml(xml, asset_dir=assets.name))
     write_full_precision_inertials(root, compiled)
+    write_full_precision_paths(root, compiled)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out_xml.parent))
     try:
         copy_assets(root, Path(spec.meshdir), staging / assets.name)
@@ -117,6 +119,26 @@ def write_full_precision_inertials(root: ET.Element, model: mujoco.MjModel) -> N
         inertial.set("quat", _numbers(model.body_iquat[body]))
         inertial.set("mass", _numbers([model.body_mass[body]]))
         inertial.set("diaginertia", _numbers(model.body_inertia[body]))
+
+
+def write_full_precision_paths(root: ET.Element, model: mujoco.MjModel) -> None:
+    """Write the fitted muscle paths' sites and wrap geoms at 17 digits.
+
+    A wrap can sit so near a tangency that MuJoCo's six-digit output moves a moment arm
+    by centimetres at a pose; at full precision the file is the model.
+    """
+    for element in root.iter("site"):
+        name = element.get("name") or ""
+        if PATH_ELEMENT_MARK in name:
+            element.set("pos", _numbers(model.site_pos[model.site(name).id]))
+    for element in root.iter("geom"):
+        name = element.get("name") or ""
+        if PATH_ELEMENT_MARK in name:
+            geom = model.geom(name).id
+            size = model.geom_size[geom][: 1 if element.get("type") == "sphere" else 2]
+            element.set("pos", _numbers(model.geom_pos[geom]))
+            element.set("quat", _numbers(model.geom_quat[geom]))
+            element.set("size", _numbers(size))
 
 
 def _numbers(values: np.ndarray | list[float]) -> str:

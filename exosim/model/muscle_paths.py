@@ -115,7 +115,7 @@ def load_muscle_paths(path: Path = DEFAULT_PATHS_PATH) -> dict[str, MusclePath]:
 
 
 def _numbers(values: tuple[float, ...]) -> str:
-    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+    return "[" + ", ".join(f"{v:.9g}" for v in values) + "]"
 
 
 def muscle_paths_toml(paths: dict[str, MusclePath], header: str) -> str:
@@ -130,8 +130,8 @@ def muscle_paths_toml(paths: dict[str, MusclePath], header: str) -> str:
             side = "" if e.side_m is None else f", side = {_numbers(e.side_m)}"
             lines.append(
                 f'  {{ wrap = "{e.kind}", body = "{e.body}", pos = {_numbers(e.pos_m)}, '
-                f"quat = {_numbers(e.quat)}, radius = {e.radius_m:.6g}, "
-                f"half_length = {e.half_length_m:.6g}{side} }},"
+                f"quat = {_numbers(e.quat)}, radius = {e.radius_m:.9g}, "
+                f"half_length = {e.half_length_m:.9g}{side} }},"
             )
         lines.append("]")
     return "\n".join(lines) + "\n"
@@ -147,9 +147,15 @@ def mirrored_quat(quat: tuple[float, ...], side: str) -> list[float]:
     return list(quat) if side == "r" else [quat[0], -quat[1], -quat[2], quat[3]]
 
 
+PATH_ELEMENT_MARK = "_path"  # in the name of every site and geom of a fitted path
+
+
 def element_names(muscle: str, k: int, side: str) -> tuple[str, str, str]:
     """(site, wrap geom, side site) names of element `k` of `muscle`'s path on `side`."""
-    return tuple(side_name(f"{muscle}_path{k}{kind}_r", side) for kind in ("", "_wrap", "_side"))
+    return tuple(
+        side_name(f"{muscle}{PATH_ELEMENT_MARK}{k}{kind}_r", side)
+        for kind in ("", "_wrap", "_side")
+    )
 
 
 def replace_muscle_path(spec: mujoco.MjSpec, path: MusclePath, side: str) -> None:

@@ -433,11 +433,20 @@ def fit_paths(
     return {m: fits[m] for m in muscles}
 
 
-def table_errors(
+@dataclass(frozen=True)
+class PathReport:
+    """A path's errors on the reference grid and on the elbow grid (None if it has not the
+    muscle), and its largest jumps."""
+
+    main: PathErrors
+    elbow: PathErrors | None
+    jumps: PathJumps
+
+
+def path_reports(
     paths: dict[str, MusclePath], reference: ReferencePaths, extra: ReferencePaths | None
-) -> dict[str, tuple[PathErrors, PathErrors | None]]:
-    """Muscle -> the errors of its path on `reference`'s grid and on `extra`'s (if it has
-    the muscle)."""
+) -> dict[str, PathReport]:
+    """Muscle -> the report of its path in `paths`."""
     model = fitting_model(list(paths.values()))
     grids = [(reference, GridEvaluator(model, reference.poses_deg, ()))]
     if extra is not None:
@@ -451,7 +460,7 @@ def table_errors(
             else None
             for grid, evaluator in grids
         )
-        out[muscle] = (main, more[0] if more else None)
+        out[muscle] = PathReport(main, more[0] if more else None, path_jumps(model, tendon, muscle))
     return out
 
 
@@ -463,10 +472,8 @@ def _error_text(e: PathErrors) -> str:
     return f"{arms}; length {e.length_rms_pct:.1f} ({e.length_max_pct:.1f}) %"
 
 
-def path_table_header(
-    fits: dict[str, MuscleFit], errors: dict[str, tuple[PathErrors, PathErrors | None]]
-) -> str:
-    """The comment header of ``muscle_paths.toml``: source, method, command and each fit."""
+def path_table_header(reports: dict[str, PathReport]) -> str:
+    """The comment header of ``muscle_paths.toml``: source, method, command and each path."""
     lines = [
         "Muscle paths fitted to MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) as OpenSim 4.6",
         "computes it: musculotendon lengths and -dL/dq moment arms on 330 arm poses",
@@ -478,28 +485,29 @@ def path_table_header(
         "left arm mirrors it. The MoBL-ARMS model is under its own licence (BSD 3-clause,",
         "non-commercial use; see the reference folder).",
         "",
-        "Regenerate: exosim model fit-paths --write --jobs 2",
+        "Regenerate: exosim model fit-paths --write --jobs 2 (or --muscles M,... --write to",
+        "refit some and keep the others).",
         "",
-        "Error against the reference after the fit: moment arms RMS (max) in mm about each",
-        "coordinate crossed, length RMS (max) in %; then on the elbow grid; the start taken",
-        "(0.. MoBL-ARMS's path in a wrap combination, the last MyoArm's) and the largest",
-        "length jump over 1-deg sweeps [mm]:",
+        "Errors of each path: moment arms RMS (max) in mm about each coordinate crossed and",
+        "length RMS (max) in %, on the reference grid, then on the elbow grid; the largest",
+        "length jump and moment-arm step over 1-deg sweeps of the grid's box [mm]",
+        "(exosim.model.path_continuity):",
     ]
-    for muscle, fit in fits.items():
-        main, elbow = errors[muscle]
-        lines.append(f"  {muscle}: {_error_text(main)}")
-        if elbow is not None:
-            lines.append(f"    elbow grid: {_error_text(elbow)}")
-        lines.append(f"    start {fit.start}, jump {fit.jumps.length_m * 1e3:.2f} mm")
+    for muscle, r in reports.items():
+        lines.append(f"  {muscle}: {_error_text(r.main)}")
+        if r.elbow is not None:
+            lines.append(f"    elbow grid: {_error_text(r.elbow)}")
+        lines.append(
+            f"    jump {r.jumps.length_m * 1e3:.2f} mm, step {r.jumps.moment_arm_m * 1e3:.1f} mm"
+            + ("" if r.jumps.continuous else f" at {list(r.jumps.where_deg)} deg: NOT CONTINUOUS")
+        )
     return "\n".join(lines)
 
 
 def write_path_table(
-    fits: dict[str, MuscleFit],
-    errors: dict[str, tuple[PathErrors, PathErrors | None]],
-    out: Path = DEFAULT_PATHS_PATH,
+    paths: dict[str, MusclePath], reports: dict[str, PathReport], out: Path = DEFAULT_PATHS_PATH
 ) -> None:
-    """Write the fitted paths to `out` (atomically)."""
-    text = muscle_paths_toml({m: f.path for m, f in fits.items()}, path_table_header(fits, errors))
+    """Write `paths` with their `reports` in the header to `out` (atomically)."""
+    text = muscle_paths_toml(paths, path_table_header(reports))
     with atomic_path(out) as temporary:
         temporary.write_text(text)
