@@ -53,12 +53,25 @@ class BodyWrench:
     point_m: np.ndarray
 
 
+# MoBL-ARMS's phantom bodies (the girdle's and humerus' intermediate frames) carry
+# 1e-4 kg and 1 kg·m² about each axis (its model file; MyoArm keeps them, scaled), a
+# numerical device for forward simulation: in inverse dynamics they would add
+# 1 N·m per rad/s² of shoulder acceleration, some 80 times the humerus' own inertia.
+# They get the inertia of their own mass at 1 cm instead (chosen: negligible, positive).
+PHANTOM_MARK = "phant"
+PHANTOM_RADIUS_M = 0.01
+
+
 def dynamics_model(human: HumanModel) -> mujoco.MjModel:
-    """A copy of the human model for inverse dynamics (couplings off, no damping)."""
+    """A copy of the human model for inverse dynamics (couplings off, no damping, phantom
+    bodies without their numerical inertia)."""
     model = copy.copy(human.model)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
     model.dof_damping[:] = 0.0
     model.dof_armature[:] = 0.0
+    for body in range(model.nbody):
+        if PHANTOM_MARK in model.body(body).name:
+            model.body_inertia[body] = model.body_mass[body] * PHANTOM_RADIUS_M**2
     return model
 
 

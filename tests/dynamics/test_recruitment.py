@@ -112,10 +112,7 @@ def test_real_frames_match_a_general_convex_solver(human, criterion, power):
         state = (qpos[frame], qvel[frame], qacc[frame])
         for arm_frame in builder.arm_frames(state, needed[frame], frame):
             ours = solve_frame(arm_frame.problem, settings)
-            # One raised-arm frame (the right arm saturated, the stability constraint
-            # active with multipliers near 1e4) stalls at 1e-4 N·m with the Hill
-            # muscles; it is still held to the general solver's optimum below.
-            assert ours.status is SolveStatus.CONVERGED or ours.residual_Nm < 1e-3
+            assert ours.status is SolveStatus.CONVERGED
             activations, optimum = _cvxpy_solution(arm_frame.problem, settings, power)
             # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
             assert _cost(ours, settings, power) == pytest.approx(optimum, rel=1e-6, abs=1e-8)
@@ -126,12 +123,14 @@ def test_real_frames_match_a_general_convex_solver(human, criterion, power):
                 # activation) changes the equations by less than their tolerance over
                 # 1e-3 of activation, so its activation is only as exact as that.
                 strong = np.abs(arm_frame.problem.gain).max(axis=0) >= 1.0
-                np.testing.assert_allclose(ours.activations[strong], activations[strong], atol=2e-4)
+                # Below 1e-3 the cost's slope p·a^(p−1) (3e-6 for Σa³) is under what the
+                # equations' tolerance pins, so activations that small are only compared
+                # as small, against 1e-3 below.
+                shown = strong & ((ours.activations > 1e-3) | (activations > 1e-3))
+                np.testing.assert_allclose(ours.activations[shown], activations[shown], atol=2e-4)
+                np.testing.assert_allclose(ours.activations[strong], activations[strong], atol=1e-3)
                 np.testing.assert_allclose(
                     ours.activations[~strong], activations[~strong], atol=1e-3
                 )
                 compared += 1
-    # With the Hill muscles the right arm leans on its reserves in every raised frame
-    # (the long head of triceps, stretched to 1.66 L0 overhead, pulls 1.25 F0
-    # passively), so fewer frames qualify than with MuJoCo's curves.
-    assert compared >= 8
+    assert compared >= 10
