@@ -56,7 +56,8 @@ class BodyWrench:
 # MoBL-ARMS's phantom bodies (the girdle's and humerus' intermediate frames) carry
 # 1e-4 kg and 1 kg·m² about each axis (its model file; MyoArm keeps them, scaled), a
 # numerical device for forward simulation: in inverse dynamics they would add
-# 1 N·m per rad/s² of shoulder acceleration, some 80 times the humerus' own inertia.
+# 1 N·m per rad/s² of shoulder acceleration, about 70 times the humerus' largest
+# principal inertia.
 # They get the inertia of their own mass at 1 cm instead (chosen: negligible, positive).
 PHANTOM_MARK = "phant"
 PHANTOM_RADIUS_M = 0.01
