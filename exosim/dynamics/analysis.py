@@ -8,7 +8,8 @@ separate problems: no muscle of one arm acts on the other's coordinates. Each
 muscle's force at full activation and its passive force are those of a rigid-tendon
 Hill muscle (`hill.py`) at the frame's musculotendon length and velocity.
 
-A frame is flagged when its optimisation did not converge or a reserve actuator
+A frame is flagged when its optimisation did not converge (by the dual Newton
+method or its interior-point fallback, `recruitment.py`) or a reserve actuator
 carries more than `FLAG_RESERVE_NM` (chosen: 1 N·m, about 2 % of the shoulder's
 elevation torque holding the arm forward), so that frames the muscles cannot
 balance are counted, never hidden.
@@ -88,12 +89,13 @@ class ConditionResult:
     Attributes:
         times_s: (n,) [s].
         muscles: actuator names, in column order of `activations`.
-        activations: (n, n_muscles) in [0, 1].
-        reserves_Nm: (n, 2, 7) reserve torques per side and arm coordinate.
+        activations: (n, n_muscles) in [0, 1]; NaN for an arm whose frame FAILED.
+        reserves_Nm: (n, 2, 7) reserve torques per side and arm coordinate (NaN when
+            FAILED).
         status: (n, 2) `SolveStatus` values per side.
         residual_Nm: (n, 2) largest equation error per side.
         gh_N: (n, 2, 3) glenohumeral reaction per side: infero-superior,
-            antero-posterior (anterior +), distraction [N].
+            antero-posterior (anterior +), distraction [N] (NaN when FAILED).
         exo_torque_Nm: (n, 2) the device's torque about each shoulder's elevation [N·m].
         shoulder_elevation_deg: (n, 2) [deg].
         flagged: (n,) a side did not converge or leaned on its reserves.
@@ -186,7 +188,8 @@ def analyse_condition(
             solution = solve_frame(
                 arm_frame.problem, settings, warm_dual=warm[i][0], warm_active=warm[i][1]
             )
-            warm[i] = (solution.dual, solution.active)
+            if solution.status is not SolveStatus.FAILED:
+                warm[i] = (solution.dual, solution.active)
             activations[frame, arm.muscles] = solution.activations
             reserves[frame, i] = solution.reserves_Nm
             status[frame, i] = solution.status
@@ -194,9 +197,8 @@ def analyse_condition(
             gh[frame, i] = (
                 arm_frame.gh_base_N + arm_frame.gh_per_activation_N @ solution.activations
             )
-    flagged = (status != SolveStatus.CONVERGED).any(axis=1) | (
-        np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM
-    )
+    solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
+    flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
     return ConditionResult(
         times_s=times_s,
         muscles=tuple(model.actuator(a).name for a in range(model.nu)),

@@ -19,7 +19,16 @@ active stability facet) and the primal minimiser is closed-form per muscle:
 ``aᵢ = clip((sᵢ/p)^(1/(p−1)), 0, 1)`` with ``s = Aᵀλ − Cᵀν``. The dual is maximised
 by Newton's method with a backtracking line search, warm-started from the previous
 frame; the stability facets are handled by an active set (a violated facet joins as
-an equality, a facet whose multiplier turns negative leaves). The min/max criterion
+an equality, a facet whose multiplier turns negative leaves). Where that Newton system
+is singular or ill-conditioned (a held facet no interior muscle moves, every muscle of
+a coordinate saturated, multipliers of ~1e4 where reserves and the cone fight) the
+frame falls back to an interior-point method (`interior.py`), whose system is
+positive definite whatever the muscles do. The problem always has a solution (every
+coordinate has an unbounded reserve), so a frame fails only on non-finite input.
+
+Statuses: CONVERGED (dual Newton), FALLBACK (interior point, to the same
+tolerances), MAX_ITERATIONS (interior point stopped short of optimality, the
+equations holding), FAILED (no solution: activations and reserves NaN). The min/max criterion
 (minimise the largest activation) is a linear programme, solved by HiGHS.
 """
 
@@ -31,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linprog
 
+from exosim.dynamics.interior import solve_interior
 from exosim.errors import SettingError
 
 __all__ = [
@@ -52,9 +62,10 @@ class Criterion(enum.Enum):
 
 
 class SolveStatus(enum.Enum):
-    """How a frame's optimisation ended."""
+    """How a frame's optimisation ended (see the module docstring)."""
 
     CONVERGED = "converged"
+    FALLBACK = "fallback"
     MAX_ITERATIONS = "max_iterations"
     FAILED = "failed"
 
@@ -120,11 +131,12 @@ class FrameSolution:
     """The solution of a `FrameProblem`.
 
     Attributes:
-        activations: (m,) in [0, 1].
-        reserves_Nm: (k,) reserve torques.
+        activations: (m,) in [0, 1]; NaN when FAILED.
+        reserves_Nm: (k,) reserve torques; NaN when FAILED.
         status: how the solve ended.
-        iterations: Newton iterations (or HiGHS iterations).
-        residual_Nm: largest error in the equations.
+        iterations: Newton plus interior-point iterations (or HiGHS iterations).
+        residual_Nm: largest error in the equations ``A a + r x − τ`` [N·m]; NaN
+            when FAILED.
         dual: (k,) multipliers, to warm-start the next frame.
         active: facets that ended active.
     """
@@ -145,25 +157,63 @@ def solve_frame(
     warm_dual: np.ndarray | None = None,
     warm_active: tuple[int, ...] = (),
 ) -> FrameSolution:
-    """Solve one frame; never raises for a frame, reports its status instead."""
+    """Solve one frame; never raises for a frame, reports its status instead.
+
+    The dual Newton method first; when it stalls (a singular or ill-conditioned
+    system, its active set cycling, its iterations spent), the interior-point method
+    of `interior.py` solves the frame instead (status FALLBACK). A frame neither
+    finishes has NaN activations and reserves (status FAILED).
+    """
+    use_stability = settings.stability and problem.stability is not None
+    given = (problem.gain, problem.target, *(problem.stability if use_stability else ()))
+    if not all(np.isfinite(array).all() for array in given):
+        return _failed(problem, 0)
     if settings.criterion is Criterion.MINMAX:
         return _solve_minmax(problem, settings)
     power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
-    facets, limits = problem.stability if problem.stability else (np.zeros((0, 0)), np.zeros(0))
-    active = list(warm_active) if settings.stability and problem.stability else []
+    if warm_dual is not None and not np.isfinite(warm_dual).all():
+        warm_dual = None
+    try:
+        solution, iterations = _solve_newton(
+            problem, settings, power, use_stability, warm_dual, warm_active
+        )
+    except np.linalg.LinAlgError:
+        solution, iterations = None, 0
+    if solution is not None:
+        return solution
+    return _solve_fallback(problem, settings, power, use_stability, iterations)
+
+
+def _solve_newton(
+    problem: FrameProblem,
+    settings: RecruitmentSettings,
+    power: float,
+    use_stability: bool,
+    warm_dual: np.ndarray | None,
+    warm_active: tuple[int, ...],
+) -> tuple[FrameSolution | None, int]:
+    """The dual Newton method with an active set; None when it did not finish."""
+    facets, limits = problem.stability if use_stability else (np.zeros((0, 0)), np.zeros(0))
+    active = [i for i in warm_active if i < len(limits)]
     dual = np.zeros(problem.target.size) if warm_dual is None else warm_dual
     total_iterations = 0
+    seen: set[tuple[int, ...]] = set()
     for _ in range(2 * len(limits) + 4):
+        if tuple(sorted(active)) in seen:  # the active set cycles
+            return None, total_iterations
+        seen.add(tuple(sorted(active)))
         solver = _DualNewton(problem, facets[active], limits[active], power, settings)
         start = np.concatenate([dual, np.zeros(len(active))])
         z, iterations, converged = solver.maximise(start)
         total_iterations += iterations
+        if not converged:
+            return None, total_iterations
         dual, multipliers = z[: problem.target.size], z[problem.target.size :]
         activations = solver.primal(z)
         if multipliers.size and multipliers.min() < -1e-9:
             active.pop(int(np.argmin(multipliers)))
             continue
-        if settings.stability and problem.stability:
+        if use_stability:
             violation = facets @ activations - limits
             violation[active] = -np.inf
             worst = int(np.argmax(violation)) if violation.size else -1
@@ -172,23 +222,74 @@ def solve_frame(
                 continue
         reserves = settings.reserve_Nm * solver.reserve(dual)
         residual = problem.gain @ activations + reserves - problem.target
-        return FrameSolution(
+        solution = FrameSolution(
             activations=activations,
             reserves_Nm=reserves,
-            status=SolveStatus.CONVERGED if converged else SolveStatus.MAX_ITERATIONS,
+            status=SolveStatus.CONVERGED,
             iterations=total_iterations,
             residual_Nm=float(np.abs(residual).max()),
             dual=dual,
             active=tuple(active),
         )
+        return solution, total_iterations
+    return None, total_iterations
+
+
+def _solve_fallback(
+    problem: FrameProblem,
+    settings: RecruitmentSettings,
+    power: float,
+    use_stability: bool,
+    newton_iterations: int,
+) -> FrameSolution:
+    """The frame by the interior-point method (`interior.py`)."""
+    m = problem.gain.shape[1]
+    facets, limits = problem.stability if use_stability else (np.zeros((0, m)), np.zeros(0))
+    result = solve_interior(
+        problem.gain,
+        problem.target,
+        facets,
+        limits,
+        power=power,
+        reserve_curvature=settings.reserve_Nm**2 / (2.0 * settings.reserve_weight),
+        tolerance=settings.tolerance_Nm,
+    )
+    iterations = newton_iterations + result.iterations
+    if not np.isfinite(result.activations).all():
+        return _failed(problem, iterations)
+    reserves = settings.reserve_Nm**2 * result.dual / (2.0 * settings.reserve_weight)
+    residual = problem.gain @ result.activations + reserves - problem.target
+    tolerance = settings.tolerance_Nm * max(1.0, float(np.abs(problem.target).max()))
+    if result.converged:
+        status = SolveStatus.FALLBACK
+    elif np.abs(residual).max() <= tolerance:  # feasible, not proven optimal
+        status = SolveStatus.MAX_ITERATIONS
+    else:
+        return _failed(problem, iterations)
+    # Facets the solution holds, to warm-start the next frame's active set.
+    multipliers = result.facet_multipliers
+    held = multipliers > 1e-9 * max(1.0, float(multipliers.max(initial=0.0)))
     return FrameSolution(
-        activations=activations,
-        reserves_Nm=settings.reserve_Nm * solver.reserve(dual),
+        activations=result.activations,
+        reserves_Nm=reserves,
+        status=status,
+        iterations=iterations,
+        residual_Nm=float(np.abs(residual).max()),
+        dual=result.dual,
+        active=tuple(int(i) for i in np.flatnonzero(held)),
+    )
+
+
+def _failed(problem: FrameProblem, iterations: int) -> FrameSolution:
+    """A frame without a solution: NaN activations and reserves."""
+    k, m = problem.gain.shape
+    return FrameSolution(
+        activations=np.full(m, np.nan),
+        reserves_Nm=np.full(k, np.nan),
         status=SolveStatus.FAILED,
-        iterations=total_iterations,
+        iterations=iterations,
         residual_Nm=float("nan"),
-        dual=dual,
-        active=tuple(active),
+        dual=np.zeros(k),
     )
 
 
@@ -257,9 +358,11 @@ class _DualNewton:
             while True:  # Armijo backtracking on the concave dual
                 candidate = z + t * step
                 candidate_value, candidate_g, candidate_a = self._evaluate(candidate)
-                if candidate_value >= value + 1e-4 * t * slope or t < 1e-10:
+                if candidate_value >= value + 1e-4 * t * slope:
                     break
                 t *= 0.5
+                if t < 1e-10:  # no ascent along the step: the system is singular
+                    return z, iteration, False
             z, value, g, a = candidate, candidate_value, candidate_g, candidate_a
         return z, self.settings.max_iterations, bool(np.abs(g).max() < tolerance)
 
@@ -288,14 +391,7 @@ def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> Frame
         method="highs",
     )
     if result.status != 0:
-        return FrameSolution(
-            activations=np.full(m, np.nan),
-            reserves_Nm=np.full(k, np.nan),
-            status=SolveStatus.FAILED,
-            iterations=int(result.nit),
-            residual_Nm=float("nan"),
-            dual=np.zeros(k),
-        )
+        return _failed(problem, int(result.nit))
     a = result.x[:m]
     reserves = r * (result.x[m + 1 : m + 1 + k] - result.x[m + 1 + k :])
     residual = problem.gain @ a + reserves - problem.target

@@ -134,3 +134,66 @@ def test_real_frames_match_a_general_convex_solver(human, criterion, power):
                 )
                 compared += 1
     assert compared >= 10
+
+
+def test_a_held_facet_beside_a_saturated_coordinate_falls_back_and_matches_clarabel():
+    # Coordinate 0's only muscles are saturated (45 N·m asked, 40 available), and a
+    # facet holds muscle 2, the only muscle of coordinate 1, at 0.1: the reserves
+    # and the facet fight with multipliers of ~6e3, where the dual Newton stalls.
+    settings = RecruitmentSettings(criterion=Criterion.POLY3, stability=True)
+    gain = np.array([[30.0, 10.0, 0.0], [0.0, 0.0, 20.0]])
+    problem = FrameProblem(
+        gain=gain,
+        target=np.array([45.0, 5.0]),
+        stability=(np.array([[0.0, 0.0, 1.0]]), np.array([0.1])),
+    )
+    solution = solve_frame(problem, settings, warm_active=(0,))
+    assert solution.status is SolveStatus.FALLBACK
+    assert solution.residual_Nm <= settings.tolerance_Nm * 45.0
+    np.testing.assert_allclose(solution.activations, [1.0, 1.0, 0.1], atol=1e-8)
+    np.testing.assert_allclose(solution.reserves_Nm, [5.0, 3.0], atol=1e-6)
+    activations, optimum = _cvxpy_solution(problem, settings, 3)
+    np.testing.assert_allclose(solution.activations, activations, atol=1e-6)
+    assert _cost(solution, settings, 3) == pytest.approx(optimum, rel=1e-7)
+    assert solution.active == (0,)
+
+
+@pytest.mark.parametrize("criterion", [Criterion.POLY3, Criterion.POLY2, Criterion.MINMAX])
+def test_a_frame_with_a_nan_target_fails_with_nan_activations(criterion):
+    settings = RecruitmentSettings(criterion=criterion, stability=False)
+    solution = solve_frame(FrameProblem(gain=GAINS, target=np.array([np.nan])), settings)
+    assert solution.status is SolveStatus.FAILED
+    assert np.isnan(solution.activations).all() and np.isnan(solution.reserves_Nm).all()
+    assert np.isnan(solution.residual_Nm)
+
+
+def test_arm_elevation_sweep_overhead_frames_all_solve(human):
+    # At 160–180° of elevation the dual Newton method used to end `failed` or
+    # `max_iterations` on most frames, at 0.4 s each.
+    trial = read_trial(Path(__file__).resolve().parents[2] / "mocap" / "arm_elevation_sweep.c3d")
+    kinematics = kinematics_from_markers(human, trial)
+    model = dynamics_model(human)
+    builder = FrameBuilder(human, model)
+    elevation = np.degrees(kinematics.qpos[:, [arm.elevation_qpos for arm in builder.arms]])
+    overhead = np.flatnonzero((elevation >= 160.0).any(axis=1))
+    assert overhead.size >= 50
+    frames = overhead[:: max(1, overhead.size // 12)]
+    qpos, qvel, qacc = kinematics.qpos[frames], kinematics.qvel[frames], kinematics.qacc[frames]
+    needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
+    settings = RecruitmentSettings()
+    statuses = set()
+    for frame in range(frames.size):
+        state = (qpos[frame], qvel[frame], qacc[frame])
+        for arm_frame in builder.arm_frames(state, needed[frame], frame):
+            problem = arm_frame.problem
+            solution = solve_frame(problem, settings)
+            statuses.add(solution.status)
+            assert solution.status in (SolveStatus.CONVERGED, SolveStatus.FALLBACK)
+            equations = problem.gain @ solution.activations + solution.reserves_Nm
+            tolerance = settings.tolerance_Nm * max(1.0, np.abs(problem.target).max())
+            np.testing.assert_allclose(equations, problem.target, rtol=0, atol=tolerance)
+            assert solution.residual_Nm <= tolerance
+            facets, limits = problem.stability
+            assert (facets @ solution.activations - limits).max() <= 1e-6 * np.abs(limits).max()
+            assert ((solution.activations >= 0) & (solution.activations <= 1)).all()
+    assert SolveStatus.FALLBACK in statuses

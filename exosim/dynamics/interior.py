@@ -1,0 +1,184 @@
+"""A primal–dual interior-point method for one frame's static optimisation.
+
+The fallback of `recruitment.py` for frames its dual Newton method cannot finish: a
+held stability facet no interior muscle can move, every muscle of a coordinate
+saturated, multipliers of ~1e4 where reserves and the stability cone fight. The
+problem is the same,
+
+    minimise   Σ aᵢᵖ + w Σ xⱼ²
+    subject to A a + r x = τ,   C a ≤ h,   0 ≤ a ≤ 1,
+
+with the reserves eliminated (x = r λ / (2 w) at the equations' multipliers λ).
+Mehrotra's predictor–corrector on the barrier's KKT conditions reduces each step to
+one symmetric positive definite system with one unknown per equation and per facet,
+
+    (G D⁻¹ Gᵀ + E) Δz = …,   G = [A; −C],   E = diag(r²/(2w), s/y),
+
+where D is the objective's curvature plus the bounds' barrier terms and s, y the
+facets' slacks and multipliers. E is positive on every row (the reserves' curvature
+on the equations, the slacks on the facets), so the system is never singular,
+whatever the muscles do. Facets are scaled to unit row norm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["InteriorResult", "solve_interior"]
+
+_STEP_TO_BOUNDARY = 0.995
+
+
+@dataclass(frozen=True)
+class InteriorResult:
+    """The interior-point solution.
+
+    Attributes:
+        activations: (m,) in [0, 1].
+        dual: (k,) the equations' multipliers λ (reserves x = r λ / (2 w)).
+        facet_multipliers: (n_c,) of ``C a ≤ h`` in the facets' units [per N].
+        converged: the KKT conditions hold to tolerance.
+        iterations: interior-point iterations.
+    """
+
+    activations: np.ndarray
+    dual: np.ndarray
+    facet_multipliers: np.ndarray
+    converged: bool
+    iterations: int
+
+
+def solve_interior(
+    gain: np.ndarray,
+    target: np.ndarray,
+    facets: np.ndarray,
+    limits: np.ndarray,
+    *,
+    power: float,
+    reserve_curvature: float,
+    tolerance: float,
+    max_iterations: int = 80,
+) -> InteriorResult:
+    """Solve the frame problem of the module docstring by interior point.
+
+    Args:
+        gain: (k, m) A [N·m per unit activation].
+        target: (k,) τ [N·m].
+        facets, limits: (n_c, m) and (n_c,): ``facets @ a <= limits`` [N].
+        power: p, 2 or 3.
+        reserve_curvature: r² / (2 w), the reserves' share of the equations.
+        tolerance: the equations hold to this [N·m].
+        max_iterations: interior-point iterations.
+    """
+    k, m = gain.shape
+    norms = np.linalg.norm(facets, axis=1) if facets.size else np.zeros(0)
+    norms = np.where(norms > 0.0, norms, 1.0)
+    c_rows, h = facets / norms[:, None], limits / norms
+    n_c = h.size
+    rows = np.vstack([gain, -c_rows]) if n_c else gain
+    a = np.full(m, 0.5)
+    lam = np.zeros(k)
+    s = np.maximum(h - c_rows @ a, 1.0)
+    y = np.ones(n_c)
+    up = 1.0 - a  # kept apart from a: near 1, 1 − a would round to 0
+    z_low, z_up = np.ones(m), np.ones(m)
+    scale = max(1.0, float(np.abs(target).max()))
+    dual_scale = max(1.0, float(np.abs(gain).max()))
+    converged = False
+    iteration = 0
+    for iteration in range(1, max_iterations + 1):
+        z = np.concatenate([lam, y])
+        gradient = power * a ** (power - 1.0)
+        curvature = power * (power - 1.0) * a ** (power - 2.0)
+        r_dual = gradient - rows.T @ z - z_low + z_up
+        r_eq = gain @ a + reserve_curvature * lam - target
+        r_facet = -c_rows @ a + h - s  # = 0 when s is the slack of C a ≤ h
+        mu = (z_low @ a + z_up @ up + y @ s) / (2 * m + n_c)
+        if (
+            np.abs(r_eq).max() <= tolerance * scale
+            and (n_c == 0 or np.abs(r_facet).max() <= 1e-9 * scale)
+            and np.abs(r_dual).max() <= 1e-9 * dual_scale
+            and mu <= 1e-11
+        ):
+            converged = True
+            iteration -= 1
+            break
+        diagonal = curvature + z_low / a + z_up / up
+        extra = np.concatenate([np.full(k, reserve_curvature), s / y])
+        system = (rows / diagonal) @ rows.T
+        system[np.diag_indices_from(system)] += extra
+        try:
+            factor = np.linalg.cholesky(system)
+        except np.linalg.LinAlgError:
+            break
+
+        point = (a, up, s, y, z_low, z_up)
+        residuals = (r_dual, r_eq, r_facet)
+
+        def direction(rho_low, rho_up, rho_s, _args=(rows, factor, diagonal, point, residuals)):
+            return _direction(*_args, rho_low, rho_up, rho_s)
+
+        affine = direction(-z_low * a, -z_up * up, -y * s)
+        alpha = _step_length(a, up, s, z_low, z_up, y, affine)
+        da, dz, dzl, dzu, ds = affine
+        mu_affine = (
+            (z_low + alpha * dzl) @ (a + alpha * da)
+            + (z_up + alpha * dzu) @ (up - alpha * da)
+            + (y + alpha * dz[k:]) @ (s + alpha * ds)
+        ) / (2 * m + n_c)
+        sigma = min(1.0, (mu_affine / mu) ** 3)
+        target_mu = sigma * mu
+        step = direction(
+            target_mu - z_low * a - dzl * da,
+            target_mu - z_up * up + dzu * da,
+            target_mu - y * s - dz[k:] * ds,
+        )
+        alpha = _step_length(a, up, s, z_low, z_up, y, step)
+        da, dz, dzl, dzu, ds = step
+        a, up = a + alpha * da, up - alpha * da
+        lam = lam + alpha * dz[:k]
+        y = y + alpha * dz[k:]
+        s = s + alpha * ds
+        z_low, z_up = z_low + alpha * dzl, z_up + alpha * dzu
+    return InteriorResult(
+        activations=np.clip(a, 0.0, 1.0),
+        dual=lam,
+        facet_multipliers=y / norms,
+        converged=converged,
+        iterations=iteration,
+    )
+
+
+def _direction(rows, factor, diagonal, point, residuals, rho_low, rho_up, rho_s):
+    """The Newton step (Δa, Δz, Δz_low, Δz_up, Δs) to complementarities ρ."""
+    a, up, s, y, z_low, z_up = point
+    r_dual, r_eq, r_facet = residuals
+    k = r_eq.size
+    q = -r_dual + rho_low / a - rho_up / up
+    b = np.concatenate([-r_eq, -r_facet + rho_s / y])
+    rhs = b - rows @ (q / diagonal)
+    dz = np.linalg.solve(factor.T, np.linalg.solve(factor, rhs))
+    da = (q + rows.T @ dz) / diagonal
+    return da, dz, (rho_low - z_low * da) / a, (rho_up + z_up * da) / up, (rho_s - s * dz[k:]) / y
+
+
+def _step_length(a, up, s, z_low, z_up, y, step) -> float:
+    """The largest step ≤ 1 that keeps every bound's slack and multiplier positive."""
+    da, dz, dzl, dzu, ds = step
+    k = dz.size - y.size
+    pairs = (
+        (a, da),
+        (up, -da),
+        (s, ds),
+        (z_low, dzl),
+        (z_up, dzu),
+        (y, dz[k:]),
+    )
+    alpha = 1.0
+    for value, change in pairs:
+        shrinking = change < 0.0
+        if shrinking.any():
+            alpha = min(alpha, float((-value[shrinking] / change[shrinking]).min()))
+    return min(1.0, _STEP_TO_BOUNDARY * alpha)
