@@ -34,7 +34,7 @@ import numpy as np
 
 from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condition
 from exosim.dynamics.inverse import BodyWrench
-from exosim.dynamics.recruitment import Criterion, RecruitmentSettings
+from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting
@@ -260,7 +260,21 @@ def _human_spec(options: HumanOptions) -> mujoco.MjSpec:
 
 
 def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
-    """Means and the per-frame relative reduction [%] of |free| → |exo| (mean, SD)."""
+    """Means and the per-frame relative reduction [%] of |free| → |exo| (mean, SD).
+
+    Over the frames both conditions solved: a FAILED frame's values are NaN and are
+    left out (the frames are counted in ``failed_frames``).
+    """
+    solved = np.isfinite(free) & np.isfinite(exo)
+    if not solved.any():
+        nan = float("nan")
+        return {
+            "free_mean": nan,
+            "exo_mean": nan,
+            "reduction_pct_mean": nan,
+            "reduction_pct_sd": nan,
+        }
+    free, exo = free[solved], exo[solved]
     free_abs, exo_abs = np.abs(free), np.abs(exo)
     valid = free_abs > 1e-9
     per_frame = 100.0 * (free_abs[valid] - exo_abs[valid]) / free_abs[valid]
@@ -270,6 +284,17 @@ def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
         "reduction_pct_mean": float(np.mean(per_frame)) if per_frame.size else float("nan"),
         "reduction_pct_sd": float(np.std(per_frame, ddof=1)) if per_frame.size > 1 else 0.0,
     }
+
+
+def _failed(condition: ConditionResult) -> np.ndarray:
+    """(n,) a side's optimisation FAILED in the frame (its activations are NaN)."""
+    return (condition.status == SolveStatus.FAILED).any(axis=1)
+
+
+def _largest(values: np.ndarray) -> float:
+    """The largest finite |value| (FAILED frames are NaN), NaN when there is none."""
+    finite = np.abs(values[np.isfinite(values)])
+    return float(finite.max()) if finite.size else float("nan")
 
 
 def summary(result: ComparisonResult) -> dict:
@@ -311,8 +336,12 @@ def summary(result: ComparisonResult) -> dict:
     }
     if result.device_flagged is not None:
         out["flagged_frames"]["device"] = int(result.device_flagged[w].sum())
+    out["failed_frames"] = {
+        "free": int(_failed(result.free)[w].sum()),
+        "exo": int(_failed(result.exo)[w].sum()),
+    }
     out["reserve_max_Nm"] = {
-        "free": float(np.abs(result.free.reserves_Nm[w]).max()),
-        "exo": float(np.abs(result.exo.reserves_Nm[w]).max()),
+        "free": _largest(result.free.reserves_Nm[w]),
+        "exo": _largest(result.exo.reserves_Nm[w]),
     }
     return out

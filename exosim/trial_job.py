@@ -315,6 +315,11 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
     flagged = data["flagged_frames"]
     device = f", device equilibrium {flagged['device']}" if "device" in flagged else ""
     lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}{device}")
+    failed = data["failed_frames"]
+    lines.append(
+        f"failed frames (no activations, left out of the means): "
+        f"Free {failed['free']}, Exo {failed['exo']}"
+    )
     lines += [f"warning: {sentence}" for sentence in outcome.warnings]
     for row in data.get("emg", []):
         for label in ("free", "exo"):

@@ -160,3 +160,40 @@ def test_the_worn_device_supports_through_the_cuffs(human, held_arms_mot, mode):
     data = summary(worn)
     assert data["anterior_deltoid"]["reduction_pct_mean"] > 5.0
     assert data["flagged_frames"]["device"] == 0
+
+
+def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arms_mot):
+    import dataclasses
+
+    from exosim.dynamics.recruitment import SolveStatus
+    from exosim.trial_job import _frames_csv
+
+    kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
+    result = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))
+    frame = 17
+    status = result.exo.status.copy()
+    status[frame, 0] = SolveStatus.FAILED
+    activations, gh, reserves = (
+        result.exo.activations.copy(),
+        result.exo.gh_N.copy(),
+        result.exo.reserves_Nm.copy(),
+    )
+    activations[frame], gh[frame, 0], reserves[frame, 0] = np.nan, np.nan, np.nan
+    exo = dataclasses.replace(
+        result.exo, status=status, activations=activations, gh_N=gh, reserves_Nm=reserves
+    )
+    failed = dataclasses.replace(result, exo=exo)
+    data = summary(failed)
+    others = result.window & (np.arange(result.window.size) != frame)
+    deltoid = result.free.muscles.index("DELT1")
+    assert result.window[frame]
+    assert data["failed_frames"] == {"free": 0, "exo": 1}
+    row = data["anterior_deltoid"]
+    assert row["exo_mean"] == pytest.approx(np.mean(activations[others, deltoid]), rel=1e-12)
+    assert row["free_mean"] == pytest.approx(
+        np.mean(result.free.activations[others, deltoid]), rel=1e-12
+    )
+    assert np.isfinite(row["reduction_pct_sd"]) and np.isfinite(data["reserve_max_Nm"]["exo"])
+    table = _frames_csv(human, failed, exo).splitlines()
+    header, line = table[0].split(","), table[1 + frame].split(",")
+    assert line[header.index("DELT1")] == "nan" and line[header.index("status_r")] == "failed"

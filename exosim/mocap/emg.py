@@ -90,7 +90,7 @@ def compare_to_activation(
         sampled = np.interp(
             frame_times_s - lag, envelope_times, envelope, left=np.nan, right=np.nan
         )
-        valid = np.isfinite(sampled)
+        valid = np.isfinite(sampled) & np.isfinite(activation)  # FAILED frames are NaN
         if valid.sum() < 10 or np.ptp(activation[valid]) == 0 or np.ptp(sampled[valid]) == 0:
             continue
         r = float(np.corrcoef(sampled[valid], activation[valid])[0, 1])
