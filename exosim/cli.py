@@ -284,7 +284,8 @@ def _subject_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _fit_paths(args: argparse.Namespace) -> None:
     from exosim.model.muscle_paths import DEFAULT_PATHS_PATH, load_muscle_paths
-    from exosim.model.path_fit import fit_paths, path_reports, path_table_header, write_path_table
+    from exosim.model.path_fit import fit_paths
+    from exosim.model.path_table import path_reports, path_table_header, write_path_table
     from exosim.model.reference import (
         DEFAULT_REFERENCE_DIR,
         REFERENCE_MUSCLES,

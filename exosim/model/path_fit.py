@@ -35,15 +35,12 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from exosim.mocap.io import atomic_path
 from exosim.model.muscle_paths import (
-    DEFAULT_PATHS_PATH,
     MusclePath,
     PathSite,
     PathWrap,
     add_path_tendon,
     element_names,
-    muscle_paths_toml,
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.osim_paths import carry_moving_points, read_osim_paths, wrap_variants
@@ -77,10 +74,6 @@ _WRAP_TYPES = {
 }
 
 
-def _right_body_name(model: mujoco.MjModel, body: int) -> str:
-    return model.body(body).name
-
-
 def path_from_model(model: mujoco.MjModel, muscle: str) -> MusclePath:
     """`muscle`'s right-arm tendon path in `model`, as a `MusclePath`."""
     tendon = model.tendon(f"{muscle}_tendon").id
@@ -89,14 +82,14 @@ def path_from_model(model: mujoco.MjModel, muscle: str) -> MusclePath:
     for k in range(adr, adr + num):
         obj = model.wrap_objid[k]
         if model.wrap_type[k] == mujoco.mjtWrap.mjWRAP_SITE:
-            body = _right_body_name(model, model.site_bodyid[obj])
+            body = model.body(model.site_bodyid[obj]).name
             elements.append(PathSite(body, tuple(model.site_pos[obj].tolist())))
             continue
         side = int(model.wrap_prm[k])
         elements.append(
             PathWrap(
                 kind=_WRAP_TYPES[int(model.wrap_type[k])],
-                body=_right_body_name(model, model.geom_bodyid[obj]),
+                body=model.body(model.geom_bodyid[obj]).name,
                 pos_m=tuple(model.geom_pos[obj].tolist()),
                 quat=tuple(model.geom_quat[obj].tolist()),
                 radius_m=float(model.geom_size[obj][0]),
@@ -431,83 +424,3 @@ def fit_paths(
                 f"{fit.jumps.length_m * 1e3:.2f} mm"
             )
     return {m: fits[m] for m in muscles}
-
-
-@dataclass(frozen=True)
-class PathReport:
-    """A path's errors on the reference grid and on the elbow grid (None if it has not the
-    muscle), and its largest jumps."""
-
-    main: PathErrors
-    elbow: PathErrors | None
-    jumps: PathJumps
-
-
-def path_reports(
-    paths: dict[str, MusclePath], reference: ReferencePaths, extra: ReferencePaths | None
-) -> dict[str, PathReport]:
-    """Muscle -> the report of its path in `paths`."""
-    model = fitting_model(list(paths.values()))
-    grids = [(reference, GridEvaluator(model, reference.poses_deg, ()))]
-    if extra is not None:
-        grids.append((extra, GridEvaluator(model, extra.poses_deg, ())))
-    out = {}
-    for muscle in paths:
-        tendon = model.tendon(f"{muscle}_tendon").id
-        main, *more = (
-            path_errors_of(evaluator, grid, tendon, muscle)
-            if muscle in grid.muscles and grid.valid[:, grid.muscle(muscle)].any()
-            else None
-            for grid, evaluator in grids
-        )
-        out[muscle] = PathReport(main, more[0] if more else None, path_jumps(model, tendon, muscle))
-    return out
-
-
-def _error_text(e: PathErrors) -> str:
-    arms = ", ".join(
-        f"{c} {e.moment_arm_rms_mm[c]:.1f} ({e.moment_arm_max_mm[c]:.1f})"
-        for c in e.moment_arm_rms_mm
-    )
-    return f"{arms}; length {e.length_rms_pct:.1f} ({e.length_max_pct:.1f}) %"
-
-
-def path_table_header(reports: dict[str, PathReport]) -> str:
-    """The comment header of ``muscle_paths.toml``: source, method, command and each path."""
-    lines = [
-        "Muscle paths fitted to MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) as OpenSim 4.6",
-        "computes it: musculotendon lengths and -dL/dq moment arms on 330 arm poses",
-        "(shared/reference/mobl-arms, read by exosim.model.reference) and, for the muscles",
-        "crossing the elbow, on 42 more poses at elbow flexion 0-130 deg",
-        "(validation/opensim/elbow_moment_arms.csv). Starts: MoBL-ARMS's own paths from its",
-        "model file (exosim.model.osim_paths) and MyoArm's (myo-sim); method and weights:",
-        "exosim.model.path_fit. Right arm, body frames of MyoArm (those of MoBL-ARMS) [m]; the",
-        "left arm mirrors it. The MoBL-ARMS model is under its own licence (BSD 3-clause,",
-        "non-commercial use; see the reference folder).",
-        "",
-        "Regenerate: exosim model fit-paths --write --jobs 2 (or --muscles M,... --write to",
-        "refit some and keep the others).",
-        "",
-        "Errors of each path: moment arms RMS (max) in mm about each coordinate crossed and",
-        "length RMS (max) in %, on the reference grid, then on the elbow grid; the largest",
-        "length jump and moment-arm step over 1-deg sweeps of the grid's box [mm]",
-        "(exosim.model.path_continuity):",
-    ]
-    for muscle, r in reports.items():
-        lines.append(f"  {muscle}: {_error_text(r.main)}")
-        if r.elbow is not None:
-            lines.append(f"    elbow grid: {_error_text(r.elbow)}")
-        lines.append(
-            f"    jump {r.jumps.length_m * 1e3:.2f} mm, step {r.jumps.moment_arm_m * 1e3:.1f} mm"
-            + ("" if r.jumps.continuous else f" at {list(r.jumps.where_deg)} deg: NOT CONTINUOUS")
-        )
-    return "\n".join(lines)
-
-
-def write_path_table(
-    paths: dict[str, MusclePath], reports: dict[str, PathReport], out: Path = DEFAULT_PATHS_PATH
-) -> None:
-    """Write `paths` with their `reports` in the header to `out` (atomically)."""
-    text = muscle_paths_toml(paths, path_table_header(reports))
-    with atomic_path(out) as temporary:
-        temporary.write_text(text)

@@ -186,7 +186,7 @@ def exported_errors(tmp_path_factory):
 def test_the_exported_model_carries_the_fitted_paths(exported_errors):
     """The exported MJCF at MoBL-ARMS's size (built, scaled by 1, written and read back)
     has the errors that the path table's own bare model has."""
-    from exosim.model.path_fit import path_reports
+    from exosim.model.path_table import path_reports
     from exosim.model.reference import load_elbow_reference
 
     reports = path_reports(load_muscle_paths(), load_reference_paths(), load_elbow_reference())
