@@ -19,6 +19,7 @@ import numpy as np
 from exosim.mocap.opensim_files import JointAngles
 from exosim.model import HumanModel
 from exosim.model.coordinates import qpos_from_coordinates
+from exosim.model.muscle_curves import simm_spline_values
 from exosim.model.myoarm import SIDES, side_name
 
 __all__ = [
@@ -35,8 +36,7 @@ COUPLING_TOLERANCE_DEG = 1.0
 # MoBL-ARMS's CoordinateCouplerConstraints for the coordinates MyoArm has no joint for:
 # dependent -> (driver, knots x [rad], knots y [rad]) of the SimmSpline in
 # MoBL_ARMS_module6_7_CMC.osim (wrist_hand_r1_con "f18", wrist_hand_r3_con "f19"; Saul et
-# al. 2015). OpenSim's SimmSpline through two knots is their line and through three the
-# parabola through them (its end conditions set the third derivative to zero).
+# al. 2015); `simm_spline_values` evaluates them as OpenSim does.
 MOBL_WRIST_COUPLINGS = {
     "wrist_hand_r1": ("deviation", (-0.174533, 0.0, 0.436332), (-0.261799, 0.0, 0.436332)),
     "wrist_hand_r3": ("flexion", (-1.22173, 1.22173), (-0.610865, 0.610865)),
@@ -72,8 +72,7 @@ class CouplingMismatch:
 def mobl_wrist_coupling_rad(dependent: str, driver_rad: np.ndarray) -> np.ndarray:
     """MoBL-ARMS's `dependent` (``wrist_hand_r1`` or ``wrist_hand_r3``) at driver values [rad]."""
     _, x, y = MOBL_WRIST_COUPLINGS[dependent]
-    coefficients = np.polynomial.polynomial.polyfit(x, y, len(x) - 1)
-    return np.polynomial.polynomial.polyval(driver_rad, coefficients)
+    return simm_spline_values(x, y, driver_rad)
 
 
 def _mobl_wrist_columns(names: tuple[str, ...], human: HumanModel) -> dict[str, tuple[str, str]]:

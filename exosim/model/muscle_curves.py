@@ -114,6 +114,17 @@ class SimmSpline:
         return y + dx * (b + dx * (c + dx * d))
 
 
+def simm_spline_values(x: npt.ArrayLike, y: npt.ArrayLike, t: npt.ArrayLike) -> np.ndarray:
+    """OpenSim's SimmSpline through knots (x, y), at `t`: the line through two knots, the
+    parabola through three (its end conditions make the third derivative zero), else
+    `SimmSpline`."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 4:
+        coefficients = np.polynomial.polynomial.polyfit(x, y, x.size - 1)
+        return np.polynomial.polynomial.polyval(np.asarray(t, dtype=float), coefficients)
+    return SimmSpline.from_points(x, y)(t)
+
+
 def _third_divided_difference(x: np.ndarray, y: np.ndarray) -> float:
     """f[x0, x1, x2, x3] of four points."""
     first = np.diff(y) / np.diff(x)

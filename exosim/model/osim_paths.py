@@ -35,10 +35,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from exosim.errors import ModelError
+from exosim.model.muscle_curves import simm_spline_values
 from exosim.model.muscle_paths import MusclePath, PathSite, PathWrap
 from exosim.model.reference import COORDINATES, GridEvaluator
 
@@ -60,11 +60,14 @@ def _numbers(text: str | None) -> np.ndarray:
 
 
 def _function_value(function: ET.Element, x: float) -> float:
-    xs, ys = _numbers(function.findtext("x")), _numbers(function.findtext("y"))
+    """An OpenSim function of a path point at `x`: Constant, PiecewiseLinearFunction, or
+    SimmSpline (OpenSim's spline from four knots, the parabola through three, the line
+    through two)."""
     if function.tag == "Constant":
         return float(function.findtext("value"))
-    if function.tag == "SimmSpline" and len(xs) > 2:
-        return float(CubicSpline(xs, ys, bc_type="natural")(x))
+    xs, ys = _numbers(function.findtext("x")), _numbers(function.findtext("y"))
+    if function.tag == "SimmSpline":
+        return float(simm_spline_values(xs, ys, x))
     return float(np.interp(x, xs, ys))
 
 

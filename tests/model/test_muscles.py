@@ -154,3 +154,14 @@ def test_generator_text_reads_back():
 def test_a_spline_with_contradicting_knots_is_refused(x, y):
     with pytest.raises(ModelError, match="knots must increase"):
         SimmSpline.from_points(x, y)
+
+
+def test_a_simm_spline_through_fewer_than_four_knots_is_their_polynomial():
+    """OpenSim's SimmSpline: the line through two knots, the parabola through three."""
+    from exosim.model.muscle_curves import simm_spline_values
+
+    t = np.linspace(-1.0, 4.0, 11)
+    np.testing.assert_allclose(simm_spline_values([0.0, 2.0], [1.0, 5.0], t), 1.0 + 2.0 * t)
+    x = np.array([0.0, 1.507, 3.14])
+    y = 0.186 - 0.01 * x - 0.004 * x**2  # a parabola, sampled at the knots
+    np.testing.assert_allclose(simm_spline_values(x, y, t), 0.186 - 0.01 * t - 0.004 * t**2)
