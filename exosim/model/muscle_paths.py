@@ -50,8 +50,8 @@ class PathWrap:
         quat: (4,) its orientation in the body frame (w, x, y, z).
         radius_m: its radius.
         half_length_m: a cylinder's half length (drawing only; MuJoCo wraps an infinite one).
-        side_m: (3,) the side site in the body frame, or None: the path wraps on the
-            side of the object facing it.
+        side_m: (3,) the side site in the body frame, or None: MuJoCo then takes the
+            shorter way round.
     """
 
     kind: str
@@ -75,7 +75,7 @@ class MusclePath:
 
 
 def _vector(value: object, n: int, what: str) -> tuple[float, ...]:
-    values = tuple(float(v) for v in value)  # type: ignore[attr-defined]
+    values = tuple(float(v) for v in value)
     if len(values) != n or not all(np.isfinite(values)):
         raise ValueError(f"{what} must be {n} finite numbers")
     return values
@@ -83,7 +83,7 @@ def _vector(value: object, n: int, what: str) -> tuple[float, ...]:
 
 def _element(entry: dict) -> PathElement:
     if "site" in entry:
-        return PathSite(entry["body"], _vector(entry["site"], 3, "site"))  # type: ignore[arg-type]
+        return PathSite(entry["body"], _vector(entry["site"], 3, "site"))
     kind = entry["wrap"]
     if kind not in WRAP_KINDS:
         raise ValueError(f"wrap must be one of {sorted(WRAP_KINDS)}, not {kind!r}")
@@ -91,11 +91,11 @@ def _element(entry: dict) -> PathElement:
     return PathWrap(
         kind=kind,
         body=entry["body"],
-        pos_m=_vector(entry["pos"], 3, "pos"),  # type: ignore[arg-type]
-        quat=_vector(entry.get("quat", (1, 0, 0, 0)), 4, "quat"),  # type: ignore[arg-type]
+        pos_m=_vector(entry["pos"], 3, "pos"),
+        quat=_vector(entry.get("quat", (1, 0, 0, 0)), 4, "quat"),
         radius_m=float(entry["radius"]),
         half_length_m=float(entry.get("half_length", 0.0)),
-        side_m=None if side is None else _vector(side, 3, "side"),  # type: ignore[arg-type]
+        side_m=None if side is None else _vector(side, 3, "side"),
     )
 
 
