@@ -50,8 +50,9 @@ class PathJumps:
         return self.length_m <= LENGTH_JUMP_M and self.moment_arm_m <= MOMENT_ARM_STEP_M
 
 
-def _sweeps(muscle: str) -> list[np.ndarray]:
-    """One (n, 4) pose array per sweep of each coordinate `muscle` crosses."""
+def _sweeps(muscle: str) -> list[tuple[int, np.ndarray]]:
+    """(index of the coordinate swept, (n, 4) poses) of each sweep of a coordinate `muscle`
+    crosses."""
     crossed = CROSSED[muscle]
     fixed = {c: (v[0],) for c, v in GRID_VALUES_DEG.items() if c not in crossed}
     sweeps = []
@@ -64,18 +65,22 @@ def _sweeps(muscle: str) -> list[np.ndarray]:
             poses = np.empty((len(line), len(COORDINATES)))
             poses[:, [i for i in range(len(COORDINATES)) if i != k]] = combo
             poses[:, k] = line
-            sweeps.append(poses)
+            sweeps.append((k, poses))
     return sweeps
 
 
 def path_jumps(model: mujoco.MjModel, tendon: int, muscle: str, side: str = "r") -> PathJumps:
     """The largest jumps of tendon `tendon` (carrying reference muscle `muscle`) in `model`."""
+    sweeps = _sweeps(muscle)
+    every_pose = np.concatenate([poses for _, poses in sweeps])
+    paths = GridEvaluator(model, every_pose, (), side).evaluate(np.array([tendon]))
     worst_length, worst_arm, where = 0.0, 0.0, (0.0,) * len(COORDINATES)
     step = np.deg2rad(SWEEP_STEP_DEG)
-    for poses in _sweeps(muscle):
-        k = int(np.flatnonzero(np.ptp(poses, axis=0))[0])
-        paths = GridEvaluator(model, poses, (), side).evaluate(np.array([tendon]))
-        length, arm = paths.length_m[:, 0], paths.moment_arm_m[:, 0, k]
+    start = 0
+    for k, poses in sweeps:
+        rows = slice(start, start + len(poses))
+        start += len(poses)
+        length, arm = paths.length_m[rows, 0], paths.moment_arm_m[rows, 0, k]
         defect = np.abs(np.diff(length) + 0.5 * (arm[1:] + arm[:-1]) * step)
         i = int(np.argmax(defect))
         if defect[i] > worst_length:

@@ -49,7 +49,6 @@ from exosim.model.reference import (
     COORDINATES,
     CROSSED,
     GridEvaluator,
-    ModelPaths,
     PathErrors,
     ReferencePaths,
     path_errors,
@@ -331,13 +330,7 @@ def path_errors_of(
     evaluator: GridEvaluator, reference: ReferencePaths, tendon: int, muscle: str
 ) -> PathErrors:
     """The errors of tendon `tendon` of the evaluator's model against reference `muscle`."""
-    paths = evaluator.evaluate(np.array([tendon]))
-    shape = (len(reference.poses_deg), len(reference.muscles))
-    lengths = np.full(shape, np.nan)
-    arms = np.full((*shape, len(COORDINATES)), np.nan)
-    j = reference.muscle(muscle)
-    lengths[:, j], arms[:, j] = paths.length_m[:, 0], paths.moment_arm_m[:, 0]
-    return path_errors(reference, ModelPaths(lengths, arms), muscle)
+    return path_errors(reference, evaluator.evaluate(np.array([tendon])), muscle, column=0)
 
 
 def _poses_for(reference: ReferencePaths, muscle: str) -> np.ndarray:

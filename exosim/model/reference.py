@@ -257,19 +257,23 @@ class PathErrors:
     length_bias_mm: float
 
 
-def path_errors(reference: ReferencePaths, paths: ModelPaths, muscle: str) -> PathErrors:
-    """The errors of `paths` (evaluated on the reference grid, reference muscle order)."""
+def path_errors(
+    reference: ReferencePaths, paths: ModelPaths, muscle: str, *, column: int | None = None
+) -> PathErrors:
+    """The errors of `muscle`'s path in `paths` (evaluated on the reference's poses), whose
+    column it is (default: its column in the reference)."""
     j = reference.muscle(muscle)
+    mine = j if column is None else column
     rms, worst = {}, {}
     for c in CROSSED[muscle]:
         k = COORDINATES.index(c)
         ok = reference.valid[:, j, k]
-        err = (paths.moment_arm_m[ok, j, k] - reference.moment_arm_m[ok, j, k]) * 1e3
+        err = (paths.moment_arm_m[ok, mine, k] - reference.moment_arm_m[ok, j, k]) * 1e3
         rms[c] = float(np.sqrt(np.mean(err**2)))
         worst[c] = float(np.abs(err).max())
     ok = reference.length_valid[:, j]
     ref = reference.length_m[ok, j]
-    err = paths.length_m[ok, j] - ref
+    err = paths.length_m[ok, mine] - ref
     return PathErrors(
         muscle,
         rms,

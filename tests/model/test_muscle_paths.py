@@ -137,11 +137,7 @@ def test_a_path_mujoco_can_hold_exactly_reproduces_opensim():
     (start,) = wrap_variants(base, grid.qpos[::3], osim)
     model = fitting_model([start])
     paths = GridEvaluator(model, reference.poses_deg, ("SUPSP",)).evaluate()
-    lengths = np.full(reference.length_m.shape, np.nan)
-    arms = np.full(reference.moment_arm_m.shape, np.nan)
-    j = reference.muscle("SUPSP")
-    lengths[:, j], arms[:, j] = paths.length_m[:, 0], paths.moment_arm_m[:, 0]
-    errors = path_errors(reference, type(paths)(lengths, arms), "SUPSP")
+    errors = path_errors(reference, paths, "SUPSP", column=0)
     assert max(errors.moment_arm_max_mm.values()) < 0.2
     assert errors.length_max_pct < 0.01
 
@@ -160,26 +156,17 @@ def exported_errors(tmp_path_factory):
     """The paths' errors recomputed from the exported MJCF at MoBL-ARMS's size."""
     from exosim.model.export import export_human
     from exosim.model.mobl_inertia import mobl_size_options
-    from exosim.model.reference import REFERENCE_MUSCLES, ModelPaths, load_elbow_reference
+    from exosim.model.reference import load_elbow_reference
 
     xml = tmp_path_factory.mktemp("export") / "human.xml"
     export_human(xml, mobl_size_options())
     model = mujoco.MjModel.from_xml_path(str(xml))
-    out = {}
+    out = []
     for grid in (load_reference_paths(), load_elbow_reference()):
-        paths = GridEvaluator(model, grid.poses_deg, tuple(REFERENCE_MUSCLES)).evaluate()
-        lengths = np.full(grid.length_m.shape, np.nan)
-        arms = np.full(grid.moment_arm_m.shape, np.nan)
-        for k, muscle in enumerate(REFERENCE_MUSCLES):
-            if muscle in grid.muscles:
-                j = grid.muscle(muscle)
-                lengths[:, j], arms[:, j] = paths.length_m[:, k], paths.moment_arm_m[:, k]
-        out[len(out)] = {
-            m: path_errors(grid, ModelPaths(lengths, arms), m)
-            for m in grid.muscles
-            if grid.valid[:, grid.muscle(m)].any()
-        }
-    return out[0], out[1]
+        paths = GridEvaluator(model, grid.poses_deg, grid.muscles).evaluate()
+        valid = [m for m in grid.muscles if grid.valid[:, grid.muscle(m)].any()]
+        out.append({m: path_errors(grid, paths, m) for m in valid})
+    return tuple(out)
 
 
 @needs_reference

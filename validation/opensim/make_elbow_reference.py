@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 import opensim as osim
+from make_reference import INDEPENDENT  # this folder's case script: MoBL-ARMS's coordinates
 
 HERE = Path(__file__).resolve().parent
 REFERENCE_DIR = HERE.parents[1].parent / "shared" / "reference" / "mobl-arms"
@@ -48,15 +49,6 @@ DEFAULT_CHECK = REFERENCE_DIR / "moment_arms_fd_check.csv"
 DEFAULT_LENGTHS = REFERENCE_DIR / "moment_arms.csv"
 DEFAULT_OUT = HERE / "elbow_moment_arms.csv"
 
-INDEPENDENT = (
-    "elv_angle",
-    "shoulder_elv",
-    "shoulder_rot",
-    "elbow_flexion",
-    "pro_sup",
-    "deviation",
-    "flexion",
-)
 MA_COORDS = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
 MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA", "BRD")
 SHOULDER_POSES_DEG = ((0.0, 0.0, 0.0), (90.0, 90.0, 0.0), (60.0, 120.0, -30.0))
