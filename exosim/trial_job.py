@@ -234,6 +234,21 @@ def _has_joint(model: mujoco.MjModel, name: str) -> bool:
 
 
 def _frames_csv(human: HumanModel, result: ComparisonResult, condition: ConditionResult) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(_frame_rows(human, result, condition))
+    return buffer.getvalue()
+
+
+def _write_frames_csv(
+    path: Path, human: HumanModel, result: ComparisonResult, condition: ConditionResult
+) -> None:
+    """The per-frame table, row by row into `path` (the text is never held whole)."""
+    with path.open("w", newline="") as file:
+        csv.writer(file, lineterminator="\n").writerows(_frame_rows(human, result, condition))
+
+
+def _frame_rows(human: HumanModel, result: ComparisonResult, condition: ConditionResult):
+    """The header, then one row of strings per frame."""
     model = human.model
     coupling = human.coupling
     joints = [
@@ -249,9 +264,8 @@ def _frames_csv(human: HumanModel, result: ComparisonResult, condition: Conditio
     columns += [f"reserve_{side_name(j, s)}_Nm" for s in ("r", "l") for j in ARM_JOINTS]
     columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm", "flagged"]
     qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in joints]
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
+    yield columns
+    gh_magnitude = condition.gh_magnitude_N  # once: it is computed over every frame
     for frame in range(condition.times_s.size):
         row = [f"{condition.times_s[frame]:.4f}"]
         row += [f"{v:.4f}" for v in np.degrees(result.kinematics.qpos[frame, qpos_columns])]
@@ -259,14 +273,13 @@ def _frames_csv(human: HumanModel, result: ComparisonResult, condition: Conditio
         row += [f"{v:.6f}" for v in condition.activations[frame]]
         for i in range(2):
             row += [f"{v:.3f}" for v in condition.gh_N[frame, i]]
-            row.append(f"{condition.gh_magnitude_N[frame, i]:.3f}")
+            row.append(f"{gh_magnitude[frame, i]:.3f}")
         row += [f"{v:.4f}" for v in condition.exo_torque_Nm[frame]]
         row += [f"{v:.5f}" for v in condition.reserves_Nm[frame].ravel()]
         row += [s.value for s in condition.status[frame]]
         row += [f"{v:.2e}" for v in condition.residual_Nm[frame]]
         row.append(str(int(condition.flagged[frame])))
-        writer.writerow(row)
-    return buffer.getvalue()
+        yield row
 
 
 def write_trial_outputs(outcome: TrialOutcome, out_dir: Path) -> list[Path]:
@@ -277,8 +290,8 @@ def write_trial_outputs(outcome: TrialOutcome, out_dir: Path) -> list[Path]:
     staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
     names = ["frames_free.csv", "frames_exo.csv", "summary.json"]
     try:
-        (staging / names[0]).write_text(_frames_csv(human, result, result.free))
-        (staging / names[1]).write_text(_frames_csv(human, result, result.exo))
+        _write_frames_csv(staging / names[0], human, result, result.free)
+        _write_frames_csv(staging / names[1], human, result, result.exo)
         (staging / names[2]).write_text(json.dumps(outcome.summary(), indent=2) + "\n")
         names += plot_comparison(result, staging)
         for name in names:
