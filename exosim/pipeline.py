@@ -4,9 +4,13 @@ The trial's joint motion (inverse kinematics of its markers, or a .mot of joint
 angles) is analysed twice (`exosim.dynamics.analysis`): without the device (Free)
 and with it at one setting (Exo). The summary gives, for the anterior deltoid
 (DELT1) and each glenohumeral force component, the mean in both conditions and
-the reduction in % as the mean and SD over the window's frames of the per-frame
-relative reduction 100·(|Free| − |Exo|)/|Free|, components by absolute value (the
-study's way, its section 3.2).
+the reduction in % as the mean and SD of the per-frame relative reduction
+100·(|Free| − |Exo|)/|Free|, components by absolute value (the study's way, its
+section 3.2), and beside it the reduction of the mean magnitudes. By default each
+arm's figures are taken over its task phase (`exosim.reduction`: the frames whose
+shoulder elevation is inside the device's range), or over every frame of a time
+window when one is given; frames with a near-zero Free value are left out of the
+per-frame ratio. What was left out, and why, is counted in the summary.
 
 Support modes:
 - ``profile`` (the study's method) and ``mechanism``: the device is worn
@@ -38,22 +42,32 @@ from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveSta
 from exosim.errors import SettingError, TrialError
 from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
 from exosim.exo.skelex import DeviceSetting
+from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel, HumanOptions
-from exosim.model.compose import ComposeOptions, build_composed, solve_frames
+from exosim.model.compose import (
+    ComposeOptions,
+    FrameStatus,
+    Trajectory,
+    build_composed,
+    solve_frames,
+)
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
 from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
+from exosim.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
 
 __all__ = [
     "SIDE_PREFIX",
     "ComparisonResult",
+    "DeviceFlags",
     "SupportMode",
     "TrialSettings",
     "compare",
     "device_loads",
     "free_condition",
+    "selected_frames",
     "summary",
     "support_torque",
 ]
@@ -117,7 +131,43 @@ class ComparisonResult:
     exo: ConditionResult
     window: np.ndarray  # (n,) frames inside the window
     sides: tuple[str, ...]
-    device_flagged: np.ndarray | None = None  # (n,) device equilibrium not clean (worn modes)
+    device_flag: DeviceFlags | None = None  # worn modes
+
+    @property
+    def device_flagged(self) -> np.ndarray | None:
+        """(n,) the device's equilibrium is not clean (worn modes), else None."""
+        return None if self.device_flag is None else self.device_flag.flagged
+
+
+@dataclass(frozen=True)
+class DeviceFlags:
+    """Per frame, what became of the worn device's equilibrium.
+
+    Attributes:
+        status: (n,) `FrameStatus` values (``converged``, ``not converged``, ``cuff
+            cannot reach the arm``).
+        reason: (n,) why the frame is flagged, one sentence; empty when it is not.
+    """
+
+    status: tuple[str, ...]
+    reason: tuple[str, ...]
+
+    @classmethod
+    def from_trajectory(cls, trajectory: Trajectory) -> DeviceFlags:
+        """The flags of each frame of a solved trajectory."""
+        status = tuple(frame.flag.value for frame in trajectory.frames)
+        reason = tuple(
+            ""
+            if frame.flag is FrameStatus.CONVERGED
+            else frame.message or "the device's equilibrium did not converge"
+            for frame in trajectory.frames
+        )
+        return cls(status=status, reason=reason)
+
+    @property
+    def flagged(self) -> np.ndarray:
+        """(n,) True where the frame is flagged."""
+        return np.array([s != FrameStatus.CONVERGED.value for s in self.status], dtype=bool)
 
 
 def support_torque(settings: TrialSettings) -> Gauss5:
@@ -192,14 +242,15 @@ def compare(
             )
     free = free if free is not None else free_condition(human, kinematics, settings)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
-    device_flagged = None
+    device_flag = None
     if settings.support_mode is SupportMode.IDEAL:
         fit = support_torque(settings)
         low, high = DEVICE_RANGE_DEG
         ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
         exo = analyse_condition(human, *motion, settings=_recruitment(settings), ideal=ideal)
     else:
-        wrenches, device_flagged = device_loads(human, kinematics, settings)
+        wrenches, trajectory = device_loads(human, kinematics, settings)
+        device_flag = DeviceFlags.from_trajectory(trajectory)
         exo = analyse_condition(human, *motion, settings=_recruitment(settings), wrenches=wrenches)
     return ComparisonResult(
         name=name,
@@ -209,17 +260,17 @@ def compare(
         exo=exo,
         window=window,
         sides=sides,
-        device_flagged=device_flagged,
+        device_flag=device_flag,
     )
 
 
 def device_loads(
     human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings
-) -> tuple[tuple[BodyWrench, ...], np.ndarray]:
+) -> tuple[tuple[BodyWrench, ...], Trajectory]:
     """The worn device's wrenches on the humeri (cuffs) and the sacrum (belt), per frame.
 
     Returns:
-        The three wrenches, and (n,) True where the device's equilibrium is flagged.
+        The three wrenches, and the device's equilibria (their flags and messages).
     """
     options = ComposeOptions(
         device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
@@ -250,40 +301,13 @@ def device_loads(
         point_m=trajectory.column("belt_point_m"),
     )
     wrenches = (*cuff_wrenches, belt_wrench)
-    return wrenches, trajectory.flagged
+    return wrenches, trajectory
 
 
 @functools.lru_cache(maxsize=4)
 def _human_spec(options: HumanOptions) -> mujoco.MjSpec:
     """The human's uncompiled spec, built once per process and options (about 5 s)."""
     return build_human_spec(options)[0]
-
-
-def _reduction(free: np.ndarray, exo: np.ndarray) -> dict[str, float]:
-    """Means and the per-frame relative reduction [%] of |free| → |exo| (mean, SD).
-
-    Over the frames both conditions solved: a FAILED frame's values are NaN and are
-    left out (the frames are counted in ``failed_frames``).
-    """
-    solved = np.isfinite(free) & np.isfinite(exo)
-    if not solved.any():
-        nan = float("nan")
-        return {
-            "free_mean": nan,
-            "exo_mean": nan,
-            "reduction_pct_mean": nan,
-            "reduction_pct_sd": nan,
-        }
-    free, exo = free[solved], exo[solved]
-    free_abs, exo_abs = np.abs(free), np.abs(exo)
-    valid = free_abs > 1e-9
-    per_frame = 100.0 * (free_abs[valid] - exo_abs[valid]) / free_abs[valid]
-    return {
-        "free_mean": float(np.mean(free)),
-        "exo_mean": float(np.mean(exo)),
-        "reduction_pct_mean": float(np.mean(per_frame)) if per_frame.size else float("nan"),
-        "reduction_pct_sd": float(np.std(per_frame, ddof=1)) if per_frame.size > 1 else 0.0,
-    }
 
 
 def _failed(condition: ConditionResult) -> np.ndarray:
@@ -301,6 +325,7 @@ def summary(result: ComparisonResult) -> dict:
     """The summary.json contents (keys as documented in the README)."""
     w = result.window
     times = result.kinematics.times_s[w]
+    selected = selected_frames(result)
     out: dict = {
         "trial": result.name,
         "frames": int(w.sum()),
@@ -313,29 +338,40 @@ def summary(result: ComparisonResult) -> dict:
         "criterion": result.settings.criterion.value,
         "stability": result.settings.stability,
         "passive_forces": result.settings.passive_forces,
+        "selection": _selection(result, selected),
     }
     for i, side in enumerate(("r", "l")):
         if side not in result.sides:
             continue
         suffix = SIDE_PREFIX[side]
+        s = selected[:, i]
         deltoid = result.free.muscles.index(f"DELT1{suffix}")
-        out[f"anterior_deltoid{suffix}"] = _reduction(
-            result.free.activations[w, deltoid], result.exo.activations[w, deltoid]
+        out[f"anterior_deltoid{suffix}"] = reduction(
+            result.free.activations[s, deltoid],
+            result.exo.activations[s, deltoid],
+            floor=FLOOR_ACTIVATION,
         )
         gh = "gh" if side == "r" else "gh_l"
         for c, component in enumerate(GH_COMPONENTS):
-            out[f"{gh}_{component}"] = _reduction(
-                result.free.gh_N[w, i, c], result.exo.gh_N[w, i, c]
+            out[f"{gh}_{component}"] = reduction(
+                result.free.gh_N[s, i, c], result.exo.gh_N[s, i, c], floor=FLOOR_FORCE_N
             )
-        out[f"{gh}_magnitude"] = _reduction(
-            result.free.gh_magnitude_N[w, i], result.exo.gh_magnitude_N[w, i]
+        out[f"{gh}_magnitude"] = reduction(
+            result.free.gh_magnitude_N[s, i], result.exo.gh_magnitude_N[s, i], floor=FLOOR_FORCE_N
         )
     out["flagged_frames"] = {
         "free": int(result.free.flagged[w].sum()),
         "exo": int(result.exo.flagged[w].sum()),
     }
-    if result.device_flagged is not None:
-        out["flagged_frames"]["device"] = int(result.device_flagged[w].sum())
+    if result.device_flag is not None:
+        status = np.array(result.device_flag.status)[w]
+        out["flagged_frames"]["device"] = int(result.device_flag.flagged[w].sum())
+        out["flagged_frames"]["device_not_converged"] = int(
+            (status == FrameStatus.NOT_CONVERGED.value).sum()
+        )
+        out["flagged_frames"]["device_cuff_unreachable"] = int(
+            (status == FrameStatus.CUFF_UNREACHABLE.value).sum()
+        )
     out["failed_frames"] = {
         "free": int(_failed(result.free)[w].sum()),
         "exo": int(_failed(result.exo)[w].sum()),
@@ -344,4 +380,53 @@ def summary(result: ComparisonResult) -> dict:
         "free": _largest(result.free.reserves_Nm[w]),
         "exo": _largest(result.exo.reserves_Nm[w]),
     }
+    if result.kinematics.ik is not None:
+        out["inverse_kinematics"] = _ik_summary(result.kinematics.ik, result.kinematics.times_s)
+    return out
+
+
+def _ik_summary(ik: IKResult, times_s: np.ndarray) -> dict:
+    """How closely the model's markers follow the measured ones, over the whole trial."""
+    rms_mm = 1000.0 * ik.rms_m
+    finite = np.isfinite(rms_mm)
+    worst = int(np.argmax(np.where(finite, rms_mm, -np.inf))) if finite.any() else 0
+    return {
+        "frames": int(rms_mm.size),
+        "marker_rms_mean_mm": float(np.mean(rms_mm[finite])) if finite.any() else float("nan"),
+        "marker_rms_max_mm": float(rms_mm[worst]) if finite.any() else float("nan"),
+        "marker_rms_max_at_s": float(times_s[worst]),
+        "marker_error_max_mm": _largest(1000.0 * ik.max_m),
+        "flagged_frames": int(ik.flagged.sum()),
+    }
+
+
+def selected_frames(result: ComparisonResult) -> np.ndarray:
+    """(n, 2) the frames each arm's figures are taken over.
+
+    With a time window, every frame inside it; without, the task phase
+    (`exosim.reduction.task_phase`: the arm's elevation inside the device's range).
+    """
+    if result.settings.window_s is not None:
+        return np.repeat(result.window[:, None], 2, axis=1)
+    return task_phase(result.free.shoulder_elevation_deg, DEVICE_RANGE_DEG) & result.window[:, None]
+
+
+def _selection(result: ComparisonResult, selected: np.ndarray) -> dict:
+    """What was summarised and what was left out: a flat dict (one batch column each)."""
+    low, high = DEVICE_RANGE_DEG
+    out: dict = {
+        "rule": "window" if result.settings.window_s is not None else "task_phase",
+        "elevation_range_deg_low": low,
+        "elevation_range_deg_high": high,
+        "floor_activation": FLOOR_ACTIVATION,
+        "floor_force_N": FLOOR_FORCE_N,
+    }
+    elevation = result.free.shoulder_elevation_deg
+    for i, side in enumerate(("r", "l")):
+        if side not in result.sides:
+            continue
+        left_out = result.window & ~selected[:, i]
+        out[f"frames_{side}"] = int(selected[:, i].sum())
+        out[f"below_range_{side}"] = int((left_out & (elevation[:, i] < low)).sum())
+        out[f"above_range_{side}"] = int((left_out & (elevation[:, i] > high)).sum())
     return out

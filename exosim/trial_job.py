@@ -7,7 +7,9 @@ In the output folder:
   ``gh_infero_superior_N``, ``gh_antero_posterior_N``, ``gh_distraction_N``,
   ``gh_magnitude_N`` (and ``gh_l_...``), ``exo_torque_Nm`` (and ``_l``), the reserve
   torques ``reserve_<coordinate>_Nm``, ``status_r``/``status_l``,
-  ``residual_r_Nm``/``residual_l_Nm`` and ``flagged``;
+  ``residual_r_Nm``/``residual_l_Nm`` and ``flagged``; in the worn modes
+  ``frames_exo.csv`` also has ``device_flagged`` and ``device_flag_reason`` (why the
+  device's equilibrium is flagged, empty where it is not);
 - ``summary.json`` (`exosim.pipeline.summary`, and ``warnings`` when there are any);
 - ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
   Figures 8, 9 and 10).
@@ -35,7 +37,7 @@ from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.ik_job import IKJob, run_ik_job
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
-from exosim.mocap.emg import compare_to_activation, emg_envelope
+from exosim.mocap.emg import MAX_LAG_S, compare_to_activation, emg_envelope
 from exosim.mocap.io import Trial, read_trial
 from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
@@ -263,6 +265,10 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
     columns += ["exo_torque_Nm", "exo_torque_l_Nm"]
     columns += [f"reserve_{side_name(j, s)}_Nm" for s in ("r", "l") for j in ARM_JOINTS]
     columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm", "flagged"]
+    device = result.device_flag if condition is result.exo else None
+    if device is not None:
+        columns += ["device_flagged", "device_flag_reason"]
+        device_flagged = device.flagged
     qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in joints]
     yield columns
     gh_magnitude = condition.gh_magnitude_N  # once: it is computed over every frame
@@ -279,6 +285,8 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
         row += [s.value for s in condition.status[frame]]
         row += [f"{v:.2e}" for v in condition.residual_Nm[frame]]
         row.append(str(int(condition.flagged[frame])))
+        if device is not None:
+            row += [str(int(device_flagged[frame])), device.reason[frame]]
         yield row
 
 
@@ -312,7 +320,9 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
         f"{s['support_mode']} support, {data['criterion']}"
         + (", stability constraint" if data["stability"] else "")
         + (", passive forces" if data["passive_forces"] else ""),
-        f"{'':26}{'Free':>10}{'Exo':>10}{'reduction %':>14}{'SD':>8}",
+        _selection_line(data["selection"], result.sides),
+        f"{'':26}{'Free':>10}{'Exo':>10}{'reduction %':>13}{'SD':>7}{'of means %':>12}"
+        f"{'below floor':>13}",
     ]
     for side in result.sides:
         suffix = SIDE_PREFIX[side]
@@ -323,22 +333,69 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
             row = data[key]
             lines.append(
                 f"{label:26}{row['free_mean']:10.3f}{row['exo_mean']:10.3f}"
-                f"{row['reduction_pct_mean']:14.1f}{row['reduction_pct_sd']:8.1f}"
+                f"{row['reduction_pct_mean']:13.1f}{row['reduction_pct_sd']:7.1f}"
+                f"{row['reduction_pct_of_means']:12.1f}{row['below_floor']:13d}"
             )
+    selection = data["selection"]
+    lines.append(
+        "reduction %, SD: the per-frame relative reduction, leaving out frames whose Free value "
+        f"is below {selection['floor_activation']:g} (activation) or "
+        f"{selection['floor_force_N']:g} N (force), counted under 'below floor'; of means %: "
+        "the reduction of the mean magnitudes over every frame summarised"
+    )
     flagged = data["flagged_frames"]
-    device = f", device equilibrium {flagged['device']}" if "device" in flagged else ""
+    device = ""
+    if "device" in flagged:
+        device = (
+            f", device equilibrium {flagged['device']} (not converged "
+            f"{flagged['device_not_converged']}, cuff cannot reach the arm "
+            f"{flagged['device_cuff_unreachable']}; each frame's reason in frames_exo.csv)"
+        )
     lines.append(f"flagged frames: Free {flagged['free']}, Exo {flagged['exo']}{device}")
     failed = data["failed_frames"]
     lines.append(
         f"failed frames (no activations, left out of the means): "
         f"Free {failed['free']}, Exo {failed['exo']}"
     )
+    ik = data.get("inverse_kinematics")
+    if ik is not None:
+        lines.append(
+            f"inverse kinematics: marker RMS mean {ik['marker_rms_mean_mm']:.1f} mm, largest "
+            f"{ik['marker_rms_max_mm']:.1f} mm (at {ik['marker_rms_max_at_s']:.2f} s), "
+            f"{ik['flagged_frames']} of {ik['frames']} frames flagged"
+        )
     lines += [f"warning: {sentence}" for sentence in outcome.warnings]
     for row in data.get("emg", []):
         for label in ("free", "exo"):
             c = row[label]
+            edge = (
+                f" (the edge of the ±{MAX_LAG_S * 1000:.0f} ms search: the best lag may lie "
+                "beyond it)"
+                if c["lag_at_search_edge"]
+                else ""
+            )
             lines.append(
-                f"EMG {row['channel']} vs {row['muscle']} ({label}): r = {c['correlation']:.2f}, "
-                f"lag {c['lag_s'] * 1000:.0f} ms, RMS difference {c['rms_difference']:.3f}"
+                f"EMG {row['channel']} vs {row['muscle']} ({label}): r = {c['correlation']:.2f} "
+                f"at lag {c['lag_s'] * 1000:.0f} ms{edge}, r = {c['zero_lag_correlation']:.2f} "
+                f"at zero lag, RMS difference {c['rms_difference']:.3f}"
             )
     return lines
+
+
+def _selection_line(selection: dict, sides: tuple[str, ...]) -> str:
+    """Which frames the table is taken over, and how many were left out and why."""
+    names = {"r": "right", "l": "left"}
+    counts = ", ".join(f"{names[side]} {selection[f'frames_{side}']}" for side in sides)
+    if selection["rule"] == "window":
+        return f"summarised: every frame of the window (--window-s), {counts} frames"
+    low, high = selection["elevation_range_deg_low"], selection["elevation_range_deg_high"]
+    left_out = ", ".join(
+        f"{names[side]} {selection[f'below_range_{side}']} below {low:g}° and "
+        f"{selection[f'above_range_{side}']} above {high:g}°"
+        for side in sides
+    )
+    return (
+        f"summarised: the task phase, frames whose shoulder elevation is within the device's "
+        f"range {low:g}–{high:g}° ({counts} frames; left out: {left_out}); --window-s START END "
+        "takes a time window instead"
+    )

@@ -1,5 +1,6 @@
 """`exosim trial`: Free against Exo, its files, and its refusals."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -10,23 +11,28 @@ from exosim.cli import main
 from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
-from exosim.trial_job import TrialJob, prepare_trial
+from exosim.trial_job import TrialJob, _frames_csv, prepare_trial
 from tests.mocap.test_dependent_coordinates import mobl_motion_deg, write_opensim_mot
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 
 
-@pytest.fixture(scope="module")
-def held_arms_mot(tmp_path_factory):
-    """Two seconds of the bundled screwing trial's true angles, arms raised."""
+def _screwing_truth_mot(folder: Path, name: str, start_s: float, end_s: float) -> Path:
+    """The bundled screwing trial's true angles over [start_s, end_s), as a .mot."""
     truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
-    frames = (truth.times_s >= 8.0) & (truth.times_s < 10.0)
-    path = tmp_path_factory.mktemp("mot") / "held_arms.mot"
+    frames = (truth.times_s >= start_s) & (truth.times_s < end_s)
+    path = folder / f"{name}.mot"
     write_mot(
         path,
         JointAngles(names=truth.names, times_s=truth.times_s[frames], values=truth.values[frames]),
     )
     return path
+
+
+@pytest.fixture(scope="module")
+def held_arms_mot(tmp_path_factory):
+    """Two seconds of the bundled screwing trial's true angles, arms raised."""
+    return _screwing_truth_mot(tmp_path_factory.mktemp("mot"), "held_arms", 8.0, 10.0)
 
 
 def test_zero_support_gives_identical_conditions(human, held_arms_mot, tmp_path):
@@ -69,9 +75,21 @@ def test_cli_writes_tables_summary_and_figures(held_arms_mot, tmp_path, capsys, 
     ]
     data = json.loads((out / "summary.json").read_text())
     for key in ("anterior_deltoid", "gh_infero_superior", "gh_antero_posterior"):
-        assert set(data[key]) == {"free_mean", "exo_mean", "reduction_pct_mean", "reduction_pct_sd"}
+        assert set(data[key]) == {
+            "free_mean",
+            "exo_mean",
+            "reduction_pct_mean",
+            "reduction_pct_sd",
+            "reduction_pct_of_means",
+            "frames",
+            "below_floor",
+        }
     assert {"anterior_deltoid_l", "gh_l_distraction", "flagged_frames"} <= set(data)
     assert data["window_s"][0] >= 8.5 and data["window_s"][1] <= 9.5
+    assert data["selection"]["rule"] == "window"
+    assert data["selection"]["frames_r"] == data["anterior_deltoid"]["frames"] == data["frames"]
+    assert "summarised: every frame of the window (--window-s), right 101, left 101" in printed
+    assert "inverse_kinematics" not in data  # joint angles given: no inverse kinematics
     header = (out / "frames_exo.csv").read_text().splitlines()[0].split(",")
     for column in ("time_s", "shoulder_flexion_deg", "DELT1", "DELT1_l", "gh_distraction_N"):
         assert column in header
@@ -153,6 +171,11 @@ def test_the_worn_device_supports_through_the_cuffs(human, held_arms_mot, mode):
     ideal = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))
     worn = compare(human, kinematics, "held", TrialSettings(support_mode=mode), free=ideal.free)
     assert not worn.device_flagged.any()
+    table = _frames_csv(human, worn, worn.exo).splitlines()
+    header = table[0].split(",")
+    assert header[-2:] == ["device_flagged", "device_flag_reason"]
+    assert {line.split(",")[-2] for line in table[1:]} == {"0"}
+    assert {line.split(",")[-1] for line in table[1:]} == {""}
     # The cuff's pull, projected on the shoulder elevation, is the device's T(θ) up to
     # the device's misalignment with the shoulder (exosim.model.compose: 2.5–16 % of
     # T's maximum, 4.5 N·m, in pure flexion).
@@ -197,3 +220,102 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arm
     table = _frames_csv(human, failed, exo).splitlines()
     header, line = table[0].split(","), table[1 + frame].split(",")
     assert line[header.index("DELT1")] == "nan" and line[header.index("status_r")] == "failed"
+
+
+@pytest.fixture(scope="module")
+def arms_rising_mot(tmp_path_factory):
+    """2–6 s of the bundled screwing trial's true angles: arms hanging, rising, raised."""
+    return _screwing_truth_mot(tmp_path_factory.mktemp("mot"), "arms_rising", 2.0, 6.0)
+
+
+def test_by_default_the_summary_takes_the_task_phase_and_says_what_it_left_out(
+    human, arms_rising_mot
+):
+    kinematics = kinematics_from_angles(human, read_mot(arms_rising_mot))
+    task = compare(human, kinematics, "rising", TrialSettings(support_mode=SupportMode.IDEAL))
+    elevation = task.free.shoulder_elevation_deg  # (n, 2) [deg]
+    data = summary(task)
+    selection = data["selection"]
+    assert selection["rule"] == "task_phase"
+    for i, side in enumerate(("r", "l")):
+        inside = (elevation[:, i] >= 20.0) & (elevation[:, i] <= 200.0)
+        assert 50 < inside.sum() < 350  # hanging at about 10°, then raised to 110–120°
+        assert selection[f"frames_{side}"] == inside.sum()
+        assert selection[f"below_range_{side}"] == (elevation[:, i] < 20.0).sum()
+        assert selection[f"above_range_{side}"] == 0
+    inside = (elevation[:, 0] >= 20.0) & (elevation[:, 0] <= 200.0)
+    deltoid = task.free.muscles.index("DELT1")
+    free, exo = task.free.activations[inside, deltoid], task.exo.activations[inside, deltoid]
+    row = data["anterior_deltoid"]
+    assert row["frames"] == inside.sum()
+    assert row["reduction_pct_mean"] == pytest.approx(np.mean(100 * (free - exo) / free))
+    assert row["reduction_pct_of_means"] == pytest.approx(100 * (1 - exo.mean() / free.mean()))
+    # Hanging below the stop, the ideal device pushes the arm down with T(20°) < 0, so
+    # Exo needs more of DELT1 than Free: the whole trial's reduction is the lower one.
+    assert (task.exo.exo_torque_Nm[~inside, 0] < 0).all()
+    below = ~inside
+    assert (task.exo.activations[below, deltoid] >= task.free.activations[below, deltoid]).all()
+    whole = compare(
+        human,
+        kinematics,
+        "rising",
+        TrialSettings(support_mode=SupportMode.IDEAL, window_s=(0.0, 10.0)),
+        free=task.free,
+    )
+    every = summary(whole)
+    assert every["selection"]["rule"] == "window"
+    assert every["anterior_deltoid"]["frames"] == kinematics.times_s.size
+    assert every["anterior_deltoid"]["reduction_pct_mean"] < row["reduction_pct_mean"] - 5.0
+
+
+def test_the_device_equilibrium_flag_and_its_reason_are_in_the_frames_table(
+    human, held_arms_mot, tmp_path, capsys
+):
+    # Pure abduction at 90° is the worn device's singular pose (README, The device on
+    # the body): its equilibrium is flagged there.
+    truth = read_mot(held_arms_mot)
+    values = truth.values[:3].copy()
+    values[:, truth.names.index("elv_angle_r")] = 0.0
+    values[:, truth.names.index("shoulder_elv_r")] = 90.0
+    path = tmp_path / "abduction.mot"
+    write_mot(path, JointAngles(names=truth.names, times_s=truth.times_s[:3], values=values))
+    out = tmp_path / "out"
+    assert main(["trial", str(path), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads((out / "summary.json").read_text())
+    flagged = data["flagged_frames"]
+    assert flagged["device"] == 3
+    assert flagged["device_not_converged"] + flagged["device_cuff_unreachable"] == 3
+    assert f"device equilibrium 3 (not converged {flagged['device_not_converged']}" in printed
+    with (out / "frames_exo.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert [row["device_flagged"] for row in rows] == ["1", "1", "1"]
+    assert all(row["device_flag_reason"] for row in rows)
+    with (out / "frames_free.csv").open() as file:
+        assert "device_flagged" not in file.readline()
+
+
+def test_the_printed_emg_comparison_says_when_the_lag_is_the_search_limit(human, held_arms_mot):
+    import dataclasses
+
+    from exosim.mocap.emg import EmgComparison
+    from exosim.trial_job import TrialOutcome, summary_lines
+
+    kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
+    result = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))
+    edge = EmgComparison(0.61, -0.2, 0.21, zero_lag_correlation=0.07, lag_at_search_edge=True)
+    inside = EmgComparison(0.83, 0.05, 0.12, zero_lag_correlation=0.80, lag_at_search_edge=False)
+    row = {
+        "channel": "EMG1",
+        "muscle": "DELT1",
+        "free": dataclasses.asdict(edge),
+        "exo": dataclasses.asdict(inside),
+    }
+    lines = summary_lines(TrialOutcome(human=human, comparison=result, emg=(row,)))
+    assert (
+        "EMG EMG1 vs DELT1 (free): r = 0.61 at lag -200 ms (the edge of the ±200 ms search: "
+        "the best lag may lie beyond it), r = 0.07 at zero lag, RMS difference 0.210"
+    ) in lines
+    assert (
+        "EMG EMG1 vs DELT1 (exo): r = 0.83 at lag 50 ms, r = 0.80 at zero lag, RMS difference 0.120"
+    ) in lines

@@ -11,7 +11,9 @@ The comparison (`compare_to_activation`) resamples the envelope to the marker
 frames and finds the lag, within ±200 ms, at which it best correlates with the
 activation (EMG leads force by the electromechanical delay, 30–100 ms; Cavanagh &
 Komi 1979, Eur. J. Appl. Physiol. 42:159–163). It reports the Pearson correlation
-and the RMS difference at that lag.
+and the RMS difference at that lag, the correlation at zero lag beside it, and
+whether the best lag is the search's limit (then the true best may lie beyond it,
+and a lag that large is no electromechanical delay: the shapes differ).
 """
 
 from __future__ import annotations
@@ -39,11 +41,15 @@ class EmgComparison:
         correlation: Pearson's r at the best lag.
         lag_s: how far the envelope leads the activation [s].
         rms_difference: RMS of (activation − normalised envelope) at that lag.
+        zero_lag_correlation: Pearson's r at zero lag (NaN where undefined).
+        lag_at_search_edge: the best lag is ±`MAX_LAG_S`, the search's limit.
     """
 
     correlation: float
     lag_s: float
     rms_difference: float
+    zero_lag_correlation: float
+    lag_at_search_edge: bool
 
 
 def emg_envelope(signal: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -84,8 +90,9 @@ def compare_to_activation(
     """
     envelope_times = np.arange(envelope.size) / envelope_rate_hz
     step = frame_times_s[1] - frame_times_s[0]
-    best = None
-    for shift in range(-int(MAX_LAG_S / step), int(MAX_LAG_S / step) + 1):
+    limit = int(round(MAX_LAG_S / step, 9))
+    best, zero_lag = None, float("nan")
+    for shift in range(-limit, limit + 1):
         lag = shift * step
         sampled = np.interp(
             frame_times_s - lag, envelope_times, envelope, left=np.nan, right=np.nan
@@ -94,9 +101,17 @@ def compare_to_activation(
         if valid.sum() < 10 or np.ptp(activation[valid]) == 0 or np.ptp(sampled[valid]) == 0:
             continue
         r = float(np.corrcoef(sampled[valid], activation[valid])[0, 1])
+        if shift == 0:
+            zero_lag = r
         if best is None or r > best[0]:
             rms = float(np.sqrt(np.mean((activation[valid] - sampled[valid]) ** 2)))
-            best = (r, lag, rms)
+            best = (r, lag, rms, abs(shift) == limit)
     if best is None:
         raise TrialError("The EMG and the activation do not overlap in time; check the trial.")
-    return EmgComparison(correlation=best[0], lag_s=best[1], rms_difference=best[2])
+    return EmgComparison(
+        correlation=best[0],
+        lag_s=best[1],
+        rms_difference=best[2],
+        zero_lag_correlation=zero_lag,
+        lag_at_search_edge=best[3],
+    )

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap.emg import compare_to_activation, emg_envelope
+from exosim.mocap.emg import MAX_LAG_S, compare_to_activation, emg_envelope
 
 
 def synthetic_emg(activation_of_t, *, rate_hz=1000.0, duration_s=6.0, delay_s=0.08, seed=3):
@@ -50,3 +50,24 @@ def test_emg_too_slow_or_flat_is_refused():
         emg_envelope(np.ones(100), 40.0)
     with pytest.raises(TrialError, match="flat"):
         emg_envelope(np.zeros(2000), 1000.0)
+
+
+def test_a_lag_beyond_the_search_is_reported_at_its_edge():
+    _, emg = synthetic_emg(activation_of_t, delay_s=0.35)
+    envelope = emg_envelope(emg, 1000.0)
+    frames = np.arange(100, 500) / 100.0
+    result = compare_to_activation(envelope, 1000.0, activation_of_t(frames), frames)
+    assert result.lag_s == pytest.approx(MAX_LAG_S)
+    assert result.lag_at_search_edge
+
+
+def test_the_zero_lag_correlation_is_given_beside_the_best_one():
+    _, emg = synthetic_emg(activation_of_t, delay_s=0.08)
+    envelope = emg_envelope(emg, 1000.0)
+    frames = np.arange(100, 500) / 100.0
+    activation = activation_of_t(frames)
+    result = compare_to_activation(envelope, 1000.0, activation, frames)
+    assert not result.lag_at_search_edge
+    at_zero = np.interp(frames, np.arange(envelope.size) / 1000.0, envelope)
+    assert result.zero_lag_correlation == pytest.approx(np.corrcoef(at_zero, activation)[0, 1])
+    assert result.zero_lag_correlation < result.correlation
