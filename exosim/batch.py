@@ -15,8 +15,10 @@ Executors: ``local`` (default), a `ProcessPoolExecutor` of spawned processes (Mu
 and fork do not mix), one per core unless told; ``dask``, a Dask distributed cluster
 at a scheduler address, or a `LocalCluster` started for the run (processes, one
 thread each). Workers run BLAS on one thread (the cores are the parallelism; Dask's
-nanny does the same). A remote cluster's workers must see the trials and the output
-folder at the same paths (a shared file system) and run the same exosim.
+nanny does the same). Local workers leave Ctrl-C to the batch, which stops them, and
+exit within a second when the batch's process dies. A remote cluster's workers must
+see the trials and the output folder at the same paths (a shared file system) and run
+the same exosim.
 
 In the output folder DIR:
 
@@ -74,6 +76,7 @@ import signal
 import socket
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -93,7 +96,9 @@ from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanOptions, Subject, load_human
 from exosim.model.cache import cache_dir, cache_key
 from exosim.model.markerset import marker_set_path
+from exosim.outputs import create_exclusive, folder_lock
 from exosim.pipeline import TrialSettings, free_condition
+from exosim.preflight import trial_times_s
 from exosim.trial_job import PreparedTrial, TrialJob, compare_prepared, prepare_trial
 
 __all__ = [
@@ -113,6 +118,7 @@ VERSIONED_PACKAGES = ("exosim", "mujoco", "myo-sim", "numpy", "dask", "distribut
 HASHED_VERSIONS = ("exosim", "mujoco", "myo-sim")  # what the numbers depend on
 CONNECT_TIMEOUT_S = 5.0  # to a Dask scheduler
 MAX_STARTS = 2  # a task whose worker dies is retried once
+PARENT_CHECK_S = 1.0  # how often a local worker checks that the batch still runs
 LOCK_NAME = ".batch.lock"
 RUNNING_DIR = ".running"
 KILL_ONCE_ENV = "EXOSIM_BATCH_KILL_ONCE"
@@ -386,22 +392,11 @@ def _remove_leftovers(out_dir: Path, config: BatchConfig) -> None:
                     shutil.rmtree(leftover, ignore_errors=True)
 
 
-def _create_exclusive(path: Path, text: str = "") -> bool:
-    """Create `path` if it does not exist; False if it does."""
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-    except FileExistsError:
-        return False
-    with os.fdopen(fd, "w") as stream:
-        stream.write(text)
-    return True
-
-
 def _start_attempt(running_dir: Path, key: str) -> int:
     """Mark a start of task `key`; returns which start it is (1, 2, ...)."""
     running_dir.mkdir(parents=True, exist_ok=True)
     attempt = 1
-    while not _create_exclusive(running_dir / f"{key}.{attempt}"):
+    while not create_exclusive(running_dir / f"{key}.{attempt}"):
         attempt += 1
     return attempt
 
@@ -415,7 +410,7 @@ def _starts(running_dir: Path, key: str) -> int:
 def _kill_hook() -> None:
     """Test hook (see the module's docstring): the first Exo task kills its own process."""
     marker = os.environ.get(KILL_ONCE_ENV)
-    if marker and _create_exclusive(Path(marker), str(os.getpid())):
+    if marker and create_exclusive(Path(marker), str(os.getpid())):
         os.kill(os.getpid(), signal.SIGKILL)
 
 
@@ -508,6 +503,25 @@ def _reused_summary(task_dir: Path, task_hash: str) -> tuple[dict, dict] | None:
         return json.loads((task_dir / "summary.json").read_text()), task
     except (OSError, ValueError, AttributeError):
         return None
+
+
+def _check_windows(config: BatchConfig) -> None:
+    """Refuse a window outside a trial before any task runs (a trial that cannot be read
+    is left to its task, which records the error)."""
+    window = config.settings[0].window_s
+    if window is None:
+        return
+    for trial in config.trials:
+        try:
+            times = trial_times_s(trial, subject=config.subject_name)
+        except TrialError:
+            continue
+        if not ((times >= window[0]) & (times <= window[1])).any():
+            raise SettingError(
+                f"window_s {window[0]:g}–{window[1]:g} s of {config.path.name} holds no frame of "
+                f"{trial.name}, which runs {times[0]:.2f}–{times[-1]:.2f} s; choose a window "
+                "inside every trial."
+            )
 
 
 def _trial_hashes(config: BatchConfig) -> dict[Path, str]:
@@ -610,13 +624,19 @@ def _run_local(plans: list[_Plan], workers: int, on_record: Callable[[TaskRecord
         pending = len(to_compare) + sum(len(p.exos) for p in to_prepare)
         with _single_threaded_children():
             pool = ProcessPoolExecutor(
-                max_workers=min(workers, pending), mp_context=get_context("spawn")
+                max_workers=min(workers, pending),
+                mp_context=get_context("spawn"),
+                initializer=_start_worker,
+                initargs=(os.getpid(),),
             )
             round_ = _LocalRound(pool, on_record)
             try:
                 round_.run(to_prepare, to_compare)
-            except BaseException:  # Ctrl-C: do not wait for the queued tasks
+            except BaseException:  # Ctrl-C: stop the running tasks, drop the queued ones
+                workers_running = list((getattr(pool, "_processes", None) or {}).values())
                 pool.shutdown(wait=False, cancel_futures=True)
+                for process in workers_running:
+                    process.terminate()
                 raise
             pool.shutdown()
         to_prepare, to_compare = [], []
@@ -642,6 +662,19 @@ def _run_local(plans: list[_Plan], workers: int, on_record: Callable[[TaskRecord
                 "on one trial to see why, and guard a script that runs a batch with `if __name__ "
                 '== "__main__":` (the workers import it).'
             )
+
+
+def _start_worker(parent_pid: int) -> None:
+    """A pool worker's start: Ctrl-C is left to the parent, and the worker exits when the
+    parent is gone (killed, say), checked every PARENT_CHECK_S."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exosim-parent-watch", daemon=True).start()
 
 
 @contextlib.contextmanager
@@ -770,52 +803,13 @@ def _run_dask(client, plans: list[_Plan], on_record: Callable[[TaskRecord], None
 # --- the lock -----------------------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def batch_lock(out_dir: Path) -> Iterator[Path]:
-    """Hold ``DIR/.batch.lock`` for the block: created exclusively, holding PID and host.
-
-    A lock left by a process that is no longer running on this host is taken over.
+def batch_lock(out_dir: Path) -> contextlib.AbstractContextManager[Path]:
+    """Hold ``DIR/.batch.lock`` for the block (`exosim.outputs.folder_lock`).
 
     Raises:
         ExosimError: another running batch holds the lock (or one on another host).
     """
-    path = Path(out_dir) / LOCK_NAME
-    text = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": _now()})
-    for _ in range(3):
-        if _create_exclusive(path, text):
-            break
-        owner = _lock_owner(path)
-        if owner is not None:
-            pid, host = owner
-            raise ExosimError(
-                f"Another batch (PID {pid} on {host}) is writing to {path.parent}; wait for it "
-                f"to finish, or remove {path} if it is not running."
-            )
-        path.unlink(missing_ok=True)  # stale: its process is gone
-    else:
-        raise ExosimError(f"Cannot take the lock {path}; remove it and run again.")
-    try:
-        yield path
-    finally:
-        path.unlink(missing_ok=True)
-
-
-def _lock_owner(path: Path) -> tuple[int, str] | None:
-    """(PID, host) of the lock's holder if it may be running, None if the lock is stale."""
-    try:
-        data = json.loads(path.read_text())
-        pid, host = int(data["pid"]), str(data["host"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None  # gone, or half-written by a process that died
-    if host != socket.gethostname():
-        return pid, host  # cannot tell whether it runs: refuse
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        return pid, host  # alive, another user's
-    return pid, host
+    return folder_lock(Path(out_dir), name=LOCK_NAME, owner="batch")
 
 
 # --- progress and outputs -----------------------------------------------------------------
@@ -1005,6 +999,7 @@ def run_batch(
     workers = int(workers) if workers is not None else _cores()
     out_dir = Path(out_dir).absolute()
     trial_hashes = _trial_hashes(config)
+    _check_windows(config)
     client = _connect(scheduler) if scheduler is not None else None
     cluster = None
     started, clock = _now(), time.perf_counter()

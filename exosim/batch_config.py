@@ -27,7 +27,8 @@ name = "S01"                   # the subject in a multi-subject file (default: n
 The batch is every (trial, setting) combination, settings in the order
 bc_mm × ba_mm × support_mode; the device, criterion and stability defaults are
 `TrialSettings`'s. Unknown keys, values of the wrong type, settings out of the
-device's range, patterns matching no file and two trials of one name are errors
+device's range, patterns matching no file, a trial listed twice (by two patterns,
+say) and two trials of one name are errors
 (`SettingError`, naming the key and the file), raised before anything runs.
 """
 
@@ -363,7 +364,7 @@ def _trials(table: dict, folder: Path, where: str) -> tuple[Path, ...]:
         )
     if not isinstance(patterns, list) or not all(isinstance(p, str) for p in patterns):
         raise _wrong("trials", where, 'a list of paths or globs, e.g. ["mocap/*.c3d"]', patterns)
-    found: dict[Path, None] = {}
+    found: dict[Path, str] = {}
     for pattern in patterns:
         full = Path(pattern) if Path(pattern).is_absolute() else folder / pattern
         matches = sorted(Path(p) for p in glob.glob(str(full), recursive=True))
@@ -378,7 +379,12 @@ def _trials(table: dict, folder: Path, where: str) -> tuple[Path, ...]:
                     f"{file} (from {pattern!r} in {where}) is not a trial; trials end in "
                     f"{', '.join(TRIAL_EXTENSIONS)}."
                 )
-            found[file] = None
+            if file in found:
+                raise SettingError(
+                    f"{file} is listed twice in {where} (by {found[file]!r} and {pattern!r}); "
+                    "list each trial once."
+                )
+            found[file] = pattern
     by_name: dict[str, Path] = {}
     for file in found:
         if file.stem in by_name:

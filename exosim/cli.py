@@ -17,12 +17,16 @@ import numpy as np
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
+from exosim.mocap.vertical import UpAxis
+from exosim.outputs import check_output_dir, check_output_file, output_folder
 from exosim.pipeline import SupportMode
 
 __all__ = ["main"]
 
 DEFAULT_PROFILE_DIR = Path("results") / "profile"
 DEFAULT_IK_DIR = Path("results") / "ik"
+# hidden staging a killed run leaves in its output folder (the next run removes them)
+STALE_PATTERNS = (".trial-*", ".profile-*", ".*.tmp.*")
 
 
 def _mm_list(text: str) -> list[float]:
@@ -167,19 +171,32 @@ def _parser() -> argparse.ArgumentParser:
     trial = commands.add_parser(
         "trial", help="Free against Exo for a trial: muscles and glenohumeral forces"
     )
-    trial.add_argument("trial", type=Path, help="a C3D, TRC or MCAP file, or a .mot of angles")
-    trial.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm]")
-    trial.add_argument("--ba-mm", type=float, default=160.0, help="support arm B_a [mm]")
-    trial.add_argument("--criterion", choices=[c.value for c in Criterion], default="poly3")
+    trial.add_argument(
+        "trial", type=Path, help="a C3D, TRC or MCAP file, or a .mot or .sto of joint angles"
+    )
+    trial.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm] (default 35)")
+    trial.add_argument(
+        "--ba-mm", type=float, default=160.0, help="support arm B_a [mm] (default 160)"
+    )
+    trial.add_argument(
+        "--criterion",
+        choices=[c.value for c in Criterion],
+        default="poly3",
+        help="static optimisation's cost: poly3 sum of activations cubed (default, as AnyBody's "
+        "AMMR), poly2 squared (OpenSim's), minmax the largest activation",
+    )
     trial.add_argument(
         "--support-mode",
         choices=[m.value for m in SupportMode],
         default="profile",
-        help="profile (the study's: T(θ) at the worn device's shoulder hinge), mechanism "
-        "(cable and frame), ideal (T(θ) about the shoulder elevation)",
+        help="profile (default, the study's: T(θ) at the worn device's shoulder hinge), "
+        "mechanism (cable and frame), ideal (T(θ) about the shoulder elevation)",
     )
     trial.add_argument(
-        "--support-profile", type=Path, default=None, help="T(θ) as gauss5.json (ideal mode)"
+        "--support-profile",
+        type=Path,
+        default=None,
+        help="T(θ) as gauss5.json (ideal mode; default: the device model's fit at the setting)",
     )
     trial.add_argument(
         "--window-s",
@@ -187,7 +204,7 @@ def _parser() -> argparse.ArgumentParser:
         nargs=2,
         metavar=("START", "END"),
         default=None,
-        help="summarise only these frames [s]",
+        help="summarise only these frames [s] (default: the whole trial)",
     )
     trial.add_argument(
         "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
@@ -197,9 +214,14 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="let the muscles' passive forces act (OpenSim's static optimisation leaves them out)",
     )
-    trial.add_argument("--markerset", default=None, help="marker set name or .toml file")
+    trial.add_argument(
+        "--markerset",
+        default=None,
+        help="marker set name or .toml file (default: found from the file's labels)",
+    )
     trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
     trial.add_argument("--static", type=Path, default=None, help="a static trial to scale on")
+    _up_axis_argument(trial)
     trial.add_argument(
         "--no-register", action="store_true", help="keep the marker set's marker positions"
     )
@@ -211,7 +233,9 @@ def _parser() -> argparse.ArgumentParser:
         help="compare an EMG channel with a muscle's activation (repeatable)",
     )
     _subject_arguments(trial)
-    trial.add_argument("--out", type=Path, default=None, help="output folder (results/<trial>)")
+    trial.add_argument(
+        "--out", type=Path, default=None, help="output folder (default results/<trial>)"
+    )
     trial.add_argument(
         "--rerun", type=Path, default=None, metavar="FILE.rrd", help="write a rerun recording"
     )
@@ -271,15 +295,32 @@ def _parser() -> argparse.ArgumentParser:
         "--max-gap-s", type=float, default=None, help="longest gap filled [s] (default 0.1)"
     )
     ik.add_argument("--cutoff-hz", type=float, default=6.0, help="marker low-pass cut-off [Hz]")
+    _up_axis_argument(ik)
     _subject_arguments(ik)
     ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
     return parser
 
 
+def _up_axis_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--up-axis",
+        choices=[a.value for a in UpAxis],
+        default=UpAxis.AUTO.value,
+        help="the file's vertical axis (default auto: found from the markers; OpenSim's TRC "
+        "files are y-up)",
+    )
+
+
 def _subject_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--subject-height-m", type=float, default=1.75, help="body height [m]")
-    parser.add_argument("--subject-mass-kg", type=float, default=75.0, help="body mass [kg]")
-    parser.add_argument("--sex", choices=("male", "female"), default="male")
+    parser.add_argument(
+        "--subject-height-m", type=float, default=1.75, help="body height [m] (default 1.75)"
+    )
+    parser.add_argument(
+        "--subject-mass-kg", type=float, default=75.0, help="body mass [kg] (default 75)"
+    )
+    parser.add_argument(
+        "--sex", choices=("male", "female"), default="male", help="de Leva's masses (default male)"
+    )
 
 
 def _fit_paths(args: argparse.Namespace) -> None:
@@ -329,7 +370,14 @@ def _model(args: argparse.Namespace) -> None:
     subject = Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex)
     options = HumanOptions(subject=subject)
     if args.model_command == "export":
-        from exosim.model.export import assets_dir_for, export_human
+        from exosim.model.export import assets_dir_for, check_xml_path, export_human
+
+        check_xml_path(args.out)
+        if args.device is not None:
+            from exosim.exo.params import load_parameters
+            from exosim.exo.skelex import check_setting_mm
+
+            check_setting_mm(args.bc_mm, args.ba_mm, load_parameters())
 
         if args.device is None:
             export_human(args.out, options)
@@ -384,8 +432,10 @@ def _ik(args: argparse.Namespace) -> None:
     from exosim.ik_job import IKJob, run_ik_job, write_ik_outputs
     from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
+    from exosim.preflight import check_trial_path
 
     gap = {} if args.max_gap_s is None else {"max_gap_s": args.max_gap_s}
+    out = check_output_dir(args.out)
     job = IKJob(
         trial_path=args.trial,
         marker_set=args.markerset,
@@ -394,14 +444,19 @@ def _ik(args: argparse.Namespace) -> None:
         static_path=args.static,
         register=not args.no_register,
         processing=MotionProcessing(marker_cutoff_hz=args.cutoff_hz, **gap),
+        up_axis=UpAxis(args.up_axis),
     )
-    result = run_ik_job(job)
-    written = write_ik_outputs(result, args.out)
+    check_trial_path(args.trial, markers_only=True)
+    with output_folder(out, stale=STALE_PATTERNS):
+        result = run_ik_job(job)
+        written = write_ik_outputs(result, out)
     ik = result.kinematics.ik
     print(
         f"trial {result.trial.name}: {ik.rms_m.size} frames at {result.trial.rate_hz:g} Hz, "
         f"marker set {result.marker_set} ({len(ik.marker_labels)} markers used)"
     )
+    for note in result.trial.notes:
+        print(f"note: {note}")
     if result.fit.registration is not None:
         registration = result.fit.registration
         print(
@@ -421,8 +476,10 @@ def _ik(args: argparse.Namespace) -> None:
 
 
 def _trial(args: argparse.Namespace) -> None:
+    from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
     from exosim.pipeline import TrialSettings
+    from exosim.preflight import check_trial_path, check_window
     from exosim.trial_job import (
         TrialJob,
         compare_prepared,
@@ -441,6 +498,17 @@ def _trial(args: argparse.Namespace) -> None:
         window_s=tuple(args.window_s) if args.window_s else None,
         support_profile=args.support_profile,
     )
+    if settings.support_profile is not None:
+        read_gauss5(settings.support_profile)
+    if args.rerun_every is not None and args.rerun_every < 1:
+        raise SettingError(
+            f"--rerun-every must be at least 1 (every Nth frame in 3D), got {args.rerun_every}."
+        )
+    if args.rerun is not None:
+        check_output_file(args.rerun, option="--rerun", suffixes=(".rrd",))
+    out = check_output_dir(args.out or Path("results") / args.trial.stem)
+    check_trial_path(args.trial)
+    check_window(args.trial, settings.window_s, subject=args.subject)
     job = TrialJob(
         trial_path=args.trial,
         settings=settings,
@@ -450,13 +518,15 @@ def _trial(args: argparse.Namespace) -> None:
         static_path=args.static,
         register=not args.no_register,
         emg_map=tuple(_emg_pair(text) for text in args.emg),
+        up_axis=UpAxis(args.up_axis),
     )
-    prepared = prepare_trial(job)
-    outcome = compare_prepared(prepared, job.settings, emg_map=job.emg_map)
-    out = args.out or Path("results") / args.trial.stem
-    written = write_trial_outputs(outcome, out)
-    if args.rerun is not None:
-        written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))
+    with output_folder(out, stale=STALE_PATTERNS):
+        prepared = prepare_trial(job)
+        outcome = compare_prepared(prepared, job.settings, emg_map=job.emg_map)
+        written = write_trial_outputs(outcome, out)
+        if args.rerun is not None:
+            args.rerun.parent.mkdir(parents=True, exist_ok=True)
+            written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
 
@@ -484,6 +554,10 @@ def _view(args: argparse.Namespace) -> None:
 def _device(args: argparse.Namespace) -> None:
     from exosim.device_check import main_lines
 
+    if args.figure is not None:
+        check_output_file(args.figure, option="--figure", suffixes=(".png",))
+    if args.links < 1:
+        raise SettingError(f"--links must be at least 1, got {args.links}.")
     lines = main_lines(
         args.bc_mm,
         args.ba_mm,
@@ -512,7 +586,9 @@ def _demo(args: argparse.Namespace) -> None:
     from exosim.demo import comparison_lines, run_demo
     from exosim.trial_job import summary_lines
 
-    outcome, written = run_demo(args.out)
+    out = check_output_dir(args.out)
+    with output_folder(out, stale=STALE_PATTERNS):
+        outcome, written = run_demo(out)
     print("\n".join(summary_lines(outcome)))
     print()
     print("\n".join(comparison_lines(outcome)))
@@ -529,6 +605,7 @@ def _emg_pair(text: str) -> tuple[str, str]:
 def _synthesize(args: argparse.Namespace) -> None:
     from exosim.mocap.synthetic import write_bundled_trials
 
+    check_output_dir(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"wrote {', '.join(str(p) for p in write_bundled_trials(args.out))}")
 
@@ -537,8 +614,10 @@ def _profile(args: argparse.Namespace) -> None:
     from exosim.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
 
     angles = angle_sweep_deg(args.from_deg, args.to_deg, args.step_deg)
-    results = run_profiles(args.bc_mm, args.ba_mm, angles)
-    written = write_outputs(results, args.out)
+    out = check_output_dir(args.out)
+    with output_folder(out, stale=STALE_PATTERNS):
+        results = run_profiles(args.bc_mm, args.ba_mm, angles)
+        written = write_outputs(results, out)
     rows = summary_rows(results)
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -595,6 +674,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("exosim: interrupted; no unfinished result was written.", file=sys.stderr)
+        return 130
     return status or 0
 
 

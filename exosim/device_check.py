@@ -336,6 +336,7 @@ def main_lines(
         settings = [DeviceSetting.from_mm(bc, ba) for bc in bc_mm for ba in ba_mm]
         humans = check_human(settings, n_links=n_links)
     if figure is not None:
+        Path(figure).parent.mkdir(parents=True, exist_ok=True)
         plot_chain_beside_beam(checks, Path(figure))
     if as_json:
         rows: list[dict] = [check.summary() for check in checks]

@@ -32,7 +32,8 @@ from exosim.mocap.kinematics import (
     kinematics_from_markers,
 )
 from exosim.mocap.opensim_files import JointAngles, write_mot
-from exosim.model import HumanOptions, Subject
+from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial
+from exosim.model import HumanOptions, Subject, load_human
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos
 from exosim.model.markerset import MARKERSETS_DIR, marker_set_path
 
@@ -54,6 +55,7 @@ class IKJob:
         static_path: a static trial to scale the segments and register markers on.
         register: register the markers (on the static trial, else on the trial).
         processing: gap filling, filtering and solver settings.
+        up_axis: the files' vertical axis (`exosim.mocap.vertical`); auto finds it.
     """
 
     trial_path: Path
@@ -63,11 +65,12 @@ class IKJob:
     static_path: Path | None = None
     register: bool = True
     processing: MotionProcessing = dataclasses.field(default_factory=MotionProcessing)
+    up_axis: UpAxis = UpAxis.AUTO
 
 
 @dataclass(frozen=True)
 class IKJobResult:
-    """The job's outputs before they are written."""
+    """The job's outputs before they are written (`trial` turned z-up)."""
 
     trial: Trial
     marker_set: str
@@ -101,8 +104,13 @@ def run_ik_job(job: IKJob) -> IKJobResult:
     marker_set = job.marker_set or choose_marker_set(trial.marker_labels)
     marker_set_path(marker_set)  # a clear error for an unknown name, before the build
     options = HumanOptions(subject=job.subject, marker_set=str(marker_set))
+    standing = load_human(options)
+    trial = orient_trial(trial, standing, job.up_axis)
     if job.static_path is not None:
-        static = clean_markers(read_trial(job.static_path, subject=job.subject_name))
+        static = orient_trial(
+            read_trial(job.static_path, subject=job.subject_name), standing, job.up_axis
+        )
+        static = clean_markers(static)
         fit = fit_subject(options, static, scale=True, register=job.register)
     else:
         fit = fit_subject(
@@ -113,6 +121,7 @@ def run_ik_job(job: IKJob) -> IKJobResult:
             settings=job.processing.ik,
         )
     kinematics = kinematics_from_markers(fit.human, trial, processing=job.processing)
+    check_not_on_side(fit.human, kinematics.ik.qpos, trial.name)
     return IKJobResult(trial=trial, marker_set=str(marker_set), fit=fit, kinematics=kinematics)
 
 

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,8 +39,9 @@ from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condi
 from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
-from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
-from exosim.exo.skelex import DeviceSetting
+from exosim.exo.params import load_parameters
+from exosim.exo.profile import Gauss5, fit_gauss5, read_gauss5, support_profile
+from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel, HumanOptions
@@ -109,7 +109,7 @@ class TrialSettings:
     support_profile: Path | None = None
 
     def __post_init__(self) -> None:
-        DeviceSetting.from_mm(self.bc_mm, self.ba_mm)  # raises SettingError out of range
+        check_setting_mm(self.bc_mm, self.ba_mm, load_parameters())
         if self.support_profile is not None and self.support_mode is not SupportMode.IDEAL:
             raise SettingError(
                 "--support-profile sets T(θ) of the ideal mode; use --support-mode ideal with it."
@@ -177,16 +177,7 @@ def support_torque(settings: TrialSettings) -> Gauss5:
         SettingError: the file cannot be read or is not in gauss5.json's format.
     """
     if settings.support_profile is not None:
-        path = Path(settings.support_profile)
-        try:
-            data = json.loads(path.read_text())
-            entry = data[0] if isinstance(data, list) else data
-            return Gauss5.from_terms(entry["terms"])
-        except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
-            raise SettingError(
-                f"Cannot read the support profile {path} ({exc}); give a gauss5.json from "
-                "`exosim profile` or a file with the same 'terms' list."
-            ) from None
+        return read_gauss5(settings.support_profile)
     setting = DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm)
     angles = np.arange(DEVICE_RANGE_DEG[0], DEVICE_RANGE_DEG[1] + 0.5, 1.0)
     profile = support_profile(setting, angles)

@@ -17,6 +17,7 @@ import dataclasses
 import io
 import itertools
 import json
+import math
 import os
 import tempfile
 from collections.abc import Sequence
@@ -32,6 +33,7 @@ from exosim.review.figures import plot_beam_shapes, plot_support_profiles
 
 __all__ = ["ProfileResult", "angle_sweep_deg", "run_profiles", "summary_rows", "write_outputs"]
 
+MAX_ANGLES = 100_000  # 0.0018° steps over the device's range; each angle takes ~0.4 ms
 CSV_COLUMNS = (
     "bc_mm",
     "ba_mm",
@@ -56,15 +58,25 @@ def angle_sweep_deg(from_deg: float, to_deg: float, step_deg: float) -> np.ndarr
     """Angles from from_deg to to_deg inclusive in steps of step_deg [deg].
 
     Raises:
-        SettingError: a non-positive step or an empty range.
+        SettingError: a non-positive step, an empty range or more than MAX_ANGLES angles.
     """
+    if not all(math.isfinite(v) for v in (from_deg, to_deg, step_deg)):
+        raise SettingError(
+            f"the sweep needs finite angles, got --from-deg {from_deg:g}, --to-deg {to_deg:g}, "
+            f"--step-deg {step_deg:g}."
+        )
     if not step_deg > 0:
         raise SettingError(f"the angle step must be positive, got {step_deg:g}°.")
     if not to_deg >= from_deg:
         raise SettingError(
             f"the sweep must run upwards: --from-deg {from_deg:g} is above --to-deg {to_deg:g}."
         )
-    count = int(np.floor((to_deg - from_deg) / step_deg + 1e-9)) + 1
+    count = math.floor((to_deg - from_deg) / step_deg + 1e-9) + 1
+    if count > MAX_ANGLES:
+        raise SettingError(
+            f"the sweep {from_deg:g}°–{to_deg:g}° in steps of {step_deg:g}° has {count:.3g} "
+            f"angles, more than the {MAX_ANGLES} allowed; use a larger step."
+        )
     return from_deg + step_deg * np.arange(count)
 
 

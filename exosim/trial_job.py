@@ -41,6 +41,7 @@ from exosim.mocap.emg import MAX_LAG_S, compare_to_activation, emg_envelope
 from exosim.mocap.io import Trial, read_trial
 from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
+from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
 from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
@@ -67,6 +68,7 @@ class TrialJob:
     Attributes:
         register: register the model's markers to the subject (see `exosim.ik_job`).
         emg_map: (analog channel, muscle) pairs to compare with the activations.
+        up_axis: the marker files' vertical axis (`exosim.mocap.vertical`).
     """
 
     trial_path: Path
@@ -78,6 +80,7 @@ class TrialJob:
     register: bool = True
     processing: MotionProcessing = field(default_factory=MotionProcessing)
     emg_map: tuple[tuple[str, str], ...] = ()
+    up_axis: UpAxis = UpAxis.AUTO
 
 
 @dataclass(frozen=True)
@@ -148,10 +151,11 @@ def prepare_trial(job: TrialJob) -> PreparedTrial:
                 static_path=job.static_path,
                 register=job.register,
                 processing=job.processing,
+                up_axis=job.up_axis,
             )
         )
         human, kinematics, trial = ik.fit.human, ik.kinematics, ik.trial
-        warnings = ()
+        warnings = trial.notes
         held = set(kinematics.ik.held_coordinates)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
     if not sides:

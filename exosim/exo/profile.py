@@ -9,7 +9,10 @@ five exponentials per evaluation.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -19,10 +22,18 @@ from exosim.errors import SettingError
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.skelex import ChainState, DeviceSetting, SkelexChain
 
-__all__ = ["DEFAULT_ANGLES_DEG", "Gauss5", "SupportProfile", "fit_gauss5", "support_profile"]
+__all__ = [
+    "DEFAULT_ANGLES_DEG",
+    "Gauss5",
+    "SupportProfile",
+    "fit_gauss5",
+    "read_gauss5",
+    "support_profile",
+]
 
 DEFAULT_ANGLES_DEG = np.arange(20.0, 201.0, 1.0)
 """20° to 200° in 1° steps: the device's range (paper 3.1 and 2.3)."""
+_TERM_KEYS = {"a_Nm", "b_deg", "c_deg"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,12 +154,65 @@ class Gauss5:
 
     @classmethod
     def from_terms(cls, terms: list[dict[str, float]]) -> Gauss5:
-        """Inverse of terms()."""
-        return cls(
-            a_Nm=np.array([t["a_Nm"] for t in terms]),
-            b_deg=np.array([t["b_deg"] for t in terms]),
-            c_deg=np.array([t["c_deg"] for t in terms]),
-        )
+        """Inverse of terms().
+
+        Raises:
+            SettingError: no terms, a term without exactly a_Nm, b_deg and c_deg as
+                finite numbers, or a width c_deg that is not positive.
+        """
+        if not isinstance(terms, list) or not terms:
+            raise SettingError(
+                'the support profile has no terms; give a "terms" list of '
+                '{"a_Nm", "b_deg", "c_deg"} objects.'
+            )
+        values = []
+        for k, term in enumerate(terms, start=1):
+            if not isinstance(term, dict) or set(term) != _TERM_KEYS:
+                raise SettingError(
+                    f"term {k} of the support profile must have exactly the keys a_Nm, b_deg "
+                    f"and c_deg, got {term!r}."
+                )
+            for key in ("a_Nm", "b_deg", "c_deg"):
+                value = term[key]
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise SettingError(
+                        f"{key} of term {k} of the support profile must be a number, not {value!r}."
+                    )
+                if not math.isfinite(value):
+                    raise SettingError(
+                        f"{key} of term {k} of the support profile must be finite, not {value}."
+                    )
+            if not term["c_deg"] > 0:
+                raise SettingError(
+                    f"c_deg of term {k} of the support profile is {term['c_deg']:g}; a width "
+                    "must be positive."
+                )
+            values.append((term["a_Nm"], term["b_deg"], term["c_deg"]))
+        a, b, c = (np.array(column, dtype=float) for column in zip(*values, strict=True))
+        return cls(a_Nm=a, b_deg=b, c_deg=c)
+
+
+def read_gauss5(path: str | os.PathLike[str]) -> Gauss5:
+    """T(θ) from a file in gauss5.json's format (its first entry if it holds a list).
+
+    Raises:
+        SettingError: the file cannot be read, is not JSON, or its terms are not valid.
+    """
+    path = Path(path)
+    advice = "give a gauss5.json from `exosim profile` or a file with the same 'terms' list"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SettingError(f"Cannot read the support profile {path}: {exc.strerror}.") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise SettingError(f"The support profile {path} is not JSON ({exc}); {advice}.") from None
+    entry = data[0] if isinstance(data, list) and data else data
+    if not isinstance(entry, dict) or "terms" not in entry:
+        raise SettingError(f"The support profile {path} has no 'terms' list; {advice}.")
+    try:
+        return Gauss5.from_terms(entry["terms"])
+    except SettingError as exc:
+        raise SettingError(f"In {path}: {exc}") from None
 
 
 def fit_gauss5(angles_deg: npt.ArrayLike, torque_Nm: npt.ArrayLike) -> Gauss5:

@@ -33,7 +33,7 @@ from exosim.exo.beam import BeamSolution, CoRotationalBeam, Support, element_len
 from exosim.exo.newton import NewtonStatus, solve_by_continuation, solve_newton
 from exosim.exo.params import SkelexParameters
 
-__all__ = ["ChainState", "DeviceSetting", "SkelexChain"]
+__all__ = ["ChainState", "DeviceSetting", "SkelexChain", "check_setting_mm"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +63,24 @@ class DeviceSetting:
     def label(self) -> str:
         """Human-readable 'B_c 35 mm, B_a 160 mm'."""
         return f"B_c {self.bc_m * 1000:g} mm, B_a {self.ba_m * 1000:g} mm"
+
+
+def check_setting_mm(bc_mm: float, ba_mm: float, params: SkelexParameters) -> DeviceSetting:
+    """The setting of B_c and B_a [mm], refused unless both are inside the device's range.
+
+    Raises:
+        SettingError: naming the value in mm and the range.
+    """
+    for name, value_mm, (lo, hi) in (
+        ("B_c", bc_mm, params.bc_range_m),
+        ("B_a", ba_mm, params.ba_range_m),
+    ):
+        if not lo * 1000 - 1e-9 <= value_mm <= hi * 1000 + 1e-9:
+            raise SettingError(
+                f"{name} = {value_mm:g} mm is outside the device's range "
+                f"{lo * 1000:g}–{hi * 1000:g} mm; choose a value inside it."
+            )
+    return DeviceSetting.from_mm(bc_mm, ba_mm)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,16 +164,7 @@ class SkelexChain:
 
     def check_setting(self, setting: DeviceSetting) -> None:
         """Raise SettingError unless B_c and B_a are within the device's range."""
-        p = self.params
-        for name, value, (lo, hi) in (
-            ("B_c", setting.bc_m, p.bc_range_m),
-            ("B_a", setting.ba_m, p.ba_range_m),
-        ):
-            if not lo - 1e-12 <= value <= hi + 1e-12:
-                raise SettingError(
-                    f"{name} = {value * 1000:g} mm is outside the device's range "
-                    f"{lo * 1000:g}–{hi * 1000:g} mm; choose a value inside it."
-                )
+        check_setting_mm(setting.bc_m * 1000, setting.ba_m * 1000, self.params)
 
     def check_angles(self, angles_rad: np.ndarray) -> None:
         """Raise SettingError if a shoulder angle is outside the reachable range."""

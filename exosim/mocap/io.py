@@ -52,6 +52,8 @@ class Trial:
         analogs: (n_analog_frames, n_channels) analog samples, in the file's units.
         analog_rate_hz: analog sample rate [Hz]; 0 when there are no channels.
         subject: the subject whose markers these are, or None if the labels had none.
+        notes: sentences about what reading changed (non-finite positions taken as
+            missing, the vertical axis turned), for the user.
     """
 
     name: str
@@ -62,8 +64,10 @@ class Trial:
     analogs: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
     analog_rate_hz: float = 0.0
     subject: str | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "notes", tuple(self.notes))
         markers = np.ascontiguousarray(self.markers_m, dtype=np.float64)
         analogs = np.ascontiguousarray(self.analogs, dtype=np.float64)
         object.__setattr__(self, "marker_labels", tuple(self.marker_labels))
@@ -153,22 +157,39 @@ def read_trial(path: str | os.PathLike[str], *, subject: str | None = None) -> T
             f"cannot read {file}: unknown extension {file.suffix!r}; supported are "
             f"{', '.join(SUPPORTED_EXTENSIONS)}."
         )
+    if file.is_dir():
+        raise TrialError(f"{file} is a folder, not a trial file; give a file inside it.")
     if not file.is_file():
         raise TrialError(f"trial file {file} does not exist.")
     if extension == ".c3d":
-        return _read_c3d_trial(file, subject)
+        return _non_finite_as_missing(_read_c3d_trial(file, subject), file)
     # Imported here: both modules build on Trial from this module.
     if extension == ".trc":
         from exosim.mocap.opensim_files import read_trc
 
-        return read_trc(file, subject=subject)
+        return _non_finite_as_missing(read_trc(file, subject=subject), file)
     from exosim.mocap.mcap_trial import read_trial_mcap
 
     trial, _ = read_trial_mcap(file)
     if subject is not None and subject != trial.subject:
         found = trial.subject if trial.subject is not None else "none"
         raise TrialError(f"{file} has no subject {subject!r}; its subject is {found}.")
-    return trial
+    return _non_finite_as_missing(trial, file)
+
+
+def _non_finite_as_missing(trial: Trial, file: Path) -> Trial:
+    """Positions with an infinite coordinate become missing (NaN), with a note counting them."""
+    infinite = np.isinf(trial.markers_m).any(axis=2)
+    count = int(infinite.sum())
+    if not count:
+        return trial
+    markers = trial.markers_m.copy()
+    markers[infinite] = np.nan
+    note = (
+        f"{count} marker position(s) in {file.name} have an infinite coordinate; they are "
+        "treated as missing."
+    )
+    return dataclasses.replace(trial, markers_m=markers, notes=(*trial.notes, note))
 
 
 def _read_c3d_trial(file: Path, subject: str | None) -> Trial:

@@ -128,6 +128,19 @@ def clean_markers(trial: Trial, processing: MotionProcessing | None = None) -> T
     return dataclasses.replace(trial, markers_m=markers)
 
 
+def _check_finite(angles: JointAngles) -> None:
+    """Refuse a coordinate that is not a number in some rows, naming it and the times."""
+    for column, name in enumerate(angles.names):
+        bad = ~np.isfinite(angles.values[:, column])
+        if bad.any():
+            times = angles.times_s[bad]
+            raise TrialError(
+                f"The joint angles' column {name} is not a number in {int(bad.sum())} rows "
+                f"(t = {times[0]:g}–{times[-1]:g} s); fill or remove those rows, or drop the "
+                "column."
+            )
+
+
 def kinematics_from_angles(
     human: HumanModel, angles: JointAngles, *, processing: MotionProcessing | None = None
 ) -> TrialKinematics:
@@ -146,6 +159,7 @@ def kinematics_from_angles(
             "The joint angles are not evenly spaced in time; resample them to a constant rate."
         )
     rate_hz = 1.0 / spacing.mean()
+    _check_finite(angles)
     qpos = qpos_from_coordinates(
         human.model,
         human.coupling,

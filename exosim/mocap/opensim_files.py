@@ -319,6 +319,8 @@ def write_mot(
 
 
 def _read_lines(file: Path) -> list[str]:
+    if file.is_dir():
+        raise TrialError(f"{file} is a folder, not a file; give a file inside it.")
     if not file.is_file():
         raise TrialError(f"{file} does not exist.")
     try:

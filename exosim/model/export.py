@@ -67,6 +67,13 @@ def check_xml_path(out_xml: Path | str) -> Path:
         raise ModelError(
             f"{out_xml} does not end in .xml; give an MJCF file name such as human.xml"
         )
+    if out_xml.is_dir():
+        raise ModelError(f"{out_xml} is a folder; give an MJCF file name such as human.xml")
+    ancestor = next((p for p in out_xml.absolute().parents if p.exists()), None)
+    if ancestor is not None and not ancestor.is_dir():
+        raise ModelError(
+            f"cannot write {out_xml}: {ancestor} is a file, not a folder; choose a path in a folder"
+        )
     if not out_xml.parent.is_dir():
         raise ModelError(f"the folder {out_xml.parent} does not exist; create it first")
     return out_xml

@@ -9,12 +9,12 @@ takes), and an optional inverse-kinematics ``weight`` (default 1). An optional
 segment's length: ``upper_arm_r = [["RSHO", "RELB"]]``.
 """
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from exosim.errors import ModelError
 from exosim.model.segments import MARKERS_TO_FIX, segment_kind, segment_roots
@@ -59,6 +59,11 @@ def marker_set_path(name_or_path: str | Path) -> Path:
     """A bundled set by name (``plugingait_upper``) or a file by path."""
     path = Path(name_or_path)
     if path.suffix == ".toml":
+        if not path.is_file():
+            raise ModelError(
+                f"The marker set file {path} does not exist; give a .toml file or a bundled "
+                "set's name."
+            )
         return path
     bundled = MARKERSETS_DIR / f"{name_or_path}.toml"
     if not bundled.exists():
@@ -78,15 +83,23 @@ def load_marker_set(name_or_path: str | Path, spec: mujoco.MjSpec) -> MarkerSet:
     """
     path = marker_set_path(name_or_path)
     try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ModelError(f"Cannot read the marker set {path}: {exc}.") from exc
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ModelError(f"Cannot read the marker set {path}: {exc}.") from None
     where = f"Marker set {path.name}"
     entries = data.get("markers")
     if not isinstance(entries, dict) or not entries:
         raise ModelError(f"{where} has no [markers.LABEL] tables; see the README for the format.")
+    header = data.get("marker_set", {})
+    if not isinstance(header, dict):
+        raise ModelError(f"{where}: [marker_set] must be a table with name and description.")
     markers = []
     for label, entry in entries.items():
+        if not isinstance(entry, dict):
+            raise ModelError(
+                f"{where}: marker {label} must be a table ([markers.{label}]) with body and "
+                "pos_m, or site."
+            )
         unknown = set(entry) - _MARKER_KEYS
         if unknown:
             raise ModelError(
@@ -94,6 +107,8 @@ def load_marker_set(name_or_path: str | Path, spec: mujoco.MjSpec) -> MarkerSet:
                 f"{sorted(_MARKER_KEYS)}."
             )
         if "site" in entry:
+            if not isinstance(entry["site"], str):
+                raise ModelError(f'{where}: marker {label} needs site = "NAME", a string.')
             site = spec.site(entry["site"])
             if site is None:
                 raise ModelError(
@@ -103,24 +118,38 @@ def load_marker_set(name_or_path: str | Path, spec: mujoco.MjSpec) -> MarkerSet:
             body, pos = site.parent.name, tuple(float(x) for x in site.pos)
         else:
             body = entry.get("body")
-            if body is None or spec.body(body) is None:
+            if not isinstance(body, str) or spec.body(body) is None:
                 raise ModelError(
                     f"{where}: marker {label} is on body {body!r}, which the model does not "
                     "have; use a body name from `exosim model report`."
                 )
-            pos = np.asarray(entry.get("pos_m", ()), dtype=float)
-            if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-                raise ModelError(f"{where}: marker {label} needs pos_m = [x, y, z] in metres.")
+            pos = entry.get("pos_m")
+            if not (
+                isinstance(pos, list)
+                and len(pos) == 3
+                and all(_is_number(x) and math.isfinite(x) for x in pos)
+            ):
+                raise ModelError(
+                    f"{where}: marker {label} needs pos_m = [x, y, z], three numbers in metres, "
+                    f"not {pos!r}."
+                )
             pos = tuple(float(x) for x in pos)
-        weight = float(entry.get("weight", 1.0))
+        weight = entry.get("weight", 1.0)
+        if not _is_number(weight):
+            raise ModelError(f"{where}: marker {label} has weight {weight!r}; give a number ≥ 0.")
+        weight = float(weight)
         if not weight >= 0.0:
             raise ModelError(f"{where}: marker {label} has weight {weight}; weights must be ≥ 0.")
         markers.append(Marker(label, body, pos, weight))
     return MarkerSet(
-        name=data.get("marker_set", {}).get("name", path.stem),
+        name=str(header.get("name", path.stem)),
         markers=tuple(markers),
         scaling_pairs=_scaling_pairs(data, where, set(entries)),
     )
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _scaling_pairs(
@@ -133,15 +162,18 @@ def _scaling_pairs(
             f"{where} has unknown tables {sorted(unknown)}; allowed are {sorted(_TOP_LEVEL_KEYS)}."
         )
     out = []
-    for segment, pairs in data.get("scaling", {}).items():
+    scaling = data.get("scaling", {})
+    if not isinstance(scaling, dict):
+        raise ModelError(f"{where}: [scaling] must be a table of segment = [[A, B], ...].")
+    for segment, pairs in scaling.items():
         if segment not in segment_roots():
             raise ModelError(
                 f"{where}: [scaling] names segment {segment!r}; segments are "
                 f"{', '.join(segment_roots())}."
             )
         checked = []
-        for pair in pairs:
-            if len(pair) != 2 or not set(pair) <= labels:
+        for pair in pairs if isinstance(pairs, list) else [pairs]:
+            if not isinstance(pair, list) or len(pair) != 2 or not set(map(str, pair)) <= labels:
                 raise ModelError(
                     f"{where}: [scaling] {segment} pair {pair} must name two markers of the set."
                 )
