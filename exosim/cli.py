@@ -204,7 +204,8 @@ def _parser() -> argparse.ArgumentParser:
         nargs=2,
         metavar=("START", "END"),
         default=None,
-        help="summarise only these frames [s] (default: the whole trial)",
+        help="summarise only these frames [s] (default: each arm's task phase, its elevation "
+        "inside the device's 20°–200°)",
     )
     trial.add_argument(
         "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
