@@ -35,7 +35,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from exosim.dynamics.analysis import ConditionResult, IdealTorque, analyse_condition
+from exosim.dynamics.analysis import (
+    ConditionLoads,
+    ConditionResult,
+    IdealTorque,
+    analyse_condition,
+    analyse_conditions,
+)
 from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
@@ -231,18 +237,22 @@ def compare(
                 f"The window {start}–{end} s holds no frame of the trial, which runs "
                 f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
             )
-    free = free if free is not None else free_condition(human, kinematics, settings)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
     device_flag = None
     if settings.support_mode is SupportMode.IDEAL:
         fit = support_torque(settings)
         low, high = DEVICE_RANGE_DEG
         ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
-        exo = analyse_condition(human, *motion, settings=_recruitment(settings), ideal=ideal)
+        load = ConditionLoads(ideal=ideal)
     else:
         wrenches, trajectory = device_loads(human, kinematics, settings)
         device_flag = DeviceFlags.from_trajectory(trajectory)
-        exo = analyse_condition(human, *motion, settings=_recruitment(settings), wrenches=wrenches)
+        load = ConditionLoads(wrenches=wrenches)
+    loads = (load,) if free is not None else (ConditionLoads(), load)  # Free shares the frames
+    *computed, exo = analyse_conditions(
+        human, *motion, settings=_recruitment(settings), loads=loads
+    )
+    free = free if free is not None else computed[0]
     return ComparisonResult(
         name=name,
         settings=settings,

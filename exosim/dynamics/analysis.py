@@ -24,6 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.dynamics.frame_batch import CHUNK_FRAMES, _at_com, arm_batch, evaluate_frames
 from exosim.dynamics.hill import HillMuscles
 from exosim.dynamics.inverse import (
     BodyWrench,
@@ -45,6 +46,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
+from exosim.errors import ModelError
 from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
 from exosim.model.muscles import load_muscle_table
@@ -53,10 +55,13 @@ from exosim.model.myoarm import SIDES, side_name
 __all__ = [
     "ARM_JOINTS",
     "ArmFrame",
+    "ConditionLoads",
     "ConditionResult",
     "FrameBuilder",
     "IdealTorque",
     "analyse_condition",
+    "analyse_condition_frame_by_frame",
+    "analyse_conditions",
 ]
 
 ARM_JOINTS = (
@@ -140,6 +145,15 @@ def _side_of(name: str) -> str:
     return "l" if name.endswith("_l") else "r"
 
 
+@dataclass(frozen=True)
+class ConditionLoads:
+    """What the device does in one condition: nothing (Free), loads on the body (the
+    worn modes) or a torque about the shoulder elevation (the ideal mode)."""
+
+    wrenches: tuple[BodyWrench, ...] = ()
+    ideal: IdealTorque | None = None
+
+
 def analyse_condition(
     human: HumanModel,
     qpos: np.ndarray,
@@ -161,6 +175,134 @@ def analyse_condition(
         wrenches: the device's loads on the body (profile and mechanism modes).
         ideal: a torque about the shoulder elevation instead (the ideal mode).
     """
+    loads = (ConditionLoads(wrenches=wrenches, ideal=ideal),)
+    return analyse_conditions(human, qpos, qvel, qacc, times_s, settings=settings, loads=loads)[0]
+
+
+def analyse_conditions(
+    human: HumanModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    qacc: np.ndarray,
+    times_s: np.ndarray,
+    *,
+    settings: RecruitmentSettings,
+    loads: tuple[ConditionLoads, ...],
+    chunk_frames: int = CHUNK_FRAMES,
+) -> tuple[ConditionResult, ...]:
+    """`analyse_condition` of several conditions of one motion, sharing its kinematics.
+
+    The frames go in runs of `chunk_frames` (`frame_batch.py`): one MuJoCo pass per
+    frame serves every condition, the problems are assembled as arrays over the run,
+    and each condition's optimisation runs frame by frame, warm-started from its own
+    previous frame. Memory beyond the results is bounded by the run's length.
+
+    Raises:
+        ModelError: a wrench names a body the model does not have.
+    """
+    model = dynamics_model(human)
+    for load in loads:
+        for wrench in load.wrenches:
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wrench.body) < 0:
+                raise ModelError(f"The device loads body {wrench.body!r}, which the model lacks.")
+    builder = FrameBuilder(human, model, passive_forces=settings.passive_forces)
+    arms = builder.arms
+    n, k = qpos.shape[0], len(loads)
+    exo_torque = np.zeros((k, n, 2))
+    for c, load in enumerate(loads):
+        if load.ideal is not None:
+            for i, arm in enumerate(arms):
+                exo_torque[c, :, i] = load.ideal.torque_Nm(np.degrees(qpos[:, arm.elevation_qpos]))
+    activations = np.zeros((k, n, model.nu))
+    reserves = np.zeros((k, n, 2, len(ARM_JOINTS)))
+    status = np.empty((k, n, 2), dtype=object)
+    residual = np.zeros((k, n, 2))
+    gh = np.zeros((k, n, 2, 3))
+    warm = [[(None, ()) for _ in arms] for _ in loads]
+    rows = [arm.elevation_row for arm in arms]
+    for start in range(0, n, chunk_frames):
+        frames = np.arange(start, min(n, start + chunk_frames))
+        batch = evaluate_frames(
+            builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)
+        )
+        for c, load in enumerate(loads):
+            needed = batch.inverse_N.copy()
+            if load.ideal is not None:
+                for i, arm in enumerate(arms):
+                    needed[:, arm.elevation_row] -= exo_torque[c, frames, i]
+            if load.wrenches:
+                needed -= batch.device_N[c]
+                exo_torque[c, frames] = batch.device_N[c][:, rows]
+            for i, arm in enumerate(arms):
+                problems = arm_batch(batch, arm, i, needed, c)
+                for f, frame in enumerate(frames):
+                    problem = FrameProblem(  # copies: BLAS's results depend on alignment
+                        gain=problems.gain[f].copy(),
+                        target=problems.target[f].copy(),
+                        stability=(problems.facets[f].copy(), problems.limits[f].copy()),
+                    )
+                    solution = solve_frame(
+                        problem, settings, warm_dual=warm[c][i][0], warm_active=warm[c][i][1]
+                    )
+                    if solution.status is not SolveStatus.FAILED:
+                        warm[c][i] = (solution.dual, solution.active)
+                    activations[c, frame, arm.muscles] = solution.activations
+                    reserves[c, frame, i] = solution.reserves_Nm
+                    status[c, frame, i] = solution.status
+                    residual[c, frame, i] = solution.residual_Nm
+                    gh[c, frame, i] = (
+                        problems.gh_base_N[f]
+                        + problems.gh_per_activation_N[f] @ solution.activations
+                    )
+    return tuple(
+        _result(
+            model,
+            arms,
+            qpos,
+            times_s,
+            activations[c],
+            reserves[c],
+            status[c],
+            residual[c],
+            gh[c],
+            exo_torque[c],
+        )
+        for c in range(k)
+    )
+
+
+def _result(
+    model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque
+) -> ConditionResult:
+    solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
+    flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
+    return ConditionResult(
+        times_s=times_s,
+        muscles=tuple(model.actuator(a).name for a in range(model.nu)),
+        activations=activations,
+        reserves_Nm=reserves,
+        status=status,
+        residual_Nm=residual,
+        gh_N=gh,
+        exo_torque_Nm=exo_torque,
+        shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
+        flagged=flagged,
+    )
+
+
+def analyse_condition_frame_by_frame(
+    human: HumanModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    qacc: np.ndarray,
+    times_s: np.ndarray,
+    *,
+    settings: RecruitmentSettings,
+    wrenches: tuple[BodyWrench, ...] = (),
+    ideal: IdealTorque | None = None,
+) -> ConditionResult:
+    """`analyse_condition` one frame at a time (`FrameBuilder.arm_frames`), same
+    arguments: the reference the batched path is tested against."""
     model = dynamics_model(human)
     needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
     builder = FrameBuilder(human, model, wrenches, passive_forces=settings.passive_forces)
@@ -197,19 +339,8 @@ def analyse_condition(
             gh[frame, i] = (
                 arm_frame.gh_base_N + arm_frame.gh_per_activation_N @ solution.activations
             )
-    solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
-    flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
-    return ConditionResult(
-        times_s=times_s,
-        muscles=tuple(model.actuator(a).name for a in range(model.nu)),
-        activations=activations,
-        reserves_Nm=reserves,
-        status=status,
-        residual_Nm=residual,
-        gh_N=gh,
-        exo_torque_Nm=exo_torque,
-        shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
-        flagged=flagged,
+    return _result(
+        model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque
     )
 
 
@@ -296,11 +427,3 @@ def _glenoid_map(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.nd
     """(3, 3) from a world force to (infero-superior, antero-posterior, distraction)."""
     # comps = P(Rᵀ f) for the site axes R: applying P to the rows of R gives (P Rᵀ)ᵀ.
     return glenoid_components(glenoid_rotation(model, data, side), side).T
-
-
-def _at_com(data: mujoco.MjData, body: int, wrench: BodyWrench, frame: int) -> np.ndarray:
-    """The wrench as MuJoCo's xfrc_applied wants it: force, and torque about the body's COM."""
-    arm = wrench.point_m[frame] - data.xipos[body]
-    return np.concatenate(
-        [wrench.force_N[frame], wrench.torque_Nm[frame] + np.cross(arm, wrench.force_N[frame])]
-    )

@@ -36,6 +36,7 @@ __all__ = [
     "GLENOID_HALF_ANGLES_RAD",
     "REACTION_BODY",
     "PathGeometry",
+    "batch_pull_directions",
     "glenoid_rotation",
     "path_pull_directions",
     "reaction_in_glenoid",
@@ -75,23 +76,33 @@ class PathGeometry:
         Returns:
             (positions (n, 3) [m], bodies (n,), muscle index (n,)).
         """
-        num = data.ten_wrapnum[self.tendons]
-        adr = data.ten_wrapadr[self.tendons]
-        owners = np.repeat(np.arange(self.tendons.size), num)
+        return self._points(
+            data.wrap_obj.reshape(-1),
+            data.wrap_xpos.reshape(-1, 3),
+            data.ten_wrapadr[self.tendons],
+            data.ten_wrapnum[self.tendons],
+        )
+
+    def _points(
+        self, wrap_obj: np.ndarray, wrap_xpos: np.ndarray, adr: np.ndarray, num: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The path points of `num.size` paths (tendon i % n_tendons) in the wrap buffers."""
+        owners = np.repeat(np.arange(num.size), num)
         group_start = np.repeat(np.cumsum(num) - num, num)
         index = np.repeat(adr, num) + np.arange(owners.size) - group_start
-        code = data.wrap_obj.reshape(-1)[index]
+        code = wrap_obj[index]
         is_site = code == -1
         sites_before = np.cumsum(is_site) - is_site  # sites earlier in the whole buffer
         site_rank = sites_before - np.repeat(sites_before[np.cumsum(num) - num], num)
+        tendon = owners % self.tendons.size
         bodies = np.where(
             is_site,
             self.site_bodies[
-                np.minimum(self.site_offsets[owners] + site_rank, len(self.site_bodies) - 1)
+                np.minimum(self.site_offsets[tendon] + site_rank, len(self.site_bodies) - 1)
             ],
             self.model.geom_bodyid[np.maximum(code, 0)],
         )
-        return data.wrap_xpos.reshape(-1, 3)[index], bodies, owners
+        return wrap_xpos[index], bodies, owners
 
 
 def subtree_mask(model: mujoco.MjModel, root: int) -> np.ndarray:
@@ -119,6 +130,38 @@ def path_pull_directions(
     `geometry.points(data)` when already at hand (several subtrees, one pose).
     """
     positions, bodies, owners = points if points is not None else geometry.points(data)
+    return _pulls(positions, bodies, owners, inside, len(geometry.tendons))
+
+
+def batch_pull_directions(
+    geometry: PathGeometry,
+    wrap_obj: np.ndarray,
+    wrap_xpos: np.ndarray,
+    wrap_adr: np.ndarray,
+    wrap_num: np.ndarray,
+    insides: list[np.ndarray],
+) -> np.ndarray:
+    """(c, n_subtrees, n_muscles, 3) `path_pull_directions` of c frames at once.
+
+    Args:
+        wrap_obj, wrap_xpos: (c, W), (c, W, 3) MuJoCo's wrap buffers per frame.
+        wrap_adr, wrap_num: (c, n_muscles) each muscle's tendon's ten_wrapadr, ten_wrapnum.
+        insides: (nbody,) masks of the subtrees.
+    """
+    c, width = wrap_obj.shape
+    adr = wrap_adr + width * np.arange(c)[:, None]  # into the frames' buffers end to end
+    points = geometry._points(
+        wrap_obj.reshape(-1), wrap_xpos.reshape(-1, 3), adr.reshape(-1), wrap_num.reshape(-1)
+    )
+    return np.stack(
+        [_pulls(*points, inside, wrap_num.size).reshape(c, -1, 3) for inside in insides], axis=1
+    )
+
+
+def _pulls(
+    positions: np.ndarray, bodies: np.ndarray, owners: np.ndarray, inside: np.ndarray, n: int
+) -> np.ndarray:
+    """(n, 3) the summed unit pulls of the segments leaving `inside`, per owner."""
     same_muscle = owners[1:] == owners[:-1]
     crossing = same_muscle & (inside[bodies[1:]] != inside[bodies[:-1]])
     first, second = np.flatnonzero(crossing), np.flatnonzero(crossing) + 1
@@ -127,7 +170,7 @@ def path_pull_directions(
     outer = np.where(first_inside, second, first)
     pull = positions[outer] - positions[inner]
     pull /= np.linalg.norm(pull, axis=1, keepdims=True)
-    out = np.zeros((len(geometry.tendons), 3))
+    out = np.zeros((n, 3))
     np.add.at(out, owners[inner], pull)
     return out
 

@@ -89,16 +89,17 @@ class CoupledCoordinates:
         return out
 
     def jacobian(self, qpos: np.ndarray) -> np.ndarray:
-        """G (nv, n_independent) with qvel = G @ qvel[independent_dofs], at `qpos`.
+        """G (..., nv, n_independent) with qvel = G @ qvel[independent_dofs], at `qpos`
+        (..., nq).
 
         Independent dofs map to themselves; a dependent dof gets the derivative of
         its polynomial in the driver's column. Generalized forces project onto the
         independent coordinates as Gᵀ τ.
         """
-        x = np.asarray(qpos, dtype=float)[self._driver_qpos]
+        x = np.asarray(qpos, dtype=float)[..., self._driver_qpos]
         c = self.coefficients
         slope = c[:, 1] + x * (2 * c[:, 2] + x * (3 * c[:, 3] + x * 4 * c[:, 4]))
-        jac = np.zeros((self.nv, self.independent_dofs.size))
-        jac[self.independent_dofs, np.arange(self.independent_dofs.size)] = 1.0
-        jac[self._dependent_dof, self._driver_column] = slope
+        jac = np.zeros((*x.shape[:-1], self.nv, self.independent_dofs.size))
+        jac[..., self.independent_dofs, np.arange(self.independent_dofs.size)] = 1.0
+        jac[..., self._dependent_dof, self._driver_column] = slope
         return jac

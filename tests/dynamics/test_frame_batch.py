@@ -1,0 +1,134 @@
+"""The batched frames (`frame_batch.py`, `analyse_conditions`) against the frame-by-frame
+reference, exactly."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.dynamics.analysis import (
+    ConditionLoads,
+    FrameBuilder,
+    IdealTorque,
+    analyse_condition,
+    analyse_condition_frame_by_frame,
+    analyse_conditions,
+)
+from exosim.dynamics.frame_batch import evaluate_frames
+from exosim.dynamics.inverse import BodyWrench, dynamics_model, inverse_dynamics
+from exosim.dynamics.reaction import batch_pull_directions, path_pull_directions
+from exosim.dynamics.recruitment import RecruitmentSettings
+from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import read_mot
+
+TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
+FRAMES = slice(500, 540)  # arms rising
+FIELDS = ("activations", "reserves_Nm", "residual_Nm", "gh_N", "exo_torque_Nm", "flagged")
+
+
+@pytest.fixture(scope="module")
+def motion(human):
+    kinematics = kinematics_from_angles(human, read_mot(TRUTH))
+    return (
+        kinematics.qpos[FRAMES],
+        kinematics.qvel[FRAMES],
+        kinematics.qacc[FRAMES],
+        kinematics.times_s[FRAMES],
+    )
+
+
+def _wrenches(qpos: np.ndarray) -> tuple[BodyWrench, ...]:
+    rng = np.random.default_rng(3)
+    n = qpos.shape[0]
+    return tuple(
+        BodyWrench(body, rng.normal(0, 20, (n, 3)), rng.normal(0, 1, (n, 3)), qpos[:, :3] + up)
+        for body, up in (("humerus_r", 0.3), ("humerus_l", 0.3), ("sacrum", 0.0))
+    )
+
+
+def _assert_same(batched, reference):
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(batched, name), getattr(reference, name), name)
+    assert (batched.status == reference.status).all()
+
+
+@pytest.mark.parametrize("passive_forces", [False, True])
+@pytest.mark.parametrize("device", ["free", "ideal", "wrenches"])
+def test_batched_frames_equal_the_frame_by_frame_reference(human, motion, device, passive_forces):
+    settings = RecruitmentSettings(passive_forces=passive_forces)
+    loads = {
+        "free": {},
+        "ideal": {"ideal": IdealTorque(torque_Nm=lambda theta: 3.0 + 0.02 * theta)},
+        "wrenches": {"wrenches": _wrenches(motion[0])},
+    }[device]
+    reference = analyse_condition_frame_by_frame(human, *motion, settings=settings, **loads)
+    _assert_same(analyse_condition(human, *motion, settings=settings, **loads), reference)
+    # Runs that do not divide the trial carry each condition's warm start across them.
+    load = ConditionLoads(**loads)
+    (chunked,) = analyse_conditions(
+        human, *motion, settings=settings, loads=(load,), chunk_frames=7
+    )
+    _assert_same(chunked, reference)
+
+
+def test_conditions_sharing_the_frames_equal_each_alone(human, motion):
+    settings = RecruitmentSettings()
+    ideal = ConditionLoads(ideal=IdealTorque(torque_Nm=lambda theta: 0.05 * theta))
+    worn = ConditionLoads(wrenches=_wrenches(motion[0]))
+    together = analyse_conditions(
+        human, *motion, settings=settings, loads=(ConditionLoads(), ideal, worn), chunk_frames=16
+    )
+    for result, load in zip(together, (ConditionLoads(), ideal, worn), strict=True):
+        alone = analyse_condition(
+            human, *motion, settings=settings, wrenches=load.wrenches, ideal=load.ideal
+        )
+        _assert_same(result, alone)
+
+
+def test_the_inverse_dynamics_of_a_batch_is_mj_inverse_even_past_a_joint_limit(human, motion):
+    qpos, qvel, qacc, _ = (np.array(a) for a in motion)
+    model = dynamics_model(human)
+    elbow = model.joint("elbow_flexion_r")
+    qpos[3, model.jnt_qposadr[elbow.id]] = model.jnt_range[elbow.id][1] + 0.2
+    builder = FrameBuilder(human, model)
+    wrenches = _wrenches(qpos)
+    batch = evaluate_frames(builder, qpos, qvel, qacc, np.arange(qpos.shape[0]), ((), wrenches))
+    expected = inverse_dynamics(human, qpos, qvel, qacc, model=model)
+    np.testing.assert_array_equal(batch.inverse_N, expected)
+    np.testing.assert_array_equal(batch.device_N[0], 0.0)
+    helped = inverse_dynamics(human, qpos, qvel, qacc, wrenches=wrenches, model=model)
+    np.testing.assert_array_equal(batch.inverse_N - batch.device_N[1], helped)
+
+
+def test_batched_path_pulls_equal_each_frame_s(human, motion):
+    qpos = motion[0]
+    model = dynamics_model(human)
+    builder = FrameBuilder(human, model)
+    data = builder.data
+    buffers = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_fwdPosition(model, data)
+        tendons = builder.geometry.tendons
+        buffers.append(
+            (
+                data.wrap_obj.reshape(-1).copy(),
+                data.wrap_xpos.reshape(-1, 3).copy(),
+                data.ten_wrapadr[tendons].copy(),
+                data.ten_wrapnum[tendons].copy(),
+                [path_pull_directions(builder.geometry, data, arm.inside) for arm in builder.arms],
+            )
+        )
+    obj, xpos, adr, num, expected = (list(column) for column in zip(*buffers, strict=True))
+    insides = [arm.inside for arm in builder.arms]
+    pulls = batch_pull_directions(
+        builder.geometry, np.array(obj), np.array(xpos), np.array(adr), np.array(num), insides
+    )
+    np.testing.assert_array_equal(pulls, np.array(expected))
+
+
+def test_the_coupling_jacobian_of_many_poses_stacks_each_pose_s(human, motion):
+    qpos = motion[0]
+    stacked = human.coupling.jacobian(qpos)
+    np.testing.assert_array_equal(stacked, [human.coupling.jacobian(q) for q in qpos])
