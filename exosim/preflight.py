@@ -64,6 +64,6 @@ def check_window(
     start, end = window_s
     if not ((times >= start) & (times <= end)).any():
         raise TrialError(
-            f"The window {start:g}–{end:g} s holds no frame of {Path(path).name}, which runs "
-            f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
+            f"The window {start:g}–{end:g} s holds no frame of the trial {Path(path).name}, which "
+            f"runs {times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
         )

@@ -86,7 +86,10 @@ TRIAL_CASES = {
     "rerun under a file": (["--rerun", "{tmp}/afile/r.rrd"], "afile is a file, not a folder"),
     "bc negative": (["--bc-mm", "-5"], "B_c = -5 mm is outside the device's range 20–50 mm"),
     "ba too long": (["--ba-mm", "250"], "B_a = 250 mm is outside the device's range"),
-    "window outside": (["--window-s", "30", "40"], "holds no frame of overhead_screwing_truth"),
+    "window outside": (
+        ["--window-s", "30", "40"],
+        "holds no frame of the trial overhead_screwing_truth",
+    ),
     "profile a_Nm text": (
         ["--support-mode", "ideal", "--support-profile", "{profile:a_text}"],
         "a_Nm of term 1 of the support profile must be a number, not 'five'.",

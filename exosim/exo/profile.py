@@ -205,10 +205,14 @@ def read_gauss5(path: str | os.PathLike[str]) -> Gauss5:
     except OSError as exc:
         raise SettingError(f"Cannot read the support profile {path}: {exc.strerror}.") from None
     except (ValueError, UnicodeDecodeError) as exc:
-        raise SettingError(f"The support profile {path} is not JSON ({exc}); {advice}.") from None
+        raise SettingError(
+            f"Cannot read the support profile {path}: it is not JSON ({exc}); {advice}."
+        ) from None
     entry = data[0] if isinstance(data, list) and data else data
     if not isinstance(entry, dict) or "terms" not in entry:
-        raise SettingError(f"The support profile {path} has no 'terms' list; {advice}.")
+        raise SettingError(
+            f"Cannot read the support profile {path}: it has no 'terms' list; {advice}."
+        )
     try:
         return Gauss5.from_terms(entry["terms"])
     except SettingError as exc:
