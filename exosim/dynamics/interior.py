@@ -17,7 +17,10 @@ one symmetric positive definite system with one unknown per equation and per fac
 where D is the objective's curvature plus the bounds' barrier terms and s, y the
 facets' slacks and multipliers. E is positive on every row (the reserves' curvature
 on the equations, the slacks on the facets), so the system is never singular,
-whatever the muscles do. Facets are scaled to unit row norm.
+whatever the muscles do (where rounding leaves it indefinite near a Σa³ solution, its
+diagonal is shifted by at most 1e-8 of its largest entry). Facets are scaled to unit
+row norm; primal and dual step lengths are taken apart; the stopping tests scale with
+the multipliers' size.
 """
 
 from __future__ import annotations
@@ -99,8 +102,8 @@ def solve_interior(
         if (
             np.abs(r_eq).max() <= tolerance * scale
             and (n_c == 0 or np.abs(r_facet).max() <= 1e-9 * scale)
-            and np.abs(r_dual).max() <= 1e-9 * dual_scale
-            and mu <= 1e-11
+            and np.abs(r_dual).max() <= 1e-9 * max(dual_scale, float(np.abs(rows.T @ z).max()))
+            and mu <= 1e-11 * max(1.0, float(np.abs(z).max()))
         ):
             converged = True
             iteration -= 1
@@ -109,9 +112,8 @@ def solve_interior(
         extra = np.concatenate([np.full(k, reserve_curvature), s / y])
         system = (rows / diagonal) @ rows.T
         system[np.diag_indices_from(system)] += extra
-        try:
-            factor = np.linalg.cholesky(system)
-        except np.linalg.LinAlgError:
+        factor = _cholesky(system)
+        if factor is None:
             break
 
         point = (a, up, s, y, z_low, z_up)
@@ -121,8 +123,8 @@ def solve_interior(
             return _direction(*_args, rho_low, rho_up, rho_s)
 
         affine = direction(-z_low * a, -z_up * up, -y * s)
-        alpha = _step_length(a, up, s, z_low, z_up, y, affine)
         da, dz, dzl, dzu, ds = affine
+        alpha = _step_length(((a, da), (up, -da), (s, ds), (z_low, dzl), (z_up, dzu), (y, dz[k:])))
         mu_affine = (
             (z_low + alpha * dzl) @ (a + alpha * da)
             + (z_up + alpha * dzu) @ (up - alpha * da)
@@ -135,13 +137,15 @@ def solve_interior(
             target_mu - z_up * up + dzu * da,
             target_mu - y * s - dz[k:] * ds,
         )
-        alpha = _step_length(a, up, s, z_low, z_up, y, step)
         da, dz, dzl, dzu, ds = step
-        a, up = a + alpha * da, up - alpha * da
-        lam = lam + alpha * dz[:k]
-        y = y + alpha * dz[k:]
-        s = s + alpha * ds
-        z_low, z_up = z_low + alpha * dzl, z_up + alpha * dzu
+        # Primal and dual step lengths apart: with one common step, a multiplier
+        # racing to its bound held the primal back and the complementarity stalled
+        # (multipliers of ~1e4 where reserves and the facets fight).
+        primal = _step_length(((a, da), (up, -da), (s, ds)))
+        dual = _step_length(((z_low, dzl), (z_up, dzu), (y, dz[k:])))
+        a, up, s = a + primal * da, up - primal * da, s + primal * ds
+        lam, y = lam + dual * dz[:k], y + dual * dz[k:]
+        z_low, z_up = z_low + dual * dzl, z_up + dual * dzu
     return InteriorResult(
         activations=np.clip(a, 0.0, 1.0),
         dual=lam,
@@ -149,6 +153,19 @@ def solve_interior(
         converged=converged,
         iterations=iteration,
     )
+
+
+def _cholesky(system: np.ndarray) -> np.ndarray | None:
+    """The Cholesky factor of the positive definite `system`, its diagonal shifted by up
+    to 1e-8 of its largest entry where rounding has left it numerically indefinite
+    (near the solution, muscles at a ≈ 0 under Σa³ have almost no curvature)."""
+    largest = float(np.abs(np.diag(system)).max())
+    for shift in (0.0, 1e-14, 1e-12, 1e-10, 1e-8):
+        try:
+            return np.linalg.cholesky(system + shift * largest * np.eye(system.shape[0]))
+        except np.linalg.LinAlgError:
+            continue
+    return None
 
 
 def _direction(rows, factor, diagonal, point, residuals, rho_low, rho_up, rho_s):
@@ -164,18 +181,9 @@ def _direction(rows, factor, diagonal, point, residuals, rho_low, rho_up, rho_s)
     return da, dz, (rho_low - z_low * da) / a, (rho_up + z_up * da) / up, (rho_s - s * dz[k:]) / y
 
 
-def _step_length(a, up, s, z_low, z_up, y, step) -> float:
-    """The largest step ≤ 1 that keeps every bound's slack and multiplier positive."""
-    da, dz, dzl, dzu, ds = step
-    k = dz.size - y.size
-    pairs = (
-        (a, da),
-        (up, -da),
-        (s, ds),
-        (z_low, dzl),
-        (z_up, dzu),
-        (y, dz[k:]),
-    )
+def _step_length(pairs) -> float:
+    """The largest step ≤ 1 along each (value, change) pair that keeps every value positive,
+    times the step-to-boundary factor."""
     alpha = 1.0
     for value, change in pairs:
         shrinking = change < 0.0

@@ -348,10 +348,16 @@ class _DualNewton:
         return hessian
 
     def maximise(self, z: np.ndarray) -> tuple[np.ndarray, int, bool]:
-        tolerance = self.settings.tolerance_Nm * max(1.0, float(np.abs(self.rhs).max()))
+        # Each block to its own scale: the equations [N·m] to the target's, the held
+        # facets [N] to their limits' (a common scale let the facets' hundreds of N
+        # loosen the equations a hundredfold).
+        k, base = self.k, self.settings.tolerance_Nm
+        tolerance = np.empty(self.rhs.size)
+        tolerance[:k] = base * max(1.0, float(np.abs(self.rhs[:k]).max(initial=0.0)))
+        tolerance[k:] = base * max(1.0, float(np.abs(self.rhs[k:]).max(initial=0.0)))
         value, g, a = self._evaluate(z)
         for iteration in range(1, self.settings.max_iterations + 1):
-            if np.abs(g).max() < tolerance:
+            if (np.abs(g) < tolerance).all():
                 return z, iteration - 1, True
             step = np.linalg.solve(self.curvature(z, a), g)
             t, slope = 1.0, float(g @ step)
@@ -364,7 +370,7 @@ class _DualNewton:
                 if t < 1e-10:  # no ascent along the step: the system is singular
                     return z, iteration, False
             z, value, g, a = candidate, candidate_value, candidate_g, candidate_a
-        return z, self.settings.max_iterations, bool(np.abs(g).max() < tolerance)
+        return z, self.settings.max_iterations, bool((np.abs(g) < tolerance).all())
 
 
 def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> FrameSolution:
@@ -392,7 +398,7 @@ def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> Frame
     )
     if result.status != 0:
         return _failed(problem, int(result.nit))
-    a = result.x[:m]
+    a = np.clip(result.x[:m], 0.0, 1.0)  # HiGHS keeps bounds only to its tolerance
     reserves = r * (result.x[m + 1 : m + 1 + k] - result.x[m + 1 + k :])
     residual = problem.gain @ a + reserves - problem.target
     return FrameSolution(

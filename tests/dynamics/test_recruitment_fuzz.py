@@ -1,0 +1,132 @@
+"""Static optimisation on random frames of the whole model: every frame solved, checked.
+
+1000 poses drawn over every independent hinge's whole range (both arms, the lumbar
+joint), with random velocities, accelerations and support torques, give 2000 arm
+problems, each solved by every criterion with and without the stability constraint.
+Every frame must end CONVERGED or FALLBACK and hold its equations, bounds and facets
+to the solver's tolerances; a sample is solved again by Clarabel (through cvxpy), an
+independent conic solver, and the optima must agree.
+
+This found two faults, fixed: the dual Newton method took its tolerance from the
+facets' limits (hundreds of N) as well as the equations' target, so "converged"
+frames missed the equations by up to 80 times their tolerance; and the interior
+point stalled (MAX_ITERATIONS, cost up to 0.5 % above the optimum) where reserves
+and facets fight with multipliers of ~1e4, or stopped on a numerically indefinite
+system near a Σa³ solution.
+"""
+
+import cvxpy as cp
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
+from exosim.dynamics.recruitment import (
+    Criterion,
+    FrameProblem,
+    RecruitmentSettings,
+    SolveStatus,
+    solve_frame,
+)
+
+N_POSES = 1000
+CHECKED_BY_CLARABEL = 25  # problems per setting
+SPEED_RAD_S = 4.0  # velocities uniform in ±4 rad/s on every independent hinge
+ACCELERATION_RAD_S2 = 40.0
+SUPPORT_NM = 10.0  # support torque uniform in ±10 N·m about each shoulder's elevation
+
+
+@pytest.fixture(scope="module")
+def random_problems(human) -> list[FrameProblem]:
+    """Both arms' problems at `N_POSES` random states (seeded)."""
+    model = human.model
+    rng = np.random.default_rng(20240613)
+    independent = list(human.coupling.independent_dofs)
+    hinges = [
+        d for d in independent if model.jnt_type[model.dof_jntid[d]] == mujoco.mjtJoint.mjJNT_HINGE
+    ]
+    qpos = np.tile(model.qpos0, (N_POSES, 1))
+    for dof in hinges:
+        joint = model.dof_jntid[dof]
+        low, high = model.jnt_range[joint] if model.jnt_limited[joint] else (-np.pi, np.pi)
+        qpos[:, model.jnt_qposadr[joint]] = rng.uniform(low, high, N_POSES)
+    qpos = human.coupling.apply(qpos)
+    columns = [independent.index(d) for d in hinges]
+    speed = np.zeros((N_POSES, len(independent)))
+    acceleration = np.zeros((N_POSES, len(independent)))
+    speed[:, columns] = rng.uniform(-SPEED_RAD_S, SPEED_RAD_S, (N_POSES, len(columns)))
+    acceleration[:, columns] = rng.uniform(
+        -ACCELERATION_RAD_S2, ACCELERATION_RAD_S2, (N_POSES, len(columns))
+    )
+    jacobians = np.array([human.coupling.jacobian(q) for q in qpos])  # (n, nv, n_ind)
+    qvel = np.einsum("nij,nj->ni", jacobians, speed)
+    qacc = np.einsum("nij,nj->ni", jacobians, acceleration)
+    model_id = dynamics_model(human)
+    needed = inverse_dynamics(human, qpos, qvel, qacc, model=model_id)
+    builder = FrameBuilder(human, model_id)
+    support = rng.uniform(-SUPPORT_NM, SUPPORT_NM, (N_POSES, len(builder.arms)))
+    problems = []
+    for frame in range(N_POSES):
+        asked = needed[frame].copy()
+        for i, arm in enumerate(builder.arms):
+            asked[arm.elevation_row] -= support[frame, i]
+        state = (qpos[frame], qvel[frame], qacc[frame])
+        problems += [arm.problem for arm in builder.arm_frames(state, asked, frame)]
+    return problems
+
+
+def _clarabel_cost(problem: FrameProblem, settings: RecruitmentSettings) -> float:
+    """The optimum's cost by Clarabel, for the criterion's objective."""
+    k, m = problem.gain.shape
+    a, x = cp.Variable(m), cp.Variable(k)
+    constraints = [problem.gain @ a + settings.reserve_Nm * x == problem.target, a >= 0, a <= 1]
+    if settings.stability:
+        constraints.append(problem.stability[0] @ a <= problem.stability[1])
+    if settings.criterion is Criterion.MINMAX:
+        cost = cp.max(a) + settings.reserve_weight * cp.norm1(x)
+    else:
+        power = 3 if settings.criterion is Criterion.POLY3 else 2
+        cost = cp.sum(cp.power(a, power)) + settings.reserve_weight * cp.sum_squares(x)
+    optimum = cp.Problem(cp.Minimize(cost), constraints)
+    optimum.solve(solver=cp.CLARABEL)
+    return float(optimum.value)
+
+
+def _cost(solution, settings: RecruitmentSettings) -> float:
+    x = solution.reserves_Nm / settings.reserve_Nm
+    if settings.criterion is Criterion.MINMAX:
+        return float(solution.activations.max() + settings.reserve_weight * np.abs(x).sum())
+    power = 3 if settings.criterion is Criterion.POLY3 else 2
+    return float(np.sum(solution.activations**power) + settings.reserve_weight * x @ x)
+
+
+@pytest.mark.parametrize("stability", [True, False], ids=["stability", "no_stability"])
+@pytest.mark.parametrize("criterion", list(Criterion), ids=lambda c: c.value)
+def test_every_random_frame_is_solved_and_holds_its_equations(
+    random_problems, criterion, stability
+):
+    settings = RecruitmentSettings(criterion=criterion, stability=stability)
+    assert len(random_problems) == 2 * N_POSES
+    checked = set(np.linspace(0, len(random_problems) - 1, CHECKED_BY_CLARABEL, dtype=int))
+    reserves_used = 0
+    for n, problem in enumerate(random_problems):
+        solution = solve_frame(problem, settings)
+        assert isinstance(solution.status, SolveStatus)
+        assert solution.status in (SolveStatus.CONVERGED, SolveStatus.FALLBACK), n
+        a = solution.activations
+        assert ((a >= 0.0) & (a <= 1.0)).all(), n
+        equations = problem.gain @ a + solution.reserves_Nm - problem.target
+        tolerance = settings.tolerance_Nm * max(1.0, float(np.abs(problem.target).max()))
+        assert np.abs(equations).max() <= tolerance, n
+        assert solution.residual_Nm == pytest.approx(np.abs(equations).max(), rel=1e-6, abs=1e-12)
+        if stability:
+            facets, limits = problem.stability
+            assert (facets @ a - limits).max() <= 1e-6 * max(1.0, np.abs(limits).max()), n
+        reserves_used += np.abs(solution.reserves_Nm).max() > 0.1
+        if n in checked:
+            optimum = _clarabel_cost(problem, settings)
+            # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
+            assert _cost(solution, settings) == pytest.approx(optimum, rel=1e-6, abs=1e-8), n
+    # The draws reach the muscles' limits: many frames lean on the reserves.
+    assert reserves_used > 0.1 * len(random_problems)
