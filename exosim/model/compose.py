@@ -838,7 +838,11 @@ def _frame(
 
 
 def solve_frames(
-    composed: ComposedModel, human_qpos: npt.ArrayLike, *, warm_start: bool = True
+    composed: ComposedModel,
+    human_qpos: npt.ArrayLike,
+    *,
+    warm_start: bool = True,
+    reuse_stiffness: bool = True,
 ) -> Trajectory:
     """The device's static equilibrium at each human pose, in order.
 
@@ -852,6 +856,10 @@ def solve_frames(
         composed: the human wearing the device.
         human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
         warm_start: start each frame from the last.
+        reuse_stiffness: a warm-started frame's Newton steps start from the last
+            frame's stiffness, secant-updated (`solve_statics`), instead of finite
+            differences at every step: the same tolerances, about a tenth of the
+            model evaluations.
 
     Raises:
         SettingError: the poses have the wrong shape or are not finite.
@@ -869,6 +877,7 @@ def solve_frames(
     poses = composed.coupling.apply(poses)
     problem = _ComposedProblem(composed)
     frames: list[FrameEquilibrium] = []
+    stiffness = None  # the last frame's, to start the next from
     for pose in poses:
         started = time.perf_counter()
         starts = []
@@ -878,9 +887,11 @@ def solve_frames(
         starts.append(None)
         for start in starts:
             q, multipliers, active = start if start is not None else _guess(composed, problem, pose)
-            solution = solve_statics(problem, q, multipliers, active)
+            warm = stiffness if start is not None and reuse_stiffness else None
+            solution = solve_statics(problem, q, multipliers, active, stiffness=warm)
             if solution.status.converged:
                 break
+        stiffness = solution.stiffness
         frames.append(_frame(composed, problem, solution, time.perf_counter() - started))
     return Trajectory(tuple(frames))
 

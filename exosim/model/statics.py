@@ -41,6 +41,8 @@ __all__ = [
 ]
 
 _FD_STEP = 1e-7  # finite-difference step of the stiffness [rad or m]
+_STALE_MERIT_RATIO = 1e-2  # chosen: a secant step that leaves more of the merit refreshes
+_SECANT_MAX_STEP = 0.02  # chosen: a longer step [rad or m] is taken with a fresh stiffness
 _SPRUNG_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
@@ -103,12 +105,14 @@ class StaticsProblem(Protocol):
 
 @dataclasses.dataclass(frozen=True)
 class StaticsSolution:
-    """Configuration, multipliers (m,), active set (m,) and status of a static solve."""
+    """Configuration, multipliers (m,), active set (m,) and status of a static solve, and
+    the last stiffness (n, n) it used, to start a neighbouring solve from."""
 
     qpos: np.ndarray
     multipliers: np.ndarray
     active: np.ndarray
     status: StaticsStatus
+    stiffness: np.ndarray | None = None
 
 
 def _moved(model: mujoco.MjModel, qpos: np.ndarray, dofs: np.ndarray, step: np.ndarray):
@@ -129,6 +133,7 @@ def solve_statics(
     closure_tol: float = 1e-10,
     max_iterations: int = 40,
     max_step: float = 0.2,
+    stiffness: np.ndarray | None = None,
 ) -> StaticsSolution:
     """Static equilibrium with rigid closures: Newton on the KKT system.
 
@@ -138,6 +143,15 @@ def solve_statics(
     one-sided constraint is released when its multiplier turns negative (the cable
     would push) and taken up when its residual turns positive (the cable would be
     longer than L_c), and the solve repeats.
+
+    Given a `stiffness` (a neighbouring solve's, e.g. the previous frame's), the
+    steps use it instead, corrected after each step by Broyden's secant update, and
+    it is recomputed by finite differences when a step stops reducing the residual
+    tenfold (`_STALE_MERIT_RATIO`) or would move a coordinate more than
+    `_SECANT_MAX_STEP` (far from the solution the steps are Newton's own, so that a
+    distant start reaches the equilibrium Newton's method reaches): a step near the
+    solution costs one evaluation of the problem instead of n + 1. The solution meets
+    the same tolerances.
 
     Args:
         problem: model, solved coordinates, and evaluation.
@@ -161,8 +175,8 @@ def solve_statics(
     total = 0
     status = StaticsStatus(False, 0, math.inf, math.inf, "no iteration")
     for _ in range(4):  # active-set passes
-        q, lam, status, steps = _newton(
-            problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step
+        q, lam, status, steps, stiffness = _newton(
+            problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step, stiffness
         )
         total += steps
         if not status.converged:
@@ -178,11 +192,29 @@ def solve_statics(
         status = dataclasses.replace(
             status, converged=False, message="the cable kept switching between taut and slack"
         )
-    return StaticsSolution(q, lam, active, dataclasses.replace(status, iterations=total))
+    status = dataclasses.replace(status, iterations=total)
+    return StaticsSolution(q, lam, active, status, stiffness)
 
 
-def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step):
+def _stiffness(problem, q, r1, residual, n) -> np.ndarray:
+    """(n, n) ∂r1/∂q by forward differences, the multipliers held."""
     model, dofs = problem.model, np.asarray(problem.dofs)
+    stiffness = np.empty((n, n))
+    for j in range(n):
+        step = np.zeros(n)
+        step[j] = _FD_STEP
+        stiffness[:, j] = (residual(problem.evaluate(_moved(model, q, dofs, step))) - r1) / _FD_STEP
+    return stiffness
+
+
+def _newton(
+    problem, q, lam, active, n, force_tol, closure_tol, max_iterations, max_step, stiffness
+):
+    """Newton's method (stiffness None: recomputed every step) or the secant-updated one
+    from a given stiffness; returns the stiffness last used."""
+    model, dofs = problem.model, np.asarray(problem.dofs)
+    secant = stiffness is not None
+    fresh, refresh = False, not secant
     rows_on = np.flatnonzero(active)
     length_scale = 1e-3  # a closure error of 1 mm weighs like 1 N of force residual
 
@@ -203,15 +235,12 @@ def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, 
         if res < force_tol and viol < closure_tol:
             lam = lam.copy()
             lam[rows_on] = lam_on
-            return q, lam, StaticsStatus(True, iteration, res, viol), iteration
+            return q, lam, StaticsStatus(True, iteration, res, viol), iteration, stiffness
         if iteration == max_iterations:
             break
-        stiffness = np.empty((n, n))
-        for j in range(n):
-            step = np.zeros(n)
-            step[j] = _FD_STEP
-            r1_j, _ = residual(problem.evaluate(_moved(model, q, dofs, step)), lam_on)
-            stiffness[:, j] = (r1_j - r1) / _FD_STEP
+        if refresh or not secant:
+            stiffness = _stiffness(problem, q, r1, lambda rows, on=lam_on: residual(rows, on)[0], n)
+            fresh, refresh = True, False
         m = rows_on.size
         kkt = np.zeros((n + m, n + m))
         kkt[:n, :n] = stiffness
@@ -223,9 +252,12 @@ def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, 
         except np.linalg.LinAlgError:
             delta = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
         dq, dlam = delta[:n], delta[n:]
+        if not fresh and float(np.max(np.abs(dq), initial=0.0)) > _SECANT_MAX_STEP:
+            refresh = True  # far from the solution: Newton's own steps find the same one
+            continue
         alpha = min(1.0, max_step / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
         current = merit(r1, r2)
-        for _ in range(30):
+        for _ in range(30 if fresh else 2):  # a stale stiffness is refreshed, not searched
             q_try = _moved(model, q, dofs, alpha * dq)
             rows_try = problem.evaluate(q_try)
             r1_try, r2_try = residual(rows_try, lam_on + alpha * dlam)
@@ -233,7 +265,17 @@ def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, 
                 break
             alpha /= 2
         else:
-            break
+            if fresh:
+                break
+            refresh = True  # this point again, with the stiffness recomputed
+            continue
+        if secant:  # Broyden: the stiffness maps this step to the change of r1 it made
+            lam_try = lam_on + alpha * dlam
+            step = alpha * dq
+            change = r1_try - (rows.force + rows.force_jacobian[rows_on].T @ lam_try)
+            stiffness = stiffness + np.outer(change - stiffness @ step, step) / (step @ step)
+            fresh = False
+            refresh = merit(r1_try, r2_try) > _STALE_MERIT_RATIO * current
         q, lam_on, rows, r1, r2 = q_try, lam_on + alpha * dlam, rows_try, r1_try, r2_try
     lam = lam.copy()
     lam[rows_on] = lam_on
@@ -243,7 +285,7 @@ def _newton(problem, q, lam, active, n, force_tol, closure_tol, max_iterations, 
         f"no static equilibrium after {iteration} Newton steps (force residual {res:.1e}, "
         f"closure violation {viol:.1e})"
     )
-    return q, lam, StaticsStatus(False, iteration, res, viol, message), iteration
+    return q, lam, StaticsStatus(False, iteration, res, viol, message), iteration, stiffness
 
 
 def joint_springs(model: mujoco.MjModel, dofs: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:

@@ -355,3 +355,20 @@ def test_export_writes_one_mjcf_that_reloads(human_spec, tmp_path):
     assert gauss5.data.size == 15
     with pytest.raises(ModelError, match=r"does not end in \.xml"):
         export_composed(tmp_path / "exo.txt")
+
+
+@pytest.mark.parametrize("mode", ["mechanism", "profile"])
+def test_the_last_frame_s_stiffness_gives_newton_s_equilibria(mode, mechanism, profile):
+    # Flexion in 1° steps, as a 100 Hz trial moves: the secant-updated stiffness carried
+    # from frame to frame meets the same tolerances as finite differences at every step.
+    composed = {"mechanism": mechanism, "profile": profile}[mode][0]
+    angles = np.arange(150.0, 129.9, -1.0)
+    poses = np.array([flexion_pose(composed.model, a)[: composed.human_nq] for a in angles])
+    secant = solve_frames(composed, poses)
+    newton = solve_frames(composed, poses, reuse_stiffness=False)
+    assert not secant.flagged.any()
+    np.testing.assert_allclose(secant.cuff_wrench, newton.cuff_wrench, atol=1e-6)
+    np.testing.assert_allclose(secant.belt_wrench, newton.belt_wrench, atol=1e-6)
+    np.testing.assert_allclose(
+        secant.column("device_qpos"), newton.column("device_qpos"), atol=1e-8
+    )

@@ -230,6 +230,20 @@ def test_taut_rope_matches_the_closed_form():
     assert solution.multipliers[0] == pytest.approx(tension, rel=1e-9)
 
 
+@pytest.mark.parametrize("stiffness", [0.5, 40.0, 400.0])
+def test_a_given_stiffness_reaches_the_closed_form_too(stiffness):
+    # A neighbouring solve's stiffness (here a wrong one, the spring's is 40 N·m/rad)
+    # is secant-updated or recomputed: the same equilibrium to the same tolerance.
+    problem = RopeProblem(0.3)
+    newton = solve_statics(problem, np.zeros(1), np.zeros(1), np.array([True]))
+    given = solve_statics(
+        problem, np.zeros(1), np.zeros(1), np.array([True]), stiffness=np.array([[stiffness]])
+    )
+    assert given.status.converged
+    assert given.qpos[0] == pytest.approx(newton.qpos[0], abs=1e-12)
+    assert given.multipliers[0] == pytest.approx(newton.multipliers[0], rel=1e-9)
+
+
 def test_slack_rope_does_not_push():
     # A rope longer than the tip-to-anchor distance at rest carries nothing: the solver
     # starts with it taut, finds it would push, and releases it.
