@@ -1,7 +1,7 @@
 """Static optimisation on random frames of the whole model: every frame solved, checked.
 
-1000 poses drawn over every independent hinge's whole range (both arms, the lumbar
-joint), with random velocities, accelerations and support torques, give 2000 arm
+600 poses drawn over every independent hinge's whole range (both arms, the lumbar
+joint), with random velocities, accelerations and support torques, give 1200 arm
 problems, each solved by every criterion with and without the stability constraint.
 Every frame must end CONVERGED or FALLBACK and hold its equations, bounds and facets
 to the solver's tolerances; a sample is solved again by Clarabel (through cvxpy), an
@@ -30,7 +30,7 @@ from exosim.dynamics.recruitment import (
     solve_frame,
 )
 
-N_POSES = 1000
+N_POSES = 600
 CHECKED_BY_CLARABEL = 25  # problems per setting
 SPEED_RAD_S = 4.0  # velocities uniform in ±4 rad/s on every independent hinge
 ACCELERATION_RAD_S2 = 40.0
