@@ -9,7 +9,7 @@ independent conic solver, and the optima must agree.
 
 This found two faults, fixed: the dual Newton method took its tolerance from the
 facets' limits (hundreds of N) as well as the equations' target, so "converged"
-frames missed the equations by up to 80 times their tolerance; and the interior
+frames missed the equations by up to 46 times their tolerance; and the interior
 point stalled (MAX_ITERATIONS, cost up to 0.5 % above the optimum) where reserves
 and facets fight with multipliers of ~1e4, or stopped on a numerically indefinite
 system near a Σa³ solution.
