@@ -259,23 +259,22 @@ def read_mot(
     columns = names_text.split()
     if not columns or columns[0].lower() != "time":
         raise TrialError(f"{file}, line {names_line}: the first column must be 'time'.")
-    rows = []
-    for number, line in body[1:]:
+    table = np.empty((len(body) - 1, len(columns)))  # filled row by row: no list per value
+    for row, (number, line) in enumerate(body[1:]):
         fields = line.split()
         if len(fields) != len(columns):
             raise TrialError(
                 f"{file}, line {number}: {len(fields)} values for {len(columns)} columns."
             )
-        rows.append([_number(field, f"{file}, line {number}") for field in fields])
+        table[row] = [_number(field, f"{file}, line {number}") for field in fields]
     if "ncolumns" in header and int(_number(header["ncolumns"], f"{file} (nColumns)")) != len(
         columns
     ):
         raise TrialError(
             f"{file}: nColumns={header['ncolumns']} but line {names_line} has {len(columns)}."
         )
-    if "nrows" in header and int(_number(header["nrows"], f"{file} (nRows)")) != len(rows):
-        raise TrialError(f"{file}: nRows={header['nrows']} but the table has {len(rows)} rows.")
-    table = np.array(rows, dtype=float).reshape(len(rows), len(columns))
+    if "nrows" in header and int(_number(header["nrows"], f"{file} (nRows)")) != len(table):
+        raise TrialError(f"{file}: nRows={header['nrows']} but the table has {len(table)} rows.")
     names = tuple(columns[1:])
     values = table[:, 1:]
     if in_degrees == "yes":
