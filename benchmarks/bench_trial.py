@@ -1,11 +1,17 @@
 """Throughput of the Free-vs-Exo comparison, stage by stage, on the bundled trial.
 
-The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core:
-inverse kinematics, inverse dynamics, the per-frame problem assembly (MuJoCo's
-position, velocity and actuation stages, the tendon-path pulls on the humerus and
-the reaction's affine form), static optimisation (poly3, with and without the
-stability constraint), the worn device's per-frame equilibrium, and the whole
-comparison (IK once, Free and Exo) with the ideal and the worn (profile) device.
+The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core. The
+floor F is one `mj_inverse` of the bilateral model at the trial's states, measured in
+the same run; every stage's cost per frame is given in µs and as a multiple of F:
+inverse kinematics; inverse dynamics frame by frame (the reference); the batched
+pass (`exosim.dynamics.frame_batch`: one MuJoCo pass per frame giving the inverse
+dynamics, and both arms' problems and reactions assembled over runs of frames) against
+the frame-by-frame assembly it replaces; static optimisation (poly3, with and without
+the stability constraint, both arms); the worn device's equilibrium (profile and
+mechanism modes, the last frame's stiffness reused, and Newton's method with finite
+differences at every step); and the whole comparison (IK once, Free and Exo) in the
+ideal and the worn (profile) mode, their ratio, and the rate per condition-frame
+against OpenSim 4.6's StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine).
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py)
 """
@@ -15,7 +21,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import mujoco
+import numpy as np
+
 from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
 from exosim.exo.skelex import DeviceSetting
@@ -23,15 +33,32 @@ from exosim.mocap import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model import load_human
 from exosim.model.compose import ComposeOptions, build_composed, solve_frames
+from exosim.model.device import DeviceOptions
+from exosim.model.device import SupportMode as DeviceMode
 from exosim.pipeline import SupportMode, TrialSettings, compare
 
 TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
+OPENSIM_FRAMES_PER_S = 4.35  # StaticOptimization on MoBL-ARMS, this machine (README)
+DEVICE_FRAMES = 400
 
 
 def timed(function, *args, **kwargs):
     start = time.perf_counter()
     result = function(*args, **kwargs)
     return result, time.perf_counter() - start
+
+
+def floor_us(model: mujoco.MjModel, qpos, qvel, qacc, repeats: int = 3) -> float:
+    """F: one mj_inverse at the trial's states, best of `repeats` passes [µs]."""
+    data = mujoco.MjData(model)
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for i in range(qpos.shape[0]):
+            data.qpos[:], data.qvel[:], data.qacc[:] = qpos[i], qvel[i], qacc[i]
+            mujoco.mj_inverse(model, data)
+        best = min(best, time.perf_counter() - start)
+    return best / qpos.shape[0] * 1e6
 
 
 def main() -> None:
@@ -41,18 +68,31 @@ def main() -> None:
     kinematics, ik_s = timed(kinematics_from_markers, human, trial)
     model = dynamics_model(human)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc)
+    F = floor_us(model, *motion)
+
+    def row(label: str, seconds: float, frames: int = n) -> None:
+        us = seconds / frames * 1e6
+        print(f"{label:46s} {frames / seconds:8.0f} frames/s {us:9.1f} us {us / F:7.2f} F")
+
+    print(f"trial: {n} frames, 2 arms, {model.nu} muscles, one core")
+    print(f"floor F = one mj_inverse:                      {F:.1f} us")
+    row("inverse kinematics", ik_s)
     needed, id_s = timed(inverse_dynamics, human, *motion, model=model)
+    row("inverse dynamics, frame by frame (reference)", id_s)
     builder = FrameBuilder(human, model)
     start = time.perf_counter()
     problems = [
         builder.arm_frames((motion[0][i], motion[1][i], motion[2][i]), needed[i], i)
         for i in range(n)
     ]
-    build_s = time.perf_counter() - start
-    print(f"trial: {n} frames, 2 arms, {model.nu} muscles")
-    print(f"inverse kinematics:            {n / ik_s:8.0f} frames/s")
-    print(f"inverse dynamics:              {n / id_s:8.0f} frames/s")
-    print(f"problem assembly + reaction:   {n / build_s:8.0f} frames/s")
+    row("problem assembly + reaction, frame by frame", time.perf_counter() - start)
+    start = time.perf_counter()
+    for first in range(0, n, CHUNK_FRAMES):
+        frames = np.arange(first, min(n, first + CHUNK_FRAMES))
+        batch = evaluate_frames(builder, *motion, frames, ((),))
+        for i, arm in enumerate(builder.arms):
+            arm_batch(batch, arm, i, batch.inverse_N, 0)
+    row("batched: inverse dynamics + assembly + reaction", time.perf_counter() - start)
     for stability in (True, False):
         settings = RecruitmentSettings(stability=stability)
         warm = [(None, ()), (None, ())]
@@ -63,18 +103,35 @@ def main() -> None:
                     arm.problem, settings, warm_dual=warm[side][0], warm_active=warm[side][1]
                 )
                 warm[side] = (solution.dual, solution.active)
-        so_s = time.perf_counter() - start
         label = "with" if stability else "without"
-        print(f"static optimisation, poly3, {label:7s} stability: {n / so_s:6.0f} frames/s")
-    composed, build_s = timed(
-        build_composed, DeviceSetting.from_mm(35.0, 160.0), ComposeOptions(human=human.options)
+        row(f"static optimisation, both arms, {label} stability", time.perf_counter() - start)
+    poses = kinematics.qpos[:DEVICE_FRAMES]
+    for mode in (DeviceMode.PROFILE, DeviceMode.MECHANISM):
+        options = ComposeOptions(human=human.options, device=DeviceOptions(support_mode=mode))
+        composed, build_s = timed(build_composed, DeviceSetting.from_mm(35.0, 160.0), options)
+        _, secant_s = timed(solve_frames, composed, poses)
+        _, newton_s = timed(solve_frames, composed, poses, reuse_stiffness=False)
+        print(f"worn device, {mode.value}: build {build_s:.1f} s")
+        row(f"  equilibrium, {mode.value}, stiffness reused", secant_s, DEVICE_FRAMES)
+        row(f"  equilibrium, {mode.value}, Newton (reference)", newton_s, DEVICE_FRAMES)
+    runs = [  # "warm": the process has built the human's spec (once, about 6 s) already
+        ("ideal", SupportMode.IDEAL),
+        ("profile", SupportMode.PROFILE),
+        ("profile, warm", SupportMode.PROFILE),
+    ]
+    whole = {}
+    for label, mode in runs:
+        settings = TrialSettings(support_mode=mode)
+        _, whole[label] = timed(compare, human, kinematics, "bench", settings)
+        row(f"Free + Exo after IK, {label}", whole[label])
+        print(f"whole comparison with IK, {label:13s} {whole[label] + ik_s:8.2f} s")
+    for label in ("profile", "profile, warm"):
+        print(f"{label} / ideal, Free + Exo after IK: {whole[label] / whole['ideal']:6.2f}")
+    per_condition_s = (ik_s + whole["ideal"]) / (2 * n)  # IK shared by both
+    print(
+        f"per condition-frame, ideal, IK shared:        {per_condition_s * 1e3:.3f} ms, "
+        f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
     )
-    _, equilibrium_s = timed(solve_frames, composed, kinematics.qpos[:400])
-    print(f"worn device: build {build_s:.1f} s, equilibrium {400 / equilibrium_s:6.0f} frames/s")
-    for mode in (SupportMode.IDEAL, SupportMode.PROFILE):
-        _, whole_s = timed(compare, human, kinematics, "bench", TrialSettings(support_mode=mode))
-        print(f"Free + Exo after IK, {mode.value:8s} {whole_s:8.2f} s")
-        print(f"whole comparison with IK, {mode.value:8s} {whole_s + ik_s:8.2f} s")
 
 
 if __name__ == "__main__":
