@@ -26,6 +26,7 @@ import numpy as np
 
 from exosim.errors import ModelError
 from exosim.model import HumanModel
+from exosim.model.myoarm import PHANTOM_MARK
 
 __all__ = [
     "BodyWrench",
@@ -59,7 +60,6 @@ class BodyWrench:
 # 1 N·m per rad/s² of shoulder acceleration, about 70 times the humerus' largest
 # principal inertia.
 # They get the inertia of their own mass at 1 cm instead (chosen: negligible, positive).
-PHANTOM_MARK = "phant"
 PHANTOM_RADIUS_M = 0.01
 
 

@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from exosim.errors import TrialError
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.human import PELVIS_JOINT, STANDING_QUAT
+from exosim.model.muscle_paths import is_path_joint
 
 __all__ = [
     "PELVIS_TRANSLATIONS",
@@ -34,9 +35,19 @@ PELVIS_ROTATIONS = ("pelvis_rotation", "pelvis_tilt", "pelvis_list")  # Z, Y, X 
 _R_STANDING = Rotation.from_quat(STANDING_QUAT, scalar_first=True)
 
 
+def _coordinate_joints(model: mujoco.MjModel) -> list[int]:
+    """Every hinge and slide joint in model order, but those moving a muscle path's site."""
+    return [
+        j
+        for j in range(model.njnt)
+        if model.jnt_type[j] in _SCALAR_JOINTS and not is_path_joint(model.joint(j).name)
+    ]
+
+
 def coordinate_names(model: mujoco.MjModel) -> tuple[str, ...]:
-    """The pelvis coordinates, then every hinge and slide joint in model order."""
-    joints = [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] in _SCALAR_JOINTS]
+    """The pelvis coordinates, then every hinge and slide joint in model order (the slides
+    of moving muscle-path sites left out)."""
+    joints = [model.joint(j).name for j in _coordinate_joints(model)]
     return (*PELVIS_TRANSLATIONS, *PELVIS_ROTATIONS, *joints)
 
 
@@ -50,9 +61,7 @@ def coordinates_from_qpos(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray
     adr = _free_adr(model)
     rotation = Rotation.from_quat(qpos[:, adr + 3 : adr + 7], scalar_first=True)
     relative = (rotation * _R_STANDING.inv()).as_euler("ZYX")
-    joints = [
-        model.jnt_qposadr[j] for j in range(model.njnt) if model.jnt_type[j] in _SCALAR_JOINTS
-    ]
+    joints = [model.jnt_qposadr[j] for j in _coordinate_joints(model)]
     return np.hstack([qpos[:, adr : adr + 3], relative, qpos[:, joints]])
 
 

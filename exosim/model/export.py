@@ -129,11 +129,24 @@ def write_full_precision_inertials(root: ET.Element, model: mujoco.MjModel) -> N
 
 
 def write_full_precision_paths(root: ET.Element, model: mujoco.MjModel) -> None:
-    """Write the fitted muscle paths' sites and wrap geoms at 17 digits.
+    """Write the fitted muscle paths' sites, wrap geoms and moving sites (their bodies,
+    slide axes and couplings) at 17 digits.
 
     A wrap can sit so near a tangency that MuJoCo's six-digit output moves a moment arm
     by centimetres at a pose; at full precision the file is the model.
     """
+    for element in root.iter("body"):
+        name = element.get("name") or ""
+        if PATH_ELEMENT_MARK in name:
+            element.set("pos", _numbers(model.body_pos[model.body(name).id]))
+    for element in root.iter("joint"):  # a body's joints, and the equalities' couplings
+        name = element.get("name") or ""
+        if PATH_ELEMENT_MARK not in name:
+            continue
+        if element.get("joint1") is None:
+            element.set("axis", _numbers(model.jnt_axis[model.joint(name).id]))
+        else:
+            element.set("polycoef", _numbers(model.eq_data[model.equality(name).id][:5]))
     for element in root.iter("site"):
         name = element.get("name") or ""
         if PATH_ELEMENT_MARK in name:

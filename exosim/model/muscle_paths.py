@@ -8,6 +8,12 @@ paths fitted to the reference (`exosim.model.path_fit`): per muscle, the ordered
 via sites and wrap objects, in the right arm's body frames [m]. Each muscle gets
 wrap geoms of its own, so that one muscle's fit does not move another's path.
 
+A moving site (OpenSim's MovingPathPoint) rides on a massless body of its own, a
+child of its carrier, that slides along up to three axes; each slide is a joint
+coupled to the site's coordinate by a polynomial (MuJoCo's joint equality, as the
+shoulder rhythm is), so the site follows p(q) = c0 + c1 q + … + c4 q⁴ exactly and
+the tendon's −dL/dq includes its motion.
+
 myo-sim mirrors its left arm in the body frames' z axis; the left arm takes the
 same paths mirrored: positions (x, y, −z), orientations (w, −x, −y, z).
 """
@@ -20,7 +26,7 @@ import mujoco
 import numpy as np
 
 from exosim.errors import ModelError
-from exosim.model.myoarm import side_name
+from exosim.model.myoarm import PHANTOM_MARK, side_name
 
 DEFAULT_PATHS_PATH = Path(__file__).resolve().parents[2] / "models" / "human" / "muscle_paths.toml"
 WRAP_KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
@@ -29,6 +35,11 @@ WRAP_KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom
 SHARED_BODIES = frozenset({"chest_r"})
 WRAP_GROUP = 3  # MyoArm's group for wrap geoms
 WRAP_RGBA = (0.19, 0.83, 0.78, 0.2)  # MyoArm's wrap colour
+MOVING_SITE_TERMS = 5  # c0..c4: MuJoCo's joint equality is a quartic
+# A moving site's body: MuJoCo needs mass on a body with joints (chosen: negligible).
+MOVING_BODY_MASS_KG = 1e-6
+MOVING_BODY_RADIUS_M = 0.01
+MOVING_SITE_TOLERANCE_M = 1e-9  # slide amplitudes below this are left out
 
 
 @dataclass(frozen=True)
@@ -63,7 +74,30 @@ class PathWrap:
     side_m: tuple[float, float, float] | None
 
 
-PathElement = PathSite | PathWrap
+@dataclass(frozen=True)
+class MovingSite:
+    """A via site that moves in the frame of `body` with `coordinate` (a right-arm joint
+    name without its side, e.g. ``shoulder_elv``): position p(q) = Σ_k c_k q^k.
+
+    Attributes:
+        coefficients_m: (5, 3) c_0..c_4 [m, m/rad, …, m/rad⁴].
+    """
+
+    body: str
+    coordinate: str
+    coefficients_m: tuple[tuple[float, float, float], ...]
+
+    @property
+    def pos_m(self) -> tuple[float, float, float]:
+        """The position at q = 0 [m] (the moving body's origin)."""
+        return self.coefficients_m[0]
+
+    def position_m(self, q_rad: float) -> np.ndarray:
+        """(3,) the position at coordinate value `q_rad` [m]."""
+        return np.polynomial.polynomial.polyval(q_rad, np.array(self.coefficients_m))
+
+
+PathElement = PathSite | MovingSite | PathWrap
 
 
 @dataclass(frozen=True)
@@ -82,6 +116,15 @@ def _vector(value: object, n: int, what: str) -> tuple[float, ...]:
 
 
 def _element(entry: dict) -> PathElement:
+    if "moving_site" in entry:
+        rows = entry["moving_site"]
+        if len(rows) != MOVING_SITE_TERMS:
+            raise ValueError(f"moving_site must have {MOVING_SITE_TERMS} rows c0..c4")
+        return MovingSite(
+            entry["body"],
+            str(entry["coordinate"]),
+            tuple(_vector(r, 3, "moving_site row") for r in rows),
+        )
     if "site" in entry:
         return PathSite(entry["body"], _vector(entry["site"], 3, "site"))
     kind = entry["wrap"]
@@ -106,7 +149,7 @@ def load_muscle_paths(path: Path = DEFAULT_PATHS_PATH) -> dict[str, MusclePath]:
         paths = {}
         for muscle, entry in data["muscles"].items():
             elements = tuple(_element(e) for e in entry["path"])
-            if not isinstance(elements[0], PathSite) or not isinstance(elements[-1], PathSite):
+            if isinstance(elements[0], PathWrap) or isinstance(elements[-1], PathWrap):
                 raise ValueError(f"{muscle}'s path must start and end at a site")
             paths[muscle] = MusclePath(muscle, elements)
         return paths
@@ -126,6 +169,13 @@ def muscle_paths_toml(paths: dict[str, MusclePath], header: str) -> str:
         for e in path.elements:
             if isinstance(e, PathSite):
                 lines.append(f'  {{ site = {_numbers(e.pos_m)}, body = "{e.body}" }},')
+                continue
+            if isinstance(e, MovingSite):
+                rows = ", ".join(_numbers(r) for r in e.coefficients_m)
+                lines.append(
+                    f'  {{ moving_site = [{rows}], coordinate = "{e.coordinate}", '
+                    f'body = "{e.body}" }},'
+                )
                 continue
             side = "" if e.side_m is None else f", side = {_numbers(e.side_m)}"
             lines.append(
@@ -156,6 +206,55 @@ def element_names(muscle: str, k: int, side: str) -> tuple[str, str, str]:
         side_name(f"{muscle}{PATH_ELEMENT_MARK}{k}{kind}_r", side)
         for kind in ("", "_wrap", "_side")
     )
+
+
+def moving_body_name(muscle: str, k: int, side: str) -> str:
+    """The body carrying moving site `k` of `muscle`'s path on `side` (a phantom body:
+    `exosim.dynamics.inverse` treats its numerical inertia as such)."""
+    return side_name(f"{muscle}{PATH_ELEMENT_MARK}{k}_{PHANTOM_MARK}_r", side)
+
+
+def is_path_joint(name: str) -> bool:
+    """Whether joint `name` moves a path's moving site (not a coordinate of the body)."""
+    return PATH_ELEMENT_MARK in name
+
+
+def _add_moving_site(
+    spec: mujoco.MjSpec,
+    carrier: mujoco.MjsBody,
+    site: MovingSite,
+    names: tuple[str, str],
+    side: str,
+) -> None:
+    """Add moving site `site` on `carrier`: its body, slide joints and their couplings."""
+    body_name, site_name = names
+    coefs = np.array([mirrored(c, side) for c in site.coefficients_m])
+    body = carrier.add_body(name=body_name, pos=coefs[0])
+    body.explicitinertial = True
+    body.mass = MOVING_BODY_MASS_KG
+    body.inertia = [MOVING_BODY_MASS_KG * MOVING_BODY_RADIUS_M**2] * 3
+    body.add_site(name=site_name, pos=[0.0, 0.0, 0.0], group=3)
+    # p(q) - c0 = M [q, q², q³, q⁴]ᵀ = Σ_i u_i s_i (v_i · [q, …, q⁴]): one slide per singular value
+    axes, values, rows = np.linalg.svd(coefs[1:].T, full_matrices=False)
+    driver = side_name(f"{site.coordinate}_r", side)
+    for i in np.flatnonzero(values > MOVING_SITE_TOLERANCE_M):
+        joint = f"{body_name}_slide{i}"
+        body.add_joint(
+            name=joint,
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=axes[:, i],
+            limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+            damping=0.0,
+            armature=0.0,
+        )
+        spec.add_equality(
+            name=f"{joint}_con",
+            type=mujoco.mjtEq.mjEQ_JOINT,
+            objtype=mujoco.mjtObj.mjOBJ_JOINT,
+            name1=joint,
+            name2=driver,
+            data=[0.0, *(values[i] * rows[i]), *[0.0] * 7],
+        )
 
 
 def replace_muscle_path(spec: mujoco.MjSpec, path: MusclePath, side: str) -> None:
@@ -194,6 +293,11 @@ def add_path_tendon(
             raise ModelError(f"{path.muscle}'s path names an unknown body {e.body}.")
         if isinstance(e, PathSite):
             body.add_site(name=site_name, pos=mirrored(e.pos_m, side), group=3)
+            tendon.wrap_site(site_name)
+            continue
+        if isinstance(e, MovingSite):
+            names = (moving_body_name(path.muscle, k, side), site_name)
+            _add_moving_site(spec, body, e, names, side)
             tendon.wrap_site(site_name)
             continue
         body.add_geom(

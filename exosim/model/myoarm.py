@@ -47,6 +47,9 @@ def load_base_spec() -> mujoco.MjSpec:
         return myo_sim.load_spec(BASE_MODEL)
 
 
+PHANTOM_MARK = "phant"  # in the names of MoBL-ARMS's phantom (massless, numerical) bodies
+
+
 def side_name(name: str, side: str) -> str:
     """The name of a right-arm element on `side` ("r" or "l").
 

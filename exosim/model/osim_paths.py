@@ -7,9 +7,12 @@ This module maps them to MuJoCo's site–wrap–site paths as a start for the fi
 (`exosim.model.path_fit`), which then moves the geometry to MoBL-ARMS's lengths and
 moment arms:
 
-- a moving point becomes a fixed site on the body that carries it most nearly
-  rigidly over the grid, at its mean position there (`carry_moving_points`; a point
-  following a coordinate the grid holds fixed stays at mid-range: pronation 0°);
+- a moving point following shoulder elevation becomes a moving site
+  (`exosim.model.muscle_paths.MovingSite`) on its own body, its location functions
+  replaced by the quartic that fits them in least squares over the coordinate's range
+  (exact for MoBL-ARMS's straight-line and three-knot points; DELT2's kinked one
+  within `MOVING_FIT_CHECK_M`); a point following a coordinate the grid holds fixed
+  stays at mid-range: pronation 0°;
 - a conditional point becomes a fixed site;
 - an ellipsoid becomes a cylinder along its longest axis when that axis is at least
   twice the others (radius the mean of the other two) — and, as a second choice, the
@@ -39,14 +42,17 @@ from scipy.spatial.transform import Rotation
 
 from exosim.errors import ModelError
 from exosim.model.muscle_curves import simm_spline_values
-from exosim.model.muscle_paths import MusclePath, PathSite, PathWrap
-from exosim.model.reference import COORDINATES, GridEvaluator
+from exosim.model.muscle_paths import MOVING_SITE_TERMS, MovingSite, MusclePath, PathSite, PathWrap
+from exosim.model.myoarm import side_name
 
 OSIM_FILE = "MoBL_ARMS_model_for_mujoco.osim"
 BODY_NAMES = {"thorax": "chest_r"}  # OpenSim body -> MyoArm right-arm body
 MID_RANGE_RAD = {"shoulder_elv": np.deg2rad(75.0), "pro_sup": 0.0, "elbow_flexion": 0.0}
-# Values at which a moving point is sampled to choose the body that carries it best.
-MOVING_SAMPLES_DEG = {"shoulder_elv": tuple(range(0, 151, 15))}
+# Coordinates whose moving points become moving sites, with the range of the fit [rad]
+# (MyoArm's joint range).
+MOVING_RANGE_RAD = {"shoulder_elv": (0.0, np.pi)}
+MOVING_FIT_SAMPLES = 181
+MOVING_FIT_CHECK_M = 1e-3  # largest deviation of a moving site from OpenSim's functions
 ELONGATED = 2.0
 SIDE_DISTANCE_RADII = 3.0
 
@@ -180,20 +186,28 @@ class OsimPath:
     """A muscle's OpenSim path: its points (as sites) and wrap objects with point ranges."""
 
     muscle: str
-    sites: tuple[PathSite, ...]
+    sites: tuple[PathSite | MovingSite, ...]
     wraps: tuple[tuple[PathWrap, int, int], ...]  # (wrap, first point, last point), 0-based
-    moving: tuple["MovingPoint", ...] = ()
 
 
-@dataclass(frozen=True)
-class MovingPoint:
-    """A MovingPathPoint: site `index` of the path at `locations_m` (n, 3) in its body
-    when `coordinate` (a MoBL-ARMS name) is at `values_rad` (n,)."""
-
-    index: int
-    coordinate: str
-    values_rad: np.ndarray
-    locations_m: np.ndarray
+def _as_site(point: ET.Element) -> PathSite | MovingSite:
+    """A path point as a fixed site, or as a moving site if it follows shoulder elevation."""
+    body = myoarm_body(point.findtext("body").strip())
+    coordinate = _moving_coordinate(point)
+    if coordinate not in MOVING_RANGE_RAD:
+        return PathSite(body, tuple(_point_location(point).tolist()))
+    q = np.linspace(*MOVING_RANGE_RAD[coordinate], MOVING_FIT_SAMPLES)
+    locations = np.array([_point_location(point, v) for v in q])
+    coefficients = np.polynomial.polynomial.polyfit(q, locations, MOVING_SITE_TERMS - 1)
+    site = MovingSite(body, coordinate, tuple(tuple(c) for c in coefficients.tolist()))
+    deviation = max(
+        np.linalg.norm(site.position_m(v) - x) for v, x in zip(q, locations, strict=True)
+    )
+    if deviation > MOVING_FIT_CHECK_M:
+        raise ModelError(
+            f"Path point {point.get('name')} moves off a quartic by {deviation * 1e3:.1f} mm."
+        )
+    return site
 
 
 def read_osim_paths(folder: Path, muscles: tuple[str, ...]) -> dict[str, OsimPath]:
@@ -210,10 +224,7 @@ def read_osim_paths(folder: Path, muscles: tuple[str, ...]) -> dict[str, OsimPat
             continue
         path = element.find("GeometryPath")
         points = list(path.find("PathPointSet").find("objects"))
-        sites = tuple(
-            PathSite(myoarm_body(p.findtext("body").strip()), tuple(_point_location(p).tolist()))
-            for p in points
-        )
+        sites = tuple(_as_site(p) for p in points)
         used = []
         wrap_set = path.find("PathWrapSet").find("objects")
         for w in [] if wrap_set is None else wrap_set:
@@ -239,14 +250,7 @@ def read_osim_paths(folder: Path, muscles: tuple[str, ...]) -> dict[str, OsimPat
             if w.kind != "WrapTorus"
             for mujoco_wrap in _as_mujoco_wraps(w)
         )
-        moving = []
-        for k, p in enumerate(points):
-            coordinate = _moving_coordinate(p)
-            if coordinate:
-                values = np.deg2rad(MOVING_SAMPLES_DEG.get(coordinate, (0.0,)))
-                locations = np.array([_point_location(p, v) for v in values])
-                moving.append(MovingPoint(new_index[k], coordinate, values, locations))
-        out[name] = OsimPath(name, tuple(all_sites), wrap_list, tuple(moving))
+        out[name] = OsimPath(name, tuple(all_sites), wrap_list)
     return out
 
 
@@ -260,18 +264,7 @@ def assemble_path(osim: OsimPath, segment_wraps: dict[int, PathWrap]) -> MuscleP
     return MusclePath(osim.muscle, tuple(elements))
 
 
-CARRIER_BODIES = (
-    "chest_r",
-    "clavicle_r",
-    "clavphant_r",
-    "scapula_r",
-    "scapphant_r",
-    "humphant_r",
-    "humphant1_r",
-    "humerus_r",
-)
 MAX_VARIANTS = 6
-CARRIERS_TRIED = 2  # bodies tried for each moving point, least scatter first
 WRAPS_PER_SEGMENT = 2  # the wrap objects tried on one segment, most often cut first
 
 
@@ -280,48 +273,14 @@ def _world(data: mujoco.MjData, model: mujoco.MjModel, body: str, pos: np.ndarra
     return data.xpos[b] + data.xmat[b].reshape(3, 3) @ pos
 
 
-def carry_moving_points(
-    model: mujoco.MjModel, evaluator: GridEvaluator, osim: OsimPath
-) -> list[OsimPath]:
-    """`osim` with each moving point fixed on a body that carries it nearly rigidly.
-
-    Over the grid poses at each sampled value of the point's coordinate, the point is
-    expressed in each of `CARRIERS_TRIED` bodies; the `CARRIERS_TRIED` where it scatters
-    least are tried, at its mean position there, in every combination over the moving
-    points (the least scattered first). A point moving with a coordinate the grid holds
-    fixed stays at mid-range on its own body.
-    """
-    data = mujoco.MjData(model)
-    column = {c: k for k, c in enumerate(COORDINATES)}
-    options: list[list[tuple[int, PathSite]]] = []
-    for moving in osim.moving:
-        if moving.coordinate not in column:
-            continue
-        samples: dict[str, list[np.ndarray]] = {b: [] for b in CARRIER_BODIES}
-        for value, location in zip(moving.values_rad, moving.locations_m, strict=True):
-            at = np.isclose(np.deg2rad(evaluator.poses_deg[:, column[moving.coordinate]]), value)
-            for q in evaluator.qpos[at]:
-                data.qpos[:] = q
-                mujoco.mj_kinematics(model, data)
-                world = _world(data, model, osim.sites[moving.index].body, location)
-                for body in CARRIER_BODIES:
-                    b = model.body(body).id
-                    samples[body].append(data.xmat[b].reshape(3, 3).T @ (world - data.xpos[b]))
-        points = {b: np.array(v) for b, v in samples.items()}
-        scatter = {
-            b: float(np.sqrt(((p - p.mean(0)) ** 2).sum(1).mean())) for b, p in points.items()
-        }
-        ranked = sorted(scatter, key=scatter.__getitem__)[:CARRIERS_TRIED]
-        options.append(
-            [(moving.index, PathSite(b, tuple(points[b].mean(0).tolist()))) for b in ranked]
-        )
-    variants = []
-    for combo in itertools.product(*options):
-        sites = list(osim.sites)
-        for index, site in combo:
-            sites[index] = site
-        variants.append(replace(osim, sites=tuple(sites)))
-    return variants
+def _site_world(
+    data: mujoco.MjData, model: mujoco.MjModel, site: PathSite | MovingSite
+) -> np.ndarray:
+    """(3,) where `site` is at data's pose (a right-arm site)."""
+    if isinstance(site, PathSite):
+        return _world(data, model, site.body, np.array(site.pos_m))
+    q = data.qpos[model.jnt_qposadr[model.joint(side_name(f"{site.coordinate}_r", "r")).id]]
+    return _world(data, model, site.body, site.position_m(q))
 
 
 def _closest(
@@ -374,7 +333,7 @@ def _wrap_variants(
     for q in qpos:
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        ends = [_world(data, model, s.body, np.array(s.pos_m)) for s in osim.sites]
+        ends = [_site_world(data, model, s) for s in osim.sites]
         for i, (wrap, first, last) in enumerate(osim.wraps):
             b = model.body(wrap.body).id
             rotation = data.xmat[b].reshape(3, 3)

@@ -2,10 +2,11 @@
 
 Per muscle, the candidate starts are MoBL-ARMS's own path mapped to MuJoCo's
 site–wrap–site form in each combination of its wrap objects (`exosim.model.osim_paths`),
-and MyoArm's path. Each candidate's geometry — every via site's position, every wrap
-object's centre and radius, the side site moving with its object — is fitted by
-least squares to the reference's musculotendon lengths and −dL/dq moment arms about
-every coordinate the muscle crosses, on the reference's pose grid
+and MyoArm's path. Each candidate's geometry — every via site's position (a moving
+site's whole curve shifts; its shape stays MoBL-ARMS's), every wrap object's centre
+and radius, and its side site's offset from the centre (which side MuJoCo wraps on) —
+is fitted by least squares to the reference's musculotendon lengths and −dL/dq moment
+arms about every coordinate the muscle crosses, on the reference's pose grid
 (`exosim.model.reference`); the best of them with no jump over fine sweeps of the
 grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if it
 stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
@@ -18,10 +19,11 @@ that the reference's own wrapping jumps that its discontinuity list misses do no
 the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
 geometry the data does not see stays where MoBL-ARMS has it; and a steep penalty on any
 via or side site coming within 1 mm of a wrap surface at a grid pose (MuJoCo skips the
-wrap of a site inside it, and the path jumps). Bounds: via sites within
-15 mm of their start (about the scatter of muscle attachment centroids between
-specimens), wrap centres within 25 mm, radii 4–60 mm (or half to 1.5 times a larger
-or smaller start).
+wrap of a site inside it, and the path jumps). Bounds: via sites within 15 mm of
+their start (about the scatter of muscle attachment centroids between specimens),
+wrap centres within 25 mm, side-site offsets within 30 mm (enough to turn a side site
+three radii out on a 10 mm object by 90°), radii 4–60 mm (or half to 1.5 times a
+larger or smaller start).
 """
 
 import concurrent.futures
@@ -36,14 +38,16 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from exosim.model.muscle_paths import (
+    MovingSite,
     MusclePath,
     PathSite,
     PathWrap,
     add_path_tendon,
     element_names,
+    moving_body_name,
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
-from exosim.model.osim_paths import carry_moving_points, read_osim_paths, wrap_variants
+from exosim.model.osim_paths import read_osim_paths, wrap_variants
 from exosim.model.path_continuity import PathJumps, path_jumps
 from exosim.model.reference import (
     COORDINATES,
@@ -59,6 +63,7 @@ LENGTH_SCALE = 0.005
 PRIOR_SCALE_M = 0.02
 SITE_BOUND_M = 0.015
 WRAP_BOUND_M = 0.025
+SIDE_BOUND_M = 0.03
 RADIUS_BOUNDS_M = (0.004, 0.06)
 ROBUST_SCALE = 3.0
 CLEARANCE_M = 1e-3  # sites stay this far outside a wrap surface: MuJoCo skips the wrap of a
@@ -130,30 +135,36 @@ class _Parameters:
     """Where each parameter of one muscle's path lives in the compiled model."""
 
     sites: list[int]  # site ids of the via sites
+    bodies: list[int]  # body ids of the moving sites (their position at q = 0)
     geoms: list[int]  # geom ids of the wrap objects
-    sides: list[tuple[int, np.ndarray]]  # (side site id, offset from its geom's centre)
+    sides: list[int]  # site ids of the side sites (their offset from the geom is fitted)
     side_geom: list[int]  # index into `geoms` of each side site's object
 
 
 def _locate(model: mujoco.MjModel, path: MusclePath) -> _Parameters:
-    sites, geoms, sides, side_geom = [], [], [], []
+    sites, bodies, geoms, sides, side_geom = [], [], [], [], []
     for k, e in enumerate(path.elements):
         site, geom, side = element_names(path.muscle, k, "r")
         if isinstance(e, PathSite):
             sites.append(model.site(site).id)
             continue
+        if isinstance(e, MovingSite):
+            bodies.append(model.body(moving_body_name(path.muscle, k, "r")).id)
+            continue
         geoms.append(model.geom(geom).id)
         if e.side_m is not None:
             sid = model.site(side).id
-            sides.append((sid, model.site_pos[sid] - model.geom_pos[geoms[-1]]))
+            sides.append(sid)
             side_geom.append(len(geoms) - 1)
-    return _Parameters(sites, geoms, sides, side_geom)
+    return _Parameters(sites, bodies, geoms, sides, side_geom)
 
 
 def _vector_of(model: mujoco.MjModel, where: _Parameters) -> np.ndarray:
-    parts = [model.site_pos[s] for s in where.sites]
+    parts = [model.site_pos[s] for s in where.sites] + [model.body_pos[b] for b in where.bodies]
     for g in where.geoms:
         parts += [model.geom_pos[g], model.geom_size[g][:1]]
+    for s, g in zip(where.sides, where.side_geom, strict=True):
+        parts.append(model.site_pos[s] - model.geom_pos[where.geoms[g]])
     return np.concatenate(parts)
 
 
@@ -162,21 +173,27 @@ def _write(model: mujoco.MjModel, where: _Parameters, x: np.ndarray) -> None:
     for s in where.sites:
         model.site_pos[s] = x[k : k + 3]
         k += 3
+    for b in where.bodies:
+        model.body_pos[b] = x[k : k + 3]
+        k += 3
     for g in where.geoms:
         model.geom_pos[g] = x[k : k + 3]
         model.geom_size[g][0] = x[k + 3]
         k += 4
-    for (sid, offset), g in zip(where.sides, where.side_geom, strict=True):
-        model.site_pos[sid] = model.geom_pos[where.geoms[g]] + offset
+    for s, g in zip(where.sides, where.side_geom, strict=True):
+        model.site_pos[s] = model.geom_pos[where.geoms[g]] + x[k : k + 3]
+        k += 3
 
 
 def _bounds(where: _Parameters, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n_points = len(where.sites) + len(where.bodies)
     width = np.concatenate(
-        [np.full(3 * len(where.sites), SITE_BOUND_M)]
+        [np.full(3 * n_points, SITE_BOUND_M)]
         + [np.array([WRAP_BOUND_M] * 3 + [np.inf]) for _ in where.geoms]
+        + [np.full(3 * len(where.sides), SIDE_BOUND_M)]
     )
     lo, hi = x0 - width, x0 + width
-    radius = 3 * len(where.sites) + 3 + 4 * np.arange(len(where.geoms))
+    radius = 3 * n_points + 3 + 4 * np.arange(len(where.geoms))
     lo[radius] = np.minimum(RADIUS_BOUNDS_M[0], 0.5 * x0[radius])
     hi[radius] = np.maximum(RADIUS_BOUNDS_M[1], 1.5 * x0[radius])
     return lo, hi
@@ -189,6 +206,11 @@ def _path_of(model: mujoco.MjModel, start: MusclePath) -> MusclePath:
         site, geom, side = element_names(start.muscle, k, "r")
         if isinstance(e, PathSite):
             elements.append(replace(e, pos_m=tuple(model.site_pos[model.site(site).id].tolist())))
+            continue
+        if isinstance(e, MovingSite):
+            origin = model.body_pos[model.body(moving_body_name(start.muscle, k, "r")).id]
+            coefficients = (tuple(origin.tolist()), *e.coefficients_m[1:])
+            elements.append(replace(e, coefficients_m=coefficients))
             continue
         g = model.geom(geom).id
         elements.append(
@@ -346,16 +368,11 @@ def start_paths(
 ) -> dict[str, list[MusclePath]]:
     """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, MyoArm's."""
     base = base_model()
-    evaluator = GridEvaluator(base, reference.poses_deg, ())
-    check_poses = evaluator.qpos[::CHECK_POSE_STRIDE]
+    check_poses = GridEvaluator(base, reference.poses_deg, ()).qpos[::CHECK_POSE_STRIDE]
     osim = read_osim_paths(folder, muscles)
     out = {}
     for muscle in muscles:
-        variants = [
-            v
-            for carried in carry_moving_points(base, evaluator, osim[muscle])
-            for v in wrap_variants(base, check_poses, carried)
-        ]
+        variants = wrap_variants(base, check_poses, osim[muscle])
         out[muscle] = [*variants[:MAX_STARTS], path_from_model(base, muscle)]
     return out
 

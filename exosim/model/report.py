@@ -105,7 +105,8 @@ def segment_mass_rows(human: HumanModel) -> list[MassRow]:
         row = totals.setdefault(mass_group(body, segment), [0.0, 0.0, 0.0])
         row[0] += float(model.body(body).mass[0])
         row[1] += expected[body]
-        row[2] += float(shipped.body(body).mass[0])
+        if mujoco.mj_name2id(shipped, mujoco.mjtObj.mjOBJ_BODY, body) >= 0:  # not a path's
+            row[2] += float(shipped.body(body).mass[0])
     return [
         MassRow(group, round(m, 3), round(e, 3), round(s, 3)) for group, (m, e, s) in totals.items()
     ]

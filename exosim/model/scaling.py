@@ -1,11 +1,12 @@
 """Scaling the human model to a subject: geometry, masses, inertias.
 
 Geometry scales uniformly per segment: positions of child bodies, sites, joints,
-geoms and meshes of a segment's bodies, and the sizes of its wrap geoms, by the
-segment's factor. From body height alone every segment gets height / reference
-height, where the reference height is the model's upper-arm length divided by de
-Leva's (1996) upper-arm-to-stature ratio. Per-segment factors (from a static
-trial, say) can replace it segment by segment (`Subject.segment_scales`).
+geoms and meshes of a segment's bodies, the sizes of its wrap geoms, and the
+travel of its coupled slide joints (moving path sites), by the segment's factor.
+From body height alone every segment gets height / reference height, where the
+reference height is the model's upper-arm length divided by de Leva's (1996)
+upper-arm-to-stature ratio. Per-segment factors (from a static trial, say) can
+replace it segment by segment (`Subject.segment_scales`).
 
 Masses follow de Leva's (1996) fractions of body mass per segment, shared among
 a segment's bodies in the proportions myo-sim gives them; inertias scale with
@@ -161,3 +162,20 @@ def scale_spec(spec: mujoco.MjSpec, model: mujoco.MjModel, subject: Subject) -> 
                     )
             else:
                 geom.size = np.asarray(geom.size) * k
+    _scale_coupled_slides(spec, segments, factors)
+
+
+def _scale_coupled_slides(
+    spec: mujoco.MjSpec, segments: dict[str, str], factors: dict[str, float]
+) -> None:
+    """A slide joint coupled to another joint moves by a length: its polynomial scales with
+    the segment of its body."""
+    for eq in spec.equalities:
+        if eq.type != mujoco.mjtEq.mjEQ_JOINT:
+            continue
+        joint = spec.joint(eq.name1)
+        if joint.type != mujoco.mjtJoint.mjJNT_SLIDE or joint.parent.name not in segments:
+            continue
+        data = np.array(eq.data)
+        data[:5] *= factors[segments[joint.parent.name]]
+        eq.data = data

@@ -22,6 +22,7 @@ from exosim.model.compose import (
 )
 from exosim.model.device import DeviceOptions, SupportMode
 from exosim.model.human import HumanOptions, build_human_spec
+from exosim.model.myoarm import quiet_mujoco
 
 SETTING = DeviceSetting.from_mm(35, 160)
 FLEXION_DEG = np.arange(180.0, 19.99, -10.0)
@@ -325,11 +326,12 @@ def test_a_frame_the_cuff_cannot_reach_is_flagged_not_raised(mechanism):
 
 def test_wrong_pose_shape_is_a_setting_error(mechanism):
     composed, _ = mechanism
-    message = r"^human poses must have shape \(n_frames, 46\), got shape \(3, 40\);"
+    n = composed.human_nq
+    message = rf"^human poses must have shape \(n_frames, {n}\), got shape \(3, 40\);"
     with pytest.raises(SettingError, match=message):
         solve_frames(composed, np.zeros((3, 40)))
     with pytest.raises(SettingError, match=r"^a human pose is not finite"):
-        solve_frames(composed, np.full(46, np.nan))
+        solve_frames(composed, np.full(n, np.nan))
 
 
 def test_human_without_glenoid_sites_is_a_model_error(human_spec):
@@ -350,7 +352,9 @@ def test_export_writes_one_mjcf_that_reloads(human_spec, tmp_path):
     reloaded = export_composed(out, ComposeOptions(), SETTING, human_spec=human_spec.copy())
     assert out.exists() and (tmp_path / "exo_assets").is_dir()
     assert reloaded.joint("skelex_r_hinge3").id >= 0
-    assert reloaded.nv == 45 + 38
+    with quiet_mujoco():
+        human_nv = human_spec.copy().compile().nv
+    assert reloaded.nv == human_nv + 38
     gauss5 = reloaded.numeric("skelex_support_gauss5")
     assert gauss5.data.size == 15
     with pytest.raises(ModelError, match=r"does not end in \.xml"):

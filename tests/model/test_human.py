@@ -6,6 +6,7 @@ from exosim.errors import ModelError
 from exosim.model import HumanOptions, Subject, build_human, cache
 from exosim.model.glenoid import glenoid_components
 from exosim.model.markerset import load_marker_set
+from exosim.model.muscle_paths import is_path_joint
 from exosim.model.myoarm import load_base_spec
 from exosim.model.report import deltoid_moment_arms_mm, moment_arms_m, set_arm_pose
 from exosim.model.segments import load_anthropometry
@@ -77,7 +78,8 @@ def test_coupling_jacobian_matches_finite_differences(human):
     for j in hinge:
         rate = (expanded[model.jnt_qposadr[j]] - qpos[model.jnt_qposadr[j]]) / h
         assert rate == pytest.approx(qvel[model.jnt_dofadr[j]], abs=1e-6)
-    assert len(coupling.dependent_joints) == 22
+    girdle = [j for j in coupling.dependent_joints if not is_path_joint(j)]
+    assert len(girdle) == 22
 
 
 def test_moment_arms_match_length_finite_differences(human):

@@ -9,10 +9,13 @@ import pytest
 from exosim.errors import ModelError
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.muscle_paths import (
+    MovingSite,
     MusclePath,
     PathSite,
     PathWrap,
+    add_path_tendon,
     apply_muscle_paths,
+    element_names,
     load_muscle_paths,
     muscle_paths_toml,
 )
@@ -45,6 +48,73 @@ def test_the_table_reads_back_what_was_written(tmp_path):
     assert back.elements[2].side_m is None and back.elements[1].radius_m == 0.03
 
 
+# A moving site on the scapula along a bent curve (rank 2: two slide joints).
+CURVE = MovingSite(
+    "scapula_r",
+    "shoulder_elv",
+    ((-0.08, -0.10, -0.02), (-0.004, 0.010, -0.004), (0.0, 0.003, 0.001), (0, 0, 0), (0, 0, 0)),
+)
+CURVE_PATH = MusclePath(
+    "CURVE",
+    (PathSite("humerus_r", (0.0, -0.03, 0.0)), CURVE, PathSite("chest_r", (-0.1, -0.17, 0.03))),
+)
+
+
+def _carrier_position(model, side: str, elevation_rad: float) -> np.ndarray:
+    """Where the moving site of `CURVE_PATH` is in its carrier's frame at an elevation."""
+    from exosim.model.myoarm import side_name
+
+    data = mujoco.MjData(model)
+    qpos = model.qpos0.copy()
+    qpos[model.jnt_qposadr[model.joint(side_name("shoulder_elv_r", side)).id]] = elevation_rad
+    data.qpos[:] = CoupledCoordinates.from_model(model).apply(qpos)
+    mujoco.mj_kinematics(model, data)
+    site = model.site(element_names("CURVE", 1, side)[0]).id
+    body = model.body(side_name("scapula_r", side)).id
+    return data.xmat[body].reshape(3, 3).T @ (data.site_xpos[site] - data.xpos[body])
+
+
+def test_a_moving_site_follows_its_polynomial_on_both_arms():
+    spec = load_base_spec()
+    for side in ("r", "l"):
+        add_path_tendon(spec, CURVE_PATH, side)
+    with quiet_mujoco():
+        model = spec.compile()
+    mirror = np.array([1.0, 1.0, -1.0])
+    for q in (0.0, 0.7, 1.9, 2.6):
+        hand = np.polynomial.polynomial.polyval(q, np.array(CURVE.coefficients_m))
+        np.testing.assert_allclose(_carrier_position(model, "r", q), hand, atol=1e-12)
+        np.testing.assert_allclose(_carrier_position(model, "l", q), mirror * hand, atol=1e-12)
+    slides = [
+        model.joint(j).name for j in range(model.njnt) if "CURVE_path1" in model.joint(j).name
+    ]
+    assert len(slides) == 4  # two per arm: the curve spans a plane
+
+
+def test_a_scaled_moving_site_moves_in_proportion():
+    from exosim.model.scaling import Subject, scale_spec, segment_factors
+
+    spec = load_base_spec()
+    add_path_tendon(spec, CURVE_PATH, "r")
+    with quiet_mujoco():
+        unscaled = spec.compile()
+        subject = Subject(segment_scales=(("shoulder_r", 1.2),))
+        scale_spec(spec, unscaled, subject)
+        scaled = spec.compile()
+    k = segment_factors(unscaled, subject)["shoulder_r"]
+    for q in (0.3, 2.0):
+        np.testing.assert_allclose(
+            _carrier_position(scaled, "r", q), k * _carrier_position(unscaled, "r", q), atol=1e-12
+        )
+
+
+def test_a_moving_site_reads_back_what_was_written(tmp_path):
+    file = tmp_path / "paths.toml"
+    file.write_text(muscle_paths_toml({"CURVE": CURVE_PATH}, "header"))
+    back = load_muscle_paths(file)["CURVE"].elements[1]
+    assert back == CURVE
+
+
 def test_a_path_that_does_not_end_at_a_site_is_refused(tmp_path):
     file = tmp_path / "paths.toml"
     file.write_text(
@@ -56,7 +126,8 @@ def test_a_path_that_does_not_end_at_a_site_is_refused(tmp_path):
 
 
 def test_the_fitted_paths_add_no_mass():
-    """Wrap geoms of the paths carry no mass: every body's inertia is MyoArm's."""
+    """Wrap geoms of the paths carry no mass: every body's inertia is MyoArm's, and the
+    moving sites' bodies add less than a gram in all."""
     base = base_model()
     spec = load_base_spec()
     apply_muscle_paths(spec, load_muscle_paths())
@@ -67,6 +138,7 @@ def test_the_fitted_paths_add_no_mass():
     np.testing.assert_array_equal(fitted.body_mass[ids], base.body_mass)
     np.testing.assert_array_equal(fitted.body_inertia[ids], base.body_inertia)
     np.testing.assert_array_equal(fitted.body_ipos[ids], base.body_ipos)
+    assert fitted.body_mass.sum() - base.body_mass.sum() < 1e-3
 
 
 # Paths that still jump, where (README, Known limitations).
@@ -213,9 +285,7 @@ def _misses(errors, elbow_errors, muscle) -> list[str]:
 
 # Muscles whose fitted paths miss some geometry target (each miss is listed in the
 # header of models/human/muscle_paths.toml and in the README's known limitations).
-MISSING_TARGETS = (
-    "DELT1 DELT2 DELT3 SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 TRIlong".split()
-)
+MISSING_TARGETS = "DELT1 DELT3 SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 TRIlong".split()
 
 
 @needs_reference
