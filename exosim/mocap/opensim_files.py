@@ -279,7 +279,8 @@ def read_mot(
     values = table[:, 1:]
     if in_degrees == "yes":
         values = np.where(_rotational_mask(names, rotational), np.radians(values), values)
-    return JointAngles(names=names, times_s=table[:, 0], values=values)
+    times = table[:, 0].copy()  # a view would keep the whole table alive
+    return JointAngles(names=names, times_s=times, values=values)
 
 
 def write_mot(
