@@ -10,9 +10,9 @@ moment arms:
 - a moving point following shoulder elevation becomes a moving site
   (`exosim.model.muscle_paths.MovingSite`) on its own body, its location functions
   replaced by the quartic that fits them in least squares over the coordinate's range
-  (exact for MoBL-ARMS's straight-line and three-knot points; DELT2's kinked one
-  within `MOVING_FIT_CHECK_M`); a point following a coordinate the grid holds fixed
-  stays at mid-range: pronation 0°;
+  (MoBL-ARMS's straight-line points exactly, PECM3's splined one within 0.03 mm and
+  DELT2's kinked one within 0.55 mm; more than `MOVING_FIT_CHECK_M` is refused); a
+  point following a coordinate the grid holds fixed stays at mid-range: pronation 0°;
 - a conditional point becomes a fixed site;
 - an ellipsoid becomes a cylinder along its longest axis when that axis is at least
   twice the others (radius the mean of the other two) — and, as a second choice, the
@@ -47,7 +47,7 @@ from exosim.model.myoarm import side_name
 
 OSIM_FILE = "MoBL_ARMS_model_for_mujoco.osim"
 BODY_NAMES = {"thorax": "chest_r"}  # OpenSim body -> MyoArm right-arm body
-MID_RANGE_RAD = {"shoulder_elv": np.deg2rad(75.0), "pro_sup": 0.0, "elbow_flexion": 0.0}
+MID_RANGE_RAD = {"pro_sup": 0.0, "elbow_flexion": 0.0}
 # Coordinates whose moving points become moving sites, with the range of the fit [rad]
 # (MyoArm's joint range).
 MOVING_RANGE_RAD = {"shoulder_elv": (0.0, np.pi)}

@@ -214,6 +214,24 @@ def test_a_path_mujoco_can_hold_exactly_reproduces_opensim():
     assert errors.length_max_pct < 0.01
 
 
+@needs_reference
+def test_moving_sites_follow_mobl_arms_moving_points():
+    """Every MoBL-ARMS point that moves with elevation becomes a moving site on its own
+    body that follows the model file's location functions over 0–180° (straight lines
+    exactly; DELT2's kinked one within 0.55 mm)."""
+    from exosim.model.osim_paths import _as_site, _moving_coordinate, _point_location
+
+    root = ET.parse(REFERENCE_DIR / OSIM_FILE).getroot()
+    points = [p for p in root.iter("MovingPathPoint") if _moving_coordinate(p) == "shoulder_elv"]
+    assert len(points) == 13
+    for point in points:
+        site = _as_site(point)
+        assert isinstance(site, MovingSite)
+        q = np.linspace(0.0, np.pi, 361)
+        off = max(np.linalg.norm(site.position_m(v) - _point_location(point, v)) for v in q)
+        assert off < (0.55e-3 if point.get("name") == "DELT2-P2" else 0.05e-3), point.get("name")
+
+
 # Geometry targets for every muscle crossing the shoulder, about each coordinate it
 # crosses, on the reference grid: moment-arm RMS and largest error [mm], DELT1–3 about
 # elevation RMS [mm], musculotendon length RMS [%]; elbow flexors about the elbow on the
