@@ -9,7 +9,13 @@ from pathlib import Path
 
 from exosim.errors import ModelError
 
-__all__ = ["DEFAULT_CALIBRATED_PATH", "DEFAULT_PARAMS_PATH", "SkelexParameters", "load_parameters"]
+__all__ = [
+    "DEFAULT_CALIBRATED_PATH",
+    "DEFAULT_PARAMS_PATH",
+    "INCLINED_AXIS_KEYS",
+    "SkelexParameters",
+    "load_parameters",
+]
 
 DEFAULT_PARAMS_PATH = Path(__file__).resolve().parents[2] / "models" / "skelex" / "params.toml"
 DEFAULT_CALIBRATED_PATH = DEFAULT_PARAMS_PATH.with_name("calibrated.toml")
@@ -22,6 +28,9 @@ CALIBRATED_KEYS = (
     "cable_length_m",
     "cable_anchor_in_base_frame_m",
 )
+INCLINED_AXIS_KEYS = ("shoulder_axis_inclination_deg", "shoulder_axis_direction_deg")
+"""Optional calibrated keys: the shoulder element's inclined axis. A calibrated.toml
+without them describes the planar device (inclination 0)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +59,13 @@ class SkelexParameters:
         bc_levels_m: the device's B_c levels [m].
         ba_range_m: (min, max) support arm B_a [m].
         angle_range_rad: (min, max) shoulder flexion the device reaches [rad].
+        shoulder_axis_inclination_rad: angle between the shoulder element's axis and
+            the normal of the frame's plane [rad], in [0, 90°); 0 is the planar
+            device of the study.
+        shoulder_axis_direction_rad: which way the axis leans, as the angle in the
+            frame's plane (trunk frame, from anterior towards superior) of its
+            in-plane part [rad]: 0 leans it forward, so that the raised arm swings
+            towards the midline; 180° outwards.
     """
 
     beam_length_m: float
@@ -70,6 +86,8 @@ class SkelexParameters:
     bc_levels_m: tuple[float, ...]
     ba_range_m: tuple[float, float]
     angle_range_rad: tuple[float, float]
+    shoulder_axis_inclination_rad: float = 0.0
+    shoulder_axis_direction_rad: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -83,6 +101,17 @@ class SkelexParameters:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ModelError(f"Skelex parameter {name} must be positive, got {value}.")
+        inclination = self.shoulder_axis_inclination_rad
+        if not (math.isfinite(inclination) and 0.0 <= inclination < math.pi / 2):
+            raise ModelError(
+                "Skelex parameter shoulder_axis_inclination_rad must be in [0, π/2), got "
+                f"{inclination}."
+            )
+        if not math.isfinite(self.shoulder_axis_direction_rad):
+            raise ModelError(
+                "Skelex parameter shoulder_axis_direction_rad must be finite, got "
+                f"{self.shoulder_axis_direction_rad}."
+            )
         if self.n_elements < 2:
             raise ModelError(f"the back frame needs at least 2 elements, got {self.n_elements}.")
 
@@ -113,7 +142,8 @@ def load_parameters(
     Args:
         path: params.toml; the calibrated values are read from calibrated.toml in
             the same folder unless given.
-        calibrated: calibrated values by key (CALIBRATED_KEYS), overriding the file.
+        calibrated: calibrated values by key (CALIBRATED_KEYS, and optionally
+            INCLINED_AXIS_KEYS), overriding the file.
 
     Raises:
         ModelError: a file is missing or malformed, or a value is missing or invalid.
@@ -122,11 +152,12 @@ def load_parameters(
     raw = _read_toml(path)
     if calibrated is None:
         calibrated = _read_toml(_calibrated_path(path)).get("calibrated", {})
-    unknown = set(calibrated) - set(CALIBRATED_KEYS)
+    unknown = set(calibrated) - set(CALIBRATED_KEYS) - set(INCLINED_AXIS_KEYS)
     missing = set(CALIBRATED_KEYS) - set(calibrated)
     if unknown or missing:
         raise ModelError(
-            f"calibrated values for {path.parent} must be exactly {', '.join(CALIBRATED_KEYS)}; "
+            f"calibrated values for {path.parent} must be exactly {', '.join(CALIBRATED_KEYS)}, "
+            f"optionally with {', '.join(INCLINED_AXIS_KEYS)}; "
             f"missing {sorted(missing) or 'none'}, unknown {sorted(unknown) or 'none'}. "
             f"Run `exosim calibrate` to write them."
         )
@@ -154,6 +185,12 @@ def load_parameters(
             bc_levels_m=tuple(v / 1000 for v in ranges["bc_levels_mm"]),
             ba_range_m=tuple(v / 1000 for v in ranges["ba_mm"]),
             angle_range_rad=tuple(math.radians(v) for v in ranges["shoulder_angle_deg"]),
+            shoulder_axis_inclination_rad=math.radians(
+                calibrated.get("shoulder_axis_inclination_deg", 0.0)
+            ),
+            shoulder_axis_direction_rad=math.radians(
+                calibrated.get("shoulder_axis_direction_deg", 0.0)
+            ),
         )
     except KeyError as exc:
         raise ModelError(f"parameter file {path} lacks the value {exc.args[0]!r}.") from None

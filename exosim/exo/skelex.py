@@ -19,6 +19,29 @@ F_c. They satisfy together:
 Angles: shoulder flexion θ is measured in the trunk frame (x anterior, y superior)
 from the arm hanging down, positive forward; the support torque is positive when
 it raises the arm. Internally everything is expressed in the frame of the beam base.
+
+The inclined shoulder axis (paper section 4: the device's shoulder "does not rotate
+perfectly in the sagittal plane but has an internal-external inclination"). With
+z = x × y (lateral for the right side), the shoulder element turns about the unit
+axis n = (sin β cos ψ, sin β sin ψ, cos β) through O_r, β the inclination and ψ its
+direction (SkelexParameters). The axis keeps its direction in the trunk frame, as θ
+does in the planar model, while O_r rides on the frame top. θ is the element's
+turn about n from the hanging pose, where the support arm points along the
+projection u₀ of the trunk's downward direction on the plane normal to n:
+u_arm = cos θ·u₀ + sin θ·(n × u₀), and the cable arm is u_arm turned by the V's
+140° about n. The cable is a straight segment from the cable point O_r + B_c·u_cable,
+out of the frame's plane, to the anchor on the frame. The element's balance is
+taken in space:
+
+- moment about n, F_a·B_a = B_c·F_c·(u_cable × ĉ)·n (eq. 4);
+- force, F_s = F_c·ĉ − F_a·ŵ with ŵ = n × u_arm (eq. 5);
+
+and the frame bends in its own plane under the in-plane part of F_s. Its
+out-of-plane part, and the moment across n that the element's loads leave about
+O_r (zero at β = 0), are reported, not applied: the frame is taken as rigid out of
+its plane and the trunk-fixed axis holds the moment, so neither does work on the
+in-plane motion and the support torque still obeys virtual work exactly. With
+β = 0 the chain is the planar one, computed by the same operations as before.
 """
 
 from __future__ import annotations
@@ -33,7 +56,13 @@ from exosim.exo.beam import BeamSolution, CoRotationalBeam, Support, element_len
 from exosim.exo.newton import NewtonStatus, solve_by_continuation, solve_newton
 from exosim.exo.params import SkelexParameters
 
-__all__ = ["ChainState", "DeviceSetting", "SkelexChain", "check_setting_mm"]
+__all__ = [
+    "ChainState",
+    "DeviceSetting",
+    "SkelexChain",
+    "check_setting_mm",
+    "shoulder_axis_trunk",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,12 +121,21 @@ class ChainState:
         support_force_N: F_a, on the arm, perpendicular to the arm link [N].
         support_torque_Nm: F_a·B_a about the shoulder centre [N·m].
         cable_force_N: cable tension F_c [N].
-        spring_force_N: |F_s|, force between shoulder element and beam top [N].
+        spring_force_N: |F_s|, force between shoulder element and beam top, its
+            out-of-plane part included [N].
         cable_slack: the cable is slack (all forces zero, frame unloaded).
         tip_deflection_m: distance of the beam top from its unloaded position [m].
         beam: the frame's shape, in the trunk frame (x anterior, y superior) [m].
         shoulder_centre_m: (2,) O_r in the trunk frame [m].
-        cable_point_m: (2,) cable attachment on the shoulder element, trunk frame [m].
+        cable_point_m: (2,) cable attachment on the shoulder element, trunk frame,
+            its in-plane part [m].
+        cable_point_lateral_m: the cable attachment's distance out of the frame's
+            plane, along z [m]; 0 for the planar device.
+        out_of_plane_force_N: z component of F_s, the force the shoulder element
+            puts on the frame top across the frame's plane (not applied) [N].
+        hinge_moment_Nm: (3,) moment about O_r of the cable and arm forces on the
+            shoulder element, trunk frame; across the axis n, held by the hinge
+            (not applied to the frame); zero for the planar device [N·m].
         unknowns: (n+3,) solver state (rotations, F_s in the base frame, F_c), the
             warm start for the neighbouring angle.
         status: Newton status (converged, iterations, residual).
@@ -115,11 +153,53 @@ class ChainState:
     cable_point_m: np.ndarray
     unknowns: np.ndarray
     status: NewtonStatus
+    cable_point_lateral_m: float = 0.0
+    out_of_plane_force_N: float = 0.0
+    hinge_moment_Nm: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
 
 
 def _rotation(angle_rad: float) -> np.ndarray:
     c, s = math.cos(angle_rad), math.sin(angle_rad)
     return np.array([[c, -s], [s, c]])
+
+
+@dataclasses.dataclass(frozen=True)
+class _SpatialArms:
+    """Unit directions of the shoulder element at one angle, in the base frame, each
+    as (in-plane part x + iy, z part)."""
+
+    cable: tuple[complex, float]  # u_cable
+    cable_tangent: tuple[complex, float]  # n × u_cable
+    support: tuple[complex, float]  # ŵ = n × u_arm
+    arm: tuple[complex, float]  # u_arm
+
+
+def _stacked(
+    shape: tuple[int, ...], r_beam: np.ndarray, r_force: np.ndarray, r_close: np.ndarray
+) -> np.ndarray:
+    """The chain's residual (..., n+3): beam rotations, force (x, y), closure."""
+    n = shape[-1] - 3
+    out = np.empty(shape)
+    out[..., :n] = r_beam
+    out[..., n] = r_force.real
+    out[..., n + 1] = r_force.imag
+    out[..., n + 2] = r_close
+    return out
+
+
+def shoulder_axis_trunk(inclination_rad: float, direction_rad: float) -> np.ndarray:
+    """The shoulder element's unit axis n (3,) in the trunk frame (x anterior,
+    y superior, z lateral)."""
+    s = math.sin(inclination_rad)
+    return np.array(
+        [s * math.cos(direction_rad), s * math.sin(direction_rad), math.cos(inclination_rad)]
+    )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 class SkelexChain:
@@ -159,6 +239,17 @@ class SkelexChain:
         self._no_moment = np.zeros(())
         self._n = n
         self._unloaded = self.beam.shape(np.zeros(n), np.asarray(0j), self._offset)
+        self.inclined = params.shoulder_axis_inclination_rad != 0.0
+        """The shoulder axis is inclined (the spatial chain); else the planar one."""
+        n_axis = shoulder_axis_trunk(
+            params.shoulder_axis_inclination_rad, params.shoulder_axis_direction_rad
+        )
+        down = np.array([0.0, -1.0, 0.0])
+        u0 = down - (down @ n_axis) * n_axis
+        self._axis_trunk = n_axis
+        self._hanging_trunk = u0 / np.linalg.norm(u0)
+        self._across_trunk = _cross(n_axis, self._hanging_trunk)
+        self._arms_cache: tuple[float, _SpatialArms | None] = (math.nan, None)
 
     # -- checks ---------------------------------------------------------------------
 
@@ -187,10 +278,35 @@ class SkelexChain:
         )
         return u_cable, 1j * u_arm
 
+    def _to_base(self, v_trunk: np.ndarray) -> tuple[complex, float]:
+        """A trunk-frame vector (3,) in the base frame, as (x + iy, z)."""
+        return complex(v_trunk[0], v_trunk[1]) * self._from_trunk, float(v_trunk[2])
+
+    def _spatial_arms(self, angle_rad: float) -> _SpatialArms:
+        """The element's directions at shoulder angle θ: u_arm = R(n, θ)·u₀ and
+        u_cable = R(n, θ + V)·u₀, with their tangents n × u."""
+        if self._arms_cache[0] == angle_rad:
+            return self._arms_cache[1]
+        u0, across = self._hanging_trunk, self._across_trunk
+        v = self.params.v_angle_rad
+        arm = math.cos(angle_rad) * u0 + math.sin(angle_rad) * across
+        cable = math.cos(angle_rad + v) * u0 + math.sin(angle_rad + v) * across
+        n_axis = self._axis_trunk
+        arms = _SpatialArms(
+            cable=self._to_base(cable),
+            cable_tangent=self._to_base(_cross(n_axis, cable)),
+            support=self._to_base(_cross(n_axis, arm)),
+            arm=self._to_base(arm),
+        )
+        self._arms_cache = (angle_rad, arms)
+        return arms
+
     def _residual(
         self, x: np.ndarray, setting: DeviceSetting, angle_rad: float, cable_length_m: float
     ) -> np.ndarray:
         """Residual of the coupled system for states x (..., n+3), dimensionless."""
+        if self.inclined:
+            return self._residual_spatial(x, setting, angle_rad, cable_length_m)
         n = self._n
         dtheta, force, cable_force = x[..., :n], x[..., n] + 1j * x[..., n + 1], x[..., n + 2]
         r_beam, shape = self.beam.residual(dtheta, force, self._no_moment, self._offset)
@@ -203,15 +319,35 @@ class SkelexChain:
             force - cable_force * c_hat + (torque / setting.ba_m) * u_support
         ) / self._force_scale
         r_close = (distance - cable_length_m) / self.params.beam_length_m
-        out = np.empty(x.shape)
-        out[..., :n] = r_beam
-        out[..., n] = r_force.real
-        out[..., n + 1] = r_force.imag
-        out[..., n + 2] = r_close
-        return out
+        return _stacked(x.shape, r_beam, r_force, r_close)
+
+    def _residual_spatial(
+        self, x: np.ndarray, setting: DeviceSetting, angle_rad: float, cable_length_m: float
+    ) -> np.ndarray:
+        """_residual() with the inclined axis: cable and element balance in space."""
+        n = self._n
+        dtheta, force, cable_force = x[..., :n], x[..., n] + 1j * x[..., n + 1], x[..., n + 2]
+        r_beam, shape = self.beam.residual(dtheta, force, self._no_moment, self._offset)
+        arms = self._spatial_arms(angle_rad)
+        (uc_xy, uc_z), (tc_xy, tc_z), (w_xy, _) = arms.cable, arms.cable_tangent, arms.support
+        to_anchor = self._anchor - (shape.load_point + setting.bc_m * uc_xy)
+        to_anchor_z = -setting.bc_m * uc_z
+        distance = np.sqrt(to_anchor.real**2 + to_anchor.imag**2 + to_anchor_z**2)
+        # (u_cable × ĉ)·n = ĉ·(n × u_cable)
+        along = ((np.conj(tc_xy) * to_anchor).real + tc_z * to_anchor_z) / distance
+        torque = setting.bc_m * cable_force * along
+        r_force = (
+            force - cable_force * to_anchor / distance + (torque / setting.ba_m) * w_xy
+        ) / self._force_scale
+        r_close = (distance - cable_length_m) / self.params.beam_length_m
+        return _stacked(x.shape, r_beam, r_force, r_close)
 
     def _unloaded_distance(self, setting: DeviceSetting, angle_rad: float) -> float:
         """Cable-point-to-anchor distance with the frame unloaded [m]."""
+        if self.inclined:
+            (uc_xy, uc_z) = self._spatial_arms(angle_rad).cable
+            in_plane = self._anchor - (complex(self._unloaded.load_point) + setting.bc_m * uc_xy)
+            return math.hypot(in_plane.real, in_plane.imag, setting.bc_m * uc_z)
         u_cable, _ = self._arm_directions(angle_rad)
         return abs(self._anchor - (complex(self._unloaded.load_point) + setting.bc_m * u_cable))
 
@@ -321,12 +457,18 @@ class SkelexChain:
         n = self._n
         force, cable_force = complex(x[n], x[n + 1]), float(x[n + 2])
         beam_base = self.beam.solution(x[:n], force, self._offset, status)
-        u_cable, _ = self._arm_directions(angle_rad)
-        cable_point = complex(*beam_base.load_point_m) + setting.bc_m * u_cable
-        to_anchor = self._anchor - cable_point
-        torque = (
-            setting.bc_m * cable_force * (u_cable.conjugate() * to_anchor).imag / abs(to_anchor)
-        )
+        spatial = {}
+        if self.inclined:
+            cable_point, torque, spatial = self._spatial_loads(
+                setting, angle_rad, complex(*beam_base.load_point_m), cable_force
+            )
+        else:
+            u_cable, _ = self._arm_directions(angle_rad)
+            cable_point = complex(*beam_base.load_point_m) + setting.bc_m * u_cable
+            to_anchor = self._anchor - cable_point
+            torque = (
+                setting.bc_m * cable_force * (u_cable.conjugate() * to_anchor).imag / abs(to_anchor)
+            )
         cable_point_xy = np.array([cable_point.real, cable_point.imag])
         R = self._R_trunk_base
         beam_trunk = dataclasses.replace(
@@ -343,7 +485,9 @@ class SkelexChain:
             support_force_N=torque / setting.ba_m,
             support_torque_Nm=torque,
             cable_force_N=cable_force,
-            spring_force_N=abs(force),
+            spring_force_N=math.hypot(abs(force), spatial.get("out_of_plane_force_N", 0.0))
+            if spatial
+            else abs(force),
             cable_slack=slack,
             tip_deflection_m=abs(complex(*beam_base.tip_m) - complex(self._unloaded.tip)),
             beam=beam_trunk,
@@ -351,4 +495,41 @@ class SkelexChain:
             cable_point_m=R @ cable_point_xy,
             unknowns=x,
             status=status,
+            **spatial,
+        )
+
+    def _spatial_loads(
+        self, setting: DeviceSetting, angle_rad: float, centre: complex, cable_force: float
+    ) -> tuple[complex, float, dict]:
+        """Cable point (in-plane part, base frame), support torque and the reported
+        out-of-plane loads of the inclined chain at a solved state."""
+        arms = self._spatial_arms(angle_rad)
+        (uc_xy, uc_z), (tc_xy, tc_z) = arms.cable, arms.cable_tangent
+        cable_point = centre + setting.bc_m * uc_xy
+        to_anchor = self._anchor - cable_point
+        to_anchor_z = -setting.bc_m * uc_z
+        distance = math.hypot(to_anchor.real, to_anchor.imag, to_anchor_z)
+        along = ((tc_xy.conjugate() * to_anchor).real + tc_z * to_anchor_z) / distance
+        torque = setting.bc_m * cable_force * along
+        support_force = torque / setting.ba_m
+
+        def trunk(v: tuple[complex, float]) -> np.ndarray:
+            xy = v[0] / self._from_trunk
+            return np.array([xy.real, xy.imag, v[1]])
+
+        c_hat = trunk((to_anchor / distance, to_anchor_z / distance))
+        u_cable, u_arm, w_hat = trunk(arms.cable), trunk(arms.arm), trunk(arms.support)
+        cable_pull = cable_force * c_hat
+        hinge_moment = setting.bc_m * _cross(u_cable, cable_pull) - setting.ba_m * _cross(
+            u_arm, support_force * w_hat
+        )
+        spring = cable_pull - support_force * w_hat
+        return (
+            cable_point,
+            torque,
+            {
+                "cable_point_lateral_m": setting.bc_m * uc_z,
+                "out_of_plane_force_N": float(spring[2]),
+                "hinge_moment_Nm": hinge_moment,
+            },
         )
