@@ -117,6 +117,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="write the deltoid moment-arm figures (exosim beside OpenSim) to this folder",
     )
+    report.add_argument(
+        "--max-plane-deg",
+        type=float,
+        default=None,
+        help="compare the paths on the grid's poses up to this plane of elevation only "
+        "(e.g. 90, where overhead work is done; default: the whole grid, 0-120 deg)",
+    )
     export = model_commands.add_parser(
         "export", help="write the scaled human model as MJCF, with its meshes beside it"
     )
@@ -414,6 +421,8 @@ def _model(args: argparse.Namespace) -> None:
         print(reference_report.skipped_line(), file=notes)
     else:
         reference, mobl_human = load_reference_paths(folder), load_human(mobl_size_options())
+        if args.max_plane_deg is not None:
+            reference = reference_report.up_to_plane(reference, args.max_plane_deg)
         if args.figures is not None:
             from exosim.review.path_figures import write_elevation_figures
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exosim.errors import ModelError
+from exosim.errors import ModelError, SettingError
 from exosim.model.human import HumanModel
 from exosim.model.reference import (
     COORDINATES,
@@ -72,6 +72,7 @@ class ReferenceComparison:
 
     Attributes:
         n_poses: poses of the grid.
+        planes_deg: (lowest, highest) plane of elevation of its poses [deg].
         errors: the right arm's errors, one per reference muscle, in its order.
         left_right_moment_arm_mm: largest |right − left| moment arm over muscles,
             poses and the four coordinates [mm].
@@ -79,6 +80,7 @@ class ReferenceComparison:
     """
 
     n_poses: int
+    planes_deg: tuple[float, float]
     errors: tuple[PathErrors, ...]
     left_right_moment_arm_mm: float
     left_right_length_mm: float
@@ -88,14 +90,32 @@ class ReferenceComparison:
         return next(e for e in self.errors if e.muscle == name)
 
 
+def up_to_plane(reference: ReferencePaths, max_plane_deg: float) -> ReferencePaths:
+    """`reference`'s poses whose plane of elevation is at most `max_plane_deg` [deg].
+
+    Raises:
+        SettingError: no pose of the grid is left.
+    """
+    keep = reference.poses_deg[:, COORDINATES.index("elv_angle")] <= max_plane_deg
+    if not keep.any():
+        low = reference.poses_deg[:, COORDINATES.index("elv_angle")].min()
+        raise SettingError(
+            f"--max-plane-deg {max_plane_deg:g} leaves no pose of the reference grid, whose "
+            f"planes of elevation start at {low:g} deg; give a larger value."
+        )
+    return reference.subset(keep)
+
+
 def compare_with_reference(human: HumanModel, reference: ReferencePaths) -> ReferenceComparison:
     """Evaluate both arms of `human` (built at MoBL-ARMS's size) on `reference`'s grid."""
     right, left = (
         GridEvaluator(human.model, reference.poses_deg, reference.muscles, side).evaluate()
         for side in ("r", "l")
     )
+    planes = reference.poses_deg[:, COORDINATES.index("elv_angle")]
     return ReferenceComparison(
         n_poses=len(reference.poses_deg),
+        planes_deg=(float(planes.min()), float(planes.max())),
         errors=tuple(path_errors(reference, right, m) for m in reference.muscles),
         left_right_moment_arm_mm=float(np.abs(right.moment_arm_m - left.moment_arm_m).max() * 1e3),
         left_right_length_mm=float(np.abs(right.length_m - left.length_m).max() * 1e3),
@@ -110,6 +130,7 @@ def comparison_dict(comparison: ReferenceComparison) -> dict:
 
     return {
         "poses": comparison.n_poses,
+        "planes_deg": list(comparison.planes_deg),
         "side": "right",
         "muscles": {
             e.muscle: {
@@ -132,7 +153,8 @@ def comparison_lines(data: dict) -> list[str]:
     width = 15
     lines = [
         f"Muscle paths against MoBL-ARMS (OpenSim 4.6, −dL/dq with the girdle following), "
-        f"right arm at MoBL-ARMS's size, {data['poses']} poses",
+        f"right arm at MoBL-ARMS's size, {data['poses']} poses (planes of elevation "
+        f"{data['planes_deg'][0]:g}–{data['planes_deg'][1]:g}°)",
         "  moment-arm error RMS / max [mm] about each crossed coordinate; length error "
         "RMS / max [%]",
         "  muscle   " + "".join(f"{c:>{width}}" for c in (*COORDINATES, "length")),

@@ -182,6 +182,34 @@ def test_cli_json_holds_the_table(comparison, capsys):
     assert delt1["moment_arm_rms_mm"]["shoulder_elv"] == pytest.approx(expected, abs=1e-3)
     assert set(delt1["moment_arm_rms_mm"]) == {"elv_angle", "shoulder_elv", "shoulder_rot"}
     assert table["poses"] == 330
+    assert table["planes_deg"] == [0.0, 120.0]
+
+
+@needs_reference
+def test_cli_compares_up_to_a_plane_of_elevation(comparison, capsys):
+    """--max-plane-deg 90 compares on the grid's planes 0–90°: the errors are those of the
+    evaluator on that subset."""
+    from exosim.model.reference import GridEvaluator, path_errors
+
+    args = ["model", "report", "--json", "--reference", str(DEFAULT_REFERENCE_DIR)]
+    assert main([*args, "--max-plane-deg", "90"]) == 0
+    table = json.loads(capsys.readouterr().out)["mobl_arms_paths"]
+    reference = load_reference_paths()
+    sub = reference.subset(reference.poses_deg[:, 0] <= 90)
+    assert table["poses"] == len(sub.poses_deg) == 264 and table["planes_deg"] == [0.0, 90.0]
+    human = load_human(mobl_size_options())
+    paths = GridEvaluator(human.model, sub.poses_deg, sub.muscles).evaluate()
+    expected = path_errors(sub, paths, "DELT3").moment_arm_rms_mm["shoulder_elv"]
+    assert table["muscles"]["DELT3"]["moment_arm_rms_mm"]["shoulder_elv"] == pytest.approx(
+        expected, abs=1e-3
+    )
+
+
+@needs_reference
+def test_cli_refuses_a_plane_below_the_grid(capsys):
+    args = ["model", "report", "--reference", str(DEFAULT_REFERENCE_DIR), "--max-plane-deg", "-5"]
+    assert main(args) == 1
+    assert "--max-plane-deg -5 leaves no pose of the reference grid" in capsys.readouterr().err
 
 
 def test_cli_refuses_a_given_reference_folder_that_is_absent(tmp_path, capsys):
