@@ -97,6 +97,28 @@ def _parser() -> argparse.ArgumentParser:
         default=600,
         help="objective evaluations for Nelder–Mead (default 600)",
     )
+    calibrate.add_argument(
+        "--inclined",
+        action="store_true",
+        help="fit the shoulder axis's inclination (0-25°) and direction too; --write then "
+        "writes models/skelex/calibrated_inclined.toml, leaving calibrated.toml as it is",
+    )
+    calibrate.add_argument(
+        "--reach",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of fitting, map what the mechanism reaches over the plausible box "
+        "(N samples, inclined and planar) into --out",
+    )
+    calibrate.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="also write the fitted device's support_force.png and beam_shapes.png "
+        "(Figures 6 and A1), or the --reach map, here (default for --reach: "
+        "results/calibration)",
+    )
     model = commands.add_parser("model", help="the human model")
     model_commands = model.add_subparsers(dest="model_command", required=True)
     report = model_commands.add_parser(
@@ -645,23 +667,59 @@ def _profile(args: argparse.Namespace) -> None:
     print(f"wrote {', '.join(str(p) for p in written)}")
 
 
+def _reach(args: argparse.Namespace) -> None:
+    from exosim.exo.params import load_parameters
+    from exosim.exo.reach import reach_map, reach_table, write_reach
+
+    if args.reach < 1:
+        raise SettingError(f"--reach must be at least 1, got {args.reach}.")
+    out = check_output_dir(args.out if args.out is not None else Path("results") / "calibration")
+    params = load_parameters()
+    samples = reach_map(params, args.reach) + reach_map(params, args.reach, planar=True)
+    written = write_reach(samples, out)
+    for row in reach_table(samples):
+        print(
+            f"inclination {row['inclination_low_deg']:g}-{row['inclination_high_deg']:g}°: "
+            f"{row['admissible']:.0f} of {row['samples']:.0f} admissible, "
+            f"ratio >= {row['min_force_ratio']:.3f}, peak {row['min_peak_angle_deg']:.1f}-"
+            f"{row['max_peak_angle_deg']:.1f}°, both targets met by {row['both_met']:.0f}"
+        )
+    print(f"wrote {', '.join(str(p) for p in written)}")
+
+
 def _calibrate(args: argparse.Namespace) -> None:
     from exosim.exo.calibrate import calibrate, report_lines, write_calibration
-    from exosim.exo.params import load_parameters
+    from exosim.exo.params import DEFAULT_CALIBRATED_PATH, load_parameters
+    from exosim.exo.profile import DEFAULT_ANGLES_DEG
 
     for name in ("evaluations", "workers"):
         if getattr(args, name) < 1:
             raise SettingError(f"--{name} must be at least 1, got {getattr(args, name)}.")
+    if args.reach:
+        _reach(args)
+        return
     fitted, results = calibrate(
         load_parameters(),
         search=Search(args.search),
         max_evaluations=args.evaluations,
         workers=args.workers,
+        inclined=args.inclined,
     )
+    if args.out is not None:
+        from exosim.profile_job import run_profiles, write_outputs
+
+        params = fitted
+        levels = [bc * 1000 for bc in params.bc_levels_m]
+        ba = [b * 1000 for b in params.ba_range_m]
+        out = check_output_dir(args.out)
+        write_outputs(run_profiles(levels, ba, DEFAULT_ANGLES_DEG, params=params), out)
     print("\n".join(report_lines(results)))
     if args.write:
-        write_calibration(fitted, results)
-        print("wrote models/skelex/calibrated.toml")
+        path = DEFAULT_CALIBRATED_PATH
+        if args.inclined:
+            path = path.with_name("calibrated_inclined.toml")
+        write_calibration(fitted, results, path=path)
+        print(f"wrote models/skelex/{path.name}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -26,7 +26,9 @@ from exosim.exo.skelex import DeviceSetting
 
 __all__ = [
     "FITTED",
+    "FITTED_AXIS",
     "INITIAL_GUESS",
+    "INITIAL_GUESS_INCLINED",
     "TARGETS",
     "Search",
     "Target",
@@ -121,6 +123,25 @@ FITTED = (
     Fitted("cable_length_m", 0.20, 0.45, "cable runs along the frame"),
     Fitted("anchor_across_m", -0.06, 0.06, "anchor bracket within 60 mm of the frame"),
 )
+FITTED_AXIS = (
+    Fitted(
+        "shoulder_axis_inclination_deg",
+        0.0,
+        25.0,
+        "chosen: the paper names an internal-external inclination but gives no value; "
+        "up to 25° keeps the arm's plane of motion nearer the sagittal plane, where the "
+        "device is worn and its flexion measured, than the scapular plane (about 30°-45° "
+        "in front of the frontal plane, so 45°-60° from the sagittal)",
+    ),
+    Fitted(
+        "shoulder_axis_direction_deg",
+        0.0,
+        180.0,
+        "every direction of lean; with the cable anchor and shoulder centre in the "
+        "frame's plane, ψ and ψ + 180° are mirror images and support alike",
+    ),
+)
+"""The inclined shoulder axis, fitted with FITTED by `exosim calibrate --inclined`."""
 ANCHOR_ALONG_M = 0.028
 """The anchor sits at the end of the clamped base (chosen: the paper's "bottom part")."""
 
@@ -189,7 +210,14 @@ def evaluate_targets(
 
 
 def _with_fitted(params: SkelexParameters, values: dict[str, float]) -> SkelexParameters:
+    axis = {}
+    if "shoulder_axis_inclination_deg" in values:
+        axis = {
+            "shoulder_axis_inclination_rad": math.radians(values["shoulder_axis_inclination_deg"]),
+            "shoulder_axis_direction_rad": math.radians(values["shoulder_axis_direction_deg"]),
+        }
     return params.with_values(
+        **axis,
         EI_Nm2=values["EI_Nm2"],
         initial_curvature_per_m=values["initial_curvature_per_m"],
         base_tilt_rad=math.radians(values["base_tilt_deg"]),
@@ -209,6 +237,8 @@ def _fitted_values(params: SkelexParameters) -> dict[str, float]:
         "centre_across_m": across,
         "cable_length_m": params.cable_length_m,
         "anchor_across_m": params.cable_anchor_in_base_frame_m[1],
+        "shoulder_axis_inclination_deg": math.degrees(params.shoulder_axis_inclination_rad),
+        "shoulder_axis_direction_deg": math.degrees(params.shoulder_axis_direction_rad),
     }
 
 
@@ -239,20 +269,37 @@ bounds (frame within 15° of vertical, shoulder centre at most 150 mm in front o
 frame) and no placement targets. Rerunning from here reproduces calibrated.toml."""
 
 
+INITIAL_GUESS_INCLINED = {
+    "EI_Nm2": 18.3354,
+    "initial_curvature_per_m": -0.140569,
+    "base_tilt_deg": 25.9969,
+    "centre_along_m": -0.0499091,
+    "centre_across_m": -0.189445,
+    "cable_length_m": 0.311267,
+    "anchor_across_m": -0.0327246,
+    "shoulder_axis_inclination_deg": 12.5,
+    "shoulder_axis_direction_deg": 90.0,
+}
+"""Start of the inclined local search: the planar calibration (calibrated.toml) with
+the axis inclined halfway through its range, leaning up."""
+
+
 class _Objective:
     """Weighted squared misses of TARGETS for parameters scaled to [0, 1] (picklable)."""
 
-    def __init__(self, start: SkelexParameters, step_deg: float) -> None:
-        self.start, self.step_deg = start, step_deg
-        self.lows = np.array([f.low for f in FITTED])
-        self.highs = np.array([f.high for f in FITTED])
+    def __init__(
+        self, start: SkelexParameters, step_deg: float, fitted: tuple[Fitted, ...] = FITTED
+    ) -> None:
+        self.start, self.step_deg, self.fitted = start, step_deg, fitted
+        self.lows = np.array([f.low for f in fitted])
+        self.highs = np.array([f.high for f in fitted])
 
     def values(self, u: np.ndarray) -> dict[str, float]:
         x = self.lows + np.asarray(u) * (self.highs - self.lows)
-        return {f.key: float(v) for f, v in zip(FITTED, x, strict=True)}
+        return {f.key: float(v) for f, v in zip(self.fitted, x, strict=True)}
 
     def scaled(self, values: dict[str, float]) -> np.ndarray:
-        x = np.array([values[f.key] for f in FITTED])
+        x = np.array([values[f.key] for f in self.fitted])
         return np.clip((x - self.lows) / (self.highs - self.lows), 0.0, 1.0)
 
     def __call__(self, u: np.ndarray) -> float:
@@ -272,6 +319,7 @@ def calibrate(
     step_deg: float = 2.0,
     workers: int = 1,
     seed: int = 0,
+    inclined: bool = False,
 ) -> tuple[SkelexParameters, list[TargetResult]]:
     """Fit the unpublished parameters (FITTED) to TARGETS.
 
@@ -283,16 +331,19 @@ def calibrate(
         step_deg: angle step of the profiles during the fit [deg].
         workers: processes for the global stage.
         seed: random seed of the global stage (the result is reproducible).
+        inclined: fit the shoulder axis's inclination and direction too
+            (FITTED_AXIS), from INITIAL_GUESS_INCLINED.
 
     Returns:
         The fitted parameters and the targets evaluated at 1° steps.
     """
-    objective = _Objective(start, step_deg)
-    u0 = objective.scaled(INITIAL_GUESS)
+    fitted_keys = FITTED + FITTED_AXIS if inclined else FITTED
+    objective = _Objective(start, step_deg, fitted_keys)
+    u0 = objective.scaled(INITIAL_GUESS_INCLINED if inclined else INITIAL_GUESS)
     if search is Search.GLOBAL:
         found = differential_evolution(
             objective,
-            [(0.0, 1.0)] * len(FITTED),
+            [(0.0, 1.0)] * len(fitted_keys),
             seed=seed,
             popsize=10,
             maxiter=40,
@@ -307,7 +358,7 @@ def calibrate(
         objective,
         u0,
         method="Nelder-Mead",
-        bounds=[(0.0, 1.0)] * len(FITTED),
+        bounds=[(0.0, 1.0)] * len(fitted_keys),
         options={"maxfev": max_evaluations, "xatol": 1e-5, "fatol": 1e-7},
     )
     # round as calibrated.toml stores them, so that its report is what it holds
@@ -331,7 +382,11 @@ def write_calibration(
     results: list[TargetResult],
     path: Path = DEFAULT_CALIBRATED_PATH,
 ) -> None:
-    """Write the fitted values and the target report to calibrated.toml atomically."""
+    """Write the fitted values and the target report to calibrated.toml atomically.
+
+    The shoulder axis's keys are written only for an inclined axis, so that a planar
+    calibration is written as before.
+    """
     v = _fitted_values(params)
     lines = [
         "# Calibrated Skelex 360 parameters, written by `exosim calibrate --write`.",
@@ -348,6 +403,13 @@ def write_calibration(
         f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
         f"cable_length_m = {v['cable_length_m']:.6g}",
         f"cable_anchor_in_base_frame_m = [{ANCHOR_ALONG_M:g}, {v['anchor_across_m']:.6g}]",
+    ]
+    if params.shoulder_axis_inclination_rad != 0.0:
+        lines += [
+            f"shoulder_axis_inclination_deg = {v['shoulder_axis_inclination_deg']:.6g}",
+            f"shoulder_axis_direction_deg = {v['shoulder_axis_direction_deg']:.6g}",
+        ]
+    lines += [
         "",
         "[report]  # model value and miss beyond the published range, per target",
         *(f'"{r.target.name}" = {{ got = {r.value:.6g}, miss = {r.miss:.6g} }}' for r in results),
