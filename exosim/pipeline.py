@@ -316,6 +316,11 @@ def _failed(condition: ConditionResult) -> np.ndarray:
     return (condition.status == SolveStatus.FAILED).any(axis=1)
 
 
+def _relaxed(condition: ConditionResult) -> np.ndarray:
+    """(n,) a side's frame was solved with its stability facets relaxed (RELAXED)."""
+    return (condition.status == SolveStatus.RELAXED).any(axis=1)
+
+
 def _largest(values: np.ndarray) -> float:
     """The largest finite |value| (FAILED frames are NaN), NaN when there is none."""
     finite = np.abs(values[np.isfinite(values)])
@@ -376,6 +381,14 @@ def summary(result: ComparisonResult) -> dict:
     out["failed_frames"] = {
         "free": int(_failed(result.free)[w].sum()),
         "exo": int(_failed(result.exo)[w].sum()),
+    }
+    out["relaxed_frames"] = {
+        "free": int(_relaxed(result.free)[w].sum()),
+        "exo": int(_relaxed(result.exo)[w].sum()),
+    }
+    out["relaxation_max_N"] = {
+        "free": float(result.free.relaxation_N[w].max(initial=0.0)),
+        "exo": float(result.exo.relaxation_N[w].max(initial=0.0)),
     }
     out["reserve_max_Nm"] = {
         "free": _largest(result.free.reserves_Nm[w]),

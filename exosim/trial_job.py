@@ -7,7 +7,9 @@ In the output folder:
   ``gh_infero_superior_N``, ``gh_antero_posterior_N``, ``gh_distraction_N``,
   ``gh_magnitude_N`` (and ``gh_l_...``), ``exo_torque_Nm`` (and ``_l``), the reserve
   torques ``reserve_<coordinate>_Nm``, ``status_r``/``status_l``,
-  ``residual_r_Nm``/``residual_l_Nm`` and ``flagged``; in the worn modes
+  ``residual_r_Nm``/``residual_l_Nm``, ``relaxation_r_N``/``relaxation_l_N`` (how
+  far the stability facets' limits were raised in a ``relaxed`` frame, 0 elsewhere)
+  and ``flagged``; in the worn modes
   ``frames_exo.csv`` also has ``device_flagged`` and ``device_flag_reason`` (why the
   device's equilibrium is flagged, empty where it is not);
 - ``summary.json`` (`exosim.pipeline.summary`, and ``warnings`` when there are any);
@@ -268,7 +270,8 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
         columns += [f"{prefix}_{c}_N" for c in GH_COLUMNS] + [f"{prefix}_magnitude_N"]
     columns += ["exo_torque_Nm", "exo_torque_l_Nm"]
     columns += [f"reserve_{side_name(j, s)}_Nm" for s in ("r", "l") for j in ARM_JOINTS]
-    columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm", "flagged"]
+    columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm"]
+    columns += ["relaxation_r_N", "relaxation_l_N", "flagged"]
     device = result.device_flag if condition is result.exo else None
     if device is not None:
         columns += ["device_flagged", "device_flag_reason"]
@@ -288,6 +291,7 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
         row += [f"{v:.5f}" for v in condition.reserves_Nm[frame].ravel()]
         row += [s.value for s in condition.status[frame]]
         row += [f"{v:.2e}" for v in condition.residual_Nm[frame]]
+        row += [f"{v:.4g}" for v in condition.relaxation_N[frame]]
         row.append(str(int(condition.flagged[frame])))
         if device is not None:
             row += [str(int(device_flagged[frame])), device.reason[frame]]
@@ -360,6 +364,12 @@ def summary_lines(outcome: TrialOutcome) -> list[str]:
     lines.append(
         f"failed frames (no activations, left out of the means): "
         f"Free {failed['free']}, Exo {failed['exo']}"
+    )
+    relaxed, relaxation = data["relaxed_frames"], data["relaxation_max_N"]
+    lines.append(
+        "relaxed frames (no activations meet the stability cone: its limits raised by the "
+        f"least amount, in the means): Free {relaxed['free']} (up to {relaxation['free']:.1f} "
+        f"N), Exo {relaxed['exo']} (up to {relaxation['exo']:.1f} N)"
     )
     ik = data.get("inverse_kinematics")
     if ik is not None:

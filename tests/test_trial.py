@@ -185,7 +185,9 @@ def test_the_worn_device_supports_through_the_cuffs(human, held_arms_mot, mode):
     assert data["flagged_frames"]["device"] == 0
 
 
-def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arms_mot):
+def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted_a_relaxed_one_kept_in(
+    human, held_arms_mot
+):
     import dataclasses
 
     from exosim.dynamics.recruitment import SolveStatus
@@ -196,6 +198,11 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arm
     frame = 17
     status = result.exo.status.copy()
     status[frame, 0] = SolveStatus.FAILED
+    # A RELAXED frame keeps its (finite) activations: counted, written, in the means.
+    relaxed_frame = frame + 1
+    status[relaxed_frame, 1] = SolveStatus.RELAXED
+    relaxation = np.zeros_like(result.exo.relaxation_N)
+    relaxation[relaxed_frame, 1] = 3.5
     activations, gh, reserves = (
         result.exo.activations.copy(),
         result.exo.gh_N.copy(),
@@ -203,7 +210,12 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arm
     )
     activations[frame], gh[frame, 0], reserves[frame, 0] = np.nan, np.nan, np.nan
     exo = dataclasses.replace(
-        result.exo, status=status, activations=activations, gh_N=gh, reserves_Nm=reserves
+        result.exo,
+        status=status,
+        activations=activations,
+        gh_N=gh,
+        reserves_Nm=reserves,
+        relaxation_N=relaxation,
     )
     failed = dataclasses.replace(result, exo=exo)
     data = summary(failed)
@@ -211,6 +223,9 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arm
     deltoid = result.free.muscles.index("DELT1")
     assert result.window[frame]
     assert data["failed_frames"] == {"free": 0, "exo": 1}
+    assert result.window[relaxed_frame]
+    assert data["relaxed_frames"] == {"free": 0, "exo": 1}
+    assert data["relaxation_max_N"] == {"free": 0.0, "exo": 3.5}
     row = data["anterior_deltoid"]
     assert row["exo_mean"] == pytest.approx(np.mean(activations[others, deltoid]), rel=1e-12)
     assert row["free_mean"] == pytest.approx(
@@ -220,6 +235,10 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted(human, held_arm
     table = _frames_csv(human, failed, exo).splitlines()
     header, line = table[0].split(","), table[1 + frame].split(",")
     assert line[header.index("DELT1")] == "nan" and line[header.index("status_r")] == "failed"
+    line = table[1 + relaxed_frame].split(",")
+    assert line[header.index("status_l")] == "relaxed"
+    assert line[header.index("relaxation_l_N")] == "3.5"
+    assert line[header.index("relaxation_r_N")] == "0"
 
 
 @pytest.fixture(scope="module")

@@ -99,11 +99,13 @@ class ConditionResult:
             FAILED).
         status: (n, 2) `SolveStatus` values per side.
         residual_Nm: (n, 2) largest equation error per side.
+        relaxation_N: (n, 2) how far the stability facets' limits were raised for the
+            side's frame to have a solution (RELAXED frames), 0 elsewhere [N].
         gh_N: (n, 2, 3) glenohumeral reaction per side: infero-superior,
             antero-posterior (anterior +), distraction [N] (NaN when FAILED).
         exo_torque_Nm: (n, 2) the device's torque about each shoulder's elevation [N·m].
         shoulder_elevation_deg: (n, 2) [deg].
-        flagged: (n,) a side did not converge or leaned on its reserves.
+        flagged: (n,) a side did not converge (or was RELAXED) or leaned on its reserves.
     """
 
     times_s: np.ndarray
@@ -116,6 +118,7 @@ class ConditionResult:
     exo_torque_Nm: np.ndarray
     shoulder_elevation_deg: np.ndarray
     flagged: np.ndarray
+    relaxation_N: np.ndarray
 
     @property
     def gh_magnitude_N(self) -> np.ndarray:
@@ -217,6 +220,7 @@ def analyse_conditions(
     reserves = np.zeros((k, n, 2, len(ARM_JOINTS)))
     status = np.empty((k, n, 2), dtype=object)
     residual = np.zeros((k, n, 2))
+    relaxation = np.zeros((k, n, 2))
     gh = np.zeros((k, n, 2, 3))
     warm = [[(None, ()) for _ in arms] for _ in loads]
     rows = [arm.elevation_row for arm in arms]
@@ -250,6 +254,7 @@ def analyse_conditions(
                     reserves[c, frame, i] = solution.reserves_Nm
                     status[c, frame, i] = solution.status
                     residual[c, frame, i] = solution.residual_Nm
+                    relaxation[c, frame, i] = solution.relaxation_N
                     gh[c, frame, i] = (
                         problems.gh_base_N[f]
                         + problems.gh_per_activation_N[f] @ solution.activations
@@ -266,13 +271,14 @@ def analyse_conditions(
             residual[c],
             gh[c],
             exo_torque[c],
+            relaxation[c],
         )
         for c in range(k)
     )
 
 
 def _result(
-    model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque
+    model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque, relaxation
 ) -> ConditionResult:
     solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
     flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
@@ -287,6 +293,7 @@ def _result(
         exo_torque_Nm=exo_torque,
         shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
         flagged=flagged,
+        relaxation_N=relaxation,
     )
 
 
@@ -321,6 +328,7 @@ def analyse_condition_frame_by_frame(
     reserves = np.zeros((n, 2, len(ARM_JOINTS)))
     status = np.empty((n, 2), dtype=object)
     residual = np.zeros((n, 2))
+    relaxation = np.zeros((n, 2))
     gh = np.zeros((n, 2, 3))
     warm = [(None, ()) for _ in arms]
     for frame in range(n):
@@ -336,11 +344,22 @@ def analyse_condition_frame_by_frame(
             reserves[frame, i] = solution.reserves_Nm
             status[frame, i] = solution.status
             residual[frame, i] = solution.residual_Nm
+            relaxation[frame, i] = solution.relaxation_N
             gh[frame, i] = (
                 arm_frame.gh_base_N + arm_frame.gh_per_activation_N @ solution.activations
             )
     return _result(
-        model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque
+        model,
+        arms,
+        qpos,
+        times_s,
+        activations,
+        reserves,
+        status,
+        residual,
+        gh,
+        exo_torque,
+        relaxation,
     )
 
 

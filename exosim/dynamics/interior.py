@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["InteriorResult", "solve_interior"]
+__all__ = ["InteriorResult", "facets_infeasible", "solve_interior"]
 
 _STEP_TO_BOUNDARY = 0.995
 
@@ -44,6 +44,8 @@ class InteriorResult:
         facet_multipliers: (n_c,) of ``C a ≤ h`` in the facets' units [per N].
         converged: the KKT conditions hold to tolerance.
         iterations: interior-point iterations.
+        infeasible: stopped because the facets' multipliers y prove that no
+            activations in [0, 1] satisfy ``C a ≤ h`` (see `facets_infeasible`).
     """
 
     activations: np.ndarray
@@ -51,6 +53,7 @@ class InteriorResult:
     facet_multipliers: np.ndarray
     converged: bool
     iterations: int
+    infeasible: bool = False
 
 
 def solve_interior(
@@ -82,14 +85,17 @@ def solve_interior(
     n_c = h.size
     rows = np.vstack([gain, -c_rows]) if n_c else gain
     a = np.full(m, 0.5)
-    lam = np.zeros(k)
+    lam = _reserve_start(gain, target, reserve_curvature)
     s = np.maximum(h - c_rows @ a, 1.0)
     y = np.ones(n_c)
     up = 1.0 - a  # kept apart from a: near 1, 1 − a would round to 0
-    z_low, z_up = np.ones(m), np.ones(m)
+    # The bounds' multipliers balance the objective's gradient against the
+    # equations' pull at the start, so the dual residual starts at zero.
+    pull = power * a ** (power - 1.0) - rows.T @ np.concatenate([lam, y])
+    z_low, z_up = np.maximum(pull, 0.0) + 1.0, np.maximum(-pull, 0.0) + 1.0
     scale = max(1.0, float(np.abs(target).max()))
     dual_scale = max(1.0, float(np.abs(gain).max()))
-    converged = False
+    converged = infeasible = False
     iteration = 0
     for iteration in range(1, max_iterations + 1):
         z = np.concatenate([lam, y])
@@ -107,6 +113,12 @@ def solve_interior(
         ):
             converged = True
             iteration -= 1
+            break
+        # Where the facets cannot be met, y grows without bound (1e25 ten iterations
+        # on, overflow after) while the facets' residual stays put; its direction
+        # proves it first.
+        if n_c and facets_infeasible(c_rows, h, y, 1e-9 * scale):
+            infeasible = True
             break
         diagonal = curvature + z_low / a + z_up / up
         extra = np.concatenate([np.full(k, reserve_curvature), s / y])
@@ -138,6 +150,8 @@ def solve_interior(
             target_mu - y * s - dz[k:] * ds,
         )
         da, dz, dzl, dzu, ds = step
+        if not all(np.isfinite(v).all() for v in step):
+            break  # keep the last finite iterate, not converged
         # Primal and dual step lengths apart: with one common step, a multiplier
         # racing to its bound held the primal back and the complementarity stalled
         # (multipliers of ~1e4 where reserves and the facets fight).
@@ -152,7 +166,33 @@ def solve_interior(
         facet_multipliers=y / norms,
         converged=converged,
         iterations=iteration,
+        infeasible=infeasible,
     )
+
+
+def facets_infeasible(
+    facets: np.ndarray, limits: np.ndarray, multipliers: np.ndarray, margin: float
+) -> bool:
+    """Whether multipliers y ≥ 0 prove that no a in [0, 1] satisfies ``facets @ a <=
+    limits`` by more than `margin` (Farkas): every such a has yᵀC a ≤ yᵀh, while
+    min over a in [0, 1] of yᵀC a = Σᵢ min(0, (Cᵀy)ᵢ). A gap between the two of
+    more than ``margin · Σy`` means even limits raised by `margin` cannot be met
+    (the gap over Σy is a lower bound on the least uniform relaxation)."""
+    y = np.maximum(multipliers, 0.0)
+    total = float(y.sum())
+    if not total > 0.0 or not np.isfinite(total):
+        return False
+    gap = float(np.minimum(facets.T @ y, 0.0).sum() - y @ limits)
+    return gap > margin * total
+
+
+def _reserve_start(gain: np.ndarray, target: np.ndarray, reserve_curvature: float) -> np.ndarray:
+    """(k,) the equations' multipliers at which the reserves carry what no activations
+    in [0, 1] can: on each coordinate, the target beyond the sum of its muscles'
+    positive (or negative) gains."""
+    high = np.maximum(gain, 0.0).sum(axis=1)
+    low = np.minimum(gain, 0.0).sum(axis=1)
+    return (target - np.clip(target, low, high)) / reserve_curvature
 
 
 def _cholesky(system: np.ndarray) -> np.ndarray | None:
@@ -168,6 +208,7 @@ def _cholesky(system: np.ndarray) -> np.ndarray | None:
     return None
 
 
+@np.errstate(over="ignore", invalid="ignore")  # a non-finite step stops the iteration
 def _direction(rows, factor, diagonal, point, residuals, rho_low, rho_up, rho_s):
     """The Newton step (Δa, Δz, Δz_low, Δz_up, Δs) to complementarities ρ."""
     a, up, s, y, z_low, z_up = point

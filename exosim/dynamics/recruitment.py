@@ -23,17 +23,32 @@ an equality, a facet whose multiplier turns negative leaves). Where that Newton 
 is singular or ill-conditioned (a held facet no interior muscle moves, every muscle of
 a coordinate saturated, multipliers of ~1e4 where reserves and the cone fight) the
 frame falls back to an interior-point method (`interior.py`), whose system is
-positive definite whatever the muscles do. The problem always has a solution (every
-coordinate has an unbounded reserve), so a frame fails only on non-finite input.
+positive definite whatever the muscles do. The equations always have a solution
+(every coordinate has an unbounded reserve); the stability facets may not: at an
+extreme state no activations in [0, 1] bring the glenohumeral force into the cone.
+Then (and only when the normal path has failed: the interior point's facet
+multipliers prove it, or it stopped short) the least uniform relaxation of the
+facets' limits is found by a linear programme,
+
+    t* = min t   subject to   C a ≤ h + t,   0 ≤ a ≤ 1,   t ≥ 0     (HiGHS),
+
+and the frame is solved again with limits h + t* + δ, δ = 1e-6 max(1, |h|) + 1e-6 t*
+[N] (a sliver of interior for the interior point; the facets' own tolerance). The
+frame is then RELAXED and `FrameSolution.relaxation_N` holds t* + δ: the amount the
+reported activations' glenohumeral force lies outside the glenoid cone, at most.
 
 Statuses: CONVERGED (dual Newton), FALLBACK (interior point, to the same
-tolerances), MAX_ITERATIONS (interior point stopped short of optimality, the
-equations holding), FAILED (no solution: activations and reserves NaN). The min/max criterion
-(minimise the largest activation) is a linear programme, solved by HiGHS.
+tolerances), RELAXED (either, to the same tolerances, with the facets' limits raised
+by `relaxation_N`), MAX_ITERATIONS (interior point stopped short of optimality, the
+equations and facets holding), FAILED (no solution: activations and reserves NaN;
+only on non-finite input or a solver's breakdown). The min/max criterion (minimise
+the largest activation) is a linear programme, solved by HiGHS, and relaxed the same
+way.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
@@ -49,6 +64,7 @@ __all__ = [
     "FrameSolution",
     "RecruitmentSettings",
     "SolveStatus",
+    "least_relaxation",
     "solve_frame",
 ]
 
@@ -66,6 +82,7 @@ class SolveStatus(enum.Enum):
 
     CONVERGED = "converged"
     FALLBACK = "fallback"
+    RELAXED = "relaxed"
     MAX_ITERATIONS = "max_iterations"
     FAILED = "failed"
 
@@ -139,6 +156,8 @@ class FrameSolution:
             when FAILED.
         dual: (k,) multipliers, to warm-start the next frame.
         active: facets that ended active.
+        relaxation_N: how far the facets' limits were raised for the frame to have a
+            solution (RELAXED, or MAX_ITERATIONS after relaxing) [N]; 0 otherwise.
     """
 
     activations: np.ndarray
@@ -148,6 +167,7 @@ class FrameSolution:
     residual_Nm: float
     dual: np.ndarray
     active: tuple[int, ...] = field(default=())
+    relaxation_N: float = 0.0
 
 
 def solve_frame(
@@ -161,13 +181,30 @@ def solve_frame(
 
     The dual Newton method first; when it stalls (a singular or ill-conditioned
     system, its active set cycling, its iterations spent), the interior-point method
-    of `interior.py` solves the frame instead (status FALLBACK). A frame neither
-    finishes has NaN activations and reserves (status FAILED).
+    of `interior.py` solves the frame instead (status FALLBACK). When that fails too
+    and the stability facets cannot be met, the frame is solved with the facets'
+    limits raised by the least uniform relaxation (status RELAXED, see the module
+    docstring). A frame none of these finishes has NaN activations and reserves
+    (status FAILED).
     """
     use_stability = settings.stability and problem.stability is not None
     given = (problem.gain, problem.target, *(problem.stability if use_stability else ()))
     if not all(np.isfinite(array).all() for array in given):
         return _failed(problem, 0)
+    solution = _solve_unrelaxed(problem, settings, use_stability, warm_dual, warm_active)
+    if solution.status is not SolveStatus.FAILED or not use_stability:
+        return solution
+    return _solve_relaxed(problem, settings, solution, warm_dual, warm_active)
+
+
+def _solve_unrelaxed(
+    problem: FrameProblem,
+    settings: RecruitmentSettings,
+    use_stability: bool,
+    warm_dual: np.ndarray | None,
+    warm_active: tuple[int, ...],
+) -> FrameSolution:
+    """The frame as given: dual Newton, then the interior point (or HiGHS)."""
     if settings.criterion is Criterion.MINMAX:
         return _solve_minmax(problem, settings)
     power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
@@ -217,7 +254,7 @@ def _solve_newton(
             violation = facets @ activations - limits
             violation[active] = -np.inf
             worst = int(np.argmax(violation)) if violation.size else -1
-            if worst >= 0 and violation[worst] > 1e-6 * max(1.0, np.abs(limits).max()):
+            if worst >= 0 and violation[worst] > _facet_tolerance(limits):
                 active.append(worst)
                 continue
         reserves = settings.reserve_Nm * solver.reserve(dual)
@@ -260,9 +297,14 @@ def _solve_fallback(
     reserves = settings.reserve_Nm**2 * result.dual / (2.0 * settings.reserve_weight)
     residual = problem.gain @ result.activations + reserves - problem.target
     tolerance = settings.tolerance_Nm * max(1.0, float(np.abs(problem.target).max()))
+    violation = (facets @ result.activations - limits).max(initial=0.0)
     if result.converged:
         status = SolveStatus.FALLBACK
-    elif np.abs(residual).max() <= tolerance:  # feasible, not proven optimal
+    elif (
+        not result.infeasible
+        and np.abs(residual).max() <= tolerance
+        and violation <= _facet_tolerance(limits)
+    ):  # feasible, not proven optimal
         status = SolveStatus.MAX_ITERATIONS
     else:
         return _failed(problem, iterations)
@@ -277,6 +319,57 @@ def _solve_fallback(
         residual_Nm=float(np.abs(residual).max()),
         dual=result.dual,
         active=tuple(int(i) for i in np.flatnonzero(held)),
+    )
+
+
+def _facet_tolerance(limits: np.ndarray) -> float:
+    """How far the facets may be exceeded [N]: 1e-6 of their largest limit, at least
+    1e-6 N (the active set's test)."""
+    return 1e-6 * max(1.0, float(np.abs(limits).max(initial=0.0)))
+
+
+def least_relaxation(facets: np.ndarray, limits: np.ndarray) -> tuple[float, int]:
+    """The least t ≥ 0 for which some a in [0, 1] satisfies ``facets @ a <= limits +
+    t`` [N], by HiGHS, and HiGHS's iterations (always feasible: a = 0, t = max(0, −h))."""
+    n_c, m = facets.shape
+    result = linprog(
+        np.concatenate([np.zeros(m), [1.0]]),
+        A_ub=np.hstack([facets, -np.ones((n_c, 1))]),
+        b_ub=limits,
+        bounds=[(0.0, 1.0)] * m + [(0.0, None)],
+        method="highs",
+    )
+    if result.status != 0:
+        return float("nan"), int(result.nit)
+    return float(result.x[m]), int(result.nit)
+
+
+def _solve_relaxed(
+    problem: FrameProblem,
+    settings: RecruitmentSettings,
+    failed: FrameSolution,
+    warm_dual: np.ndarray | None,
+    warm_active: tuple[int, ...],
+) -> FrameSolution:
+    """A frame whose normal path failed: when its facets cannot be met, solved with
+    their limits raised by the least uniform relaxation and a margin (RELAXED)."""
+    facets, limits = problem.stability
+    relaxation, lp_iterations = least_relaxation(facets, limits)
+    iterations = failed.iterations + lp_iterations
+    tolerance = _facet_tolerance(limits)
+    if not relaxation > tolerance:  # the facets can be met: the failure is another
+        return dataclasses.replace(failed, iterations=iterations)
+    relaxation += tolerance + 1e-6 * relaxation
+    relaxed = FrameProblem(problem.gain, problem.target, (facets, limits + relaxation))
+    solution = _solve_unrelaxed(relaxed, settings, True, warm_dual, warm_active)
+    iterations += solution.iterations
+    if solution.status is SolveStatus.FAILED:
+        return dataclasses.replace(solution, iterations=iterations)
+    status = SolveStatus.MAX_ITERATIONS
+    if solution.status in (SolveStatus.CONVERGED, SolveStatus.FALLBACK):
+        status = SolveStatus.RELAXED
+    return dataclasses.replace(
+        solution, status=status, iterations=iterations, relaxation_N=relaxation
     )
 
 

@@ -8,12 +8,14 @@ import pytest
 from scipy.optimize import brentq
 
 from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.interior import facets_infeasible, solve_interior
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import (
     Criterion,
     FrameProblem,
     RecruitmentSettings,
     SolveStatus,
+    least_relaxation,
     solve_frame,
 )
 from exosim.mocap import read_trial
@@ -156,6 +158,60 @@ def test_a_held_facet_beside_a_saturated_coordinate_falls_back_and_matches_clara
     np.testing.assert_allclose(solution.activations, activations, atol=1e-6)
     assert _cost(solution, settings, 3) == pytest.approx(optimum, rel=1e-7)
     assert solution.active == (0,)
+
+
+# One facet two muscles cannot meet: a1 − a2 ≤ −2, while a1 − a2 ≥ −1 on [0, 1]².
+# The least uniform relaxation is t* = Σ min(0, cᵢ) − h = −1 − (−2) = 1 N, met only at
+# a = (0, 1); with the gains (1, 1) that point makes the target 1 N·m on its own.
+UNMET_FACET = (np.array([[1.0, -1.0]]), np.array([-2.0]))
+UNMET = FrameProblem(gain=np.array([[1.0, 1.0]]), target=np.array([1.0]), stability=UNMET_FACET)
+
+
+def test_the_least_relaxation_of_an_unmet_facet_is_its_closed_form():
+    relaxation, _ = least_relaxation(*UNMET_FACET)
+    assert relaxation == pytest.approx(1.0, abs=1e-9)
+    assert least_relaxation(np.array([[1.0, -1.0]]), np.array([0.0]))[0] == pytest.approx(0.0)
+    # Farkas: y = 1 proves it (min (a1 − a2) = −1 > −2 by 1 per unit of y), with a
+    # margin up to that 1 N and no further.
+    assert facets_infeasible(*UNMET_FACET, np.array([1.0]), 0.999)
+    assert not facets_infeasible(*UNMET_FACET, np.array([1.0]), 1.001)
+    assert not facets_infeasible(np.array([[1.0, -1.0]]), np.array([0.0]), np.array([1.0]), 0.0)
+
+
+def test_the_interior_point_stops_on_an_unmet_facet_without_overflow():
+    # It used to run its 80 iterations, the facet's multiplier overflowing to inf and
+    # the iterate to NaN (RuntimeWarnings are errors in this suite).
+    result = solve_interior(
+        UNMET.gain, UNMET.target, *UNMET_FACET, power=3.0, reserve_curvature=5e-4, tolerance=1e-6
+    )
+    assert result.infeasible and not result.converged
+    assert result.iterations < 30
+    assert np.isfinite(result.activations).all() and np.isfinite(result.dual).all()
+
+
+@pytest.mark.parametrize("criterion", list(Criterion), ids=lambda c: c.value)
+def test_a_frame_whose_facet_cannot_be_met_is_relaxed_by_the_least_amount(criterion):
+    settings = RecruitmentSettings(criterion=criterion, stability=True)
+    solution = solve_frame(UNMET, settings)
+    assert solution.status is SolveStatus.RELAXED
+    # t* plus the margin: the facets' tolerance 1e-6·max(1, |h|) and 1e-6·t*.
+    assert solution.relaxation_N == pytest.approx(1.0 + 2e-6 + 1e-6, abs=1e-12)
+    facets, limits = UNMET_FACET
+    assert (facets @ solution.activations - limits).max() <= solution.relaxation_N + 1e-9
+    np.testing.assert_allclose(solution.activations, [0.0, 1.0], atol=1e-5)
+    assert solution.residual_Nm <= settings.tolerance_Nm
+    assert abs(solution.reserves_Nm[0]) < 1e-4
+    # Without the stability constraint nothing is relaxed.
+    free = solve_frame(UNMET, RecruitmentSettings(criterion=criterion, stability=False))
+    assert free.status is SolveStatus.CONVERGED and free.relaxation_N == 0.0
+
+
+def test_a_facet_that_can_be_met_is_not_relaxed():
+    settings = RecruitmentSettings(criterion=Criterion.POLY3, stability=True)
+    problem = FrameProblem(UNMET.gain, UNMET.target, (UNMET_FACET[0], np.array([-0.5])))
+    solution = solve_frame(problem, settings)
+    assert solution.status is SolveStatus.CONVERGED and solution.relaxation_N == 0.0
+    assert solution.activations[0] - solution.activations[1] <= -0.5 + 1e-6
 
 
 @pytest.mark.parametrize("criterion", [Criterion.POLY3, Criterion.POLY2, Criterion.MINMAX])

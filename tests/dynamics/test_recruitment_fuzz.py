@@ -3,16 +3,24 @@
 600 poses drawn over every independent hinge's whole range (both arms, the lumbar
 joint), with random velocities, accelerations and support torques, give 1200 arm
 problems, each solved by every criterion with and without the stability constraint.
-Every frame must end CONVERGED or FALLBACK and hold its equations, bounds and facets
-to the solver's tolerances; a sample is solved again by Clarabel (through cvxpy), an
-independent conic solver, and the optima must agree.
+Every frame must end CONVERGED, FALLBACK or RELAXED and hold its equations, bounds
+and facets to the solver's tolerances (a RELAXED frame its facets' limits raised by
+its relaxation); a sample, and every RELAXED frame, is solved again by Clarabel
+(through cvxpy), an independent conic solver, and the optima must agree. A frame may
+be RELAXED only where Clarabel confirms that no activations meet the unrelaxed facets,
+and by the least relaxation Clarabel finds.
 
 This found two faults, fixed: the dual Newton method took its tolerance from the
 facets' limits (hundreds of N) as well as the equations' target, so "converged"
 frames missed the equations by up to 46 times their tolerance; and the interior
 point stalled (MAX_ITERATIONS, cost up to 0.5 % above the optimum) where reserves
 and facets fight with multipliers of ~1e4, or stopped on a numerically indefinite
-system near a Σa³ solution.
+system near a Σa³ solution. After the paths were refitted it found two more: a frame
+whose facets no activations can meet (n = 1160: the glenohumeral force cannot be
+brought into the cone, 24.2 N short, at 40 rad/s²; the interior point's multipliers
+overflowed and the frame FAILED, now RELAXED), and a frame asking 2213 N·m of a
+coordinate whose muscles give 56 (n = 575: the interior point needed 81 iterations
+from its start at zero multipliers, now 16 from the reserves' share).
 """
 
 import cvxpy as cp
@@ -76,13 +84,26 @@ def random_problems(human) -> list[FrameProblem]:
     return problems
 
 
-def _clarabel_cost(problem: FrameProblem, settings: RecruitmentSettings) -> float:
-    """The optimum's cost by Clarabel, for the criterion's objective."""
+def _clarabel_relaxation(problem: FrameProblem) -> float:
+    """The least t ≥ 0 with some a in [0, 1] meeting ``C a ≤ h + t``, by Clarabel."""
+    facets, limits = problem.stability
+    a, t = cp.Variable(facets.shape[1]), cp.Variable()
+    constraints = [facets @ a <= limits + t, a >= 0, a <= 1, t >= 0]
+    optimum = cp.Problem(cp.Minimize(t), constraints)
+    optimum.solve(solver=cp.CLARABEL)
+    return float(optimum.value)
+
+
+def _clarabel_cost(
+    problem: FrameProblem, settings: RecruitmentSettings, relaxation: float = 0.0
+) -> float:
+    """The optimum's cost by Clarabel, for the criterion's objective, the facets'
+    limits raised by `relaxation`."""
     k, m = problem.gain.shape
     a, x = cp.Variable(m), cp.Variable(k)
     constraints = [problem.gain @ a + settings.reserve_Nm * x == problem.target, a >= 0, a <= 1]
     if settings.stability:
-        constraints.append(problem.stability[0] @ a <= problem.stability[1])
+        constraints.append(problem.stability[0] @ a <= problem.stability[1] + relaxation)
     if settings.criterion is Criterion.MINMAX:
         cost = cp.max(a) + settings.reserve_weight * cp.norm1(x)
     else:
@@ -110,10 +131,13 @@ def test_every_random_frame_is_solved_and_holds_its_equations(
     assert len(random_problems) == 2 * N_POSES
     checked = set(np.linspace(0, len(random_problems) - 1, CHECKED_BY_CLARABEL, dtype=int))
     reserves_used = 0
+    relaxed = []
     for n, problem in enumerate(random_problems):
         solution = solve_frame(problem, settings)
         assert isinstance(solution.status, SolveStatus)
-        assert solution.status in (SolveStatus.CONVERGED, SolveStatus.FALLBACK), n
+        solved = (SolveStatus.CONVERGED, SolveStatus.FALLBACK, SolveStatus.RELAXED)
+        assert solution.status in solved, n
+        assert (solution.relaxation_N > 0.0) == (solution.status is SolveStatus.RELAXED), n
         a = solution.activations
         assert ((a >= 0.0) & (a <= 1.0)).all(), n
         equations = problem.gain @ a + solution.reserves_Nm - problem.target
@@ -122,11 +146,23 @@ def test_every_random_frame_is_solved_and_holds_its_equations(
         assert solution.residual_Nm == pytest.approx(np.abs(equations).max(), rel=1e-6, abs=1e-12)
         if stability:
             facets, limits = problem.stability
+            limits = limits + solution.relaxation_N
             assert (facets @ a - limits).max() <= 1e-6 * max(1.0, np.abs(limits).max()), n
+        if solution.status is SolveStatus.RELAXED:
+            relaxed.append(n)
+            # The unrelaxed facets cannot be met, and the relaxation is the least one
+            # (plus its margin: 1e-6 of the limits and of itself, see recruitment.py).
+            least = _clarabel_relaxation(problem)
+            facet_tolerance = 1e-6 * max(1.0, np.abs(problem.stability[1]).max())
+            assert least > facet_tolerance, n
+            margin = facet_tolerance + 1e-6 * least
+            assert solution.relaxation_N == pytest.approx(least + margin, abs=1e-6), n
         reserves_used += np.abs(solution.reserves_Nm).max() > 0.1
-        if n in checked:
-            optimum = _clarabel_cost(problem, settings)
+        if n in checked or solution.status is SolveStatus.RELAXED:
+            optimum = _clarabel_cost(problem, settings, solution.relaxation_N)
             # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
             assert _cost(solution, settings) == pytest.approx(optimum, rel=1e-6, abs=1e-8), n
     # The draws reach the muscles' limits: many frames lean on the reserves.
     assert reserves_used > 0.1 * len(random_problems)
+    # The draws reach the cone's limits too, rarely beyond them (n = 1160 only).
+    assert len(relaxed) <= 0.01 * len(random_problems) and (stability or not relaxed)
