@@ -272,6 +272,15 @@ def _parser() -> argparse.ArgumentParser:
     trial.add_argument(
         "--rerun-every", type=int, default=None, help="3D frames: every Nth (default: 25 Hz)"
     )
+    trial.add_argument(
+        "--opensim",
+        action="store_true",
+        help="also write OpenSim's files: StaticOptimization's activations and forces, "
+        "JointReaction's glenohumeral force, the joint angles as .mot (MoBL-ARMS's names)",
+    )
+    trial.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
     view = commands.add_parser("view", help="open a rerun recording (.rrd)")
     view.add_argument("path", type=Path, help="the recording")
     batch = commands.add_parser(
@@ -510,8 +519,9 @@ def _ik(args: argparse.Namespace) -> None:
 def _trial(args: argparse.Namespace) -> None:
     from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
-    from exosim.pipeline import TrialSettings
+    from exosim.pipeline import TrialSettings, comparison_frames
     from exosim.preflight import check_trial_path, check_window
+    from exosim.progress import frame_bar
     from exosim.trial_job import (
         TrialJob,
         compare_prepared,
@@ -554,8 +564,12 @@ def _trial(args: argparse.Namespace) -> None:
     )
     with output_folder(out, stale=STALE_PATTERNS):
         prepared = prepare_trial(job)
-        outcome = compare_prepared(prepared, job.settings, emg_map=job.emg_map)
-        written = write_trial_outputs(outcome, out)
+        total = comparison_frames(prepared.kinematics.times_s.size, settings)
+        with frame_bar(total, desc=prepared.name, quiet=args.quiet) as progress:
+            outcome = compare_prepared(
+                prepared, job.settings, emg_map=job.emg_map, progress=progress
+            )
+        written = write_trial_outputs(outcome, out, opensim=args.opensim)
         if args.rerun is not None:
             args.rerun.parent.mkdir(parents=True, exist_ok=True)
             written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))

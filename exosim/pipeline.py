@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,6 +72,7 @@ __all__ = [
     "SupportMode",
     "TrialSettings",
     "compare",
+    "comparison_frames",
     "device_loads",
     "free_condition",
     "selected_frames",
@@ -218,11 +220,14 @@ def compare(
     *,
     sides: tuple[str, ...] = ("r", "l"),
     free: ConditionResult | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> ComparisonResult:
     """Analyse the motion without and with the device.
 
     Args:
         free: the Free condition if already computed (same criterion and stability).
+        progress: called with the number of frames done: of the worn device's
+            equilibrium, then of the analysis (`comparison_frames` in all).
 
     Raises:
         TrialError: the window holds no frame of the trial.
@@ -245,12 +250,12 @@ def compare(
         ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
         load = ConditionLoads(ideal=ideal)
     else:
-        wrenches, trajectory = device_loads(human, kinematics, settings)
+        wrenches, trajectory = device_loads(human, kinematics, settings, progress=progress)
         device_flag = DeviceFlags.from_trajectory(trajectory)
         load = ConditionLoads(wrenches=wrenches)
     loads = (load,) if free is not None else (ConditionLoads(), load)  # Free shares the frames
     *computed, exo = analyse_conditions(
-        human, *motion, settings=_recruitment(settings), loads=loads
+        human, *motion, settings=_recruitment(settings), loads=loads, progress=progress
     )
     free = free if free is not None else computed[0]
     return ComparisonResult(
@@ -265,8 +270,18 @@ def compare(
     )
 
 
+def comparison_frames(n_frames: int, settings: TrialSettings) -> int:
+    """The frames `compare` reports to its `progress`: the analysis's, and in the worn
+    modes the device's equilibrium's before them."""
+    return n_frames * (1 if settings.support_mode is SupportMode.IDEAL else 2)
+
+
 def device_loads(
-    human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings
+    human: HumanModel,
+    kinematics: TrialKinematics,
+    settings: TrialSettings,
+    *,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[tuple[BodyWrench, ...], Trajectory]:
     """The worn device's wrenches on the humeri (cuffs) and the sacrum (belt), per frame.
 
@@ -282,7 +297,7 @@ def device_loads(
         options,
         human_spec=_human_spec(human.options).copy(),
     )
-    trajectory = solve_frames(composed, kinematics.qpos)
+    trajectory = solve_frames(composed, kinematics.qpos, progress=progress)
     cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
     cuffs = trajectory.cuff_wrench  # (n, 2, 6)
     belt = trajectory.belt_wrench  # (n, 6)

@@ -15,6 +15,7 @@ In the output folder:
 - ``summary.json`` (`exosim.pipeline.summary`, and ``warnings`` when there are any);
 - ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
   Figures 8, 9 and 10).
+- with ``opensim``, OpenSim's files of the results (`exosim.review.opensim_results`).
 
 Everything is computed before anything is written; the files are then written to a
 staging folder that replaces the output folder's files at the end.
@@ -29,6 +30,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +50,7 @@ from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
 from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
 from exosim.review.comparison_figures import plot_comparison
+from exosim.review.opensim_results import write_opensim_results
 
 __all__ = [
     "PreparedTrial",
@@ -178,8 +181,10 @@ def compare_prepared(
     *,
     emg_map: tuple[tuple[str, str], ...] = (),
     free: ConditionResult | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> TrialOutcome:
-    """The comparison of a prepared trial at one setting (Free reused when given)."""
+    """The comparison of a prepared trial at one setting (Free reused when given;
+    `progress` as `exosim.pipeline.compare` calls it)."""
     comparison = compare(
         prepared.human,
         prepared.kinematics,
@@ -187,6 +192,7 @@ def compare_prepared(
         settings,
         sides=prepared.sides,
         free=free,
+        progress=progress,
     )
     emg = tuple(
         _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
@@ -298,8 +304,11 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
         yield row
 
 
-def write_trial_outputs(outcome: TrialOutcome, out_dir: Path) -> list[Path]:
-    """Write the tables, summary and figures into `out_dir` (created if needed)."""
+def write_trial_outputs(
+    outcome: TrialOutcome, out_dir: Path, *, opensim: bool = False
+) -> list[Path]:
+    """Write the tables, summary and figures into `out_dir` (created if needed), and with
+    `opensim` the results in OpenSim's files (`exosim.review.opensim_results`)."""
     human, result = outcome.human, outcome.comparison
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -310,6 +319,8 @@ def write_trial_outputs(outcome: TrialOutcome, out_dir: Path) -> list[Path]:
         _write_frames_csv(staging / names[1], human, result, result.exo)
         (staging / names[2]).write_text(json.dumps(outcome.summary(), indent=2) + "\n")
         names += plot_comparison(result, staging)
+        if opensim:
+            names += write_opensim_results(human, result, staging)
         for name in names:
             os.replace(staging / name, out_dir / name)
     finally:

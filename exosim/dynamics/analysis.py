@@ -148,6 +148,14 @@ def _side_of(name: str) -> str:
     return "l" if name.endswith("_l") else "r"
 
 
+def _runs(n: int, chunk_frames: int, progress: Callable[[int], None] | None):
+    """The first frame of each run; `progress` hears of each run once it is done."""
+    for start in range(0, n, chunk_frames):
+        yield start
+        if progress is not None:
+            progress(min(n, start + chunk_frames) - start)
+
+
 @dataclass(frozen=True)
 class ConditionLoads:
     """What the device does in one condition: nothing (Free), loads on the body (the
@@ -192,6 +200,7 @@ def analyse_conditions(
     settings: RecruitmentSettings,
     loads: tuple[ConditionLoads, ...],
     chunk_frames: int = CHUNK_FRAMES,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[ConditionResult, ...]:
     """`analyse_condition` of several conditions of one motion, sharing its kinematics.
 
@@ -199,6 +208,7 @@ def analyse_conditions(
     frame serves every condition, the problems are assembled as arrays over the run,
     and each condition's optimisation runs frame by frame, warm-started from its own
     previous frame. Memory beyond the results is bounded by the run's length.
+    `progress`, when given, is called with the number of frames of each run done.
 
     Raises:
         ModelError: a wrench names a body the model does not have.
@@ -224,7 +234,7 @@ def analyse_conditions(
     gh = np.zeros((k, n, 2, 3))
     warm = [[(None, ()) for _ in arms] for _ in loads]
     rows = [arm.elevation_row for arm in arms]
-    for start in range(0, n, chunk_frames):
+    for start in _runs(n, chunk_frames, progress):
         frames = np.arange(start, min(n, start + chunk_frames))
         batch = evaluate_frames(
             builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)

@@ -289,27 +289,35 @@ def write_mot(
     *,
     in_degrees: bool = True,
     rotational: Rotational = is_rotational,
+    title: str | None = None,
+    description: Sequence[str] = (),
 ) -> None:
     """Write coordinates as an OpenSim .mot (or .sto) file, atomically.
 
-    Values are written with 10 decimals; rotational ones in degrees if `in_degrees`.
+    Values are written with 10 decimals; rotational ones in degrees if `in_degrees`;
+    NaN as ``nan``, as OpenSim writes it.
 
     Args:
-        path: the file; its stem becomes the name line.
-        angles: the coordinates in SI units.
+        path: the file; its stem becomes the name line unless `title` is given.
+        angles: the coordinates in SI units (any table of named columns over time).
         in_degrees: write rotations in degrees (inDegrees=yes), else radians.
         rotational: which coordinates are angles (see `read_mot`).
+        title: the name line (OpenSim's analyses write their own, e.g. "Static
+            Optimization").
+        description: lines between inDegrees and endheader, as OpenSim's analyses
+            write them (none may hold "=" or be "endheader").
     """
     file = Path(path)
     values = angles.values
     if in_degrees:
         values = np.where(_rotational_mask(angles.names, rotational), np.degrees(values), values)
     lines = [
-        file.stem,
+        file.stem if title is None else title,
         "version=1",
         f"nRows={angles.times_s.size}",
         f"nColumns={len(angles.names) + 1}",
         f"inDegrees={'yes' if in_degrees else 'no'}",
+        *description,
         "endheader",
         "\t".join(("time", *angles.names)),
     ]

@@ -53,6 +53,7 @@ import dataclasses
 import enum
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -843,6 +844,7 @@ def solve_frames(
     *,
     warm_start: bool = True,
     reuse_stiffness: bool = True,
+    progress: Callable[[int], None] | None = None,
 ) -> Trajectory:
     """The device's static equilibrium at each human pose, in order.
 
@@ -860,6 +862,7 @@ def solve_frames(
             frame's stiffness, secant-updated (`solve_statics`), instead of finite
             differences at every step: the same tolerances, about a tenth of the
             model evaluations.
+        progress: called with 1 after each frame, when given.
 
     Raises:
         SettingError: the poses have the wrong shape or are not finite.
@@ -893,6 +896,8 @@ def solve_frames(
                 break
         stiffness = solution.stiffness
         frames.append(_frame(composed, problem, solution, time.perf_counter() - started))
+        if progress is not None:
+            progress(1)
     return Trajectory(tuple(frames))
 
 

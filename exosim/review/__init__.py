@@ -1,7 +1,15 @@
-"""Review output: figures and rerun recordings."""
+"""Review output: figures, rerun recordings and OpenSim's result files."""
 
 from exosim.review.figures import plot_beam_shapes, plot_support_profiles
+from exosim.review.opensim_results import write_opensim_results
 from exosim.review.recording import DeviceFrames, write_review
 from exosim.review.viewer import view
 
-__all__ = ["DeviceFrames", "plot_beam_shapes", "plot_support_profiles", "view", "write_review"]
+__all__ = [
+    "DeviceFrames",
+    "plot_beam_shapes",
+    "plot_support_profiles",
+    "view",
+    "write_opensim_results",
+    "write_review",
+]

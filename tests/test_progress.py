@@ -1,0 +1,48 @@
+"""`exosim trial`'s progress bar: frames counted, drawn on a terminal only."""
+
+import io
+from pathlib import Path
+
+import pytest
+
+import exosim.progress
+from exosim.mocap import JointAngles, read_mot
+from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.pipeline import SupportMode, TrialSettings, compare, comparison_frames
+from exosim.progress import frame_bar
+
+TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize(("stream", "quiet"), [(io.StringIO(), False), (_Terminal(), True)])
+def test_no_bar_when_quiet_or_off_a_terminal(stream, quiet):
+    with frame_bar(10, desc="trial", quiet=quiet, stream=stream) as progress:
+        assert progress is None
+    assert stream.getvalue() == ""
+
+
+def test_a_terminal_gets_a_bar_of_frames_erased_at_the_end(monkeypatch):
+    monkeypatch.setattr(exosim.progress, "DELAY_S", 0.0)
+    stream = _Terminal()
+    with frame_bar(10, desc="trial", stream=stream) as progress:
+        progress(4)
+        assert "trial:" in stream.getvalue() and "/10 [" in stream.getvalue()
+    assert stream.getvalue().endswith("\r")  # leave=False: the line is cleared
+
+
+def test_compare_reports_every_frame_once(human):
+    truth = read_mot(TRUTH)
+    frames = slice(800, 1100)  # more than one run of CHUNK_FRAMES
+    angles = JointAngles(truth.names, truth.times_s[frames], truth.values[frames])
+    kinematics = kinematics_from_angles(human, angles)
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    reports: list[int] = []
+    compare(human, kinematics, "held", settings, progress=reports.append)
+    assert reports == [256, 44]
+    assert sum(reports) == comparison_frames(300, settings)
+    assert comparison_frames(300, TrialSettings(support_mode=SupportMode.PROFILE)) == 600
