@@ -31,7 +31,7 @@ from exosim.model.myoarm import side_name
 
 __all__ = ["CHUNK_FRAMES", "ArmBatch", "FrameBatch", "arm_batch", "evaluate_frames"]
 
-CHUNK_FRAMES = 256  # chosen: long enough that numpy's per-call cost is spread thin
+CHUNK_FRAMES = 64  # chosen: as fast as 256 frames (measured), a quarter of the memory
 
 
 @dataclass(frozen=True)
