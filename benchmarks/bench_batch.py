@@ -10,7 +10,7 @@ load, Exo and writing per task): what the machinery costs (process start and imp
 the LocalCluster, shipping the Free condition, scheduling, idle workers at the end).
 
 Then the fixed costs that bound a short task: a fresh interpreter importing
-exosim.batch and the trial job (once per worker process), the model from the disk
+exosim.app.batch and the trial job (once per worker process), the model from the disk
 cache (once per worker process, then from memory), and starting a LocalCluster.
 
 Run: .venv/bin/python benchmarks/bench_batch.py [--workers 1 2] [--tasks 4 8]
@@ -28,10 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from exosim.batch import run_batch
+from exosim.app.batch import run_batch
+from exosim.comparison.pipeline import SupportMode
 from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.model import load_human
-from exosim.pipeline import SupportMode
 
 TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"
 CUTS_S = ((8.0, 10.5), (10.5, 13.0))  # arms raised, 250 frames each
@@ -67,7 +67,7 @@ def work_s(batch_json: Path) -> float:
 
 def fixed_costs() -> dict[str, float]:
     code = (
-        "import time; t = time.perf_counter(); import exosim.batch, exosim.trial_job; "
+        "import time; t = time.perf_counter(); import exosim.app.batch, exosim.app.trial_job; "
         "i = time.perf_counter() - t; from exosim.model import load_human; "
         "t = time.perf_counter(); load_human(); print(i, time.perf_counter() - t)"
     )
@@ -131,7 +131,7 @@ def main() -> None:
                     )
     costs = fixed_costs()
     print(
-        f"per worker process: import exosim.batch + trial job {costs['import_s']:.2f} s, "
+        f"per worker process: import exosim.app.batch + trial job {costs['import_s']:.2f} s, "
         f"model from the disk cache {costs['model_s']:.2f} s; LocalCluster of 2 started in "
         f"{costs['cluster_s']:.1f} s"
     )

@@ -24,6 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare
 from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
@@ -35,7 +36,6 @@ from exosim.model import load_human
 from exosim.model.compose import ComposeOptions, build_composed, solve_frames
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceMode
-from exosim.pipeline import SupportMode, TrialSettings, compare
 
 TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
 OPENSIM_FRAMES_PER_S = 4.35  # StaticOptimization on MoBL-ARMS, this machine (README)

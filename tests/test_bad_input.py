@@ -14,8 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim import cli
-from exosim.batch_config import load_batch_config
+from exosim.app import cli
+from exosim.app.batch_config import load_batch_config
+from exosim.app.outputs import LOCK_NAME
 from exosim.errors import ModelError, SettingError, TrialError
 from exosim.exo.profile import read_gauss5
 from exosim.mocap import JointAngles, Trial, read_mot, read_trial, write_c3d, write_mot
@@ -23,7 +24,6 @@ from exosim.mocap.opensim_files import write_trc
 from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial
 from exosim.model import HumanOptions, load_human
 from exosim.model.markerset import load_marker_set
-from exosim.outputs import LOCK_NAME
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 SCREWING = MOCAP_DIR / "overhead_screwing.c3d"
@@ -156,7 +156,7 @@ def test_ctrl_c_is_one_line_and_status_130(capsys, tmp_path, monkeypatch):
     def interrupted(job):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("exosim.trial_job.prepare_trial", interrupted)
+    monkeypatch.setattr("exosim.app.trial_job.prepare_trial", interrupted)
     out = tmp_path / "new" / "out"
     assert cli.main(["trial", str(ANGLES), "--support-mode", "ideal", "--out", str(out)]) == 130
     assert capsys.readouterr().err == "exosim: interrupted; no unfinished result was written.\n"
@@ -338,7 +338,7 @@ import sys, time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 import os
-from exosim.batch import _start_worker
+from exosim.app.batch import _start_worker
 
 if __name__ == "__main__":
     pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_start_worker,

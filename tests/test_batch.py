@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim import batch
-from exosim.batch import Executor, TaskStatus, batch_lock, run_batch, run_batch_command
-from exosim.batch_config import load_batch_config
+from exosim.app import batch
+from exosim.app.batch import Executor, TaskStatus, batch_lock, run_batch, run_batch_command
+from exosim.app.batch_config import load_batch_config
+from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, ModelError, SettingError
 from exosim.mocap import JointAngles, read_mot, write_mot
-from exosim.pipeline import SupportMode, TrialSettings
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 CONFIG = """

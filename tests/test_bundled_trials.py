@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exosim.app.trial_job import TrialJob, prepare_trial
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, free_condition, summary
 from exosim.dynamics.recruitment import SolveStatus
-from exosim.pipeline import SupportMode, TrialSettings, compare, free_condition, summary
-from exosim.trial_job import TrialJob, prepare_trial
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 TRIALS = sorted(MOCAP_DIR.glob("*.c3d"))

@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim.cli import main
+from exosim.app.cli import main
+from exosim.app.profile_job import CSV_COLUMNS
 from exosim.mocap import Trial, read_mot, read_trial, write_c3d
-from exosim.profile_job import CSV_COLUMNS
 
 
 def run(*args):
     return subprocess.run(
-        [sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "exosim.app.cli", *args], capture_output=True, text=True, timeout=300
     )
 
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial
+from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
-from exosim.pipeline import SupportMode, TrialSettings
-from exosim.trial_job import TrialJob, compare_prepared, prepare_trial
 
 CASES_DIR = Path(__file__).resolve().parents[1] / "validation" / "opensim"
 DELT1_TOLERANCE = 0.03

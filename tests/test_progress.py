@@ -5,11 +5,12 @@ from pathlib import Path
 
 import pytest
 
-import exosim.progress
+import exosim.app.progress
+from exosim.app.progress import frame_bar
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, comparison_frames
+from exosim.dynamics.frame_batch import CHUNK_FRAMES
 from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
-from exosim.pipeline import SupportMode, TrialSettings, compare, comparison_frames
-from exosim.progress import frame_bar
 
 TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"
 
@@ -27,7 +28,7 @@ def test_no_bar_when_quiet_or_off_a_terminal(stream, quiet):
 
 
 def test_a_terminal_gets_a_bar_of_frames_erased_at_the_end(monkeypatch):
-    monkeypatch.setattr(exosim.progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(exosim.app.progress, "DELAY_S", 0.0)
     stream = _Terminal()
     with frame_bar(10, desc="trial", stream=stream) as progress:
         progress(4)
@@ -43,6 +44,7 @@ def test_compare_reports_every_frame_once(human):
     settings = TrialSettings(support_mode=SupportMode.IDEAL)
     reports: list[int] = []
     compare(human, kinematics, "held", settings, progress=reports.append)
-    assert reports == [256, 44]
+    whole, rest = divmod(300, CHUNK_FRAMES)
+    assert reports == [CHUNK_FRAMES] * whole + [rest]
     assert sum(reports) == comparison_frames(300, settings)
     assert comparison_frames(300, TrialSettings(support_mode=SupportMode.PROFILE)) == 600

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from exosim.reduction import reduction, task_phase
+from exosim.comparison.reduction import reduction, task_phase
 
 
 def test_the_per_frame_ratio_leaves_out_frames_below_the_floor_and_the_means_keep_them():

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim.cli import main
+from exosim.app.cli import main
+from exosim.app.trial_job import TrialJob, _frames_csv, prepare_trial
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
 from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.kinematics import kinematics_from_angles
-from exosim.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
-from exosim.trial_job import TrialJob, _frames_csv, prepare_trial
 from tests.mocap.test_dependent_coordinates import mobl_motion_deg, write_opensim_mot
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
@@ -190,8 +190,8 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted_a_relaxed_one_k
 ):
     import dataclasses
 
+    from exosim.app.trial_job import _frames_csv
     from exosim.dynamics.recruitment import SolveStatus
-    from exosim.trial_job import _frames_csv
 
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
     result = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))
@@ -317,8 +317,8 @@ def test_the_device_equilibrium_flag_and_its_reason_are_in_the_frames_table(
 def test_the_printed_emg_comparison_says_when_the_lag_is_the_search_limit(human, held_arms_mot):
     import dataclasses
 
+    from exosim.app.trial_job import TrialOutcome, summary_lines
     from exosim.mocap.emg import EmgComparison
-    from exosim.trial_job import TrialOutcome, summary_lines
 
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))
     result = compare(human, kinematics, "held", TrialSettings(support_mode=SupportMode.IDEAL))

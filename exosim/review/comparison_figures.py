@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 if TYPE_CHECKING:
-    from exosim.pipeline import ComparisonResult
+    from exosim.comparison.pipeline import ComparisonResult
 
 __all__ = ["plot_comparison"]
 

@@ -38,6 +38,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.comparison.pipeline import ComparisonResult
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.dynamics.hill import HillMuscles, MuscleForces
 from exosim.dynamics.inverse import dynamics_model
@@ -49,7 +50,6 @@ from exosim.model.coordinates import coordinate_names, coordinates_from_qpos
 from exosim.model.mobl_arms import DIGITS
 from exosim.model.muscles import load_muscle_table
 from exosim.model.myoarm import SIDES, side_name
-from exosim.pipeline import ComparisonResult
 
 __all__ = [
     "MOBL_COORDINATES",

@@ -47,11 +47,11 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.error_utils import catch_and_log_exceptions
 
+from exosim.comparison.pipeline import GH_COMPONENTS, ComparisonResult
 from exosim.errors import TrialError
 from exosim.mocap.io import atomic_path
 from exosim.model import HumanModel
 from exosim.model.myoarm import side_name
-from exosim.pipeline import GH_COMPONENTS, ComparisonResult
 
 __all__ = [
     "FORCE_SCALE_M_PER_N",
@@ -161,7 +161,7 @@ def write_review(
 
     Args:
         human: the model the comparison ran on.
-        comparison: Free against Exo (`exosim.pipeline.compare`).
+        comparison: Free against Exo (`exosim.comparison.pipeline.compare`).
         path: the recording, ending in ``.rrd``.
         markers_m: (n_frames, n_markers, 3) the measured markers [m], NaN where
             occluded (`Trial.markers_m`), or None (a .mot trial has none).

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim import device_check
+from exosim.app import device_check
 from exosim.errors import ModelError, SettingError
 from exosim.exo.newton import NewtonStatus
 from exosim.exo.params import load_parameters

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.cli import main
+from exosim.app.cli import main
 from exosim.errors import ModelError
 from exosim.model.export import assets_dir_for, export_human
 

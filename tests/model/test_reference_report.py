@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import exosim.model.reference_report as reference_report
-from exosim.cli import main
+from exosim.app.cli import main
 from exosim.model import CoupledCoordinates, load_human
 from exosim.model.mobl_inertia import mobl_size_options
 from exosim.model.reference import DEFAULT_REFERENCE_DIR, load_reference_paths

@@ -7,7 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.cli import main
+from exosim.app.cli import main
+from exosim.app.trial_job import _with_model_names
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare
 from exosim.dynamics.analysis import ARM_JOINTS
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import SolveStatus
@@ -16,7 +18,6 @@ from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.model.coordinates import coordinates_from_qpos, qpos_from_coordinates
 from exosim.model.myoarm import side_name
-from exosim.pipeline import SupportMode, TrialSettings, compare
 from exosim.review.opensim_results import (
     MOBL_COORDINATES,
     mobl_name,
@@ -24,7 +25,6 @@ from exosim.review.opensim_results import (
     reaction_in_scapula_N,
     write_opensim_results,
 )
-from exosim.trial_job import _with_model_names
 
 TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
 FRAMES = slice(800, 830)  # arms raised

@@ -13,11 +13,11 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
+from exosim.comparison.pipeline import GH_COMPONENTS, TrialSettings, compare
 from exosim.dynamics.reaction import glenoid_rotation, reaction_in_glenoid
 from exosim.errors import TrialError
 from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
-from exosim.pipeline import GH_COMPONENTS, TrialSettings, compare
 from exosim.review import recording, viewer
 from exosim.review.recording import (
     FORCE_SCALE_M_PER_N,

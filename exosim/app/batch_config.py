@@ -14,8 +14,8 @@ register = true                # register the model's markers to the trial (defa
 [batch.device]
 bc_mm = [20, 35, 50]           # cable arm B_c [mm] (default [35])
 ba_mm = [160]                  # support arm B_a [mm] (default [160])
-support_mode = ["profile"]     # `exosim.pipeline.SupportMode` values: profile, mechanism,
-                               # ideal (default [TrialSettings' default], now profile)
+support_mode = ["profile"]     # `exosim.comparison.pipeline.SupportMode` values: profile,
+                               # mechanism, ideal (default [TrialSettings' default], now profile)
 
 [batch.subject]
 height_m = 1.75                # body height [m] (default 1.75)
@@ -41,6 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import SettingError
 from exosim.exo.params import load_parameters
@@ -48,7 +49,6 @@ from exosim.exo.skelex import DeviceSetting, SkelexChain
 from exosim.mocap.io import SUPPORTED_EXTENSIONS
 from exosim.model import Subject
 from exosim.model.markerset import marker_set_path
-from exosim.pipeline import SupportMode, TrialSettings
 
 __all__ = ["TRIAL_EXTENSIONS", "BatchConfig", "load_batch_config"]
 

@@ -12,7 +12,7 @@ In the output folder:
   and ``flagged``; in the worn modes
   ``frames_exo.csv`` also has ``device_flagged`` and ``device_flag_reason`` (why the
   device's equilibrium is flagged, empty where it is not);
-- ``summary.json`` (`exosim.pipeline.summary`, and ``warnings`` when there are any);
+- ``summary.json`` (`exosim.comparison.pipeline.summary`, and ``warnings`` when there are any);
 - ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
   Figures 8, 9 and 10).
 - with ``opensim``, OpenSim's files of the results (`exosim.review.opensim_results`).
@@ -37,9 +37,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.app.ik_job import IKJob, run_ik_job
+from exosim.comparison.pipeline import (
+    SIDE_PREFIX,
+    ComparisonResult,
+    TrialSettings,
+    compare,
+    summary,
+)
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
-from exosim.ik_job import IKJob, run_ik_job
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import MAX_LAG_S, compare_to_activation, emg_envelope
 from exosim.mocap.io import Trial, read_trial
@@ -48,7 +55,6 @@ from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
-from exosim.pipeline import SIDE_PREFIX, ComparisonResult, TrialSettings, compare, summary
 from exosim.review.comparison_figures import plot_comparison
 from exosim.review.opensim_results import write_opensim_results
 
@@ -71,7 +77,7 @@ class TrialJob:
     """What to compare: a trial, how to read it, and the comparison's settings.
 
     Attributes:
-        register: register the model's markers to the subject (see `exosim.ik_job`).
+        register: register the model's markers to the subject (see `exosim.app.ik_job`).
         emg_map: (analog channel, muscle) pairs to compare with the activations.
         up_axis: the marker files' vertical axis (`exosim.mocap.vertical`).
     """
@@ -98,7 +104,7 @@ class TrialOutcome:
     warnings: tuple[str, ...] = ()
 
     def summary(self) -> dict:
-        """summary.json: `exosim.pipeline.summary`, with EMG mapped an ``emg`` list, and
+        """summary.json: `exosim.comparison.pipeline.summary`, with EMG mapped an ``emg`` list, and
         the ``warnings`` sentences when there are any."""
         data = summary(self.comparison)
         if self.emg:
@@ -184,7 +190,7 @@ def compare_prepared(
     progress: Callable[[int], None] | None = None,
 ) -> TrialOutcome:
     """The comparison of a prepared trial at one setting (Free reused when given;
-    `progress` as `exosim.pipeline.compare` calls it)."""
+    `progress` as `exosim.comparison.pipeline.compare` calls it)."""
     comparison = compare(
         prepared.human,
         prepared.kinematics,

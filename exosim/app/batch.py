@@ -1,6 +1,6 @@
 """The batch job: every (trial, device setting) of a config, in parallel, resumable.
 
-The configuration (`exosim.batch_config`) names trials and settings; the batch is
+The configuration (`exosim.app.batch_config`) names trials and settings; the batch is
 every combination. The task graph: per trial one *prepare* task (read the trial, find
 its motion, compute the Free condition, which every setting shares), then per
 setting one *Exo* task depending on it (the Exo condition, the trial job's files).
@@ -23,7 +23,7 @@ the same exosim.
 In the output folder DIR:
 
 - ``DIR/<trial>/bc<B_c>_ba<B_a>_<mode>/``: the trial job's files
-  (`exosim.trial_job.write_trial_outputs`) and ``task.json`` (the inputs' hash and
+  (`exosim.app.trial_job.write_trial_outputs`) and ``task.json`` (the inputs' hash and
   the inputs, timings, the worker); written to a staging folder and renamed into
   place, so a task folder with a task.json is complete;
 - ``DIR/summary.csv``: a row per (trial, setting), in config order: ``trial``,
@@ -87,7 +87,11 @@ from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
 from pathlib import Path
 
-from exosim.batch_config import BatchConfig, load_batch_config
+from exosim.app.batch_config import BatchConfig, load_batch_config
+from exosim.app.outputs import create_exclusive, folder_lock
+from exosim.app.preflight import trial_times_s
+from exosim.app.trial_job import PreparedTrial, TrialJob, compare_prepared, prepare_trial
+from exosim.comparison.pipeline import TrialSettings, free_condition
 from exosim.dynamics.analysis import ConditionResult
 from exosim.errors import ExosimError, SettingError, TrialError
 from exosim.exo.params import load_parameters
@@ -96,10 +100,6 @@ from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanOptions, Subject, load_human
 from exosim.model.cache import cache_dir, cache_key
 from exosim.model.markerset import marker_set_path
-from exosim.outputs import create_exclusive, folder_lock
-from exosim.pipeline import TrialSettings, free_condition
-from exosim.preflight import trial_times_s
-from exosim.trial_job import PreparedTrial, TrialJob, compare_prepared, prepare_trial
 
 __all__ = [
     "BatchResult",
@@ -360,7 +360,7 @@ def _write_task_dir(
     the files being written; task.json holds the timings. `review`, if given, writes
     the recording into the staging folder too.
     """
-    from exosim.trial_job import write_trial_outputs  # its figures import matplotlib
+    from exosim.app.trial_job import write_trial_outputs  # its figures import matplotlib
 
     parent = task_dir.parent
     parent.mkdir(parents=True, exist_ok=True)
@@ -804,7 +804,7 @@ def _run_dask(client, plans: list[_Plan], on_record: Callable[[TaskRecord], None
 
 
 def batch_lock(out_dir: Path) -> contextlib.AbstractContextManager[Path]:
-    """Hold ``DIR/.batch.lock`` for the block (`exosim.outputs.folder_lock`).
+    """Hold ``DIR/.batch.lock`` for the block (`exosim.app.outputs.folder_lock`).
 
     Raises:
         ExosimError: another running batch holds the lock (or one on another host).

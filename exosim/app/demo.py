@@ -11,15 +11,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from exosim.pipeline import TrialSettings
-from exosim.review.recording import write_review
-from exosim.trial_job import (
+from exosim.app.trial_job import (
     TrialJob,
     TrialOutcome,
     compare_prepared,
     prepare_trial,
     write_trial_outputs,
 )
+from exosim.comparison.pipeline import TrialSettings
+from exosim.review.recording import write_review
 
 __all__ = ["DEMO_TRIAL", "STUDY_REDUCTIONS_PCT", "comparison_lines", "run_demo"]
 

@@ -7,7 +7,7 @@ and with it at one setting (Exo). The summary gives, for the anterior deltoid
 the reduction in % as the mean and SD of the per-frame relative reduction
 100·(|Free| − |Exo|)/|Free|, components by absolute value (the study's way, its
 section 3.2), and beside it the reduction of the mean magnitudes. By default each
-arm's figures are taken over its task phase (`exosim.reduction`: the frames whose
+arm's figures are taken over its task phase (`exosim.comparison.reduction`: the frames whose
 shoulder elevation is inside the device's range), or over every frame of a time
 window when one is given; frames with a near-zero Free value are left out of the
 per-frame ratio. What was left out, and why, is counted in the summary.
@@ -36,6 +36,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.comparison.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
 from exosim.dynamics.analysis import (
     ConditionLoads,
     ConditionResult,
@@ -63,7 +64,6 @@ from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
 from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
-from exosim.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
 
 __all__ = [
     "SIDE_PREFIX",
@@ -433,7 +433,7 @@ def selected_frames(result: ComparisonResult) -> np.ndarray:
     """(n, 2) the frames each arm's figures are taken over.
 
     With a time window, every frame inside it; without, the task phase
-    (`exosim.reduction.task_phase`: the arm's elevation inside the device's range).
+    (`exosim.comparison.reduction.task_phase`: the arm's elevation inside the device's range).
     """
     if result.settings.window_s is not None:
         return np.repeat(result.window[:, None], 2, axis=1)

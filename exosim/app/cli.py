@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from exosim.app.outputs import check_output_dir, check_output_file, output_folder
+from exosim.comparison.pipeline import SupportMode
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
 from exosim.mocap.vertical import UpAxis
-from exosim.outputs import check_output_dir, check_output_file, output_folder
-from exosim.pipeline import SupportMode
 
 __all__ = ["main"]
 
@@ -470,10 +470,10 @@ def _model(args: argparse.Namespace) -> None:
 
 
 def _ik(args: argparse.Namespace) -> None:
-    from exosim.ik_job import IKJob, run_ik_job, write_ik_outputs
+    from exosim.app.ik_job import IKJob, run_ik_job, write_ik_outputs
+    from exosim.app.preflight import check_trial_path
     from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
-    from exosim.preflight import check_trial_path
 
     gap = {} if args.max_gap_s is None else {"max_gap_s": args.max_gap_s}
     out = check_output_dir(args.out)
@@ -517,18 +517,18 @@ def _ik(args: argparse.Namespace) -> None:
 
 
 def _trial(args: argparse.Namespace) -> None:
-    from exosim.exo.profile import read_gauss5
-    from exosim.model import Subject
-    from exosim.pipeline import TrialSettings, comparison_frames
-    from exosim.preflight import check_trial_path, check_window
-    from exosim.progress import frame_bar
-    from exosim.trial_job import (
+    from exosim.app.preflight import check_trial_path, check_window
+    from exosim.app.progress import frame_bar
+    from exosim.app.trial_job import (
         TrialJob,
         compare_prepared,
         prepare_trial,
         summary_lines,
         write_trial_outputs,
     )
+    from exosim.comparison.pipeline import TrialSettings, comparison_frames
+    from exosim.exo.profile import read_gauss5
+    from exosim.model import Subject
 
     settings = TrialSettings(
         bc_mm=args.bc_mm,
@@ -598,7 +598,7 @@ def _view(args: argparse.Namespace) -> None:
 
 
 def _device(args: argparse.Namespace) -> None:
-    from exosim.device_check import main_lines
+    from exosim.app.device_check import main_lines
 
     if args.figure is not None:
         check_output_file(args.figure, option="--figure", suffixes=(".png",))
@@ -616,7 +616,7 @@ def _device(args: argparse.Namespace) -> None:
 
 
 def _batch(args: argparse.Namespace) -> int:
-    from exosim.batch import run_batch_command
+    from exosim.app.batch import run_batch_command
 
     return run_batch_command(
         args.config,
@@ -629,8 +629,8 @@ def _batch(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> None:
-    from exosim.demo import comparison_lines, run_demo
-    from exosim.trial_job import summary_lines
+    from exosim.app.demo import comparison_lines, run_demo
+    from exosim.app.trial_job import summary_lines
 
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):
@@ -657,7 +657,7 @@ def _synthesize(args: argparse.Namespace) -> None:
 
 
 def _profile(args: argparse.Namespace) -> None:
-    from exosim.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
+    from exosim.app.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
 
     angles = angle_sweep_deg(args.from_deg, args.to_deg, args.step_deg)
     out = check_output_dir(args.out)
@@ -720,7 +720,7 @@ def _calibrate(args: argparse.Namespace) -> None:
         inclined=args.inclined,
     )
     if args.out is not None:
-        from exosim.profile_job import run_profiles, write_outputs
+        from exosim.app.profile_job import run_profiles, write_outputs
 
         params = fitted
         levels = [bc * 1000 for bc in params.bc_levels_m]
