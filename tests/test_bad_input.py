@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from exosim.app import cli
-from exosim.app.batch_config import load_batch_config
+from exosim.app.batch.config import load_batch_config
 from exosim.app.outputs import LOCK_NAME
 from exosim.errors import ModelError, SettingError, TrialError
 from exosim.exo.profile import read_gauss5
@@ -338,10 +338,10 @@ import sys, time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 import os
-from exosim.app.batch import _start_worker
+from exosim.app.batch.local_executor import start_worker
 
 if __name__ == "__main__":
-    pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_start_worker,
+    pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=start_worker,
                                initargs=(os.getpid(),))
     print(pool.submit(os.getpid).result(), flush=True)
     pool.submit(time.sleep, 600)

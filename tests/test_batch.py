@@ -19,9 +19,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim.app import batch
-from exosim.app.batch import Executor, TaskStatus, batch_lock, run_batch, run_batch_command
-from exosim.app.batch_config import load_batch_config
+from exosim.app.batch import (
+    Executor,
+    TaskStatus,
+    batch_lock,
+    dask_executor,
+    run_batch,
+    run_batch_command,
+)
+from exosim.app.batch.config import load_batch_config
+from exosim.app.batch.lock import LOCK_NAME
+from exosim.app.batch.plan import batch_inputs, inputs_hash, plan_tasks, task_inputs, trial_hashes
+from exosim.app.batch.reports import LEADING_COLUMNS
+from exosim.app.batch.tasks import KILL_ONCE_ENV, Prepared, prepare_task
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, ModelError, SettingError
@@ -241,7 +251,7 @@ def test_bad_options_are_refused(folder, tmp_path):
 
 
 def test_unreachable_scheduler_fails_fast(folder, tmp_path, monkeypatch):
-    monkeypatch.setattr(batch, "CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT_S", 1.0)
     out = tmp_path / "out"
     start = time.perf_counter()
     with pytest.raises(SettingError, match=r"Cannot reach the Dask scheduler at 'tcp://127\.0\."):
@@ -255,11 +265,11 @@ def test_unreachable_scheduler_fails_fast(folder, tmp_path, monkeypatch):
 def test_every_input_changes_the_hash(folder):
     config = load_batch_config(folder / "batch.toml")
     setting = config.settings[0]
-    shared = batch._batch_inputs(config)
-    base = batch._task_inputs(shared, "0" * 64, setting)
+    shared = batch_inputs(config)
+    base = task_inputs(shared, "0" * 64, setting)
     variants = [
-        batch._task_inputs(shared, "1" * 64, setting),
-        batch._task_inputs(shared, "0" * 64, config.settings[1]),
+        task_inputs(shared, "1" * 64, setting),
+        task_inputs(shared, "0" * 64, config.settings[1]),
     ]
     for key, value in [
         ("criterion", "poly2"),
@@ -273,7 +283,7 @@ def test_every_input_changes_the_hash(folder):
         ("versions", {**base["versions"], "exosim": "0.2.0"}),
     ]:
         variants.append({**base, key: value})
-    hashes = {batch._inputs_hash(v) for v in [base, *variants]}
+    hashes = {inputs_hash(v) for v in [base, *variants]}
     assert len(hashes) == len(variants) + 1
 
 
@@ -296,7 +306,7 @@ def test_local_batch_records_each_task(two_workers, folder):
         ("held_arms", "20", "ok"),
         ("held_arms", "50", "ok"),
     ]
-    assert list(rows[0])[:7] == list(batch.LEADING_COLUMNS)
+    assert list(rows[0])[:7] == list(LEADING_COLUMNS)
     assert all(BAD_C3D_ERROR in r["error"] for r in rows[:2])
     for row, setting in zip(rows[2:], ("bc20_ba160_ideal", "bc50_ba160_ideal"), strict=True):
         summary = json.loads((out / "held_arms" / setting / "summary.json").read_text())
@@ -344,7 +354,7 @@ def test_task_json_holds_the_inputs_and_their_hash(two_workers, folder):
     task = json.loads((two_workers.out_dir / "held_arms/bc50_ba160_ideal/task.json").read_text())
     inputs = dict(task["inputs"])
     assert inputs.pop("trial_path") == str(folder / "trials" / "held_arms.mot")
-    assert task["hash"] == batch._inputs_hash(inputs)
+    assert task["hash"] == inputs_hash(inputs)
     assert inputs["setting"] == {"bc_mm": 50.0, "ba_mm": 160.0, "support_mode": "ideal"}
     assert inputs["versions"]["exosim"] == "0.1.0"
 
@@ -377,7 +387,7 @@ def test_one_worker_with_a_killed_task_equals_two_workers(
 ):
     """The local pool is rebuilt after a worker dies; the task runs again, same numbers."""
     marker = tmp_path / "killed"
-    monkeypatch.setenv(batch.KILL_ONCE_ENV, str(marker))
+    monkeypatch.setenv(KILL_ONCE_ENV, str(marker))
     out = tmp_path / "out"
     lines = []
     code = run_batch_command(
@@ -395,7 +405,7 @@ def test_dask_batch_equals_the_local_one_and_survives_a_killed_worker(
     two_workers, folder, tmp_path, monkeypatch
 ):
     marker = tmp_path / "killed"
-    monkeypatch.setenv(batch.KILL_ONCE_ENV, str(marker))
+    monkeypatch.setenv(KILL_ONCE_ENV, str(marker))
     out = tmp_path / "out"
     result = run_batch(folder / "batch.toml", out_dir=out, executor=Executor.DASK, workers=2)
     assert marker.exists()
@@ -407,10 +417,10 @@ def test_dask_batch_equals_the_local_one_and_survives_a_killed_worker(
 
 def test_the_prepare_task_ships_the_motion_and_free_not_the_model(folder, tmp_path):
     config = load_batch_config(folder / "batch.toml")
-    plans, _ = batch._plan(config, batch._trial_hashes(config), tmp_path)
+    plans, _ = plan_tasks(config, trial_hashes(config), tmp_path)
     spec = next(p.prepare for p in plans if p.prepare.trial_path.suffix == ".mot")
-    prepared = batch._prepare_task(spec)
-    assert isinstance(prepared, batch._Prepared), prepared
+    prepared = prepare_task(spec)
+    assert isinstance(prepared, Prepared), prepared
     assert len(pickle.dumps(prepared)) < 1_000_000  # the model alone pickles to ~75 MB
     assert prepared.kinematics.qpos.shape[0] == 250 and prepared.sides == ("r", "l")
 
@@ -445,7 +455,7 @@ def test_command_reports_and_returns_the_status(two_workers, folder):
 
 
 def test_a_second_batch_into_the_same_folder_is_refused(tmp_path):
-    lock = tmp_path / batch.LOCK_NAME
+    lock = tmp_path / LOCK_NAME
     with batch_lock(tmp_path):
         assert json.loads(lock.read_text())["pid"] == os.getpid()
         with pytest.raises(ExosimError, match=rf"Another batch \(PID {os.getpid()} on "):
@@ -457,7 +467,7 @@ def test_a_second_batch_into_the_same_folder_is_refused(tmp_path):
 def test_a_stale_lock_is_taken_over(tmp_path):
     code = "import os; print(os.getpid())"
     dead = subprocess.run([sys.executable, "-c", code], text=True, capture_output=True, check=True)
-    lock = tmp_path / batch.LOCK_NAME
+    lock = tmp_path / LOCK_NAME
     lock.write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname()}))
     with batch_lock(tmp_path):
         assert json.loads(lock.read_text())["pid"] == os.getpid()

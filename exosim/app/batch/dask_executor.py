@@ -1,0 +1,79 @@
+"""The Dask executor: the task graph on a cluster at a scheduler, or a LocalCluster."""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Callable
+
+from exosim.app.batch.plan import Plan
+from exosim.app.batch.tasks import (
+    KILLED_MESSAGE,
+    MAX_STARTS,
+    TaskRecord,
+    error_message,
+    exo_task,
+    failed_record,
+    prepare_task,
+)
+from exosim.errors import SettingError
+
+__all__ = ["CONNECT_TIMEOUT_S", "connect", "local_cluster", "run_dask"]
+
+CONNECT_TIMEOUT_S = 5.0  # to a Dask scheduler
+
+
+def connect(scheduler: str):
+    """A Dask client of the cluster at `scheduler`, connected within CONNECT_TIMEOUT_S."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).rstrip(".") or type(exc).__name__
+        raise SettingError(
+            f"Cannot reach the Dask scheduler at {scheduler!r} within {CONNECT_TIMEOUT_S:g} s "
+            f"({reason}); check the address and that the scheduler is running."
+        ) from None
+
+
+def local_cluster(workers: int):
+    """A LocalCluster of `workers` processes, one thread each, retrying a killed task once."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+        scheduler_kwargs={"allowed_failures": MAX_STARTS - 1},
+    )
+    return cluster, Client(cluster, set_as_default=False)
+
+
+def run_dask(client, plans: list[Plan], on_record: Callable[[TaskRecord], None]) -> None:
+    """Submit the task graph (prepare, then Exo per setting) and collect the records."""
+    from distributed import KilledWorker, as_completed
+
+    token = secrets.token_hex(4)  # keys unique on a shared scheduler
+    futures = {}
+    for plan in plans:
+        prepared = client.submit(
+            prepare_task, plan.prepare, key=f"prepare-{plan.prepare.key}-{token}", pure=False
+        )
+        for spec in plan.exos:
+            future = client.submit(
+                exo_task, prepared, spec, key=f"exo-{spec.key}-{token}", pure=False
+            )
+            futures[future] = spec
+    for future in as_completed(list(futures), loop=client.loop):
+        spec = futures.pop(future)
+        try:
+            record = future.result()
+        except Exception as exc:
+            message = KILLED_MESSAGE if isinstance(exc, KilledWorker) else error_message(exc)
+            record = failed_record(spec, message)
+        on_record(record)
+        future.release()
