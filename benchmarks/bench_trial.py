@@ -33,9 +33,10 @@ from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model import load_human
-from exosim.model.compose import ComposeOptions, build_composed, solve_frames
+from exosim.model.compose import ComposeOptions, build_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceMode
+from exosim.model.frame_equilibrium import solve_frames
 
 TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
 OPENSIM_FRAMES_PER_S = 4.35  # StaticOptimization on MoBL-ARMS, this machine (README)

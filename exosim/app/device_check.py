@@ -211,7 +211,8 @@ def check_human(
 ) -> list[HumanCheck]:
     """The pure-flexion check on the human for each setting in both modes (~5 s to
     build the human, then about a second per setting and mode)."""
-    from exosim.model.compose import ComposeOptions, build_composed, flexion_pose, solve_frames
+    from exosim.model.compose import ComposeOptions, build_composed, flexion_pose
+    from exosim.model.frame_equilibrium import solve_frames
     from exosim.model.human import HumanOptions, build_human_spec
 
     params = params if params is not None else load_parameters()

@@ -53,15 +53,10 @@ from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel, HumanOptions
-from exosim.model.compose import (
-    ComposeOptions,
-    FrameStatus,
-    Trajectory,
-    build_composed,
-    solve_frames,
-)
+from exosim.model.compose import ComposeOptions, build_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
+from exosim.model.frame_equilibrium import FrameStatus, Trajectory, solve_frames
 from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
 

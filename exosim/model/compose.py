@@ -1,4 +1,4 @@
-"""The Skelex 360 worn by the human model: one MJCF, and the device's equilibrium per frame.
+"""The Skelex 360 worn by the human model: one MJCF (placement, belt, frames, arm links, cuffs).
 
 Attachment (paper 2.4: belt on the sacrum frame, cuffs on the upper arms):
 
@@ -38,33 +38,23 @@ Attachment (paper 2.4: belt on the sacrum frame, cuffs on the upper arms):
   and no moment. The weld ``skelex_{r,l}_cuff`` between the cuff and the humerus
   closes the loop (solref 5 ms for forward simulation; the statics enforce it rigidly).
 
-Equilibrium (solve_frames). The human's coordinates are prescribed; the device's (belt,
-frame hinges, shoulder hinges, swing hinges, telescopic slides, cuff balls) are solved
-by static equilibrium with the cuff welds and the cables as rigid closures
-(exosim.model.statics), each frame warm-started from the last. Reported
-per frame: the device's angles, the equilibrium residual and closure violation, a
-convergence flag, and the device's wrench on the human at each cuff and at the belt
-(force and moment, world frame).
+The device's equilibrium per frame: `exosim.model.frame_equilibrium`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
 import numpy as np
-import numpy.typing as npt
 
-from exosim.errors import ModelError, SettingError
+from exosim.errors import ModelError
 from exosim.exo.chain import HingeChain
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import Gauss5
-from exosim.exo.skelex import DeviceSetting, SkelexChain
+from exosim.exo.skelex import DeviceSetting
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.device import (
     DeviceOptions,
@@ -76,35 +66,20 @@ from exosim.model.device import (
     check_setting,
     fitted_frame,
     profile_gauss5,
-    shoulder_angle_rad,
     solve_device,
 )
 from exosim.model.export import check_xml_path, write_spec_xml
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import SIDES, quiet_mujoco, side_name
-from exosim.model.statics import (
-    ConstraintRows,
-    StaticsProblem,
-    StaticsStatus,
-    cable_row,
-    joint_springs,
-    site_jacobians,
-    solve_statics,
-    spring_energy_J,
-)
 
 __all__ = [
     "REFERENCE_SETTING",
     "BeltStiffness",
     "ComposeOptions",
     "ComposedModel",
-    "FrameEquilibrium",
-    "FrameStatus",
-    "Trajectory",
     "build_composed",
     "export_composed",
     "flexion_pose",
-    "solve_frames",
 ]
 
 REFERENCE_SETTING = DeviceSetting.from_mm(35.0, 180.0)
@@ -480,428 +455,6 @@ def _check_layout(human: mujoco.MjModel, model: mujoco.MjModel) -> None:
             body = model.body_parentid[body]
         if body != belt:
             raise ModelError("a dof after the human's does not belong to the device.")
-
-
-# -- equilibrium per frame ----------------------------------------------------------------
-
-
-def _rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis times angle (3,) of a rotation matrix [rad]."""
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, R.reshape(-1))
-    if quat[0] < 0.0:
-        quat = -quat
-    sin_half = float(np.linalg.norm(quat[1:]))
-    if sin_half < 1e-12:
-        return 2.0 * quat[1:]
-    return 2.0 * math.atan2(sin_half, quat[0]) * quat[1:] / sin_half
-
-
-class _Side:
-    """Indices of one side in the compiled composed model."""
-
-    def __init__(self, composed: ComposedModel, side: str) -> None:
-        model, names = composed.model, composed.names[side]
-        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
-
-        def dof(joint: str) -> int:
-            return column[int(model.jnt_dofadr[model.joint(joint).id])]
-
-        def qadr(joint: str) -> int:
-            return int(model.jnt_qposadr[model.joint(joint).id])
-
-        self.names = names
-        self.base = model.body(names.frame_base).id
-        self.shoulder = model.body(names.shoulder).id
-        self.shoulder_dof = dof(names.shoulder)
-        self.shoulder_q = qadr(names.shoulder)
-        self.hinge_q = np.array([qadr(h) for h in names.hinges])
-        swing, slide, ball = names.arm_joints
-        self.swing_q, self.slide_q, self.ball_q = qadr(swing), qadr(slide), qadr(ball)
-        self.swing_body = model.body(names.arm_swing).id
-        self.arm_link = model.body(names.arm_link).id
-        self.cuff = model.site(names.cuff).id
-        self.point = model.site(names.cable_point).id
-        self.anchor = model.site(names.cable_anchor).id
-        weld = model.equality(f"skelex_{side}_cuff").id
-        self.humerus = int(model.eq_obj1id[weld])
-        self.rel_pos = model.eq_data[weld][3:6].copy()
-        rel = np.zeros(9)
-        mujoco.mju_quat2Mat(rel, model.eq_data[weld][6:10])
-        self.rel_R = rel.reshape(3, 3)
-        self.glenoid = model.site(f"glenoid_{side}").id
-        self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
-
-    def target(self, data) -> tuple[np.ndarray, np.ndarray]:
-        """The cuff's place on the humerus: point (3,) and orientation (3, 3), world."""
-        R_h = data.xmat[self.humerus].reshape(3, 3)
-        return data.xpos[self.humerus] + R_h @ self.rel_pos, R_h @ self.rel_R
-
-
-class _ComposedProblem(StaticsProblem):
-    """The device's coordinates with the human's held: springs, profile torques, the
-    cuff welds (3 translations, 3 rotations each) and, in mechanism mode, the cables."""
-
-    def __init__(self, composed: ComposedModel) -> None:
-        self.model = composed.model
-        self.data = mujoco.MjData(self.model)
-        self.dofs = composed.device_dofs
-        self.mechanism = composed.mode is SupportMode.MECHANISM
-        self.sides = [_Side(composed, side) for side in SIDES]
-        self.one_sided = np.array([False] * 12 + [True] * (2 * self.mechanism))
-        self.springs = joint_springs(self.model, self.dofs)
-        column = {int(dof): i for i, dof in enumerate(self.dofs)}
-        self.belt_columns = np.array(
-            [
-                column[int(self.model.jnt_dofadr[self.model.joint(f"{BELT}_{j}").id])]
-                for j in BELT_JOINTS
-            ]
-        )
-        self.gauss5 = composed.gauss5
-        self.cable_length = composed.params.cable_length_m
-
-    def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
-        model, data, dofs = self.model, self.data, self.dofs
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        force = self.springs(qpos)
-        values, gradients = [], []
-        for side in self.sides:
-            if not self.mechanism:
-                theta = shoulder_angle_rad(data, side.base, side.shoulder)
-                force[side.shoulder_dof] += float(self.gauss5.torque_Nm(math.degrees(theta)))
-            point, R_target = side.target(data)
-            jp, jr = site_jacobians(model, data, side.cuff, dofs)
-            R_cuff = data.site_xmat[side.cuff].reshape(3, 3)
-            values += [data.site_xpos[side.cuff] - point]
-            values += [R_target @ _rotation_vector(R_target.T @ R_cuff)]
-            gradients += [jp, jr]
-        value, gradient = np.concatenate(values), np.vstack(gradients)
-        force_jacobian = gradient
-        if self.mechanism:
-            rows = [cable_row(model, data, s.point, s.anchor, dofs) for s in self.sides]
-            value = np.concatenate([value, [length - self.cable_length for length, _ in rows]])
-            cable = np.array([g for _, g in rows])
-            gradient = np.vstack([gradient, cable])
-            force_jacobian = np.vstack([force_jacobian, -cable])
-        return ConstraintRows(force, value, gradient, force_jacobian)
-
-
-class FrameStatus(enum.Enum):
-    """What became of a frame's equilibrium."""
-
-    CONVERGED = "converged"
-    NOT_CONVERGED = "not converged"
-    CUFF_UNREACHABLE = "cuff cannot reach the arm"
-
-
-@dataclasses.dataclass(frozen=True)
-class FrameEquilibrium:
-    """The device's static equilibrium at one human pose. Sides are (right, left).
-
-    Wrenches are the device's on the human, world frame: force [N] then moment [N·m]
-    about the point given beside them.
-
-    Attributes:
-        flag: converged, not converged, or converged with the cuff out of reach.
-        message: why the frame is flagged; empty when it is not.
-        status: the static solve's status (iterations, residual, violation).
-        device_qpos: (nq − human_nq,) the device's coordinates.
-        shoulder_angle_deg: (2,) shoulder element angle θ in the device's frame [deg].
-        in_device_range: (2,) θ within the device's range (20°–200°, params.toml).
-        swing_deg: (2,) the arm link's swing out of the device's plane [deg].
-        link_extension_m: (2,) the arm link's telescopic extension beyond B_a [m].
-        hinge_angles_rad: (2, N) frame hinge angles [rad].
-        belt_displacement: (6,) the belt's joints (x, y, z [m], yaw, roll, pitch [rad]).
-        cable_force_N: (2,) cable tension [N]; 0 when slack or in profile mode.
-        cable_slack: (2,) the cable is slack (mechanism mode).
-        cuff_point_m: (2, 3) the cuff, world [m].
-        cuff_wrench: (2, 6) the device's wrench on each humerus about its cuff point.
-        belt_point_m: (3,) the belt's origin, world [m].
-        belt_wrench: (6,) the device's wrench on the sacrum about the belt's origin.
-        glenoid_m: (2, 3) the glenohumeral centres, world [m].
-        shoulder_centre_m: (2, 3) the device's shoulder centres O_r, world [m].
-        shoulder_moment_Nm: (2, 3) the cuff wrench's moment about the glenohumeral
-            centre, world [N·m].
-        elevation_moment_Nm: (2,) its component along the shoulder_elv joint axis: the
-            support about the shoulder elevation axis [N·m], positive raising the arm.
-        device_torque_Nm: (2,) the cuff force's moment about the shoulder element's
-            hinge axis (through O_r, the device's lateral axis) [N·m]: the support torque
-            as the device makes it, T(θ) itself in profile mode (the element's balance).
-        elastic_energy_J: energy in the frame hinges and belt springs [J].
-        multipliers: (m,) the closures' multipliers (warm start).
-        active: (m,) the closures' active set.
-        seconds: wall time of the frame's solve [s].
-    """
-
-    flag: FrameStatus
-    message: str
-    status: StaticsStatus
-    device_qpos: np.ndarray
-    shoulder_angle_deg: np.ndarray
-    in_device_range: np.ndarray
-    swing_deg: np.ndarray
-    link_extension_m: np.ndarray
-    hinge_angles_rad: np.ndarray
-    belt_displacement: np.ndarray
-    cable_force_N: np.ndarray
-    cable_slack: np.ndarray
-    cuff_point_m: np.ndarray
-    cuff_wrench: np.ndarray
-    belt_point_m: np.ndarray
-    belt_wrench: np.ndarray
-    glenoid_m: np.ndarray
-    shoulder_centre_m: np.ndarray
-    shoulder_moment_Nm: np.ndarray
-    elevation_moment_Nm: np.ndarray
-    device_torque_Nm: np.ndarray
-    elastic_energy_J: float
-    multipliers: np.ndarray
-    active: np.ndarray
-    seconds: float
-
-    @property
-    def converged(self) -> bool:
-        """The static solve converged (the cuff may still be flagged out of reach)."""
-        return self.status.converged
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Trajectory:
-    """Equilibria along a sequence of human poses.
-
-    Attributes:
-        frames: (n_frames,) one equilibrium per pose.
-    """
-
-    frames: tuple[FrameEquilibrium, ...]
-
-    def column(self, name: str) -> np.ndarray:
-        """One FrameEquilibrium field over the frames, (n_frames, ...)."""
-        return np.array([getattr(frame, name) for frame in self.frames])
-
-    @property
-    def converged(self) -> np.ndarray:
-        """(n_frames,) each frame's solve converged."""
-        return np.array([frame.converged for frame in self.frames])
-
-    @property
-    def flagged(self) -> np.ndarray:
-        """(n_frames,) frames not cleanly converged (not converged or cuff out of reach)."""
-        return np.array([frame.flag is not FrameStatus.CONVERGED for frame in self.frames])
-
-    @property
-    def cuff_wrench(self) -> np.ndarray:
-        """(n_frames, 2, 6) the device's wrench on the humeri about the cuff points."""
-        return self.column("cuff_wrench")
-
-    @property
-    def belt_wrench(self) -> np.ndarray:
-        """(n_frames, 6) the device's wrench on the sacrum about the belt's origin."""
-        return self.column("belt_wrench")
-
-
-def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.ndarray):
-    """A closed configuration to start from: each frame bent as the analytic device bends
-    it at the shoulder angle the arm gives, the arm link pointed at the cuff's place."""
-    model, data, params = composed.model, problem.data, composed.params
-    analytic = SkelexChain(params)
-    lo, hi = params.angle_range_rad
-    offset = params.shoulder_centre_in_top_frame_m
-    n = params.n_elements
-    q = np.concatenate([human_qpos, model.qpos0[composed.human_nq :]])
-    multipliers = np.zeros(problem.one_sided.size)
-    active = np.ones(problem.one_sided.size, dtype=bool)
-    for _ in range(2):  # bending the frame moves the swing centre: close twice
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        for k, side in enumerate(problem.sides):
-            R_D = data.xmat[side.base].reshape(3, 3)
-            point, _ = side.target(data)
-            v = R_D.T @ (point - data.xpos[side.swing_body])
-            reach = float(np.linalg.norm(v))
-            theta = math.atan2(v[0], -v[1])
-            swing = math.asin(max(-1.0, min(1.0, -v[2] / reach)))
-            if problem.mechanism:
-                state = analytic.solve(composed.setting, min(max(theta, lo), hi))
-                chain_eq = composed.chain.equilibrium(
-                    state.unknowns[n : n + 2], load_offset_m=offset
-                )
-                angles = chain_eq.angles_rad
-                support, cable = state.support_force_N, state.cable_force_N
-                active[12 + k] = not state.cable_slack
-                multipliers[12 + k] = cable
-            else:
-                angles = composed.chain.rest_angles_rad
-                support = float(problem.gauss5.torque_Nm(math.degrees(theta))) / reach
-            q[side.hinge_q] = angles
-            q[side.shoulder_q] = theta - float(np.sum(angles - composed.chain.rest_angles_rad))
-            q[side.swing_q] = swing
-            q[side.slide_q] = reach - composed.setting.ba_m
-            normal = R_D @ np.array([math.cos(theta), math.sin(theta), 0.0])
-            multipliers[6 * k : 6 * k + 3] = -support / max(math.cos(swing), 0.2) * normal
-    data.qpos[:] = q
-    mujoco.mj_kinematics(model, data)
-    for side in problem.sides:
-        _, R_target = side.target(data)
-        R_ball = data.xmat[side.arm_link].reshape(3, 3).T @ R_target
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, R_ball.reshape(-1))
-        q[side.ball_q : side.ball_q + 4] = quat
-    return q, multipliers, active
-
-
-def _frame(
-    composed: ComposedModel, problem: _ComposedProblem, solution, seconds: float
-) -> FrameEquilibrium:
-    model, data, params = composed.model, problem.data, composed.params
-    q = solution.qpos
-    problem.evaluate(q)  # leaves problem.data at the solution
-    lam, active = solution.multipliers, solution.active
-    lo, hi = params.angle_range_rad
-    theta, swing, extension, hinges, tension, slack = [], [], [], [], [], []
-    cuff_point, cuff_wrench, glenoid, moment, elevation, device = [], [], [], [], [], []
-    centres = []
-    for k, side in enumerate(problem.sides):
-        theta.append(shoulder_angle_rad(data, side.base, side.shoulder))
-        swing.append(float(q[side.swing_q]))
-        extension.append(float(q[side.slide_q]))
-        hinges.append(q[side.hinge_q])
-        taut = bool(problem.mechanism and active[12 + k])
-        tension.append(float(lam[12 + k]) if taut else 0.0)
-        slack.append(problem.mechanism and not taut)
-        force, torque = -lam[6 * k : 6 * k + 3], -lam[6 * k + 3 : 6 * k + 6]
-        point = data.site_xpos[side.cuff].copy()
-        centre = data.site_xpos[side.glenoid].copy()
-        about_gh = np.cross(point - centre, force) + torque
-        cuff_point.append(point)
-        cuff_wrench.append(np.concatenate([force, torque]))
-        glenoid.append(centre)
-        moment.append(about_gh)
-        elevation.append(float(about_gh @ data.xaxis[side.elevation_joint]))
-        hinge_axis = data.xmat[side.base].reshape(3, 3)[:, 2]
-        centres.append(data.xpos[side.shoulder].copy())
-        lever = point - data.xpos[side.shoulder]
-        device.append(float((np.cross(lever, force) + torque) @ hinge_axis))
-    # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
-    belt = model.body(BELT).id
-    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacBody(model, data, jacp, jacr, belt)
-    columns = composed.device_dofs[problem.belt_columns]
-    J_belt = np.vstack([jacp[:, columns], jacr[:, columns]])
-    on_belt = np.linalg.solve(J_belt.T, problem.springs(q)[problem.belt_columns])
-    belt_q = np.array([q[model.jnt_qposadr[model.joint(f"{BELT}_{j}").id]] for j in BELT_JOINTS])
-    joints = [f"{BELT}_{j}" for j in BELT_JOINTS] + [
-        h for side in problem.sides for h in side.names.hinges
-    ]
-    flag, message = FrameStatus.CONVERGED, ""
-    travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
-    if not solution.status.converged:
-        flag, message = FrameStatus.NOT_CONVERGED, solution.status.message
-    else:
-        for side, ext, sw in zip(SIDES, extension, swing, strict=True):
-            if abs(ext) > travel or abs(math.degrees(sw)) > most_swing:
-                flag = FrameStatus.CUFF_UNREACHABLE
-                message = (
-                    f"the {side} cuff cannot reach the arm: the arm link would extend "
-                    f"{ext * 1000:+.0f} mm (travel ±{travel * 1000:.0f} mm) and swing "
-                    f"{math.degrees(sw):+.0f}° (at most ±{most_swing:.0f}°)"
-                )
-                break
-    return FrameEquilibrium(
-        flag=flag,
-        message=message,
-        status=solution.status,
-        device_qpos=q[composed.human_nq :].copy(),
-        shoulder_angle_deg=np.degrees(theta),
-        in_device_range=np.array([lo - 1e-9 <= t <= hi + 1e-9 for t in theta]),
-        swing_deg=np.degrees(swing),
-        link_extension_m=np.array(extension),
-        hinge_angles_rad=np.array(hinges),
-        belt_displacement=belt_q,
-        cable_force_N=np.array(tension),
-        cable_slack=np.array(slack),
-        cuff_point_m=np.array(cuff_point),
-        cuff_wrench=np.array(cuff_wrench),
-        belt_point_m=data.xpos[belt].copy(),
-        belt_wrench=-on_belt,
-        glenoid_m=np.array(glenoid),
-        shoulder_centre_m=np.array(centres),
-        shoulder_moment_Nm=np.array(moment),
-        elevation_moment_Nm=np.array(elevation),
-        device_torque_Nm=np.array(device),
-        elastic_energy_J=spring_energy_J(model, q, joints),
-        multipliers=lam.copy(),
-        active=active.copy(),
-        seconds=seconds,
-    )
-
-
-def solve_frames(
-    composed: ComposedModel,
-    human_qpos: npt.ArrayLike,
-    *,
-    warm_start: bool = True,
-    reuse_stiffness: bool = True,
-    progress: Callable[[int], None] | None = None,
-) -> Trajectory:
-    """The device's static equilibrium at each human pose, in order.
-
-    Every human coordinate is prescribed (couplings applied); the device's are solved.
-    Each frame starts from the previous frame's equilibrium (warm_start) or, for the
-    first frame and after a failure, from a closed configuration built from the
-    analytic device; a frame that does not converge is retried from that and, if it
-    still fails, kept with flag NOT_CONVERGED. Nothing is raised for a frame.
-
-    Args:
-        composed: the human wearing the device.
-        human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
-        warm_start: start each frame from the last.
-        reuse_stiffness: a warm-started frame's Newton steps start from the last
-            frame's stiffness, secant-updated (`solve_statics`), instead of finite
-            differences at every step: the same tolerances, about a tenth of the
-            model evaluations.
-        progress: called with 1 after each frame, when given.
-
-    Raises:
-        SettingError: the poses have the wrong shape or are not finite.
-    """
-    poses = np.asarray(human_qpos, dtype=float)
-    if poses.ndim == 1:
-        poses = poses[None]
-    if poses.ndim != 2 or poses.shape[1] != composed.human_nq:
-        raise SettingError(
-            f"human poses must have shape (n_frames, {composed.human_nq}), got shape "
-            f"{np.shape(human_qpos)}; give the human model's qpos per frame."
-        )
-    if not np.all(np.isfinite(poses)):
-        raise SettingError("a human pose is not finite; fill or drop the frame first.")
-    poses = composed.coupling.apply(poses)
-    problem = _ComposedProblem(composed)
-    frames: list[FrameEquilibrium] = []
-    stiffness = None  # the last frame's, to start the next from
-    for pose in poses:
-        started = time.perf_counter()
-        starts = []
-        if warm_start and frames and frames[-1].converged:
-            last = frames[-1]
-            starts.append((np.concatenate([pose, last.device_qpos]), last.multipliers, last.active))
-        starts.append(None)
-        for start in starts:
-            q, multipliers, active = start if start is not None else _guess(composed, problem, pose)
-            warm = stiffness if start is not None and reuse_stiffness else None
-            solution = solve_statics(problem, q, multipliers, active, stiffness=warm)
-            if solution.status.converged:
-                break
-        stiffness = solution.stiffness
-        frames.append(_frame(composed, problem, solution, time.perf_counter() - started))
-        if progress is not None:
-            progress(1)
-    return Trajectory(tuple(frames))
-
-
-# -- export ---------------------------------------------------------------------------------
 
 
 def export_composed(

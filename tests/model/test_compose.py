@@ -10,17 +10,9 @@ from exosim.errors import ModelError, SettingError
 from exosim.exo.profile import support_profile
 from exosim.exo.skelex import DeviceSetting
 from exosim.model import compose as compose_module
-from exosim.model.compose import (
-    BELT,
-    ComposeOptions,
-    FrameStatus,
-    _ComposedProblem,
-    build_composed,
-    export_composed,
-    flexion_pose,
-    solve_frames,
-)
+from exosim.model.compose import BELT, ComposeOptions, build_composed, export_composed, flexion_pose
 from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.frame_equilibrium import FrameStatus, _ComposedProblem, solve_frames
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import quiet_mujoco
 
