@@ -23,8 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from exosim.errors import TrialError
+from exosim.files import atomic_path
 from exosim.mocap.calibration import SubjectFit, fit_subject
-from exosim.mocap.io import Trial, atomic_path, read_trial
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import (
     MotionProcessing,
     TrialKinematics,
@@ -32,6 +33,7 @@ from exosim.mocap.kinematics import (
     kinematics_from_markers,
 )
 from exosim.mocap.opensim_files import JointAngles, write_mot
+from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial
 from exosim.model import HumanOptions, Subject, load_human
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos

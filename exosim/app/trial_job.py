@@ -49,9 +49,10 @@ from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import MAX_LAG_S, compare_to_activation, emg_envelope
-from exosim.mocap.io import Trial, read_trial
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
+from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name

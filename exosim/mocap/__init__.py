@@ -6,7 +6,7 @@ occluded markers.
 
 from exosim.mocap.calibration import register_markers, segment_scales_from_markers
 from exosim.mocap.ik import IKResult, IKSettings, MarkerIK, solve_ik
-from exosim.mocap.io import Trial, read_trial, write_c3d
+from exosim.mocap.io import read_trial, write_c3d
 from exosim.mocap.kinematics import (
     MotionProcessing,
     TrialKinematics,
@@ -16,6 +16,7 @@ from exosim.mocap.kinematics import (
 from exosim.mocap.markers import fill_gaps, lowpass
 from exosim.mocap.mcap_trial import read_trial_mcap, write_trial_mcap
 from exosim.mocap.opensim_files import JointAngles, read_mot, read_trc, write_mot, write_trc
+from exosim.mocap.trial import Trial
 
 __all__ = [
     "IKResult",

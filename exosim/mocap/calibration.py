@@ -32,7 +32,7 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKSettings, MarkerIK, rigid_fit, rotation_about_origin
-from exosim.mocap.io import Trial
+from exosim.mocap.trial import Trial
 from exosim.model import HumanModel, HumanOptions, load_human
 from exosim.model.scaling import SCALE_RANGE, applied_segment_factors
 from exosim.model.segments import body_segments

@@ -18,9 +18,9 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKResult, IKSettings, MarkerIK
-from exosim.mocap.io import Trial
 from exosim.mocap.markers import DEFAULT_MAX_GAP_S, fill_gaps, lowpass
 from exosim.mocap.opensim_files import JointAngles
+from exosim.mocap.trial import Trial
 from exosim.model import HumanModel
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
 

@@ -28,8 +28,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from exosim.errors import TrialError
-from exosim.mocap.io import Trial, atomic_path
+from exosim.files import atomic_path
 from exosim.mocap.opensim_files import JointAngles
+from exosim.mocap.trial import Trial
 
 __all__ = [
     "ANALOGS_TOPIC",

@@ -24,7 +24,8 @@ from typing import Literal
 import numpy as np
 
 from exosim.errors import TrialError
-from exosim.mocap.io import UNIT_TO_M, Trial, atomic_path, select_subject, unit_to_m
+from exosim.files import atomic_path
+from exosim.mocap.trial import UNIT_TO_M, Trial, select_subject, unit_to_m
 
 __all__ = [
     "TRANSLATION_SUFFIXES",

@@ -25,8 +25,9 @@ import mujoco
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from exosim.mocap.io import Trial, write_c3d
+from exosim.mocap.io import write_c3d
 from exosim.mocap.opensim_files import JointAngles, write_mot
+from exosim.mocap.trial import Trial
 from exosim.model import HumanModel, load_human
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
 

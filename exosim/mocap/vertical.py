@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
-from exosim.mocap.io import Trial
+from exosim.mocap.trial import Trial
 from exosim.model import HumanModel
 from exosim.model.markerset import MARKER_SITE_PREFIX
 from exosim.model.segments import body_segments, segment_kind

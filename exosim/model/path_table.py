@@ -4,7 +4,7 @@ header of ``models/human/muscle_paths.toml``, and writing the table."""
 from dataclasses import dataclass
 from pathlib import Path
 
-from exosim.mocap.io import atomic_path
+from exosim.files import atomic_path
 from exosim.model.muscle_paths import DEFAULT_PATHS_PATH, MusclePath, muscle_paths_toml
 from exosim.model.path_continuity import PathJumps, path_jumps
 from exosim.model.path_fit import fitting_model, path_errors_of

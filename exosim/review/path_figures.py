@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.lines import Line2D
 
-from exosim.mocap.io import atomic_path
+from exosim.files import atomic_path
 
 if TYPE_CHECKING:
     from exosim.model.reference_report import ElevationCurves

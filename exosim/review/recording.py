@@ -49,7 +49,7 @@ from rerun.error_utils import catch_and_log_exceptions
 
 from exosim.comparison.pipeline import GH_COMPONENTS, ComparisonResult
 from exosim.errors import TrialError
-from exosim.mocap.io import atomic_path
+from exosim.files import atomic_path
 from exosim.model import HumanModel
 from exosim.model.myoarm import side_name
 

@@ -5,8 +5,9 @@ import pytest
 
 import exosim.mocap
 from exosim.errors import TrialError
+from exosim.files import atomic_path
 from exosim.mocap import Trial
-from exosim.mocap.io import atomic_path, select_subject
+from exosim.mocap.trial import select_subject
 
 
 def test_all_names_import():

@@ -12,7 +12,7 @@ from pathlib import Path
 from exosim.app.batch.config import BatchConfig
 from exosim.app.batch.plan import package_version
 from exosim.app.batch.tasks import TaskRecord, TaskStatus
-from exosim.mocap.io import atomic_path
+from exosim.files import atomic_path
 
 __all__ = [
     "LEADING_COLUMNS",
