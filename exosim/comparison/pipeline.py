@@ -48,7 +48,7 @@ from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
 from exosim.exo.params import load_parameters
-from exosim.exo.profile import Gauss5, fit_gauss5, read_gauss5, support_profile
+from exosim.exo.profile import Gauss5, read_gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
@@ -181,10 +181,7 @@ def support_torque(settings: TrialSettings) -> Gauss5:
     """
     if settings.support_profile is not None:
         return read_gauss5(settings.support_profile)
-    setting = DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm)
-    angles = np.arange(DEVICE_RANGE_DEG[0], DEVICE_RANGE_DEG[1] + 0.5, 1.0)
-    profile = support_profile(setting, angles)
-    return fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
+    return setting_gauss5(DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), load_parameters())
 
 
 def free_condition(human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings):

@@ -14,7 +14,7 @@ from exosim.exo.chain_fit import (
     fit_hinge_chain,
 )
 from exosim.exo.params import SkelexParameters, load_parameters
-from exosim.exo.profile import Gauss5, SupportProfile, fit_gauss5, support_profile
+from exosim.exo.profile import Gauss5, SupportProfile, fit_gauss5, setting_gauss5, support_profile
 from exosim.exo.skelex import ChainState, DeviceSetting, SkelexChain
 
 __all__ = [
@@ -38,5 +38,6 @@ __all__ = [
     "fit_gauss5",
     "fit_hinge_chain",
     "load_parameters",
+    "setting_gauss5",
     "support_profile",
 ]

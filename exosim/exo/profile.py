@@ -9,6 +9,7 @@ five exponentials per evaluation.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -28,6 +29,7 @@ __all__ = [
     "SupportProfile",
     "fit_gauss5",
     "read_gauss5",
+    "setting_gauss5",
     "support_profile",
 ]
 
@@ -190,6 +192,15 @@ class Gauss5:
             values.append((term["a_Nm"], term["b_deg"], term["c_deg"]))
         a, b, c = (np.array(column, dtype=float) for column in zip(*values, strict=True))
         return cls(a_Nm=a, b_deg=b, c_deg=c)
+
+
+@functools.lru_cache(maxsize=64)
+def setting_gauss5(setting: DeviceSetting, params: SkelexParameters) -> Gauss5:
+    """T(θ) of a setting: the five-term Gaussian fit of its support torque, 20°–200° in 1°
+    steps, as the paper fitted it for AnyBody (2.4) (cached). The model, the comparison
+    and the commands take a setting's T(θ) from here."""
+    profile = support_profile(setting, params=params)
+    return fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
 
 
 def read_gauss5(path: str | os.PathLike[str]) -> Gauss5:

@@ -53,7 +53,7 @@ import numpy as np
 from exosim.errors import ModelError
 from exosim.exo.chain import HingeChain
 from exosim.exo.params import SkelexParameters, load_parameters
-from exosim.exo.profile import Gauss5
+from exosim.exo.profile import Gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.device import (
@@ -65,7 +65,6 @@ from exosim.model.device import (
     build_device,
     check_setting,
     fitted_frame,
-    profile_gauss5,
     solve_device,
 )
 from exosim.model.export import check_xml_path, write_spec_xml
@@ -386,7 +385,7 @@ def build_composed(
     if options.base_in_sacrum_m is not None:
         base = np.asarray(options.base_in_sacrum_m, dtype=float)
     chain, _ = fitted_frame(params, options.device.n_links)
-    gauss5 = profile_gauss5(setting, params)
+    gauss5 = setting_gauss5(setting, params)
     belt = _add_belt(spec, base, options.belt)
     names = {}
     for side, sign in zip(SIDES, (1.0, -1.0), strict=True):

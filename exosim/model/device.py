@@ -62,7 +62,7 @@ from exosim.errors import ModelError, SettingError
 from exosim.exo.chain import HingeChain
 from exosim.exo.chain_fit import FitReport, fit_hinge_chain
 from exosim.exo.params import SkelexParameters, load_parameters
-from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
+from exosim.exo.profile import Gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting, SkelexChain
 from exosim.model.export import check_xml_path
 from exosim.model.statics import (
@@ -92,7 +92,6 @@ __all__ = [
     "check_setting",
     "fitted_frame",
     "frame_geometry",
-    "profile_gauss5",
     "shoulder_angle_rad",
     "solve_device",
     "write_device_xml",
@@ -146,14 +145,6 @@ class DeviceOptions:
 def fitted_frame(params: SkelexParameters, n_links: int) -> tuple[HingeChain, FitReport]:
     """The hinge chain fitted to the beam for these parameters (cached)."""
     return fit_hinge_chain(params, n_links=n_links)
-
-
-@functools.lru_cache(maxsize=64)
-def profile_gauss5(setting: DeviceSetting, params: SkelexParameters) -> Gauss5:
-    """T(θ): the five-term Gaussian fit of the analytic support torque, 20°–200° in 1°
-    steps, as the paper fitted it for AnyBody (2.4) (cached)."""
-    profile = support_profile(setting, params=params)
-    return fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
 
 
 def check_setting(setting: DeviceSetting, params: SkelexParameters) -> None:
@@ -511,7 +502,7 @@ def build_device(
     params = params if params is not None else load_parameters()
     check_setting(setting, params)
     chain, _ = fitted_frame(params, options.n_links)
-    gauss5 = profile_gauss5(setting, params)
+    gauss5 = setting_gauss5(setting, params)
     spec = mujoco.MjSpec()
     spec.modelname = "skelex360_side"
     spec.compiler.degree = False

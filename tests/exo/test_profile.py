@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from exosim.errors import SettingError
-from exosim.exo.profile import Gauss5, fit_gauss5, support_profile
+from exosim.exo.params import load_parameters
+from exosim.exo.profile import (
+    DEFAULT_ANGLES_DEG,
+    Gauss5,
+    fit_gauss5,
+    setting_gauss5,
+    support_profile,
+)
 from exosim.exo.skelex import DeviceSetting
 
 ANGLES = np.arange(20.0, 201.0, 1.0)
@@ -40,6 +47,15 @@ def test_gauss5_fits_the_device_profile_closely():
     assert fit.max_error_Nm < 0.03 * peak
     fine = np.linspace(20, 200, 2001)  # smooth: no spikes between the fitted points
     assert np.max(np.abs(np.diff(fit.torque_Nm(fine)))) < 0.01 * peak
+
+
+def test_a_settings_fit_is_computed_once_over_the_device_range():
+    setting, params = DeviceSetting.from_mm(35, 160), load_parameters()
+    fit = setting_gauss5(setting, params)
+    profile = support_profile(setting, DEFAULT_ANGLES_DEG, params=params)
+    expected = fit_gauss5(profile.angles_deg, profile.support_torque_Nm)
+    assert fit.terms() == expected.terms()
+    assert setting_gauss5(setting, params) is fit
 
 
 def test_terms_round_trip():
