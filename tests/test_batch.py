@@ -29,7 +29,15 @@ from exosim.app.batch import (
 )
 from exosim.app.batch.config import load_batch_config
 from exosim.app.batch.lock import LOCK_NAME
-from exosim.app.batch.plan import batch_inputs, inputs_hash, plan_tasks, task_inputs, trial_hashes
+from exosim.app.batch.plan import (
+    batch_inputs,
+    code_sha256,
+    inputs_hash,
+    plan_tasks,
+    task_inputs,
+    tree_sha256,
+    trial_hashes,
+)
 from exosim.app.batch.reports import LEADING_COLUMNS
 from exosim.app.batch.tasks import KILL_ONCE_ENV, Prepared, prepare_task
 from exosim.comparison.pipeline import SupportMode, TrialSettings
@@ -280,11 +288,33 @@ def test_every_input_changes_the_hash(folder):
         ("subject", {**base["subject"], "mass_kg": 80.0}),
         ("model", "0" * 24),
         ("device_parameters", "0" * 64),
+        ("code", "0" * 64),
         ("versions", {**base["versions"], "exosim": "0.2.0"}),
     ]:
         variants.append({**base, key: value})
     hashes = {inputs_hash(v) for v in [base, *variants]}
     assert len(hashes) == len(variants) + 1
+
+
+def test_the_code_hash_follows_every_source_file(tmp_path):
+    """Same sources, same hash; one byte more, a moved file or a new module, another."""
+    (tmp_path / "pkg" / "sub").mkdir(parents=True)
+    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
+    (tmp_path / "pkg" / "notes.txt").write_text("not source")
+    first = tree_sha256(tmp_path / "pkg")
+    assert tree_sha256(tmp_path / "pkg") == first
+    (tmp_path / "pkg" / "notes.txt").write_text("changed, still not source")
+    assert tree_sha256(tmp_path / "pkg") == first
+    changed = []
+    (tmp_path / "pkg" / "a.py").write_text("x = 10\n")
+    changed.append(tree_sha256(tmp_path / "pkg"))
+    (tmp_path / "pkg" / "sub" / "b.py").rename(tmp_path / "pkg" / "b.py")
+    changed.append(tree_sha256(tmp_path / "pkg"))
+    (tmp_path / "pkg" / "c.py").write_text("")
+    changed.append(tree_sha256(tmp_path / "pkg"))
+    assert len({first, *changed}) == 4
+    assert len(code_sha256()) == 64
 
 
 # --- running ------------------------------------------------------------------------------

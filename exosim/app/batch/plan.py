@@ -30,12 +30,14 @@ __all__ = [
     "Plan",
     "batch_inputs",
     "check_windows",
+    "code_sha256",
     "inputs_hash",
     "package_version",
     "plan_tasks",
     "remove_leftovers",
     "setting_dirname",
     "task_inputs",
+    "tree_sha256",
     "trial_hashes",
 ]
 
@@ -97,6 +99,7 @@ def batch_inputs(config: BatchConfig) -> dict:
         "register": config.register,
         "model": cache_key(HumanOptions(subject=config.subject)),
         "device_parameters": _device_parameters_sha256(),
+        "code": code_sha256(),
         "versions": {name: package_version(name) for name in HASHED_VERSIONS},
     }
 
@@ -109,6 +112,22 @@ def task_inputs(shared: dict, trial_sha256: str, settings: TrialSettings) -> dic
         "support_mode": settings.support_mode.value,
     }
     return {"trial_sha256": trial_sha256, "setting": setting, **shared}
+
+
+def tree_sha256(root: Path) -> str:
+    """The Python source under `root` by content and by each file's path in it."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def code_sha256() -> str:
+    """exosim's own source: a task computed by other code (another summary, another
+    solver) is not reused."""
+    return tree_sha256(Path(__file__).resolve().parents[2])
 
 
 @functools.cache
