@@ -29,14 +29,8 @@ from exosim.exo.chain_fit import SINGLE_REVOLUTE_ARC_M, deflection_error_table, 
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import SupportProfile, support_profile
 from exosim.exo.skelex import DeviceSetting, SkelexChain
-from exosim.model.device import (
-    DeviceOptions,
-    DeviceSweep,
-    SupportMode,
-    build_device,
-    fitted_frame,
-    solve_device,
-)
+from exosim.model.device import DeviceOptions, SupportMode, fitted_frame
+from exosim.model.standalone_device import DeviceSweep, build_device, solve_device
 
 __all__ = [
     "CHECK_ANGLES_DEG",

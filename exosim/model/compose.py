@@ -62,14 +62,13 @@ from exosim.model.device import (
     SupportMode,
     add_device_side,
     add_gauss5_numeric,
-    build_device,
     check_setting,
     fitted_frame,
-    solve_device,
 )
 from exosim.model.export import check_xml_path, write_spec_xml
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import SIDES, quiet_mujoco, side_name
+from exosim.model.standalone_device import build_device, solve_device
 
 __all__ = [
     "REFERENCE_SETTING",

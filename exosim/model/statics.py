@@ -12,8 +12,8 @@ Lagrange multipliers, the limit MuJoCo's soft constraints tend to:
 force(q) being what acts without the closures (springs, applied torques), J_f,k the
 direction a multiplier acts in (the closure's gradient for a reaction, its negative
 for a cable's tension) and one-sided closures (cables: g ≤ 0, λ ≥ 0) in an active
-set. A problem (StaticsProblem) supplies the evaluation; exosim.model.device and
-exosim.model.compose define theirs.
+set. A problem (StaticsProblem) supplies the evaluation; exosim.model.standalone_device
+and exosim.model.compose define theirs.
 """
 
 from __future__ import annotations

@@ -14,15 +14,10 @@ from exosim.exo.params import load_parameters
 from exosim.exo.profile import support_profile
 from exosim.exo.skelex import DeviceSetting, SkelexChain
 from exosim.model import device as device_module
+from exosim.model import standalone_device as standalone_module
 from exosim.model import statics as statics_module
-from exosim.model.device import (
-    DeviceOptions,
-    SupportMode,
-    build_device,
-    frame_geometry,
-    solve_device,
-    write_device_xml,
-)
+from exosim.model.device import DeviceOptions, SupportMode, frame_geometry
+from exosim.model.standalone_device import build_device, solve_device, write_device_xml
 from exosim.model.statics import (
     ConstraintRows,
     StaticsProblem,
@@ -57,7 +52,7 @@ def profile_device(params):
     return device, solve_device(device, ANGLES_DEG)
 
 
-@pytest.mark.parametrize("module", [device_module, statics_module])
+@pytest.mark.parametrize("module", [device_module, standalone_module, statics_module])
 def test_every_exported_name_exists(module):
     for name in module.__all__:
         assert getattr(module, name) is not None
