@@ -1,0 +1,404 @@
+"""The `exosim` command's options: one parser, a function per command.
+
+exosim.app.cli runs the commands it parses.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from exosim.comparison.pipeline import SupportMode
+from exosim.dynamics.recruitment import Criterion
+from exosim.exo.calibrate import Search
+from exosim.mocap.vertical import UpAxis
+
+__all__ = ["DEFAULT_IK_DIR", "DEFAULT_PROFILE_DIR", "build_parser"]
+
+DEFAULT_PROFILE_DIR = Path("results") / "profile"
+DEFAULT_IK_DIR = Path("results") / "ik"
+
+Commands = argparse._SubParsersAction
+"""What add_subparsers returns; each command adds its parser to it."""
+
+
+def _mm_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of numbers (e.g. 20,35,50)"
+        ) from None
+    if not values:
+        raise argparse.ArgumentTypeError("give at least one value")
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of the whole command line."""
+    parser = argparse.ArgumentParser(
+        prog="exosim", description="Open human–exoskeleton musculoskeletal simulation."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    _profile_command(commands)
+    _calibrate_command(commands)
+    _model_command(commands)
+    _device_command(commands)
+    _trial_command(commands)
+    _view_command(commands)
+    _batch_command(commands)
+    _demo_command(commands)
+    _synthesize_command(commands)
+    _ik_command(commands)
+    return parser
+
+
+def _profile_command(commands: Commands) -> None:
+    """`exosim profile`: the support profile over shoulder angle."""
+    profile = commands.add_parser(
+        "profile", help="support force and torque of the Skelex 360 over shoulder angle"
+    )
+    profile.add_argument(
+        "--bc-mm",
+        type=_mm_list,
+        default=[20, 30, 40, 50],
+        help="cable arm B_c values [mm] (default 20,30,40,50)",
+    )
+    profile.add_argument(
+        "--ba-mm",
+        type=_mm_list,
+        default=[160, 200],
+        help="support arm B_a values [mm] (default 160,200)",
+    )
+    profile.add_argument("--from-deg", type=float, default=20.0, help="first angle [deg]")
+    profile.add_argument("--to-deg", type=float, default=200.0, help="last angle [deg]")
+    profile.add_argument("--step-deg", type=float, default=1.0, help="angle step [deg]")
+    profile.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_PROFILE_DIR,
+        help=f"output directory (default {DEFAULT_PROFILE_DIR})",
+    )
+    profile.add_argument(
+        "--json", action="store_true", help="print a JSON summary per setting instead of a table"
+    )
+
+
+def _calibrate_command(commands: Commands) -> None:
+    """`exosim calibrate`: the fit of the unpublished device parameters."""
+    calibrate = commands.add_parser(
+        "calibrate", help="fit the unpublished device parameters to the paper's targets"
+    )
+    calibrate.add_argument(
+        "--write", action="store_true", help="rewrite models/skelex/calibrated.toml with the result"
+    )
+    calibrate.add_argument(
+        "--search",
+        choices=[s.value for s in Search],
+        default=Search.LOCAL.value,
+        help="local: Nelder–Mead from the documented start (minutes); global: seeded "
+        "differential evolution first (tens of minutes)",
+    )
+    calibrate.add_argument(
+        "--workers", type=int, default=1, help="processes for the global search (default 1)"
+    )
+    calibrate.add_argument(
+        "--evaluations",
+        type=int,
+        default=600,
+        help="objective evaluations for Nelder–Mead (default 600)",
+    )
+    calibrate.add_argument(
+        "--inclined",
+        action="store_true",
+        help="fit the shoulder axis's inclination (0-25°) and direction too; --write then "
+        "writes models/skelex/calibrated_inclined.toml, leaving calibrated.toml as it is",
+    )
+    calibrate.add_argument(
+        "--reach",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of fitting, map what the mechanism reaches over the plausible box "
+        "(N samples, inclined and planar) into --out",
+    )
+    calibrate.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="also write the fitted device's support_force.png and beam_shapes.png "
+        "(Figures 6 and A1), or the --reach map, here (default for --reach: "
+        "results/calibration)",
+    )
+
+
+def _model_command(commands: Commands) -> None:
+    """`exosim model` and its subcommands: report, export, fit-paths."""
+    model = commands.add_parser("model", help="the human model")
+    model_commands = model.add_subparsers(dest="model_command", required=True)
+    report = model_commands.add_parser(
+        "report", help="deltoid moment arms, segment masses and joint ranges of the human model"
+    )
+    _subject_arguments(report)
+    report.add_argument("--json", action="store_true", help="print the report as JSON")
+    report.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="the MoBL-ARMS reference folder to compare the muscle paths with (default: "
+        "shared/reference/mobl-arms beside the checkout; skipped when that is absent)",
+    )
+    report.add_argument(
+        "--figures",
+        type=Path,
+        default=None,
+        help="write the deltoid moment-arm figures (exosim beside OpenSim) to this folder",
+    )
+    report.add_argument(
+        "--max-plane-deg",
+        type=float,
+        default=None,
+        help="compare the paths on the grid's poses up to this plane of elevation only "
+        "(e.g. 90, where overhead work is done; default: the whole grid, 0-120 deg)",
+    )
+    export = model_commands.add_parser(
+        "export", help="write the scaled human model as MJCF, with its meshes beside it"
+    )
+    _subject_arguments(export)
+    export.add_argument("out", type=Path, help="the MJCF file to write (e.g. human.xml)")
+    export.add_argument(
+        "--device", choices=("skelex",), default=None, help="write the human wearing the device"
+    )
+    export.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm]")
+    export.add_argument("--ba-mm", type=float, default=160.0, help="support arm B_a [mm]")
+    export.add_argument(
+        "--support-mode", choices=("profile", "mechanism"), default="profile", help="device mode"
+    )
+    fit_paths = model_commands.add_parser(
+        "fit-paths",
+        help="fit the muscle paths to MoBL-ARMS's lengths and moment arms (a few minutes each)",
+    )
+    fit_paths.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="the MoBL-ARMS reference folder (default: shared/reference/mobl-arms beside the "
+        "checkout)",
+    )
+    fit_paths.add_argument(
+        "--muscles",
+        type=lambda text: tuple(text.split(",")),
+        default=None,
+        help="comma-separated muscles to fit (default: all 22 the reference holds)",
+    )
+    fit_paths.add_argument(
+        "--write",
+        action="store_true",
+        help="write the fitted paths into models/human/muscle_paths.toml (the others kept)",
+    )
+    fit_paths.add_argument(
+        "--jobs", type=int, default=1, help="muscles fitted at once, one process each"
+    )
+
+
+def _device_command(commands: Commands) -> None:
+    """`exosim device` and its subcommand check."""
+    device = commands.add_parser("device", help="the device model in MJCF")
+    device_commands = device.add_subparsers(dest="device_command", required=True)
+    check = device_commands.add_parser(
+        "check", help="chain, single revolute joint, mechanism and energy checks per setting"
+    )
+    check.add_argument("--bc-mm", type=_mm_list, default=[20.0, 50.0], help="B_c values [mm]")
+    check.add_argument("--ba-mm", type=_mm_list, default=[160.0, 200.0], help="B_a values [mm]")
+    check.add_argument("--links", type=int, default=10, help="hinged links per back frame")
+    check.add_argument("--figure", type=Path, default=None, help="write Figure A1 (PNG) here")
+    check.add_argument(
+        "--human", action="store_true", help="also check the device worn in pure flexion (slow)"
+    )
+    check.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _trial_command(commands: Commands) -> None:
+    """`exosim trial`: Free against Exo for a trial."""
+    trial = commands.add_parser(
+        "trial", help="Free against Exo for a trial: muscles and glenohumeral forces"
+    )
+    trial.add_argument(
+        "trial", type=Path, help="a C3D, TRC or MCAP file, or a .mot or .sto of joint angles"
+    )
+    trial.add_argument("--bc-mm", type=float, default=35.0, help="cable arm B_c [mm] (default 35)")
+    trial.add_argument(
+        "--ba-mm", type=float, default=160.0, help="support arm B_a [mm] (default 160)"
+    )
+    trial.add_argument(
+        "--criterion",
+        choices=[c.value for c in Criterion],
+        default="poly3",
+        help="static optimisation's cost: poly3 sum of activations cubed (default, as AnyBody's "
+        "AMMR), poly2 squared (OpenSim's), minmax the largest activation",
+    )
+    trial.add_argument(
+        "--support-mode",
+        choices=[m.value for m in SupportMode],
+        default="profile",
+        help="profile (default, the study's: T(θ) at the worn device's shoulder hinge), "
+        "mechanism (cable and frame), ideal (T(θ) about the shoulder elevation)",
+    )
+    trial.add_argument(
+        "--support-profile",
+        type=Path,
+        default=None,
+        help="T(θ) as gauss5.json (ideal mode; default: the device model's fit at the setting)",
+    )
+    trial.add_argument(
+        "--window-s",
+        type=float,
+        nargs=2,
+        metavar=("START", "END"),
+        default=None,
+        help="summarise only these frames [s] (default: each arm's task phase, its elevation "
+        "inside the device's 20°–200°)",
+    )
+    trial.add_argument(
+        "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
+    )
+    trial.add_argument(
+        "--passive-forces",
+        action="store_true",
+        help="let the muscles' passive forces act (OpenSim's static optimisation leaves them out)",
+    )
+    trial.add_argument(
+        "--markerset",
+        default=None,
+        help="marker set name or .toml file (default: found from the file's labels)",
+    )
+    trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
+    trial.add_argument("--static", type=Path, default=None, help="a static trial to scale on")
+    _up_axis_argument(trial)
+    trial.add_argument(
+        "--no-register", action="store_true", help="keep the marker set's marker positions"
+    )
+    trial.add_argument(
+        "--emg",
+        action="append",
+        default=[],
+        metavar="CHANNEL=MUSCLE",
+        help="compare an EMG channel with a muscle's activation (repeatable)",
+    )
+    _subject_arguments(trial)
+    trial.add_argument(
+        "--out", type=Path, default=None, help="output folder (default results/<trial>)"
+    )
+    trial.add_argument(
+        "--rerun", type=Path, default=None, metavar="FILE.rrd", help="write a rerun recording"
+    )
+    trial.add_argument(
+        "--rerun-every", type=int, default=None, help="3D frames: every Nth (default: 25 Hz)"
+    )
+    trial.add_argument(
+        "--opensim",
+        action="store_true",
+        help="also write OpenSim's files: StaticOptimization's activations and forces, "
+        "JointReaction's glenohumeral force, the joint angles as .mot (MoBL-ARMS's names)",
+    )
+    trial.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
+
+
+def _view_command(commands: Commands) -> None:
+    """`exosim view`: open a recording."""
+    view = commands.add_parser("view", help="open a rerun recording (.rrd)")
+    view.add_argument("path", type=Path, help="the recording")
+
+
+def _batch_command(commands: Commands) -> None:
+    """`exosim batch`: a TOML config's trials and settings."""
+    batch = commands.add_parser(
+        "batch", help="every (trial, device setting) of a TOML config, in parallel; reruns resume"
+    )
+    batch.add_argument("config", type=Path, help="the batch's TOML file")
+    batch.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local: a process pool (default); dask: a Dask cluster",
+    )
+    batch.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
+    )
+    batch.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
+    batch.add_argument(
+        "--out", type=Path, default=None, help="output folder (default results/batch/<name>)"
+    )
+    batch.add_argument(
+        "--quiet", action="store_true", help="a log line per finished task instead of the bar"
+    )
+
+
+def _demo_command(commands: Commands) -> None:
+    """`exosim demo`: the bundled trial beside the study."""
+    demo = commands.add_parser(
+        "demo", help="the bundled overhead-screwing trial, Free against Exo, beside the study"
+    )
+    demo.add_argument("--out", type=Path, default=Path("results") / "demo", help="output folder")
+
+
+def _synthesize_command(commands: Commands) -> None:
+    """`exosim synthesize`: the bundled synthetic trials."""
+    synthesize = commands.add_parser(
+        "synthesize", help="write the bundled synthetic trials (markers and true joint angles)"
+    )
+    synthesize.add_argument("--out", type=Path, default=Path("mocap"), help="output folder")
+
+
+def _ik_command(commands: Commands) -> None:
+    """`exosim ik`: inverse kinematics of a trial."""
+    ik = commands.add_parser("ik", help="inverse kinematics of a motion-capture trial")
+    ik.add_argument("trial", type=Path, help="a C3D, TRC or MCAP file")
+    ik.add_argument(
+        "--markerset",
+        default=None,
+        help="bundled marker set name or a .toml file (default: found from the file's labels)",
+    )
+    ik.add_argument("--subject", default=None, help="the subject to use in a multi-subject file")
+    ik.add_argument(
+        "--static", type=Path, default=None, help="a static trial: scale segments, place markers"
+    )
+    ik.add_argument(
+        "--no-register",
+        action="store_true",
+        help="keep the marker set's positions (do not register the markers to the subject)",
+    )
+    ik.add_argument(
+        "--max-gap-s", type=float, default=None, help="longest gap filled [s] (default 0.1)"
+    )
+    ik.add_argument("--cutoff-hz", type=float, default=6.0, help="marker low-pass cut-off [Hz]")
+    _up_axis_argument(ik)
+    _subject_arguments(ik)
+    ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
+
+
+def _up_axis_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--up-axis",
+        choices=[a.value for a in UpAxis],
+        default=UpAxis.AUTO.value,
+        help="the file's vertical axis (default auto: found from the markers; OpenSim's TRC "
+        "files are y-up)",
+    )
+
+
+def _subject_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--subject-height-m", type=float, default=1.75, help="body height [m] (default 1.75)"
+    )
+    parser.add_argument(
+        "--subject-mass-kg", type=float, default=75.0, help="body mass [kg] (default 75)"
+    )
+    parser.add_argument(
+        "--sex", choices=("male", "female"), default="male", help="de Leva's masses (default male)"
+    )
