@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
+from exosim.exo.chain_deflection import deflection_error_table
 from exosim.exo.chain_fit import (
     FIT_ANGLES_DEG,
     SINGLE_REVOLUTE_ARC_M,
-    deflection_error_table,
     device_loads,
     fit_hinge_chain,
 )

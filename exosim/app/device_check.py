@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from exosim.exo.chain_fit import SINGLE_REVOLUTE_ARC_M, deflection_error_table, fit_hinge_chain
+from exosim.exo.chain_deflection import deflection_error_table
+from exosim.exo.chain_fit import SINGLE_REVOLUTE_ARC_M, fit_hinge_chain
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import SupportProfile, support_profile
 from exosim.exo.skelex import DeviceSetting, SkelexChain

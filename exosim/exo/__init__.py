@@ -6,13 +6,8 @@ Pure numerics (numpy, scipy); no MuJoCo.
 
 from exosim.exo.beam import BeamSolution, CoRotationalBeam, Support
 from exosim.exo.chain import ChainEquilibrium, EnergyBalance, HingeChain, energy_balance
-from exosim.exo.chain_fit import (
-    SINGLE_REVOLUTE_ARC_M,
-    DeflectionErrorTable,
-    FitReport,
-    deflection_error_table,
-    fit_hinge_chain,
-)
+from exosim.exo.chain_deflection import DeflectionErrorTable, deflection_error_table
+from exosim.exo.chain_fit import SINGLE_REVOLUTE_ARC_M, FitReport, fit_hinge_chain
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import Gauss5, SupportProfile, fit_gauss5, setting_gauss5, support_profile
 from exosim.exo.skelex import ChainState, DeviceSetting, SkelexChain

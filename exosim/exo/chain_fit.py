@@ -13,7 +13,7 @@ model used one revolute joint 275 mm along the frame (SINGLE_REVOLUTE_ARC_M).
 
 Fit (fit_hinge_chain). The analytic device (exosim.exo.skelex) is swept over its
 range (device_loads); the chain carries the force the beam's top receives and its
-springs are fitted so that its tip follows the beam's. deflection_error_table
+springs are fitted so that its tip follows the beam's. exosim.exo.chain_deflection
 compares the chain and the paper's single revolute with the beam by the paper's
 eq. 12.
 
@@ -43,15 +43,13 @@ __all__ = [
     "DEFAULT_PRIOR_WEIGHT",
     "FIT_ANGLES_DEG",
     "SINGLE_REVOLUTE_ARC_M",
-    "DeflectionErrorRow",
-    "DeflectionErrorTable",
     "DeviceLoads",
     "FitReport",
     "chain_along_beam",
-    "deflection_error_table",
     "device_loads",
     "fit_hinge_chain",
     "hinge_layout_m",
+    "pose_errors",
 ]
 
 SINGLE_REVOLUTE_ARC_M = 0.275
@@ -289,7 +287,7 @@ class FitReport:
     seconds: float
 
 
-def _pose_errors(
+def pose_errors(
     chain: HingeChain, loads: DeviceLoads
 ) -> tuple[np.ndarray, np.ndarray, ChainEquilibrium]:
     """Tip position error (S, A) [m] and tip angle error (S, A) [rad] against the beam."""
@@ -373,7 +371,7 @@ def fit_hinge_chain(
     scale = np.array([1.0, 1.0, weight_m]) / params.beam_length_m
     target = np.concatenate([loads.beam_tip_m, loads.beam_tip_angle_rad[..., None]], axis=-1)
     k0, n = guess.stiffness_Nm_per_rad, guess.n_links
-    _, _, guess_eq = _pose_errors(guess, loads)
+    _, _, guess_eq = pose_errors(guess, loads)
     deflection = np.abs(guess_eq.angles_rad - guess.rest_angles_rad).reshape(-1, n).max(axis=0)
     prior = prior_weight * np.concatenate([np.ones(n), 1 / np.maximum(deflection, 1e-9)])
     cache: dict[str, object] = {}
@@ -408,8 +406,8 @@ def fit_hinge_chain(
 
     fit = least_squares(residual, np.zeros(2 * n), jac=jacobian, method="trf", x_scale="jac")
     chain = chain_at(fit.x)
-    position, angle, _ = _pose_errors(chain, loads)
-    guess_position, guess_angle, _ = _pose_errors(guess, loads)
+    position, angle, _ = pose_errors(chain, loads)
+    guess_position, guess_angle, _ = pose_errors(guess, loads)
     report = FitReport(
         guess=guess,
         hinge_arc_m=arc,
@@ -425,137 +423,6 @@ def fit_hinge_chain(
         seconds=time.perf_counter() - started,
     )
     return chain, report
-
-
-# -- the paper's deflection error (eq. 12) ---------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class DeflectionErrorRow:
-    """One setting and angle of the deflection comparison, % of beam length.
-
-    The *_error_pct follow the paper's eq. 12: (model deflection − beam deflection)
-    / beam length · 100, a deflection being the top's distance from its place at the
-    setting's least deformed angle. The *_tip_error_pct are the distance between
-    the model's and the beam's top / beam length · 100, which eq. 12 does not see
-    (it compares distances, not directions).
-    """
-
-    bc_mm: float
-    ba_mm: float
-    angle_deg: float
-    chain_error_pct: float
-    single_revolute_error_pct: float
-    chain_tip_error_pct: float
-    single_revolute_tip_error_pct: float
-
-
-@dataclasses.dataclass(frozen=True)
-class DeflectionErrorTable:
-    """The chain and the paper's single revolute joint against the beam.
-
-    Attributes:
-        rows: one per setting and angle, settings outer.
-        n_links: links of the chain.
-        reference_angle_deg: ((bc_mm, ba_mm), angle) the least deformed angle per
-            setting, the deflections' reference.
-    """
-
-    rows: tuple[DeflectionErrorRow, ...]
-    n_links: int
-    reference_angle_deg: tuple[tuple[tuple[float, float], float], ...]
-
-    def _max_by_bc(self, field: str) -> dict[float, float]:
-        out: dict[float, float] = {}
-        for row in self.rows:
-            out[row.bc_mm] = max(out.get(row.bc_mm, 0.0), abs(getattr(row, field)))
-        return out
-
-    @property
-    def chain_error_pct_max(self) -> dict[float, float]:
-        """Largest |eq. 12 error| of the chain per B_c [mm], % of beam length."""
-        return self._max_by_bc("chain_error_pct")
-
-    @property
-    def single_revolute_error_pct_max(self) -> dict[float, float]:
-        """Largest |eq. 12 error| of the single revolute per B_c [mm], % of beam length."""
-        return self._max_by_bc("single_revolute_error_pct")
-
-    @property
-    def chain_tip_error_pct_max(self) -> dict[float, float]:
-        """Largest tip position error of the chain per B_c [mm], % of beam length."""
-        return self._max_by_bc("chain_tip_error_pct")
-
-    @property
-    def single_revolute_tip_error_pct_max(self) -> dict[float, float]:
-        """Largest tip position error of the single revolute per B_c [mm], % of beam length."""
-        return self._max_by_bc("single_revolute_tip_error_pct")
-
-
-def deflection_error_table(
-    params: SkelexParameters | None = None,
-    *,
-    chain: HingeChain | None = None,
-    single_revolute: HingeChain | None = None,
-    settings: Sequence[DeviceSetting] | None = None,
-    angles_deg: npt.ArrayLike = DEFAULT_ANGLES_DEG,
-) -> DeflectionErrorTable:
-    """The paper's eq. 12 deflection error of the chain and of one revolute, side by side.
-
-    Args:
-        params: device parameters; the project's calibrated Skelex 360 by default.
-        chain: the hinge chain; fit_hinge_chain(params) by default.
-        single_revolute: the one-joint frame; fit_hinge_chain(params, n_links=1,
-            hinge_arc_m=(SINGLE_REVOLUTE_ARC_M,)) by default.
-        settings: settings compared; every B_c level at both B_a ends by default (the
-            middle levels are not in the default fit).
-        angles_deg: (A,) shoulder angles [deg]; each setting's deflections are measured
-            from its least deformed angle among these.
-    """
-    params = params if params is not None else load_parameters()
-    if chain is None:
-        chain, _ = fit_hinge_chain(params)
-    if single_revolute is None:
-        single_revolute, _ = fit_hinge_chain(
-            params, n_links=1, hinge_arc_m=(SINGLE_REVOLUTE_ARC_M,)
-        )
-    if settings is None:
-        settings = [DeviceSetting(bc, ba) for bc in params.bc_levels_m for ba in params.ba_range_m]
-    loads = device_loads(params, settings=settings, angles_deg=angles_deg)
-    length = loads.beam_length_m
-    picks = np.arange(len(loads.settings))
-    reference = loads.reference_index
-
-    def deflection(tip: np.ndarray) -> np.ndarray:  # (S, A) distance from the reference
-        return np.linalg.norm(tip - tip[picks, reference][:, None], axis=-1)
-
-    beam_deflection = deflection(loads.beam_tip_m)
-    errors = {}
-    for name, model in (("chain", chain), ("single_revolute", single_revolute)):
-        position, _, eq = _pose_errors(model, loads)
-        errors[name] = 100 * (deflection(eq.tip_m) - beam_deflection) / length
-        errors[name + "_tip"] = 100 * position / length
-    rows = tuple(
-        DeflectionErrorRow(
-            bc_mm=round(setting.bc_m * 1000, 9),
-            ba_mm=round(setting.ba_m * 1000, 9),
-            angle_deg=float(angle),
-            chain_error_pct=float(errors["chain"][s, a]),
-            single_revolute_error_pct=float(errors["single_revolute"][s, a]),
-            chain_tip_error_pct=float(errors["chain_tip"][s, a]),
-            single_revolute_tip_error_pct=float(errors["single_revolute_tip"][s, a]),
-        )
-        for s, setting in enumerate(loads.settings)
-        for a, angle in enumerate(loads.angles_deg)
-    )
-    references = tuple(
-        (
-            (round(setting.bc_m * 1000, 9), round(setting.ba_m * 1000, 9)),
-            float(loads.angles_deg[reference[s]]),
-        )
-        for s, setting in enumerate(loads.settings)
-    )
-    return DeflectionErrorTable(rows=rows, n_links=chain.n_links, reference_angle_deg=references)
 
 
 # -- helpers ---------------------------------------------------------------------------

@@ -12,10 +12,10 @@ from exosim.exo import chain as chain_module
 from exosim.exo import chain_fit as chain_fit_module
 from exosim.exo.beam import CoRotationalBeam, Support
 from exosim.exo.chain import HingeChain, energy_balance
+from exosim.exo.chain_deflection import deflection_error_table
 from exosim.exo.chain_fit import (
     SINGLE_REVOLUTE_ARC_M,
     chain_along_beam,
-    deflection_error_table,
     device_loads,
     fit_hinge_chain,
     hinge_layout_m,
