@@ -38,6 +38,7 @@ from exosim.app.batch.plan import (
     tree_sha256,
     trial_hashes,
 )
+from exosim.app.batch.progress import BatchProgress
 from exosim.app.batch.reports import LEADING_COLUMNS
 from exosim.app.batch.tasks import KILL_ONCE_ENV, Prepared, prepare_task
 from exosim.comparison.pipeline import SupportMode, TrialSettings
@@ -85,10 +86,17 @@ def folder(tmp_path_factory):
     return folder
 
 
+class _Terminal(io.StringIO):
+    """A captured stderr that says it is a terminal, so the batch draws its bar."""
+
+    def isatty(self) -> bool:
+        return True
+
+
 @pytest.fixture(scope="module")
 def local_run(folder):
     """The local batch on two workers, and what its progress bar wrote to stderr."""
-    stderr = io.StringIO()
+    stderr = _Terminal()
     with contextlib.redirect_stderr(stderr):
         result = run_batch(folder / "batch.toml", out_dir=folder / "out-local-2", workers=2)
     return result, stderr.getvalue()
@@ -387,6 +395,14 @@ def test_task_json_holds_the_inputs_and_their_hash(two_workers, folder):
     assert task["hash"] == inputs_hash(inputs)
     assert inputs["setting"] == {"bc_mm": 50.0, "ba_mm": 160.0, "support_mode": "ideal"}
     assert inputs["versions"]["exosim"] == "0.1.0"
+
+
+def test_off_a_terminal_the_batch_logs_lines_instead_of_a_bar(capsys):
+    """pytest's stderr is no terminal: no tqdm bar, a log line per task (a log file)."""
+    progress = BatchProgress("probe", 4, 2, quiet=False)
+    assert progress.bar is None
+    progress.close()
+    assert capsys.readouterr().err == "probe: 2 of 4 tasks already done, reused\n"
 
 
 def test_rerun_reuses_finished_tasks_and_reruns_the_rest(two_workers, folder, capsys):

@@ -335,7 +335,9 @@ def _batch_command(commands: Commands) -> None:
         "--out", type=Path, default=None, help="output folder (default results/batch/<name>)"
     )
     batch.add_argument(
-        "--quiet", action="store_true", help="a log line per finished task instead of the bar"
+        "--quiet",
+        action="store_true",
+        help="a log line per finished task instead of the bar (so too off a terminal)",
     )
 
 

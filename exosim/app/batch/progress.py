@@ -10,9 +10,11 @@ __all__ = ["BatchProgress"]
 
 
 class BatchProgress:
-    """A tqdm bar (tasks done, failed, time left) or, quiet, a log line per task; stderr."""
+    """A tqdm bar (tasks done, failed, time left) or, quiet or off a terminal (a log file,
+    a cluster job), a log line per task; stderr."""
 
     def __init__(self, name: str, total: int, reused: int, *, quiet: bool) -> None:
+        quiet = quiet or not sys.stderr.isatty()
         self.quiet, self.total = quiet, total
         self.done, self.failed = reused, 0
         self.bar = None
