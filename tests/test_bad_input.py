@@ -84,8 +84,11 @@ TRIAL_CASES = {
     "rerun every 0": (["--rerun-every", "0", "--rerun", "{tmp}/r.rrd"], "--rerun-every must be"),
     "rerun not rrd": (["--rerun", "{tmp}/r.c3d"], "does not end in .rrd"),
     "rerun under a file": (["--rerun", "{tmp}/afile/r.rrd"], "afile is a file, not a folder"),
-    "bc negative": (["--bc-mm", "-5"], "B_c = -5 mm is outside the device's range 20–50 mm"),
-    "ba too long": (["--ba-mm", "250"], "B_a = 250 mm is outside the device's range"),
+    "bc negative": (
+        ["--bc-mm", "-5"],
+        "B_c (--bc-mm) = -5 mm is outside the device's range 20–50 mm",
+    ),
+    "ba too long": (["--ba-mm", "250"], "B_a (--ba-mm) = 250 mm is outside the device's range"),
     "window outside": (
         ["--window-s", "30", "40"],
         "holds no frame of the trial overhead_screwing_truth",
@@ -186,7 +189,10 @@ def test_stale_staging_is_removed_by_the_next_run(tmp_path):
         (["device", "check", "--figure", "{tmp}/afile/a1.png"], "afile is a file, not a folder"),
         (["device", "check", "--links", "0"], "--links must be at least 1, got 0."),
         (["model", "export", "{tmp}/afile/human.xml"], "is a file, not a folder"),
-        (["model", "export", "{tmp}/h.xml", "--device", "skelex", "--bc-mm", "5"], "B_c = 5 mm"),
+        (
+            ["model", "export", "{tmp}/h.xml", "--device", "skelex", "--bc-mm", "5"],
+            "B_c (--bc-mm) = 5 mm",
+        ),
     ],
 )
 def test_other_commands_refuse_bad_options(capsys, tmp_path, a_file, args, message):

@@ -75,11 +75,13 @@ def test_profile_prints_a_table(tmp_path, capsys):
     [
         (
             ["--bc-mm", "60"],
-            "B_c = 60 mm is outside the device's range 20–50 mm; choose a value inside it.",
+            "B_c (--bc-mm) = 60 mm is outside the device's range 20–50 mm; choose a value "
+            "inside it.",
         ),
         (
             ["--ba-mm", "100"],
-            "B_a = 100 mm is outside the device's range 160–200 mm; choose a value inside it.",
+            "B_a (--ba-mm) = 100 mm is outside the device's range 160–200 mm; choose a value "
+            "inside it.",
         ),
         (
             ["--from-deg", "10"],

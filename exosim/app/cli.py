@@ -20,12 +20,15 @@ from exosim.comparison.pipeline import SupportMode
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
+from exosim.exo.params import load_parameters
+from exosim.exo.skelex import check_setting_mm
 from exosim.mocap.vertical import UpAxis
 
 __all__ = ["main"]
 
 # hidden staging a killed run leaves in its output folder (the next run removes them)
 STALE_PATTERNS = (".trial-*", ".profile-*", ".*.tmp.*")
+OPTION_NAMES = ("B_c (--bc-mm)", "B_a (--ba-mm)")  # how a setting's messages name the two
 
 
 def _fit_paths(args: argparse.Namespace) -> None:
@@ -79,10 +82,7 @@ def _model(args: argparse.Namespace) -> None:
 
         check_xml_path(args.out)
         if args.device is not None:
-            from exosim.exo.params import load_parameters
-            from exosim.exo.skelex import check_setting_mm
-
-            check_setting_mm(args.bc_mm, args.ba_mm, load_parameters())
+            check_setting_mm(args.bc_mm, args.ba_mm, load_parameters(), names=OPTION_NAMES)
 
         if args.device is None:
             export_human(args.out, options)
@@ -196,6 +196,7 @@ def _trial(args: argparse.Namespace) -> None:
     from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
 
+    check_setting_mm(args.bc_mm, args.ba_mm, load_parameters(), names=OPTION_NAMES)
     settings = TrialSettings(
         bc_mm=args.bc_mm,
         ba_mm=args.ba_mm,
@@ -263,6 +264,15 @@ def _view(args: argparse.Namespace) -> None:
     print(view(args.path))
 
 
+def _check_settings(bc_mm: Sequence[float], ba_mm: Sequence[float]) -> None:
+    """Every B_c and B_a the options give inside the device's range (SettingError naming
+    the option otherwise)."""
+    params = load_parameters()
+    for bc in bc_mm:
+        for ba in ba_mm:
+            check_setting_mm(bc, ba, params, names=OPTION_NAMES)
+
+
 def _device(args: argparse.Namespace) -> None:
     from exosim.app.device_check import main_lines
 
@@ -270,6 +280,7 @@ def _device(args: argparse.Namespace) -> None:
         check_output_file(args.figure, option="--figure", suffixes=(".png",))
     if args.links < 1:
         raise SettingError(f"--links must be at least 1, got {args.links}.")
+    _check_settings(args.bc_mm, args.ba_mm)
     lines = main_lines(
         args.bc_mm,
         args.ba_mm,
@@ -325,6 +336,7 @@ def _synthesize(args: argparse.Namespace) -> None:
 def _profile(args: argparse.Namespace) -> None:
     from exosim.app.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
 
+    _check_settings(args.bc_mm, args.ba_mm)
     angles = angle_sweep_deg(args.from_deg, args.to_deg, args.step_deg)
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):

@@ -94,15 +94,23 @@ class DeviceSetting:
         return f"B_c {self.bc_m * 1000:g} mm, B_a {self.ba_m * 1000:g} mm"
 
 
-def check_setting_mm(bc_mm: float, ba_mm: float, params: SkelexParameters) -> DeviceSetting:
+def check_setting_mm(
+    bc_mm: float,
+    ba_mm: float,
+    params: SkelexParameters,
+    *,
+    names: tuple[str, str] = ("B_c", "B_a"),
+) -> DeviceSetting:
     """The setting of B_c and B_a [mm], refused unless both are inside the device's range.
+
+    `names` are how the message names the two (e.g. with the options that gave them).
 
     Raises:
         SettingError: naming the value in mm and the range.
     """
     for name, value_mm, (lo, hi) in (
-        ("B_c", bc_mm, params.bc_range_m),
-        ("B_a", ba_mm, params.ba_range_m),
+        (names[0], bc_mm, params.bc_range_m),
+        (names[1], ba_mm, params.ba_range_m),
     ):
         if not lo * 1000 - 1e-9 <= value_mm <= hi * 1000 + 1e-9:
             raise SettingError(
