@@ -26,7 +26,7 @@ import numpy as np
 
 from exosim.errors import ModelError
 from exosim.model import HumanModel
-from exosim.model.myoarm import PHANTOM_MARK
+from exosim.model.myoarm import PHANTOM_MARK, PHANTOM_RADIUS_M
 
 __all__ = [
     "BodyWrench",
@@ -59,8 +59,7 @@ class BodyWrench:
 # numerical device for forward simulation: in inverse dynamics they would add
 # 1 N·m per rad/s² of shoulder acceleration, about 70 times the humerus' largest
 # principal inertia.
-# They get the inertia of their own mass at 1 cm instead (chosen: negligible, positive).
-PHANTOM_RADIUS_M = 0.01
+# They get the inertia of their own mass at PHANTOM_RADIUS_M (1 cm) instead.
 
 
 def dynamics_model(human: HumanModel) -> mujoco.MjModel:

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from exosim.errors import ModelError
-from exosim.model.myoarm import PHANTOM_MARK, side_name
+from exosim.model.myoarm import PHANTOM_MARK, PHANTOM_RADIUS_M, side_name
 
 DEFAULT_PATHS_PATH = Path(__file__).resolve().parents[2] / "models" / "human" / "muscle_paths.toml"
 WRAP_KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
@@ -38,7 +38,6 @@ WRAP_RGBA = (0.19, 0.83, 0.78, 0.2)  # MyoArm's wrap colour
 MOVING_SITE_TERMS = 5  # c0..c4: MuJoCo's joint equality is a quartic
 # A moving site's body: MuJoCo needs mass on a body with joints (chosen: negligible).
 MOVING_BODY_MASS_KG = 1e-6
-MOVING_BODY_RADIUS_M = 0.01
 MOVING_SITE_TOLERANCE_M = 1e-9  # slide amplitudes below this are left out
 
 
@@ -232,7 +231,7 @@ def _add_moving_site(
     body = carrier.add_body(name=body_name, pos=coefs[0])
     body.explicitinertial = True
     body.mass = MOVING_BODY_MASS_KG
-    body.inertia = [MOVING_BODY_MASS_KG * MOVING_BODY_RADIUS_M**2] * 3
+    body.inertia = [MOVING_BODY_MASS_KG * PHANTOM_RADIUS_M**2] * 3
     body.add_site(name=site_name, pos=[0.0, 0.0, 0.0], group=3)
     # p(q) - c0 = M [q, q², q³, q⁴]ᵀ = Σ_i u_i s_i (v_i · [q, …, q⁴]): one slide per singular value
     axes, values, rows = np.linalg.svd(coefs[1:].T, full_matrices=False)

@@ -48,6 +48,9 @@ def load_base_spec() -> mujoco.MjSpec:
 
 
 PHANTOM_MARK = "phant"  # in the names of MoBL-ARMS's phantom (massless, numerical) bodies
+# A phantom body's inertia is that of its own mass at this radius (chosen: negligible,
+# positive; exosim.dynamics.inverse says why MoBL-ARMS's own is dropped).
+PHANTOM_RADIUS_M = 0.01
 
 
 def side_name(name: str, side: str) -> str:

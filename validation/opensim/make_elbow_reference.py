@@ -77,7 +77,7 @@ COLUMNS = (
 class Geometry:
     """The model, its state, and posing with the couplers satisfied."""
 
-    def __init__(self, model_path: Path) -> None:
+    def __init__(self, model_path: Path, muscle_names: tuple[str, ...] = MUSCLES) -> None:
         self.model = osim.Model(str(model_path))
         # Same patch as the shared reference (0 makes the force-velocity relation singular);
         # it does not enter lengths or moment arms.
@@ -102,7 +102,7 @@ class Geometry:
                     coupler.getFunction(),
                 )
             )
-        self.muscles = {name: self.model.getMuscles().get(name) for name in MUSCLES}
+        self.muscles = {name: self.model.getMuscles().get(name) for name in muscle_names}
         self.max_assemble_shift_rad = 0.0
 
     def pose(self, q_rad: dict[str, float]) -> None:
@@ -138,19 +138,19 @@ class Geometry:
 
         if q0 - h < lo - tol:  # at the lower limit: forward, second order
             l0, l1, l2 = at(0.0), at(h), at(2 * h)
-            return {m: -(-3 * l0[m] + 4 * l1[m] - l2[m]) / (2 * h) for m in MUSCLES}
+            return {m: -(-3 * l0[m] + 4 * l1[m] - l2[m]) / (2 * h) for m in self.muscles}
         if q0 + h > hi + tol:  # at the upper limit: backward, second order
             l0, l1, l2 = at(0.0), at(-h), at(-2 * h)
-            return {m: -(3 * l0[m] - 4 * l1[m] + l2[m]) / (2 * h) for m in MUSCLES}
+            return {m: -(3 * l0[m] - 4 * l1[m] + l2[m]) / (2 * h) for m in self.muscles}
         lp, lm = at(h), at(-h)
-        return {m: -(lp[m] - lm[m]) / (2 * h) for m in MUSCLES}
+        return {m: -(lp[m] - lm[m]) / (2 * h) for m in self.muscles}
 
     def rows(self, q_deg: tuple[float, float, float, float]) -> dict[str, dict[str, float]]:
         """Every output column except the pose, per muscle, at (elv, shoulder_elv, rot, elbow)."""
         q_rad = {name: 0.0 for name in INDEPENDENT}
         for name, value in zip(MA_COORDS, q_deg, strict=True):
             q_rad[name] = math.radians(value)
-        out: dict[str, dict[str, float]] = {m: {} for m in MUSCLES}
+        out: dict[str, dict[str, float]] = {m: {} for m in self.muscles}
         fd = {}
         for coord in MA_COORDS:
             fine = self.fd_moment_arms(q_rad, coord, H_RAD)

@@ -38,10 +38,8 @@ def main() -> None:
     parser.add_argument("--model", default=DEFAULT_MODEL)
     args = parser.parse_args()
 
-    import make_elbow_reference
-
-    make_elbow_reference.MUSCLES = tuple(args.muscles.split(","))
-    geometry = Geometry(args.model)
+    muscles = tuple(args.muscles.split(","))
+    geometry = Geometry(args.model, muscles)
     fixed = {name: math.radians(getattr(args, name)) for name in SWEPT}
     n = round((args.stop - args.start) / args.step) + 1
     values = [args.start + i * args.step for i in range(n)]
@@ -51,8 +49,8 @@ def main() -> None:
         q.update(fixed)
         q[args.sweep] = math.radians(value)
         lengths = geometry.lengths(q)
-        rows.append([lengths[m] * 1e3 for m in make_elbow_reference.MUSCLES])
-    print(f"{args.sweep}_deg  " + "  ".join(make_elbow_reference.MUSCLES) + "  [mm]")
+        rows.append([lengths[m] * 1e3 for m in muscles])
+    print(f"{args.sweep}_deg  " + "  ".join(muscles) + "  [mm]")
     for i, (value, row) in enumerate(zip(values, rows, strict=True)):
         if 0 < i < n - 1:
             second = [abs(rows[i + 1][k] - 2 * row[k] + rows[i - 1][k]) for k in range(len(row))]
