@@ -54,8 +54,10 @@ def _fit_paths(args: argparse.Namespace) -> None:
         raise SettingError(f"--jobs must be at least 1, not {args.jobs}.")
     reference = load_reference_paths(folder)
     elbow = load_elbow_reference()
-    fits = fit_paths(reference, folder, muscles, extra=elbow, jobs=args.jobs, progress=print)
     kept = load_muscle_paths() if DEFAULT_PATHS_PATH.exists() else {}
+    fits = fit_paths(
+        reference, folder, muscles, extra=elbow, current=kept, jobs=args.jobs, progress=print
+    )
     paths = {
         m: fits[m].path if m in fits else kept[m]
         for m in REFERENCE_MUSCLES

@@ -2,7 +2,9 @@
 
 Per muscle, the candidate starts are MoBL-ARMS's own path mapped to MuJoCo's
 site–wrap–site form in each combination of its wrap objects (`exosim.model.osim_paths`),
-and MyoArm's path. Each candidate's geometry — every via site's position (a moving
+MyoArm's path, and the path the table holds now (so that a refit keeps a continuous path
+it has found before: from MoBL-ARMS's and MyoArm's starts alone, the cheapest fit can
+jump). Each candidate's geometry — every via site's position (a moving
 site's whole curve shifts; its shape stays MoBL-ARMS's), every wrap object's centre
 and radius, and its side site's offset from the centre (which side MuJoCo wraps on) —
 is fitted by least squares to the reference's musculotendon lengths and −dL/dq moment
@@ -364,9 +366,13 @@ def _poses_for(reference: ReferencePaths, muscle: str) -> np.ndarray:
 
 
 def start_paths(
-    reference: ReferencePaths, folder: Path, muscles: tuple[str, ...]
+    reference: ReferencePaths,
+    folder: Path,
+    muscles: tuple[str, ...],
+    current: dict[str, MusclePath] | None = None,
 ) -> dict[str, list[MusclePath]]:
-    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, MyoArm's."""
+    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, MyoArm's,
+    and the muscle's path in `current` (the table's) if it has one."""
     base = base_model()
     check_poses = GridEvaluator(base, reference.poses_deg, ()).qpos[::CHECK_POSE_STRIDE]
     osim = read_osim_paths(folder, muscles)
@@ -374,6 +380,8 @@ def start_paths(
     for muscle in muscles:
         variants = wrap_variants(base, check_poses, osim[muscle])
         out[muscle] = [*variants[:MAX_STARTS], path_from_model(base, muscle)]
+        if current and muscle in current:
+            out[muscle].append(current[muscle])
     return out
 
 
@@ -409,15 +417,17 @@ def fit_paths(
     muscles: tuple[str, ...],
     *,
     extra: ReferencePaths | None = None,
+    current: dict[str, MusclePath] | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] = lambda line: None,
 ) -> dict[str, MuscleFit]:
     """Fit the paths of `muscles` to `reference` (read from `folder` with its model file).
 
-    Starts come from `reference`'s grid; the fit also uses `extra`'s poses (the denser
-    elbow grid) when given. Muscles are fitted independently, `jobs` at a time.
+    Starts come from `reference`'s grid and `current` (the table's paths); the fit also
+    uses `extra`'s poses (the denser elbow grid) when given. Muscles are fitted
+    independently, `jobs` at a time.
     """
-    starts = start_paths(reference, folder, muscles)
+    starts = start_paths(reference, folder, muscles, current)
     target = reference if extra is None else reference.joined(extra)
     fits: dict[str, MuscleFit] = {}
     with concurrent.futures.ProcessPoolExecutor(

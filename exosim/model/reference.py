@@ -6,8 +6,20 @@ computed on MoBL-ARMS (Saul et al. 2015; Holzbaur et al. 2005) on a grid of 330 
 poses. A MuJoCo tendon's moment arm is −dL/dq, so the comparison uses the reference's
 −dL/dq (``fd_coupled_*``), with the shoulder-girdle coordinates following; grid rows
 that the reference marks as path discontinuities, derivatives it marks as not smooth,
-and derivatives beyond its own bound for a discontinuity (|moment arm| > 100 mm,
-applied to −dL/dq as to OpenSim's moment arm) are left out.
+derivatives beyond its own bound for a discontinuity (|moment arm| > 100 mm,
+applied to −dL/dq as to OpenSim's moment arm), and poses where OpenSim's path is not a
+shortest path are left out.
+
+The last test is the envelope theorem: along a path whose wrap contact points make its
+length stationary (a shortest path, as a MuJoCo tendon always is), −dL/dq equals the
+moment arm of the path's tension, which the reference also holds (``ma_*``, OpenSim's
+moment-arm solver). The reference README finds the two equal (median 0.000 mm) except
+where OpenSim's wrap solution is not stationary. Where they differ by more than
+`SHORTEST_PATH_TOLERANCE_M` about any coordinate at a pose, the muscle's whole row at
+that pose (length included) is left out: the reference is ambiguous there by more than
+the fit's RMS target, so no path can meet both values. PECM1–3 and LAT1–3 about
+shoulder_elv are not tested: there OpenSim's moment-arm solver leaves out its moving
+points' motion, and the two differ everywhere (the README shows how).
 """
 
 import csv
@@ -32,6 +44,9 @@ REFERENCE_MUSCLES = (
     "TRIlong TRIlat TRImed BIClong BICshort BRA BRD"
 ).split()
 DISCONTINUITY_MOMENT_ARM_M = 0.1  # the reference README's bound for a path discontinuity
+SHORTEST_PATH_TOLERANCE_M = 5e-3  # the moment-arm RMS target of the path fit
+# (muscle, coordinate) whose reference moment arm is not −dL/dq anywhere (moving points)
+NOT_ENVELOPE = {(m, "shoulder_elv") for m in ("PECM1", "PECM2", "PECM3", "LAT1", "LAT2", "LAT3")}
 SHOULDER = COORDINATES[:3]
 ELBOW = COORDINATES[3:]
 # Which coordinates each muscle crosses (MoBL-ARMS's paths: shoulder muscles run from the
@@ -56,7 +71,8 @@ class ReferencePaths:
         moment_arm_m: (n_poses, n_muscles, 4) −dL/dq about each coordinate [m].
         valid: (n_poses, n_muscles, 4) the moment arm is smooth and the row is no
             discontinuity.
-        length_valid: (n_poses, n_muscles) the row is no discontinuity.
+        length_valid: (n_poses, n_muscles) the row is no discontinuity, and OpenSim's
+            path there is a shortest path.
     """
 
     muscles: tuple[str, ...]
@@ -144,6 +160,7 @@ def _reference_from_rows(
     shape = (len(poses), len(muscles))
     length = np.full(shape, np.nan)
     moment = np.full((*shape, len(COORDINATES)), np.nan)
+    solver = np.full((*shape, len(COORDINATES)), np.nan)
     smooth = np.zeros((*shape, len(COORDINATES)), dtype=bool)
     for r in lengths:
         if r["muscle"] in column:
@@ -153,6 +170,7 @@ def _reference_from_rows(
             continue
         i, j = index[_pose_key(r)], column[r["muscle"]]
         moment[i, j] = [float(r[f"fd_coupled_{c}_m"]) for c in COORDINATES]
+        solver[i, j] = [float(r[f"ma_{c}_m"]) for c in COORDINATES]
         smooth[i, j] = [r[f"fd_smooth_{c}"] == "1" for c in COORDINATES]
     length_valid = np.array(
         [
@@ -164,7 +182,19 @@ def _reference_from_rows(
     # to −dL/dq too: a wrap switch between the difference's two points shows as a spike.
     plausible = np.abs(np.nan_to_num(moment, nan=np.inf)) <= DISCONTINUITY_MOMENT_ARM_M
     valid = smooth & length_valid[..., None] & plausible
+    length_valid &= _shortest_path(muscles, moment, solver, valid)
+    valid &= length_valid[..., None]
     return ReferencePaths(muscles, np.array(poses), length, moment, valid, length_valid)
+
+
+def _shortest_path(
+    muscles: tuple[str, ...], moment: np.ndarray, solver: np.ndarray, valid: np.ndarray
+) -> np.ndarray:
+    """(n_poses, n_muscles): −dL/dq and the moment-arm solver's value agree within
+    `SHORTEST_PATH_TOLERANCE_M` about every tested coordinate (see the module docstring)."""
+    tested = np.array([[(m, c) not in NOT_ENVELOPE for c in COORDINATES] for m in muscles])
+    apart = np.abs(np.nan_to_num(moment - solver, nan=0.0)) > SHORTEST_PATH_TOLERANCE_M
+    return ~np.any(apart & valid & tested[None], axis=2)
 
 
 @dataclass(frozen=True)
@@ -247,6 +277,7 @@ class PathErrors:
             for the coordinates the muscle crosses.
         length_rms_pct, length_max_pct: musculotendon length error [% of the reference].
         length_bias_mm: mean length error [mm].
+        poses_left_out: grid poses not compared (discontinuities, not a shortest path).
     """
 
     muscle: str
@@ -255,6 +286,7 @@ class PathErrors:
     length_rms_pct: float
     length_max_pct: float
     length_bias_mm: float
+    poses_left_out: int
 
 
 def path_errors(
@@ -281,4 +313,5 @@ def path_errors(
         float(np.sqrt(np.mean((err / ref) ** 2)) * 100),
         float(np.abs(err / ref).max() * 100),
         float(err.mean() * 1e3),
+        int((~ok).sum()),
     )

@@ -20,6 +20,7 @@ from exosim.model.reference import (
     COORDINATES,
     CROSSED,
     DEFAULT_REFERENCE_DIR,
+    SHORTEST_PATH_TOLERANCE_M,
     GridEvaluator,
     PathErrors,
     ReferencePaths,
@@ -138,6 +139,7 @@ def comparison_dict(comparison: ReferenceComparison) -> dict:
                 "moment_arm_max_mm": rounded(e.moment_arm_max_mm),
                 "length_rms_pct": round(e.length_rms_pct, 3),
                 "length_max_pct": round(e.length_max_pct, 3),
+                "poses_left_out": e.poses_left_out,
             }
             for e in comparison.errors
         },
@@ -156,8 +158,10 @@ def comparison_lines(data: dict) -> list[str]:
         f"right arm at MoBL-ARMS's size, {data['poses']} poses (planes of elevation "
         f"{data['planes_deg'][0]:g}–{data['planes_deg'][1]:g}°)",
         "  moment-arm error RMS / max [mm] about each crossed coordinate; length error "
-        "RMS / max [%]",
-        "  muscle   " + "".join(f"{c:>{width}}" for c in (*COORDINATES, "length")),
+        "RMS / max [%]; poses left out: those the reference marks as discontinuities, and",
+        "  those where its moment-arm solver and its −dL/dq differ by more than "
+        f"{SHORTEST_PATH_TOLERANCE_M * 1e3:g} mm (not a shortest path)",
+        "  muscle   " + "".join(f"{c:>{width}}" for c in (*COORDINATES, "length")) + "  left out",
     ]
     for muscle, row in data["muscles"].items():
         cells = []
@@ -168,7 +172,11 @@ def comparison_lines(data: dict) -> list[str]:
             else:
                 cells.append("–")
         cells.append(f"{row['length_rms_pct']:6.1f} / {row['length_max_pct']:5.1f}")
-        lines.append(f"  {muscle:<9}" + "".join(f"{cell:>{width}}" for cell in cells))
+        lines.append(
+            f"  {muscle:<9}"
+            + "".join(f"{cell:>{width}}" for cell in cells)
+            + f"{row['poses_left_out']:>10}"
+        )
     mirror = data["left_right_max_difference"]
     lines.append(
         f"  left arm against the right: largest difference {mirror['moment_arm_mm']:.4f} mm "

@@ -20,7 +20,10 @@ whose facets no activations can meet (n = 1160: the glenohumeral force cannot be
 brought into the cone, 24.2 N short, at 40 rad/s²; the interior point's multipliers
 overflowed and the frame FAILED, now RELAXED), and a frame asking 2213 N·m of a
 coordinate whose muscles give 56 (n = 575: the interior point needed 81 iterations
-from its start at zero multipliers, now 16 from the reserves' share).
+from its start at zero multipliers, now 16 from the reserves' share). After the paths'
+shortest-path refit, a frame (n = 449) came out 4.5e-6 below Clarabel's cost, within
+its equations' tolerance (1.5e-5 of 3.1e-5 N·m): Clarabel is now given the torques
+the solution gives.
 """
 
 import cvxpy as cp
@@ -95,13 +98,13 @@ def _clarabel_relaxation(problem: FrameProblem) -> float:
 
 
 def _clarabel_cost(
-    problem: FrameProblem, settings: RecruitmentSettings, relaxation: float = 0.0
+    problem: FrameProblem, settings: RecruitmentSettings, target: np.ndarray, relaxation: float
 ) -> float:
-    """The optimum's cost by Clarabel, for the criterion's objective, the facets'
-    limits raised by `relaxation`."""
+    """The optimum's cost by Clarabel, for the criterion's objective, the equations'
+    right-hand side `target` and the facets' limits raised by `relaxation`."""
     k, m = problem.gain.shape
     a, x = cp.Variable(m), cp.Variable(k)
-    constraints = [problem.gain @ a + settings.reserve_Nm * x == problem.target, a >= 0, a <= 1]
+    constraints = [problem.gain @ a + settings.reserve_Nm * x == target, a >= 0, a <= 1]
     if settings.stability:
         constraints.append(problem.stability[0] @ a <= problem.stability[1] + relaxation)
     if settings.criterion is Criterion.MINMAX:
@@ -159,7 +162,11 @@ def test_every_random_frame_is_solved_and_holds_its_equations(
             assert solution.relaxation_N == pytest.approx(least + margin, abs=1e-6), n
         reserves_used += np.abs(solution.reserves_Nm).max() > 0.1
         if n in checked or solution.status is SolveStatus.RELAXED:
-            optimum = _clarabel_cost(problem, settings, solution.relaxation_N)
+            # The optimum for the torques the solution gives, which meet the target
+            # within the tolerance above: on a row whose muscles are weak, a residual
+            # inside it moves the cost by more than the 1e-6 compared here.
+            given = problem.target + equations
+            optimum = _clarabel_cost(problem, settings, given, solution.relaxation_N)
             # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
             assert _cost(solution, settings) == pytest.approx(optimum, rel=1e-6, abs=1e-8), n
     # The draws reach the muscles' limits: many frames lean on the reserves.

@@ -144,7 +144,6 @@ def test_the_fitted_paths_add_no_mass():
 # Paths that still jump, where (README, Known limitations).
 JUMPING = {
     "SUBSC": "11.8 mm length jump at plane 120°, elevation 45°, rotation −38°",
-    "TRIlong": "14.1 mm length jump at plane 120°, elevation 16°, rotation −60°",
     "BIClong": "19.7 mm moment-arm step about elevation at plane 63°, elevation 150°",
 }
 
@@ -303,7 +302,7 @@ def _misses(errors, elbow_errors, muscle) -> list[str]:
 
 # Muscles whose fitted paths miss some geometry target (each miss is listed in the
 # header of models/human/muscle_paths.toml and in the README's known limitations).
-MISSING_TARGETS = "DELT1 DELT3 SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 TRIlong".split()
+MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3 TRIlong".split()
 
 
 @needs_reference

@@ -87,10 +87,26 @@ class _FiniteDifferences:
         raise AssertionError(f"{muscle} is not smooth on either side of {pose_deg}")
 
 
+def _not_shortest(row):
+    """OpenSim's moment-arm solver and its −dL/dq differ by more than 5 mm about a
+    coordinate whose difference is smooth and within 100 mm (the muscle is no PECM or LAT,
+    whose moving points the solver leaves out about shoulder_elv)."""
+    for c in COORDINATES:
+        fd_m, solver_m = float(row[f"fd_coupled_{c}_m"]), float(row[f"ma_{c}_m"])
+        moving = row["muscle"][:3] in ("PEC", "LAT") and c == "shoulder_elv"
+        usable = row[f"fd_smooth_{c}"] == "1" and abs(fd_m) <= 0.1
+        if usable and not moving and abs(fd_m - solver_m) > 5e-3:
+            return True
+    return False
+
+
 def _independent_errors(human, muscle, coordinate):
     """RMS and max moment-arm error [mm] and length RMS [%], from the CSVs and ten_length."""
     fd = _FiniteDifferences(human)
     broken = {(_pose(r), r["muscle"]) for r in _rows("path_discontinuities.csv")}
+    broken |= {
+        (_pose(r), r["muscle"]) for r in _rows("moment_arms_fd_check.csv") if _not_shortest(r)
+    }
     lengths = {
         _pose(r): float(r["mtu_length_m"])
         for r in _rows("moment_arms.csv")
@@ -116,10 +132,15 @@ def _independent_errors(human, muscle, coordinate):
 
 
 @needs_reference
-@pytest.mark.parametrize("coordinate", ["shoulder_elv", "elv_angle"])
-def test_delt1_errors_match_finite_differences_of_tendon_length(mobl_human, comparison, coordinate):
-    rms_mm, max_mm, length_rms_pct = _independent_errors(mobl_human, "DELT1", coordinate)
-    errors = comparison.muscle("DELT1")
+@pytest.mark.parametrize(
+    ("muscle", "coordinate"),
+    [("DELT1", "shoulder_elv"), ("DELT1", "elv_angle"), ("DELT3", "shoulder_elv")],
+)
+def test_errors_match_finite_differences_of_tendon_length(
+    mobl_human, comparison, muscle, coordinate
+):
+    rms_mm, max_mm, length_rms_pct = _independent_errors(mobl_human, muscle, coordinate)
+    errors = comparison.muscle(muscle)
     assert errors.moment_arm_rms_mm[coordinate] == pytest.approx(rms_mm, abs=0.1)
     assert errors.moment_arm_max_mm[coordinate] == pytest.approx(max_mm, abs=0.1)
     assert errors.length_rms_pct == pytest.approx(length_rms_pct, abs=0.01)
