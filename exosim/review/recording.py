@@ -1,7 +1,9 @@
 """A trial's review recording for the rerun viewer: the body moving, its muscles, the joint load.
 
 Everything is in MuJoCo's world frame (z up) in metres, on one timeline ``time``, the
-trial's time [s]. Entity paths (parts escaped with `rr.escape_entity_path_part`):
+trial's time [s]; the scene's poses, paths and forces come from
+`exosim.review.scene_frames`. Entity paths (parts escaped with
+`rr.escape_entity_path_part`):
 
 - ``body/<body>``: every body that carries bone meshes, one `rr.Transform3D` per
   logged frame (``data.xpos``, ``data.xquat`` after `mj_fwdPosition`, which runs the
@@ -21,7 +23,8 @@ trial's time [s]. Entity paths (parts escaped with `rr.escape_entity_path_part`)
   joint centre) along the force in the world frame (the glenoid axes times the
   components), `FORCE_SCALE_M_PER_N` long per newton (0.1 mm/N: 1 kN draws 10 cm;
   the reaction reaches about 2 kN with the arms overhead).
-- ``device/<name>``: the device's geometry when given (`DeviceFrames`).
+- ``device/<name>``: the worn device's geometry (`DeviceFrames`, the comparison's own
+  in the worn modes unless another is given).
 - ``plots/shoulder_elevation/<side>`` [deg], ``plots/exo_torque/<side>`` [N·m],
   ``plots/delt1/<side>/<condition>`` (anterior deltoid activation),
   ``plots/gh_<component>/<side>/<condition>`` [N] for the infero-superior,
@@ -37,8 +40,7 @@ The blueprint: the Free and Exo 3D views side by side, the plots below.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 
 import mujoco
@@ -51,95 +53,27 @@ from exosim.comparison.pipeline import GH_COMPONENTS, ComparisonResult
 from exosim.errors import TrialError
 from exosim.files import atomic_path
 from exosim.model import HumanModel
+from exosim.model.device_frames import DeviceFrames
 from exosim.model.myoarm import side_name
+from exosim.review.scene_frames import (
+    CONDITIONS,
+    FORCE_SCALE_M_PER_N,
+    SceneFrames,
+    activation_colors,
+    check_markers,
+    condition_rgb,
+    mesh_bodies,
+    scene_frames,
+    shown_frames,
+)
 
-__all__ = [
-    "FORCE_SCALE_M_PER_N",
-    "REVIEW_RATE_HZ",
-    "DeviceFrames",
-    "activation_colors",
-    "default_every",
-    "glenoid_force_world",
-    "write_review",
-]
+__all__ = ["write_review"]
 
-REVIEW_RATE_HZ = 25.0  # 3D frames per second of trial by default: 500 frames for 20 s
-FORCE_SCALE_M_PER_N = 1e-4  # arrow length per newton of force
 TIMELINE = "time"
-CONDITIONS = ("free", "exo")
-CONDITION_RGB = {"free": (90, 140, 230), "exo": (240, 140, 40)}  # plots and arrows
-LEFT_SHADE = 0.65  # left-side lines and arrows are darker
 MUSCLE_RADIUS_M = 0.002
 MARKER_RADIUS_M = {"measured": 0.008, "model": 0.006}
 MARKER_RGB = {"measured": (230, 60, 60), "model": (60, 200, 230)}
 DEVICE_RGB = (200, 200, 210)
-VIRIDIS = np.array(  # viridis at 0, 0.25, 0.5, 0.75, 1
-    [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], float
-)
-
-
-@dataclass(frozen=True)
-class DeviceFrames:
-    """The device's geometry at every frame of the trial, world frame.
-
-    Each entry is logged under ``device/<name>`` (a ``/`` in a name nests it, e.g.
-    ``r/cable``), at the frames the recording shows.
-
-    Attributes:
-        polylines: name → one (n_points, 3) polyline per trial frame [m] (a sequence
-            of n_frames arrays, or an (n_frames, n_points, 3) array): the back
-            frame's hinge chain, the cable.
-        points: name → one (n_points, 3) array per trial frame [m]: the cable anchor,
-            the cuff.
-        forces: name → (origins (n_frames, 3) [m], forces (n_frames, 3) [N]): the
-            cuff's force on the arm, drawn at the recording's force scale.
-    """
-
-    polylines: Mapping[str, Sequence[np.ndarray] | np.ndarray] = field(default_factory=dict)
-    points: Mapping[str, Sequence[np.ndarray] | np.ndarray] = field(default_factory=dict)
-    forces: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-
-    def check(self, n_frames: int) -> None:
-        """Raise `TrialError` unless every entry has one value per trial frame."""
-        entries = [*self.polylines.items(), *self.points.items()]
-        entries += [(name, pair[0]) for name, pair in self.forces.items()]
-        entries += [(name, pair[1]) for name, pair in self.forces.items()]
-        for name, frames in entries:
-            if len(frames) != n_frames:
-                raise TrialError(
-                    f"The device's {name!r} has {len(frames)} frames and the trial "
-                    f"{n_frames}; give one value per trial frame."
-                )
-
-
-def activation_colors(activations: np.ndarray) -> np.ndarray:
-    """(..., 3) uint8 sRGB colours of activations in [0, 1] on viridis (clipped)."""
-    a = np.clip(np.nan_to_num(np.asarray(activations, float)), 0.0, 1.0)
-    stops = np.linspace(0.0, 1.0, len(VIRIDIS))
-    rgb = [np.interp(a, stops, VIRIDIS[:, c]) for c in range(3)]
-    return np.rint(np.stack(rgb, axis=-1)).astype(np.uint8)
-
-
-def glenoid_force_world(rotation: np.ndarray, components_N: np.ndarray, side: str) -> np.ndarray:
-    """(3,) the glenohumeral reaction in the world frame [N].
-
-    Args:
-        rotation: (3, 3) the glenoid site's world axes (`glenoid_rotation`).
-        components_N: (3,) infero-superior, antero-posterior (anterior +),
-            distraction [N] (`exosim.model.glenoid_components`).
-        side: "r" or "l".
-    """
-    infero_superior, anterior, distraction = np.asarray(components_N, float)
-    anterior_sign = 1.0 if side == "r" else -1.0  # the site's x is posterior on the left
-    return rotation @ np.array([anterior_sign * anterior, infero_superior, distraction])
-
-
-def default_every(times_s: np.ndarray) -> int:
-    """The step between logged 3D frames that comes closest to `REVIEW_RATE_HZ`."""
-    if times_s.size < 2:
-        return 1
-    rate_hz = 1.0 / float(np.mean(np.diff(times_s)))
-    return max(1, round(rate_hz / REVIEW_RATE_HZ))
 
 
 def write_review(
@@ -166,7 +100,8 @@ def write_review(
         markers_m: (n_frames, n_markers, 3) the measured markers [m], NaN where
             occluded (`Trial.markers_m`), or None (a .mot trial has none).
         marker_labels: (n_markers,) their labels.
-        device: the device's geometry, or None.
+        device: the device's geometry; None for the comparison's (worn modes; the
+            ideal mode has none).
         frames: the trial frames to record (all by default).
         every: log the 3D entities every `every`-th selected frame; None for
             `default_every` (25 Hz). The plots hold every selected frame.
@@ -184,30 +119,12 @@ def write_review(
     path = Path(path)
     if path.suffix != ".rrd":
         raise TrialError(f"The recording {path} must end in .rrd, rerun's file extension.")
-    kinematics = comparison.kinematics
-    times = np.asarray(kinematics.times_s, float)
+    selected, shown, every = shown_frames(human, comparison, frames, every)
+    times = np.asarray(comparison.kinematics.times_s, float)
     n_frames = times.size
-    if kinematics.qpos.shape[1] != human.model.nq:
-        raise TrialError(
-            f"The motion has {kinematics.qpos.shape[1]} coordinates and the model "
-            f"{human.model.nq}; record the comparison with the model it ran on."
-        )
-    selected = np.arange(n_frames)[frames if frames is not None else slice(None)]
-    if selected.size == 0:
-        raise TrialError(
-            f"The frames {frames} select none of the trial's {n_frames}; choose a slice inside it."
-        )
-    every = default_every(times) if every is None else every
-    if every < 1:
-        raise TrialError(f"every = {every}: give 1 or more (log every `every`-th frame).")
-    shown = selected[::every]
-    if markers_m is not None:
-        markers_m = np.asarray(markers_m, float)
-        if markers_m.shape != (n_frames, len(marker_labels), 3):
-            raise TrialError(
-                f"The measured markers are {markers_m.shape}; give (n_frames={n_frames}, "
-                f"n_labels={len(marker_labels)}, 3) with one label per marker."
-            )
+    check_markers(markers_m, marker_labels, n_frames)
+    markers_m = None if markers_m is None else np.asarray(markers_m, float)
+    device = device if device is not None else comparison.device
     if device is not None:
         device.check(n_frames)
 
@@ -224,9 +141,8 @@ def write_review(
                 rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
                 _log_about(rec, comparison, every, force_scale_m_per_N)
                 _log_meshes(rec, human.model)
-                _log_scene(
-                    rec, human, comparison, shown, markers_m, marker_labels, force_scale_m_per_N
-                )
+                scene = scene_frames(human, comparison, shown)
+                _log_scene(rec, scene, markers_m, marker_labels, force_scale_m_per_N)
                 if device is not None:
                     _log_device(rec, device, times, shown, force_scale_m_per_N)
                 _log_plots(rec, comparison, selected)
@@ -246,17 +162,6 @@ def _entity(*parts: str) -> str:
     return "/".join(rr.escape_entity_path_part(p) for part in parts for p in part.split("/"))
 
 
-def _mesh_bodies(model: mujoco.MjModel) -> dict[int, list[int]]:
-    """Body id → its mesh geoms, for bodies other than the world."""
-    geoms = np.flatnonzero(
-        (model.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & (model.geom_bodyid > 0)
-    )
-    bodies: dict[int, list[int]] = {}
-    for geom in geoms:
-        bodies.setdefault(int(model.geom_bodyid[geom]), []).append(int(geom))
-    return bodies
-
-
 def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n, 3) area-weighted unit normals of a triangle mesh's vertices."""
     v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
@@ -270,7 +175,7 @@ def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def _log_meshes(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
     """Every body's bone meshes, once, static, in the body's frame."""
-    for body, geoms in _mesh_bodies(model).items():
+    for body, geoms in mesh_bodies(model).items():
         for geom in geoms:
             mesh = model.geom_dataid[geom]
             start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
@@ -296,123 +201,61 @@ def _log_meshes(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
             )
 
 
-def _muscles(model: mujoco.MjModel, names: Sequence[str]) -> tuple[list[str], np.ndarray]:
-    """The model's muscles (tendon-driven actuators the results name): names, tendons."""
-    muscles = [
-        a
-        for a in range(model.nu)
-        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON
-        and model.actuator(a).name in names
-    ]
-    tendons = model.actuator_trnid[muscles, 0]
-    return [model.actuator(a).name for a in muscles], np.asarray(tendons, dtype=int)
-
-
-def _muscle_strips(data: mujoco.MjData, tendons: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Each tendon's path at data's pose, split at pulleys: strips, and each one's muscle."""
-    points = data.wrap_xpos.reshape(-1, 3)
-    objects = data.wrap_obj.reshape(-1)
-    strips, owners = [], []
-    for muscle, tendon in enumerate(tendons):
-        start, count = data.ten_wrapadr[tendon], data.ten_wrapnum[tendon]
-        piece: list[int] = []
-        for k in range(start, start + count + 1):
-            if k < start + count and objects[k] != -2:  # -2: a pulley ends the strip
-                piece.append(k)
-                continue
-            if len(piece) >= 2:
-                strips.append(points[piece].copy())
-                owners.append(muscle)
-            piece = []
-    return strips, np.array(owners, dtype=int)
-
-
 def _log_scene(
     rec: rr.RecordingStream,
-    human: HumanModel,
-    comparison: ComparisonResult,
-    shown: np.ndarray,
+    scene: SceneFrames,
     markers_m: np.ndarray | None,
     marker_labels: Sequence[str],
     force_scale_m_per_N: float,
 ) -> None:
     """Body transforms, markers, muscle paths and glenoid arrows at the shown frames."""
-    model = human.model
-    data = mujoco.MjData(model)
-    bodies = list(_mesh_bodies(model))
-    model_labels = [m.label for m in human.marker_set.markers]
-    sites = [model.site(f"marker_{label}").id for label in model_labels]
-    glenoids = {s: model.site(side_name("glenoid_r", s)).id for s in comparison.sides}
-    muscle_names, tendons = _muscles(model, comparison.free.muscles)
-    columns = {
-        c: np.array([getattr(comparison, c).muscles.index(m) for m in muscle_names], dtype=int)
-        for c in CONDITIONS
-    }
-    n = shown.size
-    xpos = np.zeros((n, len(bodies), 3))
-    xquat = np.zeros((n, len(bodies), 4))
-    model_markers = np.zeros((n, len(sites), 3))
-    strips: list[np.ndarray] = []
-    strip_muscles: list[np.ndarray] = []  # per frame: each strip's muscle
-    strip_colors: dict[str, list[np.ndarray]] = {c: [] for c in CONDITIONS}
-    arrows = {(c, s): np.zeros((2, n, 3)) for c in CONDITIONS for s in comparison.sides}
-    for i, frame in enumerate(shown):
-        data.qpos[:] = comparison.kinematics.qpos[frame]
-        mujoco.mj_fwdPosition(model, data)
-        xpos[i] = data.xpos[bodies]
-        xquat[i] = data.xquat[bodies]
-        model_markers[i] = data.site_xpos[sites]
-        frame_strips, owners = _muscle_strips(data, tendons)
-        strips += frame_strips
-        strip_muscles.append(owners)
-        for condition in CONDITIONS:
-            result = getattr(comparison, condition)
-            activations = result.activations[frame, columns[condition][owners]]
-            strip_colors[condition].append(activation_colors(activations))
-            for side, site in glenoids.items():
-                rotation = data.site_xmat[site].reshape(3, 3)
-                gh_N = result.gh_N[frame, ("r", "l").index(side)]
-                force = glenoid_force_world(rotation, gh_N, side)
-                arrows[condition, side][:, i] = data.site_xpos[site], force * force_scale_m_per_N
-
-    time = [rr.TimeColumn(TIMELINE, duration=comparison.kinematics.times_s[shown])]
-    for k, body in enumerate(bodies):
-        xyzw = xquat[:, k][:, [1, 2, 3, 0]]  # MuJoCo's quaternions are (w, x, y, z)
+    n = scene.frames.size
+    time = [rr.TimeColumn(TIMELINE, duration=scene.times_s)]
+    for k, body in enumerate(scene.bodies):
+        xyzw = scene.body_quat_wxyz[:, k][:, [1, 2, 3, 0]]  # MuJoCo's quaternions are (w, x, y, z)
         rec.send_columns(
-            _entity("body", model.body(body).name),
+            _entity("body", body),
             indexes=time,
-            columns=rr.Transform3D.columns(translation=xpos[:, k], quaternion=xyzw),
+            columns=rr.Transform3D.columns(translation=scene.body_pos_m[:, k], quaternion=xyzw),
         )
     style = rr.Points3D.from_fields(
-        labels=model_labels, radii=MARKER_RADIUS_M["model"], colors=MARKER_RGB["model"]
+        labels=scene.marker_labels, radii=MARKER_RADIUS_M["model"], colors=MARKER_RGB["model"]
     )
     rec.log("markers/model", style, static=True)
-    positions = rr.Points3D.columns(positions=model_markers.reshape(-1, 3))
+    positions = rr.Points3D.columns(positions=scene.model_markers_m.reshape(-1, 3))
     rec.send_columns(
-        "markers/model", indexes=time, columns=positions.partition(np.full(n, len(sites)))
+        "markers/model",
+        indexes=time,
+        columns=positions.partition(np.full(n, len(scene.marker_labels))),
     )
     if markers_m is not None:
-        _log_measured(rec, markers_m[shown], marker_labels, time)
+        _log_measured(rec, markers_m[scene.frames], marker_labels, time)
 
-    same_strips = all(np.array_equal(m, strip_muscles[0]) for m in strip_muscles)
-    names = [muscle_names[m] for m in strip_muscles[0]] if same_strips else None
-    counts = [m.size for m in strip_muscles]
+    owners = scene.strip_muscles
+    same_strips = all(np.array_equal(m, owners[0]) for m in owners)
+    names = [scene.muscles[m] for m in owners[0]] if same_strips else None
+    strips = [strip for frame in scene.strips for strip in frame]
     for condition in CONDITIONS:
         entity = f"muscles/{condition}"
         style = rr.LineStrips3D.from_fields(labels=names, radii=MUSCLE_RADIUS_M)
         rec.log(entity, style, static=True)
-        colors = np.concatenate(strip_colors[condition])
+        activations = scene.activations[condition]
+        colors = np.concatenate(
+            [activation_colors(activations[i, m]) for i, m in enumerate(owners)]
+        )
         paths = rr.LineStrips3D.columns(strips=strips, colors=colors)
-        rec.send_columns(entity, indexes=time, columns=paths.partition(counts))
-        for side in comparison.sides:
+        rec.send_columns(entity, indexes=time, columns=paths.partition([m.size for m in owners]))
+        for side in scene.glenoid_m:
             entity = f"glenoid/{condition}/{side}"
             label = f"GH reaction, {condition.capitalize()} {side}"
             style = rr.Arrows3D.from_fields(
-                colors=_condition_rgb(condition, side), radii=0.006, labels=label
+                colors=condition_rgb(condition, side), radii=0.006, labels=label
             )
             rec.log(entity, style, static=True)
-            origins, vectors = arrows[condition, side]
-            columns = rr.Arrows3D.columns(origins=origins, vectors=vectors)
+            columns = rr.Arrows3D.columns(
+                origins=scene.glenoid_m[side],
+                vectors=scene.gh_force_N[condition, side] * force_scale_m_per_N,
+            )
             rec.send_columns(entity, indexes=time, columns=columns)
 
 
@@ -475,11 +318,6 @@ def _log_device(
         )
 
 
-def _condition_rgb(condition: str, side: str) -> tuple[int, int, int]:
-    shade = 1.0 if side == "r" else LEFT_SHADE
-    return tuple(round(c * shade) for c in CONDITION_RGB[condition])
-
-
 def _log_plots(rec: rr.RecordingStream, comparison: ComparisonResult, selected: np.ndarray) -> None:
     """The time series at every selected frame."""
     index = [rr.TimeColumn(TIMELINE, duration=comparison.kinematics.times_s[selected])]
@@ -495,13 +333,13 @@ def _log_plots(rec: rr.RecordingStream, comparison: ComparisonResult, selected: 
         series(f"plots/shoulder_elevation/{side}", elevation, f"elevation {side}", grey)
         torque = comparison.exo.exo_torque_Nm[selected, i]
         series(
-            f"plots/exo_torque/{side}", torque, f"device torque {side}", _condition_rgb("exo", side)
+            f"plots/exo_torque/{side}", torque, f"device torque {side}", condition_rgb("exo", side)
         )
         deltoid = comparison.free.muscles.index(side_name("DELT1", side))
         for condition in CONDITIONS:
             result = getattr(comparison, condition)
             label = f"{condition.capitalize()} {side}"
-            rgb = _condition_rgb(condition, side)
+            rgb = condition_rgb(condition, side)
             series(
                 f"plots/delt1/{side}/{condition}", result.activations[selected, deltoid], label, rgb
             )

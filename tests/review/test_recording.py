@@ -18,14 +18,10 @@ from exosim.dynamics.reaction import glenoid_rotation, reaction_in_glenoid
 from exosim.errors import TrialError
 from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.model.device_frames import DeviceFrames
 from exosim.review import recording, viewer
-from exosim.review.recording import (
-    FORCE_SCALE_M_PER_N,
-    DeviceFrames,
-    activation_colors,
-    glenoid_force_world,
-    write_review,
-)
+from exosim.review.recording import write_review
+from exosim.review.scene_frames import FORCE_SCALE_M_PER_N, activation_colors, glenoid_force_world
 
 MOCAP_DIR = Path(__file__).resolve().parents[2] / "mocap"
 N_FRAMES = 50
