@@ -56,6 +56,7 @@ from exosim.model import HumanModel, HumanOptions
 from exosim.model.compose import ComposeOptions, build_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
+from exosim.model.device_frames import DeviceFrames, device_frames
 from exosim.model.frame_equilibrium import FrameStatus, Trajectory, solve_frames
 from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
@@ -135,6 +136,7 @@ class ComparisonResult:
     window: np.ndarray  # (n,) frames inside the window
     sides: tuple[str, ...]
     device_flag: DeviceFlags | None = None  # worn modes
+    device: DeviceFrames | None = None  # worn modes: the device's geometry per frame
 
     @property
     def device_flagged(self) -> np.ndarray | None:
@@ -235,14 +237,14 @@ def compare(
                 f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
             )
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
-    device_flag = None
+    device_flag = device = None
     if settings.support_mode is SupportMode.IDEAL:
         fit = support_torque(settings)
         low, high = DEVICE_RANGE_DEG
         ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
         load = ConditionLoads(ideal=ideal)
     else:
-        wrenches, trajectory = device_loads(human, kinematics, settings, progress=progress)
+        wrenches, trajectory, device = device_loads(human, kinematics, settings, progress=progress)
         device_flag = DeviceFlags.from_trajectory(trajectory)
         load = ConditionLoads(wrenches=wrenches)
     loads = (load,) if free is not None else (ConditionLoads(), load)  # Free shares the frames
@@ -259,6 +261,7 @@ def compare(
         window=window,
         sides=sides,
         device_flag=device_flag,
+        device=device,
     )
 
 
@@ -274,11 +277,12 @@ def device_loads(
     settings: TrialSettings,
     *,
     progress: Callable[[int], None] | None = None,
-) -> tuple[tuple[BodyWrench, ...], Trajectory]:
+) -> tuple[tuple[BodyWrench, ...], Trajectory, DeviceFrames]:
     """The worn device's wrenches on the humeri (cuffs) and the sacrum (belt), per frame.
 
     Returns:
-        The three wrenches, and the device's equilibria (their flags and messages).
+        The three wrenches, the device's equilibria (their flags and messages), and
+        the device's geometry at each frame.
     """
     options = ComposeOptions(
         device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
@@ -309,7 +313,7 @@ def device_loads(
         point_m=trajectory.column("belt_point_m"),
     )
     wrenches = (*cuff_wrenches, belt_wrench)
-    return wrenches, trajectory
+    return wrenches, trajectory, device_frames(composed, kinematics.qpos, trajectory)
 
 
 @functools.lru_cache(maxsize=4)
