@@ -84,6 +84,9 @@ TRIAL_CASES = {
     "rerun every 0": (["--rerun-every", "0", "--rerun", "{tmp}/r.rrd"], "--rerun-every must be"),
     "rerun not rrd": (["--rerun", "{tmp}/r.c3d"], "does not end in .rrd"),
     "rerun under a file": (["--rerun", "{tmp}/afile/r.rrd"], "afile is a file, not a folder"),
+    "mcap every 0": (["--mcap-every", "0", "--mcap", "{tmp}/s.mcap"], "--mcap-every must be"),
+    "mcap not mcap": (["--mcap", "{tmp}/s.rrd"], "s.rrd does not end in .mcap; give a file"),
+    "mcap under a file": (["--mcap", "{tmp}/afile/s.mcap"], "afile is a file, not a folder"),
     "bc negative": (
         ["--bc-mm", "-5"],
         "B_c (--bc-mm) = -5 mm is outside the device's range 20–50 mm",
@@ -132,6 +135,19 @@ def test_trial_options_are_refused_before_the_work(capsys, tmp_path, a_file, cas
         args.append(option.replace("{tmp}", str(tmp_path)))
     out = tmp_path / "out"
     refused(capsys, ["trial", ANGLES, *args, "--out", out], message, tmp_path)
+
+
+def test_an_mcap_that_is_a_folder_or_a_trial_before_time_zero(capsys, tmp_path):
+    folder = tmp_path / "scene.mcap"
+    folder.mkdir()
+    args = ["trial", ANGLES, "--out", tmp_path / "out", "--mcap", folder]
+    refused(capsys, args, f"--mcap {folder} is a folder; give a file name inside it.", tmp_path)
+    truth = read_mot(ANGLES)
+    early = tmp_path / "early.mot"
+    write_mot(early, dataclasses.replace(truth, times_s=truth.times_s - 0.5))
+    args = ["trial", early, "--out", tmp_path / "out", "--mcap", tmp_path / "s.mcap"]
+    message = "starts at -0.5 s and MCAP's times cannot be negative; shift its times"
+    refused(capsys, args, message, tmp_path)
 
 
 def test_a_folder_given_as_a_trial(capsys, tmp_path):

@@ -183,7 +183,7 @@ def _ik(args: argparse.Namespace) -> None:
 
 
 def _trial(args: argparse.Namespace) -> None:
-    from exosim.app.preflight import check_trial_path, check_window
+    from exosim.app.preflight import check_mcap_times, check_trial_path, check_window
     from exosim.app.progress import frame_bar
     from exosim.app.trial_job import (
         TrialJob,
@@ -213,11 +213,19 @@ def _trial(args: argparse.Namespace) -> None:
         raise SettingError(
             f"--rerun-every must be at least 1 (every Nth frame in 3D), got {args.rerun_every}."
         )
+    if args.mcap_every is not None and args.mcap_every < 1:
+        raise SettingError(
+            f"--mcap-every must be at least 1 (every Nth frame in 3D), got {args.mcap_every}."
+        )
     if args.rerun is not None:
         check_output_file(args.rerun, option="--rerun", suffixes=(".rrd",))
+    if args.mcap is not None:
+        check_output_file(args.mcap, option="--mcap", suffixes=(".mcap",))
     out = check_output_dir(args.out or Path("results") / args.trial.stem)
     check_trial_path(args.trial)
     check_window(args.trial, settings.window_s, subject=args.subject)
+    if args.mcap is not None:
+        check_mcap_times(args.trial, subject=args.subject)
     job = TrialJob(
         trial_path=args.trial,
         settings=settings,
@@ -237,25 +245,30 @@ def _trial(args: argparse.Namespace) -> None:
                 prepared, job.settings, emg_map=job.emg_map, progress=progress
             )
         written = write_trial_outputs(outcome, out, opensim=args.opensim)
-        if args.rerun is not None:
-            args.rerun.parent.mkdir(parents=True, exist_ok=True)
-            written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))
+        written += _write_reviews(args, outcome, prepared)
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
 
 
-def _write_recording(outcome, prepared, path: Path, every: int | None) -> Path:
+def _write_reviews(args: argparse.Namespace, outcome, prepared) -> list[Path]:
+    """The rerun recording and the Foxglove scene the options ask for."""
+    from exosim.review.foxglove_scene import write_foxglove_scene
     from exosim.review.recording import write_review
 
     trial = prepared.trial
-    return write_review(
-        outcome.human,
-        outcome.comparison,
-        path,
-        markers_m=trial.markers_m if trial is not None else None,
-        marker_labels=trial.marker_labels if trial is not None else (),
-        every=every,
+    markers = {
+        "markers_m": trial.markers_m if trial is not None else None,
+        "marker_labels": trial.marker_labels if trial is not None else (),
+    }
+    requested = (
+        (write_review, args.rerun, args.rerun_every),
+        (write_foxglove_scene, args.mcap, args.mcap_every),
     )
+    return [
+        write(outcome.human, outcome.comparison, path, every=every, **markers)
+        for write, path, every in requested
+        if path is not None
+    ]
 
 
 def _view(args: argparse.Namespace) -> None:

@@ -296,6 +296,16 @@ def _trial_command(commands: Commands) -> None:
         "--rerun-every", type=int, default=None, help="3D frames: every Nth (default: 25 Hz)"
     )
     trial.add_argument(
+        "--mcap",
+        type=Path,
+        default=None,
+        metavar="FILE.mcap",
+        help="write the analysed trial for Foxglove (skeleton, muscles, forces, device, plots)",
+    )
+    trial.add_argument(
+        "--mcap-every", type=int, default=None, help="its 3D frames: every Nth (default: 25 Hz)"
+    )
+    trial.add_argument(
         "--opensim",
         action="store_true",
         help="also write OpenSim's files: StaticOptimization's activations and forces, "

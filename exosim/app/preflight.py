@@ -11,7 +11,13 @@ from exosim.errors import TrialError
 from exosim.mocap.io import SUPPORTED_EXTENSIONS, read_trial
 from exosim.mocap.opensim_files import read_mot
 
-__all__ = ["ANGLE_EXTENSIONS", "check_trial_path", "check_window", "trial_times_s"]
+__all__ = [
+    "ANGLE_EXTENSIONS",
+    "check_mcap_times",
+    "check_trial_path",
+    "check_window",
+    "trial_times_s",
+]
 
 ANGLE_EXTENSIONS = (".mot", ".sto")
 """Tables of joint angles a trial can be instead of markers."""
@@ -66,4 +72,18 @@ def check_window(
         raise TrialError(
             f"The window {start:g}–{end:g} s holds no frame of the trial {Path(path).name}, which "
             f"runs {times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
+        )
+
+
+def check_mcap_times(path: str | os.PathLike[str], *, subject: str | None = None) -> None:
+    """Refuse a trial whose times start before 0 s, which MCAP's unsigned times cannot hold.
+
+    Raises:
+        TrialError: the first frame's time is negative (or the trial cannot be read).
+    """
+    times = trial_times_s(path, subject=subject)
+    if times.size and times[0] < 0:
+        raise TrialError(
+            f"The trial {Path(path).name} starts at {times[0]:g} s and MCAP's times cannot be "
+            "negative; shift its times to start at 0 or later for --mcap."
         )

@@ -60,11 +60,10 @@ from exosim.review.scene_frames import (
     FORCE_SCALE_M_PER_N,
     SceneFrames,
     activation_colors,
-    check_markers,
     condition_rgb,
     mesh_bodies,
+    review_frames,
     scene_frames,
-    shown_frames,
 )
 
 __all__ = ["write_review"]
@@ -119,14 +118,16 @@ def write_review(
     path = Path(path)
     if path.suffix != ".rrd":
         raise TrialError(f"The recording {path} must end in .rrd, rerun's file extension.")
-    selected, shown, every = shown_frames(human, comparison, frames, every)
+    review = review_frames(
+        human,
+        comparison,
+        frames=frames,
+        every=every,
+        markers_m=markers_m,
+        marker_labels=marker_labels,
+        device=device,
+    )
     times = np.asarray(comparison.kinematics.times_s, float)
-    n_frames = times.size
-    check_markers(markers_m, marker_labels, n_frames)
-    markers_m = None if markers_m is None else np.asarray(markers_m, float)
-    device = device if device is not None else comparison.device
-    if device is not None:
-        device.check(n_frames)
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as temporary:
@@ -139,13 +140,13 @@ def write_review(
             with _strict():
                 rec.send_recording_name(comparison.name)
                 rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-                _log_about(rec, comparison, every, force_scale_m_per_N)
+                _log_about(rec, comparison, review.every, force_scale_m_per_N)
                 _log_meshes(rec, human.model)
-                scene = scene_frames(human, comparison, shown)
-                _log_scene(rec, scene, markers_m, marker_labels, force_scale_m_per_N)
-                if device is not None:
-                    _log_device(rec, device, times, shown, force_scale_m_per_N)
-                _log_plots(rec, comparison, selected)
+                scene = scene_frames(human, comparison, review.shown)
+                _log_scene(rec, scene, review.markers_m, marker_labels, force_scale_m_per_N)
+                if review.device is not None:
+                    _log_device(rec, review.device, times, review.shown, force_scale_m_per_N)
+                _log_plots(rec, comparison, review.selected)
                 rec.send_blueprint(_blueprint())
             rec.flush()
         finally:

@@ -19,21 +19,22 @@ import numpy as np
 from exosim.comparison.pipeline import ComparisonResult
 from exosim.errors import TrialError
 from exosim.model import HumanModel
+from exosim.model.device_frames import DeviceFrames
 from exosim.model.myoarm import side_name
 
 __all__ = [
     "CONDITIONS",
     "FORCE_SCALE_M_PER_N",
     "REVIEW_RATE_HZ",
+    "ReviewFrames",
     "SceneFrames",
     "activation_colors",
-    "check_markers",
     "condition_rgb",
     "default_every",
     "glenoid_force_world",
     "mesh_bodies",
+    "review_frames",
     "scene_frames",
-    "shown_frames",
 ]
 
 REVIEW_RATE_HZ = 25.0  # 3D frames per second of trial by default: 500 frames for 20 s
@@ -123,19 +124,48 @@ def condition_rgb(condition: str, side: str) -> tuple[int, int, int]:
     return tuple(round(c * shade) for c in CONDITION_RGB[condition])
 
 
-def shown_frames(
-    human: HumanModel, comparison: ComparisonResult, frames: slice | None, every: int | None
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The trial frames a review holds: (selected, shown, every), the plots' frames, the
-    3D scene's and the step between them.
+@dataclass(frozen=True)
+class ReviewFrames:
+    """What a review holds of a trial.
+
+    Attributes:
+        selected: (n_selected,) the trial frames of the plots.
+        shown: (n_shown,) those of the 3D scene, every `every`-th selected one.
+        every: the step between shown frames.
+        markers_m: (n_frames, n_markers, 3) the measured markers [m], or None.
+        device: the worn device's geometry, or None.
+    """
+
+    selected: np.ndarray
+    shown: np.ndarray
+    every: int
+    markers_m: np.ndarray | None
+    device: DeviceFrames | None
+
+
+def review_frames(
+    human: HumanModel,
+    comparison: ComparisonResult,
+    *,
+    frames: slice | None,
+    every: int | None,
+    markers_m: np.ndarray | None,
+    marker_labels: Sequence[str],
+    device: DeviceFrames | None,
+) -> ReviewFrames:
+    """The frames, markers and device a review of `comparison` holds, checked.
 
     Args:
         frames: the trial frames to review (all when None).
         every: show every `every`-th selected frame in 3D; None for `default_every`.
+        markers_m: (n_frames, n_markers, 3) the measured markers [m], NaN where
+            occluded, or None.
+        marker_labels: (n_markers,) their labels.
+        device: the device's geometry; None for the comparison's (worn modes).
 
     Raises:
-        TrialError: the motion does not fit the model, the selection holds no frame, or
-            `every` is below 1.
+        TrialError: the motion does not fit the model, the selection holds no frame,
+            `every` is below 1, or the markers or device do not match the trial's frames.
     """
     kinematics = comparison.kinematics
     times = np.asarray(kinematics.times_s, float)
@@ -153,19 +183,17 @@ def shown_frames(
     every = default_every(times) if every is None else every
     if every < 1:
         raise TrialError(f"every = {every}: give 1 or more (show every `every`-th frame).")
-    return selected, selected[::every], every
-
-
-def check_markers(markers_m: np.ndarray | None, labels: Sequence[str], n_frames: int) -> None:
-    """Raise `TrialError` unless the measured markers are (n_frames, n_labels, 3) or None."""
-    if markers_m is None:
-        return
-    shape = np.shape(markers_m)
-    if shape != (n_frames, len(labels), 3):
-        raise TrialError(
-            f"The measured markers are {shape}; give (n_frames={n_frames}, "
-            f"n_labels={len(labels)}, 3) with one label per marker."
-        )
+    if markers_m is not None:
+        markers_m = np.asarray(markers_m, float)
+        if markers_m.shape != (times.size, len(marker_labels), 3):
+            raise TrialError(
+                f"The measured markers are {markers_m.shape}; give (n_frames={times.size}, "
+                f"n_labels={len(marker_labels)}, 3) with one label per marker."
+            )
+    device = device if device is not None else comparison.device
+    if device is not None:
+        device.check(times.size)
+    return ReviewFrames(selected, selected[::every], every, markers_m, device)
 
 
 def mesh_bodies(model: mujoco.MjModel) -> dict[int, list[int]]:

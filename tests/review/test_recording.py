@@ -13,41 +13,14 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from exosim.comparison.pipeline import GH_COMPONENTS, TrialSettings, compare
+from exosim.comparison.pipeline import GH_COMPONENTS
 from exosim.dynamics.reaction import glenoid_rotation, reaction_in_glenoid
 from exosim.errors import TrialError
-from exosim.mocap import JointAngles, read_mot
-from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.model.device_frames import DeviceFrames
 from exosim.review import recording, viewer
 from exosim.review.recording import write_review
 from exosim.review.scene_frames import FORCE_SCALE_M_PER_N, activation_colors, glenoid_force_world
-
-MOCAP_DIR = Path(__file__).resolve().parents[2] / "mocap"
-N_FRAMES = 50
-OCCLUDED = (7, "RELB")  # (frame, label) made NaN in the measured markers
-
-
-@pytest.fixture(scope="module")
-def trial(human):
-    """50 frames (8.0–8.5 s) of the screwing trial's true angles, compared; markers from
-    the model's sites, one occluded."""
-    truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
-    keep = np.flatnonzero(truth.times_s >= 8.0 - 1e-9)[:N_FRAMES]
-    angles = JointAngles(names=truth.names, times_s=truth.times_s[keep], values=truth.values[keep])
-    kinematics = kinematics_from_angles(human, angles)
-    comparison = compare(human, kinematics, "screwing", TrialSettings())
-    model = human.model
-    data = mujoco.MjData(model)
-    labels = tuple(m.label for m in human.marker_set.markers)
-    sites = [model.site(f"marker_{label}").id for label in labels]
-    markers = np.zeros((N_FRAMES, len(labels), 3))
-    for frame, qpos in enumerate(kinematics.qpos):
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(model, data)
-        markers[frame] = data.site_xpos[sites]
-    markers[OCCLUDED[0], labels.index(OCCLUDED[1])] = np.nan
-    return comparison, markers, labels
+from tests.review.conftest import N_FRAMES, OCCLUDED
 
 
 def _device(n_frames: int) -> DeviceFrames:
