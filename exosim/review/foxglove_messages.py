@@ -143,9 +143,11 @@ def _set_pose(pose: Pose, position: np.ndarray, quaternion_xyzw: np.ndarray) -> 
 
 def set_xyz(vector: Message, values: Sequence[float]) -> None:
     """Set a foxglove.Vector3 or foxglove.Point3."""
-    vector.x, vector.y, vector.z = (float(v) for v in values)
+    x, y, z = values
+    vector.x, vector.y, vector.z = float(x), float(y), float(z)
 
 
 def set_rgba(color: Color, rgba: Sequence[float]) -> None:
     """Set a foxglove.Color from (r, g, b, a) in [0, 1]."""
-    color.r, color.g, color.b, color.a = (float(v) for v in rgba)
+    r, g, b, a = rgba
+    color.r, color.g, color.b, color.a = float(r), float(g), float(b), float(a)

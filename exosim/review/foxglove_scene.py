@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
@@ -62,7 +63,6 @@ from exosim.review.foxglove_messages import (
     file_descriptor_set,
     point_cloud,
     scene_entity,
-    set_rgba,
     set_xyz,
 )
 from exosim.review.scene_frames import (
@@ -284,11 +284,12 @@ def _muscle_updates(scene: SceneFrames, i: int, time_ns: int) -> dict[str, Scene
         update = SceneUpdate()
         update.CopyFrom(paths)
         activation = scene.activations[condition][i]
-        rgb = activation_colors(activation) / 255.0
+        rgb = (activation_colors(activation) / 255.0).tolist()
         for entity, muscle in zip(update.entities, entities, strict=True):
             entity.metadata.add(key="activation", value=f"{activation[muscle]:.3f}")
+            color = Color(r=rgb[muscle][0], g=rgb[muscle][1], b=rgb[muscle][2], a=1.0)
             for line in entity.lines:
-                set_rgba(line.color, (*rgb[muscle], 1.0))
+                line.color.CopyFrom(color)
         updates[f"/muscles/{condition}"] = update
     return updates
 
