@@ -214,3 +214,12 @@ def test_device_check_json_has_the_documented_keys(capsys):
     assert rows[0]["mechanism_vs_profile_pct_max"] < 5.0
     assert main(["device", "check", "--bc-mm", "70"]) == 1
     assert "outside the device's range" in capsys.readouterr().err
+
+
+def test_the_demo_finds_its_bundled_trial():
+    """Regression: after exosim/demo.py moved to exosim/app/, the demo looked for its trial
+    under exosim/mocap/ and `make demo` failed."""
+    from exosim.app.demo import DEMO_TRIAL
+
+    assert DEMO_TRIAL == MOCAP_DIR / "overhead_screwing.c3d"
+    assert DEMO_TRIAL.is_file()

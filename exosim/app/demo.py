@@ -23,7 +23,7 @@ from exosim.review.recording import write_review
 
 __all__ = ["DEMO_TRIAL", "STUDY_REDUCTIONS_PCT", "comparison_lines", "run_demo"]
 
-DEMO_TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
+DEMO_TRIAL = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
 DEMO_WINDOW_S = (6.0, 15.0)  # the bundled trial's hold with the arms raised
 # summary key -> (label, the study's reduction [%], its SD or None)
 STUDY_REDUCTIONS_PCT = {
