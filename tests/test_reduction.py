@@ -1,9 +1,14 @@
-"""The study's reduction measure on numbers worked by hand."""
+"""The study's reduction measure on numbers worked by hand, and its published values."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from exosim.comparison.reduction import reduction, task_phase
+from exosim.comparison.study import STUDY_REDUCTIONS_PCT
+
+PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "skelex360-model-paper.txt"
 
 
 def test_the_per_frame_ratio_leaves_out_frames_below_the_floor_and_the_means_keep_them():
@@ -52,3 +57,13 @@ def test_the_task_phase_is_the_elevation_inside_the_range_edges_included():
     np.testing.assert_array_equal(
         task_phase(elevation, (20.0, 200.0)), [[False, True], [False, True], [True, False]]
     )
+
+
+def test_the_study_values_are_the_papers():
+    """Each published reduction stands in the paper's text as "36.01% (SD 10.73%)"."""
+    if not PAPER.exists():
+        pytest.skip(f"{PAPER} not available")
+    paper = PAPER.read_text(encoding="utf-8")
+    assert len(STUDY_REDUCTIONS_PCT) == 4
+    for key, study in STUDY_REDUCTIONS_PCT.items():
+        assert f"{study.mean_pct:.2f}% (SD {study.sd_pct:.2f}%)" in paper, key

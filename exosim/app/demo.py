@@ -2,9 +2,7 @@
 
 Runs `exosim trial ... --rerun` on ``mocap/overhead_screwing.c3d`` at the study's setting
 (B_c = 35 mm, B_a = 160 mm), summarising the arms-raised hold (6–15 s), and prints
-the reductions beside the study's (its abstract and section 3.2: anterior deltoid
-activation −36.0 % (SD 10.7); glenohumeral force −41.9 % antero-posterior, −33.8 %
-distraction, −4.1 % (SD 46.5) infero-superior).
+the reductions beside the study's (`exosim.comparison.study`).
 """
 
 from __future__ import annotations
@@ -19,19 +17,13 @@ from exosim.app.trial_job import (
     write_trial_outputs,
 )
 from exosim.comparison.pipeline import TrialSettings
+from exosim.comparison.study import STUDY_REDUCTIONS_PCT
 from exosim.review.recording import write_review
 
-__all__ = ["DEMO_TRIAL", "STUDY_REDUCTIONS_PCT", "comparison_lines", "run_demo"]
+__all__ = ["DEMO_TRIAL", "comparison_lines", "run_demo"]
 
 DEMO_TRIAL = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
 DEMO_WINDOW_S = (6.0, 15.0)  # the bundled trial's hold with the arms raised
-# summary key -> (label, the study's reduction [%], its SD or None)
-STUDY_REDUCTIONS_PCT = {
-    "anterior_deltoid": ("anterior deltoid activation", 36.0, 10.7),
-    "gh_antero_posterior": ("GH antero-posterior force", 41.9, None),
-    "gh_distraction": ("GH distraction force", 33.8, None),
-    "gh_infero_superior": ("GH infero-superior force", 4.1, 46.5),
-}
 
 
 def run_demo(out_dir: Path) -> tuple[TrialOutcome, list[Path]]:
@@ -55,11 +47,11 @@ def run_demo(out_dir: Path) -> tuple[TrialOutcome, list[Path]]:
 def comparison_lines(outcome: TrialOutcome) -> list[str]:
     """Reductions [%] of the demo beside the study's, right and left arm."""
     data = outcome.summary()
-    lines = [f"{'reduction with the device, %':34}{'study':>14}{'exosim right':>14}{'left':>10}"]
-    for key, (label, study, sd) in STUDY_REDUCTIONS_PCT.items():
+    lines = [f"{'reduction with the device, %':34}{'study':>16}{'exosim right':>14}{'left':>10}"]
+    for key, study in STUDY_REDUCTIONS_PCT.items():
         left_key = key.replace("gh_", "gh_l_") if key.startswith("gh_") else f"{key}_l"
-        study_text = f"{study:.1f}" + (f" ({sd:.1f})" if sd is not None else "")
+        study_text = f"{study.mean_pct:.2f} ({study.sd_pct:.2f})"
         right = data[key]["reduction_pct_mean"]
         left = data[left_key]["reduction_pct_mean"] if left_key in data else float("nan")
-        lines.append(f"{label:34}{study_text:>14}{right:14.1f}{left:10.1f}")
+        lines.append(f"{study.label:34}{study_text:>16}{right:14.1f}{left:10.1f}")
     return lines

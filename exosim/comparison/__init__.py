@@ -1,2 +1,2 @@
-"""The Free-vs-Exo comparison of one trial (`pipeline`) and the study's reductions
-(`reduction`)."""
+"""The Free-vs-Exo comparison of one trial (`pipeline`), the study's measure of a reduction
+(`reduction`) and the reductions the study published (`study`)."""
