@@ -317,7 +317,8 @@ def test_the_device_equilibrium_flag_and_its_reason_are_in_the_frames_table(
 def test_the_printed_emg_comparison_says_when_the_lag_is_the_search_limit(human, held_arms_mot):
     import dataclasses
 
-    from exosim.app.trial_job import TrialOutcome, summary_lines
+    from exosim.app.trial_job import TrialOutcome
+    from exosim.app.trial_summary import summary_lines
     from exosim.mocap.emg import EmgComparison
 
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))

@@ -189,9 +189,9 @@ def _trial(args: argparse.Namespace) -> None:
         TrialJob,
         compare_prepared,
         prepare_trial,
-        summary_lines,
         write_trial_outputs,
     )
+    from exosim.app.trial_summary import summary_lines
     from exosim.comparison.pipeline import TrialSettings, comparison_frames
     from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
@@ -307,7 +307,7 @@ def _batch(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> None:
     from exosim.app.demo import comparison_lines, run_demo
-    from exosim.app.trial_job import summary_lines
+    from exosim.app.trial_summary import summary_lines
 
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):
