@@ -64,6 +64,7 @@ FILES = [
     "frames_exo.csv",
     "frames_free.csv",
     "gh_forces.png",
+    "report.html",
     "shoulder_angle.png",
     "summary.json",
     "task.json",

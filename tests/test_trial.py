@@ -70,6 +70,7 @@ def test_cli_writes_tables_summary_and_figures(held_arms_mot, tmp_path, capsys, 
         "frames_exo.csv",
         "frames_free.csv",
         "gh_forces.png",
+        "report.html",
         "shoulder_angle.png",
         "summary.json",
     ]

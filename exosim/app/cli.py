@@ -185,6 +185,7 @@ def _ik(args: argparse.Namespace) -> None:
 def _trial(args: argparse.Namespace) -> None:
     from exosim.app.preflight import check_trial_path, check_window
     from exosim.app.progress import frame_bar
+    from exosim.app.provenance import provenance
     from exosim.app.trial_job import (
         TrialJob,
         compare_prepared,
@@ -236,7 +237,12 @@ def _trial(args: argparse.Namespace) -> None:
             outcome = compare_prepared(
                 prepared, job.settings, emg_map=job.emg_map, progress=progress
             )
-        written = write_trial_outputs(outcome, out, opensim=args.opensim)
+        written = write_trial_outputs(
+            outcome,
+            out,
+            provenance=provenance(args.command_line, trial_path=args.trial),
+            opensim=args.opensim,
+        )
         if args.rerun is not None:
             args.rerun.parent.mkdir(parents=True, exist_ok=True)
             written.append(_write_recording(outcome, prepared, args.rerun, args.rerun_every))
@@ -302,6 +308,7 @@ def _batch(args: argparse.Namespace) -> int:
         workers=args.workers,
         out=args.out,
         quiet=args.quiet,
+        command=args.command_line,
     )
 
 
@@ -311,7 +318,7 @@ def _demo(args: argparse.Namespace) -> None:
 
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):
-        outcome, written = run_demo(out)
+        outcome, written = run_demo(out, command=args.command_line)
     print("\n".join(summary_lines(outcome)))
     print()
     print("\n".join(comparison_lines(outcome)))
@@ -415,8 +422,12 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line (`argv`, default ``sys.argv[1:]``); returns the exit status.
+
+    The reports quote the command as ``sys.argv``, or as ``exosim`` and `argv` when given.
+    """
     args = build_parser().parse_args(argv)
+    args.command_line = tuple(sys.argv) if argv is None else ("exosim", *argv)
     try:
         commands = {
             "profile": _profile,

@@ -7,8 +7,10 @@ the reductions beside the study's (`exosim.comparison.study`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
+from exosim.app.provenance import provenance
 from exosim.app.trial_job import (
     TrialJob,
     TrialOutcome,
@@ -26,12 +28,17 @@ DEMO_TRIAL = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.
 DEMO_WINDOW_S = (6.0, 15.0)  # the bundled trial's hold with the arms raised
 
 
-def run_demo(out_dir: Path) -> tuple[TrialOutcome, list[Path]]:
-    """Run the demo comparison; write its files and ``review.rrd`` into `out_dir`."""
+def run_demo(
+    out_dir: Path, *, command: Sequence[str] | None = None
+) -> tuple[TrialOutcome, list[Path]]:
+    """Run the demo comparison; write its files and ``review.rrd`` into `out_dir` (the
+    report quoting `command`, default ``sys.argv``)."""
     settings = TrialSettings(bc_mm=35.0, ba_mm=160.0, window_s=DEMO_WINDOW_S)
     prepared = prepare_trial(TrialJob(trial_path=DEMO_TRIAL, settings=settings))
     outcome = compare_prepared(prepared, settings)
-    written = write_trial_outputs(outcome, out_dir)
+    written = write_trial_outputs(
+        outcome, out_dir, provenance=provenance(command, trial_path=DEMO_TRIAL)
+    )
     written.append(
         write_review(
             outcome.human,

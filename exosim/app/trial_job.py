@@ -14,7 +14,9 @@ In the output folder:
   device's equilibrium is flagged, empty where it is not);
 - ``summary.json`` (`exosim.comparison.pipeline.summary`, and ``warnings`` when there are any);
 - ``shoulder_angle.png``, ``anterior_deltoid.png``, ``gh_forces.png`` (the study's
-  Figures 8, 9 and 10).
+  Figures 8, 9 and 10);
+- ``report.html``: all of the above on one self-contained page, with the command and
+  versions that made it (`exosim.review.report_html`);
 - with ``opensim``, OpenSim's files of the results (`exosim.review.opensim_results`).
 
 Everything is computed before anything is written; the files are then written to a
@@ -56,9 +58,12 @@ from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
 from exosim.review.comparison_figures import plot_comparison
+from exosim.review.html_page import Provenance
 from exosim.review.opensim_results import write_opensim_results
+from exosim.review.report_html import trial_report_html
 
 __all__ = [
+    "REPORT_NAME",
     "PreparedTrial",
     "TrialJob",
     "TrialOutcome",
@@ -69,6 +74,7 @@ __all__ = [
 ]
 
 GH_COLUMNS = ("infero_superior", "antero_posterior", "distraction")
+REPORT_NAME = "report.html"
 
 
 @dataclass(frozen=True)
@@ -310,22 +316,38 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
 
 
 def write_trial_outputs(
-    outcome: TrialOutcome, out_dir: Path, *, opensim: bool = False
+    outcome: TrialOutcome,
+    out_dir: Path,
+    *,
+    provenance: Provenance,
+    opensim: bool = False,
 ) -> list[Path]:
-    """Write the tables, summary and figures into `out_dir` (created if needed), and with
-    `opensim` the results in OpenSim's files (`exosim.review.opensim_results`)."""
+    """Write the tables, summary, figures and report into `out_dir` (created if needed),
+    and with `opensim` the results in OpenSim's files (`exosim.review.opensim_results`);
+    `provenance` (`exosim.app.provenance.provenance`) is what the report says made them."""
     human, result = outcome.human, outcome.comparison
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
     names = ["frames_free.csv", "frames_exo.csv", "summary.json"]
     try:
+        summary_data = outcome.summary()
         _write_frames_csv(staging / names[0], human, result, result.free)
         _write_frames_csv(staging / names[1], human, result, result.exo)
-        (staging / names[2]).write_text(json.dumps(outcome.summary(), indent=2) + "\n")
-        names += plot_comparison(result, staging)
+        (staging / names[2]).write_text(json.dumps(summary_data, indent=2) + "\n")
+        figures = plot_comparison(result, staging)
+        names += figures
         if opensim:
             names += write_opensim_results(human, result, staging)
+        report = trial_report_html(
+            result,
+            summary_data,
+            {name: (staging / name).read_bytes() for name in figures},
+            provenance,
+            files=[name for name in names if name not in figures],
+        )
+        (staging / REPORT_NAME).write_text(report, encoding="utf-8")
+        names.append(REPORT_NAME)
         for name in names:
             os.replace(staging / name, out_dir / name)
     finally:

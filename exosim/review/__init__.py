@@ -1,14 +1,18 @@
-"""Review output: figures, rerun recordings and OpenSim's result files."""
+"""Review output: figures, rerun recordings, OpenSim's result files and the HTML reports."""
 
 from exosim.review.figures import plot_beam_shapes, plot_support_profiles
+from exosim.review.html_page import Provenance
 from exosim.review.opensim_results import write_opensim_results
 from exosim.review.recording import DeviceFrames, write_review
+from exosim.review.report_html import trial_report_html
 from exosim.review.viewer import view
 
 __all__ = [
     "DeviceFrames",
+    "Provenance",
     "plot_beam_shapes",
     "plot_support_profiles",
+    "trial_report_html",
     "view",
     "write_opensim_results",
     "write_review",

@@ -11,12 +11,12 @@ import hashlib
 import json
 import shutil
 from dataclasses import asdict, dataclass
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from exosim.app.batch.config import BatchConfig
 from exosim.app.batch.tasks import ExoSpec, PrepareSpec, TaskRecord, TaskStatus
 from exosim.app.preflight import trial_times_s
+from exosim.app.provenance import package_version
 from exosim.comparison.pipeline import TrialSettings
 from exosim.errors import SettingError, TrialError
 from exosim.exo.params import load_parameters
@@ -32,7 +32,6 @@ __all__ = [
     "check_windows",
     "code_sha256",
     "inputs_hash",
-    "package_version",
     "plan_tasks",
     "remove_leftovers",
     "setting_dirname",
@@ -66,13 +65,6 @@ def _file_sha256(path: Path) -> str:
         for block in iter(lambda: stream.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def package_version(name: str) -> str | None:
-    try:
-        return version(name)
-    except PackageNotFoundError:
-        return None
 
 
 def batch_inputs(config: BatchConfig) -> dict:
@@ -187,9 +179,14 @@ def trial_hashes(config: BatchConfig) -> dict[Path, str]:
 
 
 def plan_tasks(
-    config: BatchConfig, trial_hashes: dict[Path, str], out_dir: Path
+    config: BatchConfig,
+    trial_hashes: dict[Path, str],
+    out_dir: Path,
+    *,
+    command: tuple[str, ...] = (),
 ) -> tuple[list[Plan], dict[str, TaskRecord]]:
-    """The tasks to run, per trial, and the records of those already done."""
+    """The tasks to run, per trial, and the records of those already done (`command`, the
+    batch's command line, for the tasks' reports)."""
     running_dir = out_dir / RUNNING_DIR
     shared = batch_inputs(config)
     plans, reused = [], {}
@@ -228,6 +225,7 @@ def plan_tasks(
                     running_dir=running_dir,
                     trial_path=trial_path,
                     record=record,
+                    command=command,
                 )
             )
         if exos:

@@ -10,8 +10,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from exosim.app.batch.config import BatchConfig
-from exosim.app.batch.plan import package_version
 from exosim.app.batch.tasks import TaskRecord, TaskStatus
+from exosim.app.provenance import package_version
 from exosim.files import atomic_path
 
 __all__ = [

@@ -6,7 +6,7 @@ import enum
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +25,7 @@ from exosim.app.batch.plan import (
 from exosim.app.batch.progress import BatchProgress
 from exosim.app.batch.reports import batch_json_text, summary_csv_text, write_text
 from exosim.app.batch.tasks import TaskRecord, TaskStatus, now
+from exosim.app.provenance import provenance
 from exosim.errors import SettingError
 
 __all__ = ["BatchResult", "Executor", "report_lines", "run_batch", "run_batch_command"]
@@ -63,6 +64,7 @@ def run_batch(
     scheduler: str | None = None,
     workers: int | None = None,
     quiet: bool = False,
+    command: Sequence[str] | None = None,
 ) -> BatchResult:
     """Run every (trial, setting) task of `config` not already done in `out_dir`.
 
@@ -73,6 +75,7 @@ def run_batch(
         scheduler: a Dask scheduler's address (dask only); None starts a LocalCluster.
         workers: processes (local, or the LocalCluster's); default one per core.
         quiet: a log line per finished task instead of a progress bar (both on stderr).
+        command: the command line the reports quote (default ``sys.argv``).
 
     The workers are spawned processes, which import the calling script: a script that
     runs a batch must do so under ``if __name__ == "__main__":``.
@@ -118,7 +121,8 @@ def run_batch(
             running_dir = out_dir / RUNNING_DIR
             shutil.rmtree(running_dir, ignore_errors=True)  # an interrupted run's
             remove_leftovers(out_dir, config)
-            plans, records = plan_tasks(config, hashes, out_dir)
+            made_by = provenance(command)
+            plans, records = plan_tasks(config, hashes, out_dir, command=made_by.command)
             total = len(config.trials) * len(config.settings)
             progress = BatchProgress(config.name, total, len(records), quiet=quiet)
 
@@ -169,12 +173,14 @@ def run_batch_command(
     out: str | Path | None = None,
     quiet: bool = False,
     record: Callable[[str], None] = print,
+    command: Sequence[str] | None = None,
 ) -> int:
     """`exosim batch`: run the batch and report it; returns the exit status.
 
     Args:
         out: the output folder; default ``results/batch/<batch name>``.
         record: where the report's lines go (stdout by default).
+        command: the command line the reports quote (default ``sys.argv``).
 
     Returns:
         0 if every task succeeded, 1 if any failed (each failure is reported).
@@ -192,6 +198,7 @@ def run_batch_command(
         scheduler=scheduler,
         workers=workers,
         quiet=quiet,
+        command=command,
     )
     for line in report_lines(result):
         record(line)

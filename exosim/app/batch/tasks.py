@@ -23,6 +23,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from exosim.app.outputs import create_exclusive
+from exosim.app.provenance import provenance
 from exosim.app.trial_job import PreparedTrial, TrialJob, compare_prepared, prepare_trial
 from exosim.comparison.pipeline import TrialSettings, free_condition
 from exosim.dynamics.analysis import ConditionResult
@@ -30,6 +31,7 @@ from exosim.errors import ExosimError
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanOptions, Subject, load_human
 from exosim.model.cache import cache_dir
+from exosim.review.html_page import Provenance
 
 __all__ = [
     "KILLED_MESSAGE",
@@ -133,7 +135,11 @@ class Failure:
 
 @dataclass(frozen=True)
 class ExoSpec:
-    """A (trial, setting) task: its settings, folder, and the inputs it was hashed on."""
+    """A (trial, setting) task: its settings, folder, and the inputs it was hashed on.
+
+    Attributes:
+        command: the batch's command line, which the task's report quotes.
+    """
 
     key: str
     trial: str
@@ -145,6 +151,7 @@ class ExoSpec:
     running_dir: Path
     trial_path: Path
     record: bool = False
+    command: tuple[str, ...] = ()
 
 
 def prepare_task(spec: PrepareSpec) -> Prepared | Failure:
@@ -212,7 +219,12 @@ def exo_task(prepared: Prepared | Failure, spec: ExoSpec) -> TaskRecord:
             "finished": now(),
         }
         review = _review_writer(outcome, spec) if spec.record else None
-        _write_task_dir(outcome, spec.task_dir, task_json, timings, exo_s, review=review)
+        made_by = provenance(
+            spec.command, trial_path=spec.trial_path, trial_sha256=spec.inputs["trial_sha256"]
+        )
+        _write_task_dir(
+            outcome, spec.task_dir, task_json, timings, exo_s, provenance=made_by, review=review
+        )
         return TaskRecord(
             spec.trial,
             spec.directory,
@@ -261,6 +273,7 @@ def _write_task_dir(
     timings: dict,
     since: float,
     *,
+    provenance: Provenance,
     review: Callable[[Path], None] | None = None,
 ):
     """The trial job's files and task.json, staged beside `task_dir` and renamed into place.
@@ -277,7 +290,7 @@ def _write_task_dir(
     old = parent / f".{task_dir.name}.{secrets.token_hex(4)}.old"
     try:
         staging.chmod(0o755)
-        write_trial_outputs(outcome, staging)
+        write_trial_outputs(outcome, staging, provenance=provenance)
         if review is not None:
             review(staging)
         timings["write_s"] = time.perf_counter() - since
