@@ -45,6 +45,7 @@ from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, ModelError, SettingError
 from exosim.mocap import JointAngles, read_mot, write_mot
+from tests.review.html_checks import assert_self_contained, cell_value, parse
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
 CONFIG = """
@@ -363,7 +364,41 @@ def test_local_batch_records_each_task(two_workers, folder):
     assert float(rows[3]["anterior_deltoid_reduction_pct_mean"]) > float(
         rows[2]["anterior_deltoid_reduction_pct_mean"]
     )  # B_c 50 mm supports more than 20 mm
-    assert sorted(p.name for p in out.iterdir()) == ["batch.json", "held_arms", "summary.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "batch.json",
+        "held_arms",
+        "report.html",
+        "summary.csv",
+    ]
+
+
+def test_the_batch_report_links_every_finished_task(two_workers):
+    """report.html: a row per task in config order, the numbers of each task's summary, a
+    relative link to each finished task's report, the failed tasks' errors."""
+    out = two_workers.out_dir
+    page = parse(two_workers.report_html)
+    assert_self_contained(page)
+    assert len(page.scripts) == 1  # the inline sort
+    header, *rows = page.tables["tasks"]
+    columns = [text for _, text in header]
+    assert columns[:5] == ["trial", "B_c mm", "B_a mm", "support", "status"]
+    assert [(r[0][1], r[1][1], r[4][1]) for r in rows] == [
+        ("bad", "20", "failed"),
+        ("bad", "50", "failed"),
+        ("held_arms", "20", "ok"),
+        ("held_arms", "50", "ok"),
+    ]
+    assert all(BAD_C3D_ERROR in r[-1][1] for r in rows[:2])
+    links = [attributes["href"] for tag, attributes in page.tags if tag == "a"]
+    assert links == [f"held_arms/{s}/report.html" for s in ("bc20_ba160_ideal", "bc50_ba160_ideal")]
+    deltoid = columns.index("deltoid red. % right")
+    flagged = columns.index("flagged Exo")
+    for link, row in zip(links, rows[2:], strict=True):
+        assert (out / link).is_file()
+        summary = json.loads((out / link).with_name("summary.json").read_text())
+        assert cell_value(row[deltoid][0]) == summary["anterior_deltoid"]["reduction_pct_mean"]
+        assert cell_value(row[flagged][0]) == summary["flagged_frames"]["exo"]
+        assert parse(out / link).texts["pre"] == page.texts["pre"]  # the batch's command
 
 
 def test_progress_bar_counts_tasks_and_failures(local_run):
@@ -495,6 +530,7 @@ def test_command_reports_and_returns_the_status(two_workers, folder):
     )
     assert code == 1
     assert lines[-1].startswith("4 tasks: 2 ok (2 reused), 2 failed; wrote ")
+    assert lines[-1].endswith(f"and {two_workers.out_dir / 'report.html'}")
     assert lines[1].startswith("bad/bc20_ba160_ideal") and BAD_C3D_ERROR in lines[1]
 
 

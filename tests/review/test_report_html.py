@@ -1,4 +1,4 @@
-"""report.html of `exosim trial`, read back with Python's HTML parser.
+"""report.html of `exosim trial` and of a batch, read back with Python's HTML parser.
 
 The trial is three seconds of the bundled screwing trial's markers, arms raised, in a
 C3D file whose name holds HTML (``<script>``, ``&``, quotes), so that every place the
@@ -9,6 +9,7 @@ import dataclasses
 import json
 import platform
 import shlex
+import urllib.parse
 from pathlib import Path
 
 import mujoco
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 import scipy
 
+from exosim.app.batch import run_batch
 from exosim.app.cli import main
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, summary
 from exosim.comparison.study import STUDY_REDUCTIONS_PCT
@@ -195,3 +197,32 @@ def test_failed_and_relaxed_frames_are_listed_as_time_ranges(human):
     listed = "; ".join(f"{t[i]:.2f} s" for i in range(60, 70, 2))
     assert rows["Exo", "failed"] == ("6", f"{listed}; and 1 more")
     assert rows["Free", "failed"] == ("0", "—")
+
+
+def test_a_batch_of_a_marker_trial_reports_its_residuals(marker_trial, trial_run, tmp_path):
+    """A batch task's summary keeps the inverse kinematics (the prepare task ships it); the
+    batch report links to the task's report through the escaped, URL-quoted folder name."""
+    config = tmp_path / "batch.toml"
+    config.write_text(
+        f'[batch]\nname = "marker"\ntrials = [{json.dumps(str(marker_trial))}]\nregister = false\n'
+        '[batch.device]\nbc_mm = [35]\nba_mm = [160]\nsupport_mode = ["ideal"]\n'
+    )
+    out = tmp_path / "out"
+    result = run_batch(config, out_dir=out, workers=1, quiet=True, command=("exosim", "batch"))
+    assert not result.failed
+    task_summary = result.records[0].summary
+    alone = json.loads((trial_run[0] / "summary.json").read_text())
+    assert task_summary["inverse_kinematics"] == alone["inverse_kinematics"]
+    page = parse(result.report_html)
+    assert_self_contained(page)
+    links = [attributes["href"] for tag, attributes in page.tags if tag == "a"]
+    assert len(links) == 1
+    task_report = out / urllib.parse.unquote(links[0])
+    assert task_report == out / marker_trial.stem / "bc35_ba160_ideal" / "report.html"
+    task_page = parse(task_report)
+    assert task_page.texts["pre"] == "exosim batch"
+    facts = {row[0][1]: row[1][1] for row in task_page.tables["provenance"]}
+    assert (
+        facts["trial SHA-256"]
+        == json.loads((task_report.parent / "task.json").read_text())["inputs"]["trial_sha256"]
+    )

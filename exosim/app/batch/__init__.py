@@ -8,8 +8,9 @@ The prepare task ships what an Exo task needs to rebuild its inputs cheaply: the
 model's `HumanOptions` (the model comes back from `load_human`'s memory or disk
 cache, ``$EXOSIM_CACHE_DIR``, in ~0.1 s; the registered marker sites of a C3D trial
 do not affect dynamics, so Free and Exo both run on the rebuilt model), the joint
-motion and the Free `ConditionResult`, small numpy arrays, rather than the ~75 MB
-pickled `HumanModel`.
+motion (with a marker trial's inverse kinematics, for the residuals in each task's
+summary) and the Free `ConditionResult`, numpy arrays, rather than the ~75 MB pickled
+`HumanModel`.
 
 Executors: ``local`` (default), a `ProcessPoolExecutor` of spawned processes (MuJoCo
 and fork do not mix), one per core unless told; ``dask``, a Dask distributed cluster
@@ -32,7 +33,9 @@ In the output folder DIR:
   (``anterior_deltoid_reduction_pct_mean``, ``flagged_frames_exo``, ...) and
   ``frames``; floats as Python's shortest round-trip text;
 - ``DIR/batch.json``: the resolved config, package versions, executor, and each
-  task's status, error, attempts, timings and whether it was reused.
+  task's status, error, attempts, timings and whether it was reused;
+- ``DIR/report.html``: every task in one sortable table, each row linking to its task's
+  ``report.html`` (`exosim.review.batch_report_html`).
 
 Resume: a task whose folder holds a task.json with the same hash is reused, not run.
 The hash covers the trial file's bytes, the setting, criterion, window, stability,
@@ -60,7 +63,7 @@ killer would), to test the retry.
 
 Modules: `config` (the TOML file), `plan` (tasks and the resume hashes), `tasks` (what runs
 on a worker), `local_executor` and `dask_executor`, `lock`, `progress`, `reports`
-(summary.csv, batch.json, the printed table) and `run` (`run_batch`, `exosim batch`).
+(summary.csv, batch.json, report.html) and `run` (`run_batch`, `exosim batch`).
 """
 
 from exosim.app.batch.lock import batch_lock

@@ -1,4 +1,4 @@
-"""The batch's reports: ``summary.csv`` and ``batch.json``."""
+"""The batch's reports: ``summary.csv``, ``batch.json`` and ``report.html``."""
 
 from __future__ import annotations
 
@@ -12,12 +12,16 @@ from pathlib import Path
 from exosim.app.batch.config import BatchConfig
 from exosim.app.batch.tasks import TaskRecord, TaskStatus
 from exosim.app.provenance import package_version
+from exosim.app.trial_job import REPORT_NAME
 from exosim.files import atomic_path
+from exosim.review.batch_report_html import BatchRow, batch_report_html
+from exosim.review.html_page import Provenance
 
 __all__ = [
     "LEADING_COLUMNS",
     "VERSIONED_PACKAGES",
     "batch_json_text",
+    "batch_report_text",
     "summary_csv_text",
     "write_text",
 ]
@@ -103,6 +107,34 @@ def batch_json_text(config: BatchConfig, run: dict, records: list[TaskRecord]) -
         "tasks": tasks,
     }
     return json.dumps(data, indent=2) + "\n"
+
+
+def batch_report_text(
+    config: BatchConfig,
+    run: dict,
+    records: list[TaskRecord],
+    out_dir: Path,
+    provenance: Provenance,
+) -> str:
+    """report.html: every task, linked to its folder's report where there is one."""
+    rows = []
+    for r in records:
+        report = f"{r.directory}/{REPORT_NAME}"
+        rows.append(
+            BatchRow(
+                trial=r.trial,
+                directory=r.directory,
+                bc_mm=r.settings.bc_mm,
+                ba_mm=r.settings.ba_mm,
+                support_mode=r.settings.support_mode.value,
+                status=r.status.value,
+                error=r.error,
+                reused=r.reused,
+                summary=r.summary,
+                report=report if (out_dir / report).is_file() else None,
+            )
+        )
+    return batch_report_html(config.name, rows, provenance, run=run)
 
 
 def write_text(path: Path, text: str) -> None:

@@ -23,7 +23,12 @@ from exosim.app.batch.plan import (
     trial_hashes,
 )
 from exosim.app.batch.progress import BatchProgress
-from exosim.app.batch.reports import batch_json_text, summary_csv_text, write_text
+from exosim.app.batch.reports import (
+    batch_json_text,
+    batch_report_text,
+    summary_csv_text,
+    write_text,
+)
 from exosim.app.batch.tasks import TaskRecord, TaskStatus, now
 from exosim.app.provenance import provenance
 from exosim.errors import SettingError
@@ -46,6 +51,7 @@ class BatchResult:
     records: tuple[TaskRecord, ...]
     summary_csv: Path
     batch_json: Path
+    report_html: Path
 
     @property
     def failed(self) -> tuple[TaskRecord, ...]:
@@ -154,14 +160,16 @@ def run_batch(
                 "seconds": time.perf_counter() - clock,
             }
             summary_csv, batch_json = out_dir / "summary.csv", out_dir / "batch.json"
+            report_html = out_dir / "report.html"
             write_text(summary_csv, summary_csv_text(ordered))
             write_text(batch_json, batch_json_text(config, run, ordered))
+            write_text(report_html, batch_report_text(config, run, ordered, out_dir, made_by))
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
-    return BatchResult(out_dir, tuple(ordered), summary_csv, batch_json)
+    return BatchResult(out_dir, tuple(ordered), summary_csv, batch_json, report_html)
 
 
 def run_batch_command(
@@ -222,6 +230,6 @@ def report_lines(result: BatchResult) -> list[str]:
     reused = sum(r.reused for r in result.records)
     lines.append(
         f"{len(result.records)} tasks: {ok} ok ({reused} reused), {len(result.failed)} failed; "
-        f"wrote {result.summary_csv} and {result.batch_json}"
+        f"wrote {result.summary_csv}, {result.batch_json} and {result.report_html}"
     )
     return lines

@@ -178,7 +178,7 @@ def prepare_task(spec: PrepareSpec) -> Prepared | Failure:
         return Prepared(
             name=prepared.name,
             options=prepared.human.options,
-            kinematics=replace(prepared.kinematics, ik=None),  # IK residuals not needed
+            kinematics=prepared.kinematics,
             sides=prepared.sides,
             free=free,
             timings_s=timings,
