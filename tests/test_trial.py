@@ -70,6 +70,7 @@ def test_cli_writes_tables_summary_and_figures(held_arms_mot, tmp_path, capsys, 
         "frames_exo.csv",
         "frames_free.csv",
         "gh_forces.png",
+        "report.html",
         "shoulder_angle.png",
         "summary.json",
     ]
@@ -317,7 +318,8 @@ def test_the_device_equilibrium_flag_and_its_reason_are_in_the_frames_table(
 def test_the_printed_emg_comparison_says_when_the_lag_is_the_search_limit(human, held_arms_mot):
     import dataclasses
 
-    from exosim.app.trial_job import TrialOutcome, summary_lines
+    from exosim.app.trial_job import TrialOutcome
+    from exosim.app.trial_summary import summary_lines
     from exosim.mocap.emg import EmgComparison
 
     kinematics = kinematics_from_angles(human, read_mot(held_arms_mot))

@@ -187,13 +187,14 @@ def _ik(args: argparse.Namespace) -> None:
 def _trial(args: argparse.Namespace) -> None:
     from exosim.app.preflight import check_mcap_times, check_trial_path, check_window
     from exosim.app.progress import frame_bar
+    from exosim.app.provenance import provenance
     from exosim.app.trial_job import (
         TrialJob,
         compare_prepared,
         prepare_trial,
-        summary_lines,
         write_trial_outputs,
     )
+    from exosim.app.trial_summary import summary_lines
     from exosim.comparison.pipeline import TrialSettings, comparison_frames
     from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
@@ -246,7 +247,12 @@ def _trial(args: argparse.Namespace) -> None:
             outcome = compare_prepared(
                 prepared, job.settings, emg_map=job.emg_map, progress=progress
             )
-        written = write_trial_outputs(outcome, out, opensim=args.opensim)
+        written = write_trial_outputs(
+            outcome,
+            out,
+            provenance=provenance(args.command_line, trial_path=args.trial),
+            opensim=args.opensim,
+        )
         written += _write_reviews(args, outcome, prepared)
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
@@ -317,16 +323,17 @@ def _batch(args: argparse.Namespace) -> int:
         workers=args.workers,
         out=args.out,
         quiet=args.quiet,
+        command=args.command_line,
     )
 
 
 def _demo(args: argparse.Namespace) -> None:
     from exosim.app.demo import comparison_lines, run_demo
-    from exosim.app.trial_job import summary_lines
+    from exosim.app.trial_summary import summary_lines
 
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):
-        outcome, written = run_demo(out)
+        outcome, written = run_demo(out, command=args.command_line)
     print("\n".join(summary_lines(outcome)))
     print()
     print("\n".join(comparison_lines(outcome)))
@@ -430,8 +437,12 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line (`argv`, default ``sys.argv[1:]``); returns the exit status.
+
+    The reports quote the command as ``sys.argv``, or as ``exosim`` and `argv` when given.
+    """
     args = build_parser().parse_args(argv)
+    args.command_line = tuple(sys.argv) if argv is None else ("exosim", *argv)
     try:
         commands = {
             "profile": _profile,

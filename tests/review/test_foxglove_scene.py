@@ -336,7 +336,9 @@ def test_the_trial_command_writes_the_scene_beside_its_tables(tmp_path, capsys):
     out, path = tmp_path / "out", tmp_path / "scenes" / "held.mcap"
     args = ["trial", mot, "--support-mode", "ideal", "--out", out, "--mcap", path]
     assert main([str(a) for a in [*args, "--mcap-every", "10", "--quiet"]]) == 0
-    assert "wrote 7 files" in capsys.readouterr().out
+    assert (
+        "wrote 8 files" in capsys.readouterr().out
+    )  # 7 in the folder (report.html among them), the scene
     summary, messages = _read(path)
     assert "/device" not in {c.topic for c in summary.channels.values()}  # ideal: no device
     assert "/markers" not in messages  # a .mot has no measured markers

@@ -6,7 +6,7 @@ import enum
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,8 +23,14 @@ from exosim.app.batch.plan import (
     trial_hashes,
 )
 from exosim.app.batch.progress import BatchProgress
-from exosim.app.batch.reports import batch_json_text, summary_csv_text, write_text
+from exosim.app.batch.reports import (
+    batch_json_text,
+    batch_report_text,
+    summary_csv_text,
+    write_text,
+)
 from exosim.app.batch.tasks import TaskRecord, TaskStatus, now
+from exosim.app.provenance import provenance
 from exosim.errors import SettingError
 
 __all__ = ["BatchResult", "Executor", "report_lines", "run_batch", "run_batch_command"]
@@ -45,6 +51,7 @@ class BatchResult:
     records: tuple[TaskRecord, ...]
     summary_csv: Path
     batch_json: Path
+    report_html: Path
 
     @property
     def failed(self) -> tuple[TaskRecord, ...]:
@@ -63,6 +70,7 @@ def run_batch(
     scheduler: str | None = None,
     workers: int | None = None,
     quiet: bool = False,
+    command: Sequence[str] | None = None,
 ) -> BatchResult:
     """Run every (trial, setting) task of `config` not already done in `out_dir`.
 
@@ -73,6 +81,7 @@ def run_batch(
         scheduler: a Dask scheduler's address (dask only); None starts a LocalCluster.
         workers: processes (local, or the LocalCluster's); default one per core.
         quiet: a log line per finished task instead of a progress bar (both on stderr).
+        command: the command line the reports quote (default ``sys.argv``).
 
     The workers are spawned processes, which import the calling script: a script that
     runs a batch must do so under ``if __name__ == "__main__":``.
@@ -118,7 +127,8 @@ def run_batch(
             running_dir = out_dir / RUNNING_DIR
             shutil.rmtree(running_dir, ignore_errors=True)  # an interrupted run's
             remove_leftovers(out_dir, config)
-            plans, records = plan_tasks(config, hashes, out_dir)
+            made_by = provenance(command)
+            plans, records = plan_tasks(config, hashes, out_dir, command=made_by.command)
             total = len(config.trials) * len(config.settings)
             progress = BatchProgress(config.name, total, len(records), quiet=quiet)
 
@@ -150,14 +160,16 @@ def run_batch(
                 "seconds": time.perf_counter() - clock,
             }
             summary_csv, batch_json = out_dir / "summary.csv", out_dir / "batch.json"
+            report_html = out_dir / "report.html"
             write_text(summary_csv, summary_csv_text(ordered))
             write_text(batch_json, batch_json_text(config, run, ordered))
+            write_text(report_html, batch_report_text(config, run, ordered, out_dir, made_by))
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
-    return BatchResult(out_dir, tuple(ordered), summary_csv, batch_json)
+    return BatchResult(out_dir, tuple(ordered), summary_csv, batch_json, report_html)
 
 
 def run_batch_command(
@@ -169,12 +181,14 @@ def run_batch_command(
     out: str | Path | None = None,
     quiet: bool = False,
     record: Callable[[str], None] = print,
+    command: Sequence[str] | None = None,
 ) -> int:
     """`exosim batch`: run the batch and report it; returns the exit status.
 
     Args:
         out: the output folder; default ``results/batch/<batch name>``.
         record: where the report's lines go (stdout by default).
+        command: the command line the reports quote (default ``sys.argv``).
 
     Returns:
         0 if every task succeeded, 1 if any failed (each failure is reported).
@@ -192,6 +206,7 @@ def run_batch_command(
         scheduler=scheduler,
         workers=workers,
         quiet=quiet,
+        command=command,
     )
     for line in report_lines(result):
         record(line)
@@ -215,6 +230,6 @@ def report_lines(result: BatchResult) -> list[str]:
     reused = sum(r.reused for r in result.records)
     lines.append(
         f"{len(result.records)} tasks: {ok} ok ({reused} reused), {len(result.failed)} failed; "
-        f"wrote {result.summary_csv} and {result.batch_json}"
+        f"wrote {result.summary_csv}, {result.batch_json} and {result.report_html}"
     )
     return lines
