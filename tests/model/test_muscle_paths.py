@@ -144,7 +144,8 @@ def test_the_fitted_paths_add_no_mass():
 # Paths that still jump, where (README, Known limitations).
 JUMPING = {
     "SUBSC": "11.8 mm length jump at plane 120°, elevation 45°, rotation −38°",
-    "BIClong": "19.7 mm moment-arm step about elevation at plane 63°, elevation 150°",
+    # OpenSim's own BIClong swings 18.9 mm/° there (README, "The human model")
+    "BIClong": "19.7 mm moment-arm step about the plane, plane 64–65°, elevation 150°",
 }
 
 
