@@ -61,6 +61,7 @@ __all__ = [
     "DeviceSetting",
     "SkelexChain",
     "check_setting_mm",
+    "shoulder_axis_basis",
     "shoulder_axis_trunk",
 ]
 
@@ -204,6 +205,19 @@ def shoulder_axis_trunk(inclination_rad: float, direction_rad: float) -> np.ndar
     )
 
 
+def shoulder_axis_basis(params: SkelexParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The shoulder element's axis n, its hanging direction u₀ (the trunk's downward
+    direction projected on the plane normal to n) and n × u₀, unit vectors (3,) in the
+    trunk frame; at θ the support arm points along cos θ·u₀ + sin θ·(n × u₀)."""
+    n_axis = shoulder_axis_trunk(
+        params.shoulder_axis_inclination_rad, params.shoulder_axis_direction_rad
+    )
+    down = np.array([0.0, -1.0, 0.0])
+    u0 = down - (down @ n_axis) * n_axis
+    hanging = u0 / np.linalg.norm(u0)
+    return n_axis, hanging, _cross(n_axis, hanging)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
@@ -249,14 +263,7 @@ class SkelexChain:
         self._unloaded = self.beam.shape(np.zeros(n), np.asarray(0j), self._offset)
         self.inclined = params.shoulder_axis_inclination_rad != 0.0
         """The shoulder axis is inclined (the spatial chain); else the planar one."""
-        n_axis = shoulder_axis_trunk(
-            params.shoulder_axis_inclination_rad, params.shoulder_axis_direction_rad
-        )
-        down = np.array([0.0, -1.0, 0.0])
-        u0 = down - (down @ n_axis) * n_axis
-        self._axis_trunk = n_axis
-        self._hanging_trunk = u0 / np.linalg.norm(u0)
-        self._across_trunk = _cross(n_axis, self._hanging_trunk)
+        self._axis_trunk, self._hanging_trunk, self._across_trunk = shoulder_axis_basis(params)
         self._arms_cache: tuple[float, _SpatialArms | None] = (math.nan, None)
 
     # -- checks ---------------------------------------------------------------------

@@ -37,6 +37,13 @@ Attachment (paper 2.4: belt on the sacrum frame, cuffs on the upper arms):
   the two tilts, which the paper made soft, are free, so the cuff carries a force
   and no moment. The weld ``skelex_{r,l}_cuff`` between the cuff and the humerus
   closes the loop (solref 5 ms for forward simulation; the statics enforce it rigidly).
+- The inclined shoulder axis (exosim.exo.skelex; params shoulder_axis_inclination_rad
+  β > 0). The right side's axis is the analytic model's n; the left side's is its mirror
+  image across the sagittal plane, which in the left frame's D (z to the wearer's right,
+  medial there) is the direction ψ + 180° (side_parameters): the two support alike. The
+  swing centre is the point of n at the glenohumeral centre's lateral offset, which lies
+  (offset)·tan β along the axis's in-plane direction from O_r on both sides; the frames
+  are placed so that this point, not O_r, follows the glenohumeral centre.
 
 The device's equilibrium per frame: `exosim.model.frame_equilibrium`.
 """
@@ -62,6 +69,7 @@ from exosim.model.device import (
     SupportMode,
     add_device_side,
     add_gauss5_numeric,
+    axis_in_trunk,
     check_setting,
     fitted_frame,
 )
@@ -78,6 +86,7 @@ __all__ = [
     "build_composed",
     "export_composed",
     "flexion_pose",
+    "side_parameters",
 ]
 
 REFERENCE_SETTING = DeviceSetting.from_mm(35.0, 180.0)
@@ -262,6 +271,23 @@ def flexion_pose(
     return CoupledCoordinates.from_model(model).apply(out)
 
 
+def side_parameters(params: SkelexParameters, side: str) -> SkelexParameters:
+    """The device parameters one side is built from: the left side's inclined axis
+    leans the mirror way (ψ + 180°, see the module docstring); else `params`."""
+    if side == "r" or params.shoulder_axis_inclination_rad == 0.0:
+        return params
+    return params.with_values(
+        shoulder_axis_direction_rad=params.shoulder_axis_direction_rad + math.pi
+    )
+
+
+def swing_centre_shift_m(params: SkelexParameters, lateral_m: float) -> np.ndarray:
+    """(2,) in-plane offset (x, y in D) of the point of the shoulder axis `lateral_m`
+    along z from the frame's plane, from O_r [m]; zero for the planar device."""
+    n_axis = axis_in_trunk(params)[:, 2]
+    return lateral_m / n_axis[2] * n_axis[:2]
+
+
 def _check_human(spec: mujoco.MjSpec) -> None:
     missing = [
         *(f"body {b}" for b in _REQUIRED_BODIES if spec.body(b) is None),
@@ -309,8 +335,9 @@ def _placement(
                 for a in PLACEMENT_ANGLES_DEG
             ]
         )
-        offsets.append(gh[:, :2] - centre)
         lateral[side] = float(np.mean(gh[:, 2])) - sign * frame_lateral_m
+        shift = swing_centre_shift_m(side_parameters(params, side), lateral[side])
+        offsets.append(gh[:, :2] - (centre + shift))
     return np.mean(np.concatenate(offsets), axis=0), lateral
 
 
@@ -393,7 +420,7 @@ def build_composed(
             belt,
             prefix=f"skelex_{side}_",
             setting=setting,
-            params=params,
+            params=side_parameters(params, side),
             chain=chain,
             mode=options.device.support_mode,
             pos=(0.0, 0.0, sign * options.frame_lateral_m),

@@ -21,6 +21,18 @@ Bodies of a side (prefix P, e.g. ``skelex_r_``):
   frame (calibrated offset). Its angle is 0 with the arm link hanging down; the
   shoulder angle θ of the paper is that angle plus the frame's turn at the top.
   The cable attaches at B_c from O_r (site ``P cable_point``).
+- The inclined shoulder axis (params shoulder_axis_inclination_rad β > 0, the
+  convention of exosim.exo.skelex): the hinge ``P shoulder`` turns about
+  n = (sin β cos ψ, sin β sin ψ, cos β) in D, and the element's body frame is
+  (n × u₀, −u₀, n), u₀ the hanging direction (skelex.shoulder_axis_basis), so the
+  element's own geometry is the planar one turned onto n. The axis keeps its
+  direction in D, as the analytic model has it: the element sits on a carrier body
+  ``P axis`` on a free hinge about z at O_r, and the equality ``P axis_turn`` holds
+  the fixed tendon of the same name (the sum of the frame hinges' and the carrier's
+  angles, the carrier's turn in D) at its rest length. The carrier's hinge passes
+  no moment about z to the frame, whose hinges so carry the in-plane forces alone;
+  the equality takes the element's moment about z, as the analytic model's axis
+  does. With β = 0 neither is built and the model is the planar one.
 - the arm link of length B_a to the cuff. Standalone, it is part of the shoulder
   element (site ``P cuff`` at B_a along its arm). On the human (exosim.model.compose)
   it is a telescopic link on a swing hinge (bodies ``P arm_swing``, ``P arm_link``,
@@ -36,7 +48,8 @@ Masses. The paper's device model carries no weight (its equations 1–11 have no
 so every device body has gravcomp = 1 and the statics here do not depend on the
 masses, which are chosen only to give a forward simulation plausible inertia: a
 CFRP leaf 400 × 35 × 4 mm weighs about 90 g, 0.2 kg per frame with its sleeve and
-screws; 0.15 kg shoulder element, 0.1 kg arm link, 0.05 kg cuff.
+screws; 0.15 kg shoulder element, 0.1 kg arm link, 0.05 kg cuff, 0.01 kg the inclined
+axis's carrier.
 
 The standalone device, one side fixed to the world, and its statics are in
 exosim.model.standalone_device.
@@ -58,7 +71,7 @@ from exosim.exo.chain import HingeChain
 from exosim.exo.chain_fit import FitReport, fit_hinge_chain
 from exosim.exo.params import SkelexParameters
 from exosim.exo.profile import Gauss5
-from exosim.exo.skelex import DeviceSetting, SkelexChain
+from exosim.exo.skelex import DeviceSetting, SkelexChain, shoulder_axis_basis
 
 __all__ = [
     "DEVICE_MASSES_KG",
@@ -68,13 +81,14 @@ __all__ = [
     "SupportMode",
     "add_device_side",
     "add_gauss5_numeric",
+    "axis_in_trunk",
     "check_setting",
     "fitted_frame",
     "frame_geometry",
     "shoulder_angle_rad",
 ]
 
-DEVICE_MASSES_KG = {"frame": 0.2, "shoulder": 0.15, "arm_link": 0.1, "cuff": 0.05}
+DEVICE_MASSES_KG = {"frame": 0.2, "shoulder": 0.15, "arm_link": 0.1, "cuff": 0.05, "axis": 0.01}
 """Chosen masses of one side's parts [kg] (see the module docstring); gravcomp = 1."""
 
 _LINK_RADIUS_M = 0.006  # drawing only: capsule radius of the frame links
@@ -150,6 +164,10 @@ class SideNames:
         arm_swing, arm_link, cuff_body: the composed model's arm link bodies, whose
             joints are named like them plus ``_hinge``, ``_slide``, ``_ball``; None
             standalone.
+        axis: the inclined axis's carrier body and its hinge (same name); None for
+            the planar device.
+        axis_turn: the fixed tendon and the equality that hold the carrier's turn;
+            None for the planar device.
     """
 
     prefix: str
@@ -165,9 +183,13 @@ class SideNames:
     arm_swing: str | None = None
     arm_link: str | None = None
     cuff_body: str | None = None
+    axis: str | None = None
+    axis_turn: str | None = None
 
     @classmethod
-    def make(cls, prefix: str, n_links: int, *, with_arm: bool) -> SideNames:
+    def make(
+        cls, prefix: str, n_links: int, *, with_arm: bool, inclined: bool = False
+    ) -> SideNames:
         return cls(
             prefix=prefix,
             frame_base=prefix + "frame_base",
@@ -182,6 +204,8 @@ class SideNames:
             arm_swing=prefix + "arm_swing" if with_arm else None,
             arm_link=prefix + "arm_link" if with_arm else None,
             cuff_body=prefix + "cuff" if with_arm else None,
+            axis=prefix + "axis" if inclined else None,
+            axis_turn=prefix + "axis_turn" if inclined else None,
         )
 
     @property
@@ -241,6 +265,13 @@ def frame_geometry(chain: HingeChain, params: SkelexParameters) -> FrameGeometry
     )
 
 
+def axis_in_trunk(params: SkelexParameters) -> np.ndarray:
+    """(3, 3) the inclined shoulder element's body frame in D, columns n × u₀, −u₀, n
+    (exosim.exo.skelex.shoulder_axis_basis): the planar element's x, y, z turned onto n."""
+    n_axis, hanging, across = shoulder_axis_basis(params)
+    return np.column_stack([across, -hanging, n_axis])
+
+
 def _capsule(body, start, end, mass_kg: float, rgba=(0.2, 0.2, 0.25, 1.0), radius=None) -> None:
     geom = body.add_geom(
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -256,6 +287,18 @@ def _capsule(body, start, end, mass_kg: float, rgba=(0.2, 0.2, 0.25, 1.0), radiu
 def _free(joint: mujoco.MjsJoint) -> None:
     """No joint limit: the device's joints move freely (its stops are not modelled)."""
     joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def _free_hinge(body, name: str, axis: Sequence[float]) -> None:
+    """A free, lightly damped hinge of `body` about `axis` (in its frame)."""
+    _free(
+        body.add_joint(
+            name=name,
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=list(axis),
+            damping=[_JOINT_DAMPING, 0.0, 0.0],
+        )
+    )
 
 
 def _sphere(body, pos, mass_kg: float, radius: float, rgba) -> None:
@@ -296,7 +339,8 @@ def add_device_side(
             element, B_a along its arm). Otherwise the human's arm: the arm link turns
             on a swing hinge whose axis, the shoulder element's in-plane normal, passes
             through the point of the shoulder hinge axis `arm_lateral_m` along +z from
-            the frame's plane (where the glenohumeral centre lies); it telescopes freely
+            the frame's plane (where the glenohumeral centre lies; on the inclined
+            axis, arm_lateral_m / cos β along it); it telescopes freely
             along itself (the cuff slides on it, so it carries the cuff force only
             perpendicular to the link, as the paper's eq. 4), and the cuff turns on its
             end on a ball (about the humerus long axis the paper's revolute, and the
@@ -306,7 +350,10 @@ def add_device_side(
         The names of the side's elements.
     """
     angle = 180.0 / math.pi if spec.compiler.degree else 1.0
-    names = SideNames.make(prefix, chain.n_links, with_arm=arm_lateral_m is not None)
+    inclined = params.shoulder_axis_inclination_rad != 0.0
+    names = SideNames.make(
+        prefix, chain.n_links, with_arm=arm_lateral_m is not None, inclined=inclined
+    )
     geometry = frame_geometry(chain, params)
     frame_mass = DEVICE_MASSES_KG["frame"]
     total_length = chain.length_m
@@ -348,18 +395,19 @@ def add_device_side(
         params.shoulder_centre_in_top_frame_m
     )
     _capsule(body, (previous_length, 0.0, 0.0), (*centre, 0.0), 0.0, radius=0.004)
-    shoulder = body.add_body(
-        name=names.shoulder, pos=[*centre, 0.0], quat=_rotz_quat(-geometry.top_turn_rad)
-    )
+    in_d = _rotz_quat(-geometry.top_turn_rad)  # the last link's frame back to D's axes
+    if inclined:
+        carrier = body.add_body(name=names.axis, pos=[*centre, 0.0], quat=in_d)
+        carrier.gravcomp = 1.0
+        _free_hinge(carrier, names.axis, (0.0, 0.0, 1.0))
+        _sphere(carrier, (0, 0, 0), DEVICE_MASSES_KG["axis"], 0.01, (0.6, 0.3, 0.1, 1))
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, axis_in_trunk(params).reshape(-1))
+        shoulder = carrier.add_body(name=names.shoulder, quat=list(quat))
+    else:
+        shoulder = body.add_body(name=names.shoulder, pos=[*centre, 0.0], quat=in_d)
     shoulder.gravcomp = 1.0
-    _free(
-        shoulder.add_joint(
-            name=names.shoulder,
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0.0, 0.0, 1.0],
-            damping=[_JOINT_DAMPING, 0.0, 0.0],
-        )
-    )
+    _free_hinge(shoulder, names.shoulder, (0.0, 0.0, 1.0))
     cable_dir = params.v_angle_rad - math.pi / 2  # the cable arm, 140° from the arm link
     cable_point = setting.bc_m * np.array([math.cos(cable_dir), math.sin(cable_dir), 0.0])
     shoulder.add_site(name=names.cable_point, pos=list(cable_point), size=[0.004])
@@ -370,7 +418,7 @@ def add_device_side(
         _capsule(shoulder, (0, -0.05, 0), (0, -setting.ba_m, 0), DEVICE_MASSES_KG["arm_link"])
         shoulder.add_site(name=names.cuff, pos=[0.0, -setting.ba_m, 0.0], size=[0.008])
     else:
-        _add_arm(shoulder, names, setting, arm_lateral_m)
+        _add_arm(shoulder, names, setting, arm_lateral_m, params.shoulder_axis_inclination_rad)
 
     tendon = spec.add_tendon(name=names.cable)
     tendon.wrap_site(names.cable_point)
@@ -385,24 +433,39 @@ def add_device_side(
         tendon.solref_limit = [0.005, 1.0]
     else:
         tendon.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    if inclined:
+        _hold_axis(spec, names)
     return names
 
 
-def _add_arm(shoulder, names: SideNames, setting: DeviceSetting, arm_lateral_m: float) -> None:
-    """The composed model's arm link: swing hinge, telescopic slide, cuff on a ball."""
-    mass = DEVICE_MASSES_KG["arm_link"]
-    swing = shoulder.add_body(name=names.arm_swing, pos=[0.0, 0.0, arm_lateral_m])
-    swing.gravcomp = 1.0
-    _free(
-        swing.add_joint(
-            name=names.arm_swing + "_hinge",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[1.0, 0.0, 0.0],
-            damping=[_JOINT_DAMPING, 0.0, 0.0],
-        )
+def _hold_axis(spec: mujoco.MjSpec, names: SideNames) -> None:
+    """The equality that keeps the inclined axis's carrier at its rest turn in D."""
+    turn = spec.add_tendon(name=names.axis_turn)
+    for joint in (*names.hinges, names.axis):
+        turn.wrap_joint(joint, 1.0)
+    spec.add_equality(
+        name=names.axis_turn,
+        type=mujoco.mjtEq.mjEQ_TENDON,
+        objtype=mujoco.mjtObj.mjOBJ_TENDON,
+        name1=names.axis_turn,
+        solref=[0.005, 1.0],  # as the cable's: forward simulation only
     )
+
+
+def _add_arm(
+    shoulder, names: SideNames, setting: DeviceSetting, arm_lateral_m: float, inclination_rad
+) -> None:
+    """The composed model's arm link: swing hinge, telescopic slide, cuff on a ball; the
+    swing centre on the shoulder axis, `arm_lateral_m` along z from the frame's plane."""
+    mass = DEVICE_MASSES_KG["arm_link"]
+    along_axis = arm_lateral_m  # the element's z is its axis n; planar: n = z
+    if names.axis is not None:
+        along_axis = arm_lateral_m / math.cos(inclination_rad)
+    swing = shoulder.add_body(name=names.arm_swing, pos=[0.0, 0.0, along_axis])
+    swing.gravcomp = 1.0
+    _free_hinge(swing, names.arm_swing + "_hinge", (1.0, 0.0, 0.0))
     _sphere(swing, (0, 0, 0), mass * 0.2, 0.01, (0.6, 0.3, 0.1, 1))
-    _capsule(swing, (0, 0, -arm_lateral_m), (0, 0, 0), 0.0, rgba=(0.6, 0.3, 0.1, 1), radius=0.004)
+    _capsule(swing, (0, 0, -along_axis), (0, 0, 0), 0.0, rgba=(0.6, 0.3, 0.1, 1), radius=0.004)
     link = swing.add_body(name=names.arm_link)
     link.gravcomp = 1.0
     _free(
@@ -421,13 +484,22 @@ def _add_arm(shoulder, names: SideNames, setting: DeviceSetting, arm_lateral_m: 
     cuff.add_site(name=names.cuff, size=[0.008])
 
 
-def shoulder_angle_rad(data, frame_base: int, shoulder: int) -> float:
+def shoulder_angle_rad(
+    data, frame_base: int, shoulder: int, axis_frame: np.ndarray | None = None
+) -> float:
     """The shoulder element's angle θ in the device trunk frame D [rad], in (−90°, 270°].
 
     0 with the arm link hanging down, positive forward (paper's shoulder angle).
+    axis_frame: (3, 3) the inclined element's frame at θ = 0 in D (axis_in_trunk);
+    None for the planar device. θ is then the turn of the element's x axis about n
+    from the hanging pose (exosim.exo.skelex).
     """
     R = data.xmat[frame_base].reshape(3, 3).T @ data.xmat[shoulder].reshape(3, 3)
-    angle = math.atan2(R[1, 0], R[0, 0])
+    if axis_frame is None:
+        angle = math.atan2(R[1, 0], R[0, 0])
+    else:
+        x_axis = R[:, 0]
+        angle = math.atan2(float(x_axis @ axis_frame[:, 1]), float(x_axis @ axis_frame[:, 0]))
     return angle + 2 * math.pi if angle <= -math.pi / 2 else angle
 
 

@@ -2,7 +2,8 @@
 
 The device's coordinates (belt, frame hinges, shoulder hinges, swing hinges, telescopic
 slides, cuff balls) are solved by static equilibrium with the cuff welds and the cables as
-rigid closures (exosim.model.statics), each frame warm-started from the last. Reported per
+rigid closures (exosim.model.statics), and with the inclined shoulder axis its carriers'
+equalities too (exosim.model.device), each frame warm-started from the last. Reported per
 frame: the device's angles, the equilibrium residual and closure violation, a convergence
 flag, and the device's wrench on the human at each cuff and at the belt (force and moment,
 world frame).
@@ -22,14 +23,15 @@ import numpy.typing as npt
 
 from exosim.errors import SettingError
 from exosim.exo.skelex import SkelexChain
-from exosim.model.compose import BELT, BELT_JOINTS, ComposedModel
-from exosim.model.device import SupportMode, shoulder_angle_rad
+from exosim.model.compose import BELT, BELT_JOINTS, ComposedModel, side_parameters
+from exosim.model.device import SupportMode, axis_in_trunk, shoulder_angle_rad
 from exosim.model.myoarm import SIDES, side_name
 from exosim.model.statics import (
     ConstraintRows,
     StaticsProblem,
     StaticsStatus,
     cable_row,
+    fixed_tendon_row,
     joint_springs,
     site_jacobians,
     solve_statics,
@@ -85,6 +87,24 @@ class _Side:
         self.rel_R = rel.reshape(3, 3)
         self.glenoid = model.site(f"glenoid_{side}").id
         self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
+        inclined = names.axis is not None
+        self.axis_frame = (
+            axis_in_trunk(side_parameters(composed.params, side)) if inclined else None
+        )
+        self.axis_q = qadr(names.axis) if inclined else None
+        self.axis_turn = model.tendon(names.axis_turn).id if inclined else None
+
+    def in_element(self, v: np.ndarray) -> np.ndarray:
+        """A vector (3,) in D in the shoulder element's frame at θ = 0."""
+        return v if self.axis_frame is None else self.axis_frame.T @ v
+
+    def from_element(self, v: np.ndarray) -> np.ndarray:
+        """A vector (3,) in the element's frame at θ = 0 in D."""
+        return v if self.axis_frame is None else self.axis_frame @ v
+
+    def hinge_axis(self, data) -> np.ndarray:
+        """The shoulder element's hinge axis (3,), world."""
+        return data.xmat[self.base].reshape(3, 3) @ self.from_element(np.array([0.0, 0.0, 1.0]))
 
     def target(self, data) -> tuple[np.ndarray, np.ndarray]:
         """The cuff's place on the humerus: point (3,) and orientation (3, 3), world."""
@@ -94,7 +114,8 @@ class _Side:
 
 class _ComposedProblem(StaticsProblem):
     """The device's coordinates with the human's held: springs, profile torques, the
-    cuff welds (3 translations, 3 rotations each) and, in mechanism mode, the cables."""
+    cuff welds (3 translations, 3 rotations each), in mechanism mode the cables, and with
+    the inclined axis the carriers' equalities (last)."""
 
     def __init__(self, composed: ComposedModel) -> None:
         self.model = composed.model
@@ -102,7 +123,10 @@ class _ComposedProblem(StaticsProblem):
         self.dofs = composed.device_dofs
         self.mechanism = composed.mode is SupportMode.MECHANISM
         self.sides = [_Side(composed, side) for side in SIDES]
-        self.one_sided = np.array([False] * 12 + [True] * (2 * self.mechanism))
+        self.inclined = self.sides[0].axis_turn is not None
+        self.one_sided = np.array(
+            [False] * 12 + [True] * (2 * self.mechanism) + [False] * (2 * self.inclined)
+        )
         self.springs = joint_springs(self.model, self.dofs)
         column = {int(dof): i for i, dof in enumerate(self.dofs)}
         self.belt_columns = np.array(
@@ -123,7 +147,7 @@ class _ComposedProblem(StaticsProblem):
         values, gradients = [], []
         for side in self.sides:
             if not self.mechanism:
-                theta = shoulder_angle_rad(data, side.base, side.shoulder)
+                theta = shoulder_angle_rad(data, side.base, side.shoulder, side.axis_frame)
                 force[side.shoulder_dof] += float(self.gauss5.torque_Nm(math.degrees(theta)))
             point, R_target = side.target(data)
             jp, jr = site_jacobians(model, data, side.cuff, dofs)
@@ -139,6 +163,12 @@ class _ComposedProblem(StaticsProblem):
             cable = np.array([g for _, g in rows])
             gradient = np.vstack([gradient, cable])
             force_jacobian = np.vstack([force_jacobian, -cable])
+        if self.inclined:
+            rows = [fixed_tendon_row(model, qpos, s.axis_turn, dofs) for s in self.sides]
+            value = np.concatenate([value, [turn for turn, _ in rows]])
+            turns = np.array([g for _, g in rows])
+            gradient = np.vstack([gradient, turns])
+            force_jacobian = np.vstack([force_jacobian, turns])
         return ConstraintRows(force, value, gradient, force_jacobian)
 
 
@@ -181,7 +211,7 @@ class FrameEquilibrium:
         elevation_moment_Nm: (2,) its component along the shoulder_elv joint axis: the
             support about the shoulder elevation axis [N·m], positive raising the arm.
         device_torque_Nm: (2,) the cuff force's moment about the shoulder element's
-            hinge axis (through O_r, the device's lateral axis) [N·m]: the support torque
+            hinge axis (through O_r, along n) [N·m]: the support torque
             as the device makes it, T(θ) itself in profile mode (the element's balance).
         elastic_energy_J: energy in the frame hinges and belt springs [J].
         multipliers: (m,) the closures' multipliers (warm start).
@@ -273,7 +303,7 @@ def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.nd
         for k, side in enumerate(problem.sides):
             R_D = data.xmat[side.base].reshape(3, 3)
             point, _ = side.target(data)
-            v = R_D.T @ (point - data.xpos[side.swing_body])
+            v = side.in_element(R_D.T @ (point - data.xpos[side.swing_body]))
             reach = float(np.linalg.norm(v))
             theta = math.atan2(v[0], -v[1])
             swing = math.asin(max(-1.0, min(1.0, -v[2] / reach)))
@@ -290,10 +320,14 @@ def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.nd
                 angles = composed.chain.rest_angles_rad
                 support = float(problem.gauss5.torque_Nm(math.degrees(theta))) / reach
             q[side.hinge_q] = angles
-            q[side.shoulder_q] = theta - float(np.sum(angles - composed.chain.rest_angles_rad))
+            frame_turn = float(np.sum(angles - composed.chain.rest_angles_rad))
+            if side.axis_q is None:
+                q[side.shoulder_q] = theta - frame_turn
+            else:  # the carrier turns the frame's turn back
+                q[side.axis_q], q[side.shoulder_q] = -frame_turn, theta
             q[side.swing_q] = swing
             q[side.slide_q] = reach - composed.setting.ba_m
-            normal = R_D @ np.array([math.cos(theta), math.sin(theta), 0.0])
+            normal = R_D @ side.from_element(np.array([math.cos(theta), math.sin(theta), 0.0]))
             multipliers[6 * k : 6 * k + 3] = -support / max(math.cos(swing), 0.2) * normal
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
@@ -318,7 +352,7 @@ def _frame(
     cuff_point, cuff_wrench, glenoid, moment, elevation, device = [], [], [], [], [], []
     centres = []
     for k, side in enumerate(problem.sides):
-        theta.append(shoulder_angle_rad(data, side.base, side.shoulder))
+        theta.append(shoulder_angle_rad(data, side.base, side.shoulder, side.axis_frame))
         swing.append(float(q[side.swing_q]))
         extension.append(float(q[side.slide_q]))
         hinges.append(q[side.hinge_q])
@@ -334,7 +368,7 @@ def _frame(
         glenoid.append(centre)
         moment.append(about_gh)
         elevation.append(float(about_gh @ data.xaxis[side.elevation_joint]))
-        hinge_axis = data.xmat[side.base].reshape(3, 3)[:, 2]
+        hinge_axis = side.hinge_axis(data)
         centres.append(data.xpos[side.shoulder].copy())
         lever = point - data.xpos[side.shoulder]
         device.append(float((np.cross(lever, force) + torque) @ hinge_axis))

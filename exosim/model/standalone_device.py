@@ -7,7 +7,10 @@ Statics (solve_device). The standalone device holds a shoulder angle as the pape
 equations do, and its equilibrium is solved with the cable as a rigid one-sided
 closure (exosim.model.statics: MuJoCo's soft tendon limit, taken at its rigid limit):
 the hinge springs are the MJCF's (jnt_stiffness, qpos_spring), the cable's length
-and direction its tendon's.
+and direction its tendon's. With the inclined shoulder axis, the carrier's equality
+(exosim.model.device) is one more rigid closure, and each state reports the
+out-of-plane force and the moment about z that the axis holds, as the analytic
+model does.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from exosim.model.device import (
     SupportMode,
     add_device_side,
     add_gauss5_numeric,
+    axis_in_trunk,
     check_setting,
     fitted_frame,
     shoulder_angle_rad,
@@ -41,6 +45,7 @@ from exosim.model.statics import (
     StaticsProblem,
     StaticsStatus,
     cable_row,
+    fixed_tendon_row,
     joint_springs,
     site_jacobians,
     solve_statics,
@@ -68,7 +73,8 @@ class StandaloneDevice:
     """One side of the device, its frame base fixed to the world, in its sagittal plane.
 
     Attributes:
-        model: the compiled MJCF (nv = n_links + 1: the frame hinges and the shoulder).
+        model: the compiled MJCF (nv = n_links + 1: the frame hinges and the shoulder;
+            + 1, the axis's carrier, when the shoulder axis is inclined).
         spec: the spec it was compiled from (spec.to_xml() writes the MJCF).
         setting: B_c and B_a.
         options: links and support mode.
@@ -161,7 +167,15 @@ class DeviceState:
         hinge_angles_rad: (N,) frame hinge angles φ [rad].
         points_m: (N+1, 2) hinge points, then the top of the frame.
         shoulder_centre_m: (2,) O_r.
-        cuff_m: (2,) the cuff.
+        cuff_m: (3,) the cuff (z out of the frame's plane).
+        support_direction: (3,) the unit direction ŵ of the support force on the arm.
+        out_of_plane_force_N: z component of the force the shoulder element puts on
+            the top of the frame, F_c·ĉ − F_a·ŵ, from the MJCF's sites (carried by the
+            frame hinges; analytic: ChainState.out_of_plane_force_N) [N].
+        axis_moment_Nm: the z component of the cable's and the arm's moment about O_r
+            on the element, which the inclined axis's equality holds (its multiplier,
+            sign reversed; analytic: ChainState.hinge_moment_Nm[2]); 0 for the planar
+            device [N·m].
         elastic_energy_J: ½Σk(φ − θ0)² of the frame [J].
         qpos: (nq,) the model's configuration (warm start of the next angle).
         multipliers: (m,) arm force F_a [N] (and cable tension [N] in mechanism mode).
@@ -177,6 +191,9 @@ class DeviceState:
     points_m: np.ndarray
     shoulder_centre_m: np.ndarray
     cuff_m: np.ndarray
+    support_direction: np.ndarray
+    out_of_plane_force_N: float
+    axis_moment_Nm: float
     elastic_energy_J: float
     qpos: np.ndarray
     multipliers: np.ndarray
@@ -219,16 +236,13 @@ class DeviceSweep:
     def energy_balance(self) -> tuple[float, float]:
         """Work of the arm on the device along the path and the frame's energy change [J].
 
-        Work: ∫ f·dc, f = −F_a·û_support the arm's force on the cuff, c the cuff, by
-        the trapezoidal rule. With an inextensible cable and a free shoulder hinge the
+        Work: ∫ f·dc, f = −F_a·ŵ the arm's force on the cuff, c the cuff, by the
+        trapezoidal rule. With an inextensible cable and a free shoulder hinge the
         two agree up to the rule's O(h²) error.
         """
-        angles = np.radians(self.angles_deg)
-        force = -self.column("support_force_N")[:, None] * np.stack(
-            [np.cos(angles), np.sin(angles)], axis=-1
-        )
-        cuff = self.column("cuff_m")
-        work = float(np.sum((force[1:] + force[:-1]) / 2 * np.diff(cuff, axis=0)))
+        force = -self.column("support_force_N")[:, None] * self.column("support_direction")
+        power = (force[1:] + force[:-1]) / 2 * np.diff(self.column("cuff_m"), axis=0)
+        work = float(np.sum(power[:, :2])) + float(np.sum(power[:, 2]))  # in, out of plane
         energy = self.column("elastic_energy_J")
         return work, float(energy[-1] - energy[0])
 
@@ -240,8 +254,9 @@ class _StandaloneProblem(StaticsProblem):
     the wearer's shoulder at O_r) and holds the shoulder element at θ by a force at
     the cuff perpendicular to the arm link (eq. 4). That is not a MuJoCo constraint
     (the arm's pivot would have to move with O_r), so it is this problem's first
-    row: value θ(q) − θ, force direction −û_support at the cuff, multiplier F_a.
-    The second row (mechanism mode) is the cable: length − L_c ≤ 0, tension ≥ 0.
+    row: value θ(q) − θ, force direction −ŵ at the cuff, multiplier F_a.
+    The second row (mechanism mode) is the cable: length − L_c ≤ 0, tension ≥ 0. The
+    last (inclined axis) is the carrier's equality: its turn in D stays 0.
     """
 
     def __init__(self, device: StandaloneDevice) -> None:
@@ -261,6 +276,18 @@ class _StandaloneProblem(StaticsProblem):
         self.gauss5 = device.gauss5
         self.springs = joint_springs(model, self.dofs)
         self.target_rad = 0.0
+        self.inclined = names.axis is not None
+        if self.inclined:
+            self.one_sided = np.append(self.one_sided, False)
+        self.axis_frame = axis_in_trunk(device.params) if self.inclined else None
+        self.axis_turn = model.tendon(names.axis_turn).id if self.inclined else None
+
+    def support_direction(self, data, theta: float) -> np.ndarray:
+        """ŵ (3,), world: the support arm's normal in the element's plane (n × u_arm)."""
+        R_D = data.xmat[self.base].reshape(3, 3)
+        if self.inclined:
+            return data.xmat[self.shoulder].reshape(3, 3)[:, 0].copy()
+        return R_D[:, :2] @ [math.cos(theta), math.sin(theta)]
 
     def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
         model, data, dofs = self.model, self.data, self.dofs
@@ -268,14 +295,15 @@ class _StandaloneProblem(StaticsProblem):
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         force = self.springs(qpos)
-        theta = shoulder_angle_rad(data, self.base, self.shoulder)
+        theta = shoulder_angle_rad(data, self.base, self.shoulder, self.axis_frame)
         if not self.mechanism:
             force[self.shoulder_dof] += float(self.gauss5.torque_Nm(math.degrees(theta)))
-        axis = data.xmat[self.base].reshape(3, 3)[:, 2]
+        R_D = data.xmat[self.base].reshape(3, 3)
+        axis = R_D[:, 2] if self.axis_frame is None else R_D @ self.axis_frame[:, 2]
         jacr = np.zeros((3, model.nv))
         mujoco.mj_jacBody(model, data, None, jacr, self.shoulder)
         jp, _ = site_jacobians(model, data, self.cuff, dofs)
-        support = data.xmat[self.base].reshape(3, 3)[:, :2] @ [math.cos(theta), math.sin(theta)]
+        support = self.support_direction(data, theta)
         values = [math.remainder(theta - self.target_rad, 2 * math.pi)]
         gradients, forces = [axis @ jacr[:, dofs]], [-(support @ jp)]
         if self.mechanism:
@@ -283,12 +311,18 @@ class _StandaloneProblem(StaticsProblem):
             values.append(length - self.cable_length)
             gradients.append(gradient)
             forces.append(-gradient)
+        if self.inclined:
+            turn, gradient = fixed_tendon_row(model, qpos, self.axis_turn, dofs)
+            values.append(turn)
+            gradients.append(gradient)
+            forces.append(gradient)
         return ConstraintRows(force, np.array(values), np.array(gradients), np.array(forces))
 
 
 def _analytic_guess(device: StandaloneDevice, angle_rad: float):
     """Configuration, multipliers and active set from the analytic device at θ."""
     model, chain, names = device.model, device.chain, device.names
+    inclined = names.axis is not None
     qpos = model.qpos0.copy()
     hinges = [model.jnt_qposadr[model.joint(name).id] for name in names.hinges]
     shoulder = model.jnt_qposadr[model.joint(names.shoulder).id]
@@ -305,7 +339,12 @@ def _analytic_guess(device: StandaloneDevice, angle_rad: float):
         torque = float(device.gauss5.torque_Nm(math.degrees(angle_rad)))
         multipliers, active = np.array([torque / device.setting.ba_m]), np.array([True])
     qpos[hinges] = angles
-    qpos[shoulder] = angle_rad - float(np.sum(angles - chain.rest_angles_rad))
+    frame_turn = float(np.sum(angles - chain.rest_angles_rad))
+    if inclined:  # the carrier turns the frame's turn back; θ is the element's own hinge
+        qpos[model.jnt_qposadr[model.joint(names.axis).id]] = -frame_turn
+        qpos[shoulder] = angle_rad
+        return qpos, np.append(multipliers, 0.0), np.append(active, True)
+    qpos[shoulder] = angle_rad - frame_turn
     return qpos, multipliers, active
 
 
@@ -333,14 +372,15 @@ def solve_device(device: StandaloneDevice, angles_deg: npt.ArrayLike) -> DeviceS
     bodies = [model.body(name).id for name in names.links]
     top = model.site(names.top).id
     states: list[DeviceState] = []
+    last_active = None  # the previous angle's active set
     for angle in angles:
         problem.target_rad = math.radians(angle)
         guesses = [_analytic_guess(device, problem.target_rad)]
         if states and states[-1].status.converged:
             last = states[-1]
-            guesses.insert(0, (last.qpos, last.multipliers, np.array([True, not last.cable_slack])))
+            guesses.insert(0, (last.qpos, last.multipliers, last_active))
         for qpos, multipliers, active in guesses:
-            solution = solve_statics(problem, qpos, multipliers, active[: problem.one_sided.size])
+            solution = solve_statics(problem, qpos, multipliers, active)
             if solution.status.converged:
                 break
         problem.evaluate(solution.qpos)
@@ -349,23 +389,37 @@ def solve_device(device: StandaloneDevice, angles_deg: npt.ArrayLike) -> DeviceS
         origin = data.xpos[problem.base]
 
         def in_d(point: np.ndarray) -> np.ndarray:
-            return (R.T @ (point - origin))[:2]  # noqa: B023 - used at once
+            return R.T @ (point - origin)  # noqa: B023 - used at once
 
         mechanism = problem.mechanism
         taut = bool(mechanism and solution.active[1])
         force = float(solution.multipliers[0])
-        points = np.array([in_d(data.xpos[b]) for b in bodies] + [in_d(data.site_xpos[top])])
+        tension = float(solution.multipliers[1]) if taut else 0.0
+        points = np.array(
+            [in_d(data.xpos[b])[:2] for b in bodies] + [in_d(data.site_xpos[top])[:2]]
+        )
+        if problem.inclined:
+            theta = shoulder_angle_rad(data, problem.base, problem.shoulder, problem.axis_frame)
+            support = R.T @ problem.support_direction(data, theta)
+        else:  # the held angle's in-plane normal
+            support = np.array([math.cos(problem.target_rad), math.sin(problem.target_rad), 0.0])
+        to_anchor = in_d(data.site_xpos[problem.anchor]) - in_d(data.site_xpos[problem.point])
+        on_frame = tension * to_anchor / np.linalg.norm(to_anchor) - force * support
+        last_active = solution.active.copy()
         states.append(
             DeviceState(
                 angle_deg=float(angle),
                 support_force_N=force,
                 support_torque_Nm=force * device.setting.ba_m,
-                cable_force_N=float(solution.multipliers[1]) if taut else 0.0,
+                cable_force_N=tension,
                 cable_slack=mechanism and not taut,
                 hinge_angles_rad=solution.qpos[hinges].copy(),
                 points_m=points,
-                shoulder_centre_m=in_d(data.xpos[problem.shoulder]),
+                shoulder_centre_m=in_d(data.xpos[problem.shoulder])[:2],
                 cuff_m=in_d(data.site_xpos[problem.cuff]),
+                support_direction=support,
+                out_of_plane_force_N=float(on_frame[2]),
+                axis_moment_Nm=-float(solution.multipliers[-1]) if problem.inclined else 0.0,
                 elastic_energy_J=spring_energy_J(model, solution.qpos, names.hinges),
                 qpos=solution.qpos,
                 multipliers=solution.multipliers,

@@ -34,6 +34,7 @@ __all__ = [
     "StaticsSolution",
     "StaticsStatus",
     "cable_row",
+    "fixed_tendon_row",
     "joint_springs",
     "site_jacobians",
     "solve_statics",
@@ -336,6 +337,21 @@ def site_jacobians(model, data, site: int, dofs: np.ndarray) -> tuple[np.ndarray
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jacp, jacr, site)
     return jacp[:, dofs], jacr[:, dofs]
+
+
+def fixed_tendon_row(model, qpos: np.ndarray, tendon: int, dofs) -> tuple[float, np.ndarray]:
+    """A fixed tendon's length change from qpos0, Σ coef·(q − q0) [rad or m], and its
+    gradient (n,) on `dofs`: the residual of an mjEQ_TENDON equality that holds the
+    tendon at its rest length (a tendon of hinge and slide joints only)."""
+    column = {int(dof): i for i, dof in enumerate(dofs)}
+    value, gradient = 0.0, np.zeros(len(column))
+    first = int(model.tendon_adr[tendon])
+    for wrap in range(first, first + int(model.tendon_num[tendon])):
+        joint, coef = int(model.wrap_objid[wrap]), float(model.wrap_prm[wrap])
+        address = int(model.jnt_qposadr[joint])
+        value += coef * (qpos[address] - model.qpos0[address])
+        gradient[column[int(model.jnt_dofadr[joint])]] += coef
+    return value, gradient
 
 
 def cable_row(model, data, point: int, anchor: int, dofs) -> tuple[float, np.ndarray]:
