@@ -20,7 +20,7 @@ from exosim.comparison.pipeline import SupportMode
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, SettingError
 from exosim.exo.calibrate import Search
-from exosim.exo.params import load_parameters
+from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.skelex import check_setting_mm
 from exosim.mocap.vertical import UpAxis
 
@@ -199,7 +199,7 @@ def _trial(args: argparse.Namespace) -> None:
     from exosim.exo.profile import read_gauss5
     from exosim.model import Subject
 
-    check_setting_mm(args.bc_mm, args.ba_mm, load_parameters(), names=OPTION_NAMES)
+    _check_settings([args.bc_mm], [args.ba_mm], args.calibration)
     settings = TrialSettings(
         bc_mm=args.bc_mm,
         ba_mm=args.ba_mm,
@@ -209,6 +209,7 @@ def _trial(args: argparse.Namespace) -> None:
         passive_forces=args.passive_forces,
         window_s=tuple(args.window_s) if args.window_s else None,
         support_profile=args.support_profile,
+        calibration=args.calibration,
     )
     if settings.support_profile is not None:
         read_gauss5(settings.support_profile)
@@ -285,13 +286,17 @@ def _view(args: argparse.Namespace) -> None:
     print(view(args.path))
 
 
-def _check_settings(bc_mm: Sequence[float], ba_mm: Sequence[float]) -> None:
-    """Every B_c and B_a the options give inside the device's range (SettingError naming
-    the option otherwise)."""
-    params = load_parameters()
+def _check_settings(
+    bc_mm: Sequence[float], ba_mm: Sequence[float], calibration: Path | None = None
+) -> SkelexParameters:
+    """The device's parameters (`calibration` as --calibration gives it), with every B_c
+    and B_a the options give inside the device's range (SettingError naming the option
+    otherwise; ModelError for a bad calibration file)."""
+    params = load_parameters(calibration=calibration)
     for bc in bc_mm:
         for ba in ba_mm:
             check_setting_mm(bc, ba, params, names=OPTION_NAMES)
+    return params
 
 
 def _device(args: argparse.Namespace) -> None:
@@ -301,7 +306,7 @@ def _device(args: argparse.Namespace) -> None:
         check_output_file(args.figure, option="--figure", suffixes=(".png",))
     if args.links < 1:
         raise SettingError(f"--links must be at least 1, got {args.links}.")
-    _check_settings(args.bc_mm, args.ba_mm)
+    params = _check_settings(args.bc_mm, args.ba_mm, args.calibration)
     lines = main_lines(
         args.bc_mm,
         args.ba_mm,
@@ -309,6 +314,7 @@ def _device(args: argparse.Namespace) -> None:
         n_links=args.links,
         figure=args.figure,
         human=args.human,
+        params=params,
     )
     print("\n".join(lines))
 
@@ -358,11 +364,11 @@ def _synthesize(args: argparse.Namespace) -> None:
 def _profile(args: argparse.Namespace) -> None:
     from exosim.app.profile_job import angle_sweep_deg, run_profiles, summary_rows, write_outputs
 
-    _check_settings(args.bc_mm, args.ba_mm)
+    params = _check_settings(args.bc_mm, args.ba_mm, args.calibration)
     angles = angle_sweep_deg(args.from_deg, args.to_deg, args.step_deg)
     out = check_output_dir(args.out)
     with output_folder(out, stale=STALE_PATTERNS):
-        results = run_profiles(args.bc_mm, args.ba_mm, angles)
+        results = run_profiles(args.bc_mm, args.ba_mm, angles, params=params)
         written = write_outputs(results, out)
     rows = summary_rows(results)
     if args.json:

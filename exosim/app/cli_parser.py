@@ -82,6 +82,7 @@ def _profile_command(commands: Commands) -> None:
     profile.add_argument(
         "--json", action="store_true", help="print a JSON summary per setting instead of a table"
     )
+    _calibration_argument(profile)
 
 
 def _calibrate_command(commands: Commands) -> None:
@@ -216,6 +217,7 @@ def _device_command(commands: Commands) -> None:
         "--human", action="store_true", help="also check the device worn in pure flexion (slow)"
     )
     check.add_argument("--json", action="store_true", help="print JSON")
+    _calibration_argument(check)
 
 
 def _trial_command(commands: Commands) -> None:
@@ -275,6 +277,7 @@ def _trial_command(commands: Commands) -> None:
     trial.add_argument("--subject", default=None, help="the subject in a multi-subject file")
     trial.add_argument("--static", type=Path, default=None, help="a static trial to scale on")
     _up_axis_argument(trial)
+    _calibration_argument(trial)
     trial.add_argument(
         "--no-register", action="store_true", help="keep the marker set's marker positions"
     )
@@ -392,6 +395,17 @@ def _ik_command(commands: Commands) -> None:
     _up_axis_argument(ik)
     _subject_arguments(ik)
     ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
+
+
+def _calibration_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--calibration",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the device's calibrated values from FILE, in calibrated.toml's format (e.g. "
+        "models/skelex/calibrated_inclined.toml; default models/skelex/calibrated.toml)",
+    )
 
 
 def _up_axis_argument(parser: argparse.ArgumentParser) -> None:

@@ -9,7 +9,12 @@ Per B_c (each at every B_a given):
   and fitted frame, static equilibrium) against the analytic support torque, the
   largest difference over 30°–180°, % of the analytic maximum there;
 - energy_error_pct: in mechanism mode, the arm's work on the device from 200° down to
-  20° against the elastic energy the frame stores, |W − ΔU| / ΔU, %.
+  20° against the elastic energy the frame stores, |W − ΔU| / ΔU, %;
+- with the inclined shoulder axis, out_of_plane_force_N_max and
+  out_of_plane_vs_analytic_pct: the largest force the element puts on the frame top
+  across the frame's plane, in the MJCF (DeviceState.out_of_plane_force_N), and its
+  largest difference from the analytic chain's (ChainState.out_of_plane_force_N), %
+  of the analytic maximum (worst B_a).
 
 With human=True, the device worn by the human model in pure flexion 180° → 20° adds,
 per setting and mode, the support at the human shoulder against T(θ) (exosim.model.
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -70,6 +76,10 @@ class DeviceCheck:
             % of the analytic maximum there (worst B_a).
         energy_error_pct: |W − ΔU| / ΔU along 200° → 20°, % (worst B_a).
         converged: every angle of every sweep converged.
+        out_of_plane_force_N_max: inclined axis: largest |out-of-plane force| in the
+            MJCF [N] (worst B_a); None for the planar device.
+        out_of_plane_vs_analytic_pct: inclined axis: largest |MJCF − analytic| of that
+            force, % of the analytic maximum (worst B_a); None for the planar device.
         sweeps: (len(ba_mm),) the mechanism-mode sweeps.
         profiles: (len(ba_mm),) the analytic profiles on the same angles.
     """
@@ -83,16 +93,23 @@ class DeviceCheck:
     converged: bool
     sweeps: tuple[DeviceSweep, ...]
     profiles: tuple[SupportProfile, ...]
+    out_of_plane_force_N_max: float | None = None
+    out_of_plane_vs_analytic_pct: float | None = None
 
     def summary(self) -> dict[str, float]:
-        """The JSON object of `exosim device check --json`."""
-        return {
+        """The JSON object of `exosim device check --json` (the out-of-plane keys only
+        for the inclined axis)."""
+        out = {
             "bc_mm": self.bc_mm,
             "chain_error_pct_max": self.chain_error_pct_max,
             "single_revolute_error_pct_max": self.single_revolute_error_pct_max,
             "mechanism_vs_profile_pct_max": self.mechanism_vs_profile_pct_max,
             "energy_error_pct": self.energy_error_pct,
         }
+        if self.out_of_plane_force_N_max is not None:
+            out["out_of_plane_force_N_max"] = self.out_of_plane_force_N_max
+            out["out_of_plane_vs_analytic_pct"] = self.out_of_plane_vs_analytic_pct
+        return out
 
 
 def profile_difference_pct(sweep: DeviceSweep, profile: SupportProfile) -> float:
@@ -104,6 +121,16 @@ def profile_difference_pct(sweep: DeviceSweep, profile: SupportProfile) -> float
     reference = profile.support_torque_Nm[inside]
     difference = np.abs(sweep.support_torque_Nm - profile.support_torque_Nm)[inside]
     return float(100 * difference.max() / np.abs(reference).max())
+
+
+def out_of_plane_difference(sweep: DeviceSweep, profile: SupportProfile) -> tuple[float, float]:
+    """The MJCF's largest |out-of-plane force| [N] and its largest difference from the
+    analytic chain's, % of the analytic maximum; the two on the same angles."""
+    mjcf = sweep.column("out_of_plane_force_N")
+    analytic = np.array([state.out_of_plane_force_N for state in profile.states])
+    return float(np.abs(mjcf).max()), float(
+        100 * np.abs(mjcf - analytic).max() / np.abs(analytic).max()
+    )
 
 
 def energy_error_pct(sweep: DeviceSweep) -> float:
@@ -147,6 +174,13 @@ def check_device(
             sweeps.append(solve_device(device, CHECK_ANGLES_DEG))
             profiles.append(support_profile(setting, CHECK_ANGLES_DEG, params=params))
         key = round(float(bc), 9)
+        out_of_plane = {}
+        if params.shoulder_axis_inclination_rad != 0.0:
+            pairs = [out_of_plane_difference(s, p) for s, p in zip(sweeps, profiles, strict=True)]
+            out_of_plane = {
+                "out_of_plane_force_N_max": max(force for force, _ in pairs),
+                "out_of_plane_vs_analytic_pct": max(pct for _, pct in pairs),
+            }
         checks.append(
             DeviceCheck(
                 bc_mm=float(bc),
@@ -160,6 +194,7 @@ def check_device(
                 converged=all(bool(s.converged.all()) for s in sweeps),
                 sweeps=tuple(sweeps),
                 profiles=tuple(profiles),
+                **out_of_plane,
             )
         )
     return checks
@@ -310,6 +345,7 @@ def main_lines(
     n_links: int = 10,
     figure: Path | None = None,
     human: bool = False,
+    params: SkelexParameters | None = None,
 ) -> list[str]:
     """The output of `exosim device check`, as lines to print.
 
@@ -322,15 +358,17 @@ def main_lines(
         n_links: links per frame.
         figure: write the Figure A1 redrawing here (PNG) if given.
         human: also check the device worn by the human in pure flexion (slower).
+        params: device parameters; the project's calibrated Skelex 360 by default.
 
     Raises:
         SettingError: a B_c or B_a outside the device's range.
     """
-    checks = check_device(bc_mm, ba_mm, n_links=n_links)
+    params = params if params is not None else load_parameters()
+    checks = check_device(bc_mm, ba_mm, n_links=n_links, params=params)
     humans = []
     if human:
         settings = [DeviceSetting.from_mm(bc, ba) for bc in bc_mm for ba in ba_mm]
-        humans = check_human(settings, n_links=n_links)
+        humans = check_human(settings, n_links=n_links, params=params)
     if figure is not None:
         Path(figure).parent.mkdir(parents=True, exist_ok=True)
         plot_chain_beside_beam(checks, Path(figure))
@@ -342,21 +380,34 @@ def main_lines(
             ]
         return [json.dumps(rows, indent=2)]
     ba_text = ", ".join(f"{ba:g}" for ba in ba_mm)
+    inclined = params.shoulder_axis_inclination_rad != 0.0
     lines = [
         f"Skelex 360 in MJCF, {n_links} links per frame, worst of B_a = {ba_text} mm",
         f"{'B_c mm':>7} {'chain %':>8} {'1 joint %':>10} {'mech vs profile %':>18} "
-        f"{'energy %':>9}  converged",
+        f"{'energy %':>9}  converged" + ("  out of plane N  vs analytic %" if inclined else ""),
     ]
     for c in checks:
+        status = "yes" if c.converged else "NO"
+        if inclined:
+            status = (
+                f"{status:<9}  {c.out_of_plane_force_N_max:14.2f}  "
+                f"{c.out_of_plane_vs_analytic_pct:13.3f}"
+            )
         lines.append(
             f"{c.bc_mm:7g} {c.chain_error_pct_max:8.3f} {c.single_revolute_error_pct_max:10.2f} "
-            f"{c.mechanism_vs_profile_pct_max:18.3f} {c.energy_error_pct:9.4f}  "
-            f"{'yes' if c.converged else 'NO'}"
+            f"{c.mechanism_vs_profile_pct_max:18.3f} {c.energy_error_pct:9.4f}  {status}"
         )
     lines.append(
         "chain, 1 joint: eq. 12 deflection error, % of beam length; mech vs profile: "
         "30°–180°, % of the maximum; energy: 200° → 20°."
     )
+    if inclined:
+        lines.append(
+            f"shoulder axis inclined {math.degrees(params.shoulder_axis_inclination_rad):g}° "
+            f"(direction {math.degrees(params.shoulder_axis_direction_rad):g}°); out of plane: "
+            "the element's largest force across the frame's plane and its difference from "
+            "the analytic chain's, % of the analytic maximum."
+        )
     if human:
         lines.append("")
         lines.append("on the human, pure flexion 180° → 20° (30°–180° compared), % of max T(θ):")

@@ -47,7 +47,7 @@ from exosim.dynamics.analysis import (
 from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
-from exosim.exo.params import load_parameters
+from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.profile import Gauss5, read_gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
@@ -101,6 +101,8 @@ class TrialSettings:
         window_s: (start, end) of the frames summarised [s]; None for all.
         support_profile: a gauss5.json-format file to use as T(θ) instead of the
             device model's fit (ideal mode).
+        calibration: the device's calibrated values from this file (calibrated.toml's
+            format, e.g. calibrated_inclined.toml); None for models/skelex/calibrated.toml.
     """
 
     bc_mm: float = 35.0
@@ -111,9 +113,10 @@ class TrialSettings:
     passive_forces: bool = False
     window_s: tuple[float, float] | None = None
     support_profile: Path | None = None
+    calibration: Path | None = None
 
     def __post_init__(self) -> None:
-        check_setting_mm(self.bc_mm, self.ba_mm, load_parameters())
+        check_setting_mm(self.bc_mm, self.ba_mm, self.device_parameters())
         if self.support_profile is not None and self.support_mode is not SupportMode.IDEAL:
             raise SettingError(
                 "--support-profile sets T(θ) of the ideal mode; use --support-mode ideal with it."
@@ -122,6 +125,14 @@ class TrialSettings:
             raise SettingError(
                 f"The window {self.window_s[0]}–{self.window_s[1]} s is empty; give START < END."
             )
+
+    def device_parameters(self) -> SkelexParameters:
+        """The device's parameters, from `calibration` when given.
+
+        Raises:
+            ModelError: the calibration file is missing or malformed.
+        """
+        return load_parameters(calibration=self.calibration)
 
 
 @dataclass(frozen=True)
@@ -183,7 +194,9 @@ def support_torque(settings: TrialSettings) -> Gauss5:
     """
     if settings.support_profile is not None:
         return read_gauss5(settings.support_profile)
-    return setting_gauss5(DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), load_parameters())
+    return setting_gauss5(
+        DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), settings.device_parameters()
+    )
 
 
 def free_condition(human: HumanModel, kinematics: TrialKinematics, settings: TrialSettings):
@@ -291,6 +304,7 @@ def device_loads(
     composed = build_composed(
         DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm),
         options,
+        params=settings.device_parameters(),
         human_spec=_human_spec(human.options).copy(),
     )
     trajectory = solve_frames(composed, kinematics.qpos, progress=progress)

@@ -135,7 +135,10 @@ def _read_toml(path: Path) -> dict:
 
 
 def load_parameters(
-    path: Path | str = DEFAULT_PARAMS_PATH, *, calibrated: dict | None = None
+    path: Path | str = DEFAULT_PARAMS_PATH,
+    *,
+    calibrated: dict | None = None,
+    calibration: Path | str | None = None,
 ) -> SkelexParameters:
     """Read the device parameters.
 
@@ -144,19 +147,24 @@ def load_parameters(
             the same folder unless given.
         calibrated: calibrated values by key (CALIBRATED_KEYS, and optionally
             INCLINED_AXIS_KEYS), overriding the file.
+        calibration: a file in calibrated.toml's format (e.g. calibrated_inclined.toml,
+            `exosim calibrate --inclined --write`) to read them from instead.
 
     Raises:
         ModelError: a file is missing or malformed, or a value is missing or invalid.
     """
     path = Path(path)
     raw = _read_toml(path)
+    where = f"calibrated values for {path.parent}"
     if calibrated is None:
-        calibrated = _read_toml(_calibrated_path(path)).get("calibrated", {})
+        source = _calibrated_path(path) if calibration is None else Path(calibration)
+        calibrated = _read_toml(source).get("calibrated", {})
+        where = f"the calibrated values in {source}"
     unknown = set(calibrated) - set(CALIBRATED_KEYS) - set(INCLINED_AXIS_KEYS)
     missing = set(CALIBRATED_KEYS) - set(calibrated)
     if unknown or missing:
         raise ModelError(
-            f"calibrated values for {path.parent} must be exactly {', '.join(CALIBRATED_KEYS)}, "
+            f"{where} must be exactly {', '.join(CALIBRATED_KEYS)}, "
             f"optionally with {', '.join(INCLINED_AXIS_KEYS)}; "
             f"missing {sorted(missing) or 'none'}, unknown {sorted(unknown) or 'none'}. "
             f"Run `exosim calibrate` to write them."
@@ -194,3 +202,8 @@ def load_parameters(
         )
     except KeyError as exc:
         raise ModelError(f"parameter file {path} lacks the value {exc.args[0]!r}.") from None
+    except (TypeError, ValueError) as exc:
+        raise ModelError(
+            f"{where} are not all numbers of the right shape ({exc}); write them with "
+            f"`exosim calibrate --write`."
+        ) from None

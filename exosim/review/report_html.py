@@ -154,6 +154,8 @@ def _setting_paragraph(summary: Mapping, result: ComparisonResult) -> str:
     ]
     if result.settings.support_profile is not None:
         parts.append(f"support profile {result.settings.support_profile}")
+    if result.settings.calibration is not None:
+        parts.append(f"device calibration {result.settings.calibration}")
     start, end = summary["window_s"]
     return (
         f"<p>{text('; '.join(parts))}.<br>{summary['frames']} frames, {start:.2f}–{end:.2f} s. "
