@@ -28,12 +28,10 @@ Support modes:
 from __future__ import annotations
 
 import enum
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from exosim.comparison.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
@@ -52,13 +50,13 @@ from exosim.exo.profile import Gauss5, read_gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
-from exosim.model import HumanModel, HumanOptions
-from exosim.model.compose import ComposeOptions, build_composed
+from exosim.model import HumanModel
+from exosim.model.compose import ComposeOptions
+from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
 from exosim.model.device_frames import DeviceFrames, device_frames
 from exosim.model.frame_equilibrium import FrameStatus, Trajectory, solve_frames
-from exosim.model.human import build_human_spec
 from exosim.model.myoarm import side_name
 
 __all__ = [
@@ -288,11 +286,7 @@ def device_loads(
         device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
         human=human.options,
     )
-    composed = build_composed(
-        DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm),
-        options,
-        human_spec=_human_spec(human.options).copy(),
-    )
+    composed = load_composed(DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), options)
     trajectory = solve_frames(composed, kinematics.qpos, progress=progress)
     cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
     cuffs = trajectory.cuff_wrench  # (n, 2, 6)
@@ -314,12 +308,6 @@ def device_loads(
     )
     wrenches = (*cuff_wrenches, belt_wrench)
     return wrenches, trajectory, device_frames(composed, kinematics.qpos, trajectory)
-
-
-@functools.lru_cache(maxsize=4)
-def _human_spec(options: HumanOptions) -> mujoco.MjSpec:
-    """The human's uncompiled spec, built once per process and options (about 5 s)."""
-    return build_human_spec(options)[0]
 
 
 def _failed(condition: ConditionResult) -> np.ndarray:

@@ -196,7 +196,8 @@ class ComposedModel:
 
     Attributes:
         model: the compiled composed model.
-        spec: the spec it was compiled from.
+        spec: the spec it was compiled from; None from the model cache
+            (`exosim.model.composed_cache.load_composed`).
         setting: B_c and B_a.
         options: how the device was put on.
         params: device parameters.
@@ -212,7 +213,7 @@ class ComposedModel:
     """
 
     model: mujoco.MjModel
-    spec: mujoco.MjSpec
+    spec: mujoco.MjSpec | None
     setting: DeviceSetting
     options: ComposeOptions
     params: SkelexParameters

@@ -1,0 +1,138 @@
+"""A disk cache of composed models (the human wearing the device), keyed by what shapes them.
+
+Building a composed model takes seconds: the human's spec (myo-sim's composition and
+exosim's edits delete some thousand elements, and each `MjSpec.delete` costs several
+milliseconds on a spec this size), the device's placement and two compilations. What
+comes out depends only on what the key hashes: the human model's key
+(`exosim.model.cache.cache_key`: its options, data files, the source of `exosim.model`
+and the versions of exosim, myo-sim and MuJoCo), the setting, the compose options, the
+device parameters' values, the source of `exosim.exo` and numpy's version.
+
+An entry is one file, ``composed-KEY.bin``: the SHA-256 of the rest, the length of the
+layout, the layout (every `ComposedModel` field but the model and its spec, with the
+key, pickled), then the compiled model as MuJoCo's binary model file (.mjb). It is
+written to a temporary name and renamed into place (`exosim.files.atomic_path`). An
+entry whose digest or key does not match, or that does not load, is rebuilt and
+replaced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import pickle
+from importlib.metadata import version
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+import exosim.exo
+from exosim.exo.params import SkelexParameters, load_parameters
+from exosim.exo.skelex import DeviceSetting
+from exosim.files import atomic_path
+from exosim.model.cache import cache_dir, cache_key
+from exosim.model.compose import ComposedModel, ComposeOptions, build_composed
+
+__all__ = ["composed_key", "load_composed"]
+
+_DIGEST_BYTES = 32  # SHA-256
+_LENGTH_BYTES = 8  # the layout's length, little-endian
+_UNCACHED_FIELDS = ("model", "spec")
+_MJB_NAME = "composed.mjb"  # the model's name in the in-memory file system it loads from
+
+_memory: dict[str, ComposedModel] = {}
+
+
+def composed_key(setting: DeviceSetting, options: ComposeOptions, params: SkelexParameters) -> str:
+    """Hex digest identifying the composed model these inputs build."""
+    exo_sources = sorted(Path(exosim.exo.__file__).parent.glob("*.py"))
+    payload = {
+        "human": cache_key(options.human),
+        "setting": dataclasses.asdict(setting),
+        "options": dataclasses.asdict(options),
+        "params": dataclasses.asdict(params),
+        "exo": [hashlib.sha256(path.read_bytes()).hexdigest() for path in exo_sources],
+        "numpy": version("numpy"),
+    }
+    text = json.dumps(payload, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def load_composed(
+    setting: DeviceSetting,
+    options: ComposeOptions | None = None,
+    *,
+    params: SkelexParameters | None = None,
+) -> ComposedModel:
+    """The human wearing the device, from memory, the disk cache, or a fresh build.
+
+    As `exosim.model.compose.build_composed`, whose errors it raises, but the result's
+    spec is None (`export_composed` builds the spec when it is wanted).
+    """
+    options = options or ComposeOptions()
+    params = params if params is not None else load_parameters()
+    key = composed_key(setting, options, params)
+    if key in _memory:
+        return _memory[key]
+    path = cache_dir() / f"composed-{key}.bin"
+    composed = _read_entry(path, key)
+    if composed is None:
+        built = build_composed(setting, options, params=params)
+        composed = dataclasses.replace(built, spec=None)
+        _write_entry(path, key, composed)
+    _memory[key] = composed
+    return composed
+
+
+def _write_entry(path: Path, key: str, composed: ComposedModel) -> None:
+    layout = {
+        field.name: getattr(composed, field.name)
+        for field in dataclasses.fields(composed)
+        if field.name not in _UNCACHED_FIELDS
+    }
+    header = pickle.dumps((key, layout), protocol=pickle.HIGHEST_PROTOCOL)
+    mjb = np.empty(mujoco.mj_sizeModel(composed.model), dtype=np.uint8)
+    mujoco.mj_saveModel(composed.model, None, mjb)
+    digest = hashlib.sha256()
+    for part in (len(header).to_bytes(_LENGTH_BYTES, "little"), header, mjb):
+        digest.update(part)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        stream.write(digest.digest())
+        stream.write(len(header).to_bytes(_LENGTH_BYTES, "little"))
+        stream.write(header)
+        stream.write(mjb)
+
+
+def _read_entry(path: Path, key: str) -> ComposedModel | None:
+    """The entry at `path` if it is whole and for `key`, else None (then rebuilt).
+
+    MuJoCo's warnings about a damaged model are dropped: it is rebuilt anyway.
+    """
+    try:
+        data = memoryview(path.read_bytes())
+    except FileNotFoundError:
+        return None
+    body = data[_DIGEST_BYTES:]
+    if (
+        len(data) < _DIGEST_BYTES + _LENGTH_BYTES
+        or hashlib.sha256(body).digest() != data[:_DIGEST_BYTES]
+    ):
+        return None
+    end = _LENGTH_BYTES + int.from_bytes(body[:_LENGTH_BYTES], "little")
+    try:
+        stored_key, layout = pickle.loads(body[_LENGTH_BYTES:end])
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
+        return None
+    if stored_key != key:
+        return None
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        model = mujoco.MjModel.from_binary_path(_MJB_NAME, {_MJB_NAME: bytes(body[end:])})
+    except ValueError:
+        return None
+    finally:
+        mujoco.set_mju_user_warning(None)
+    return ComposedModel(model=model, spec=None, **layout)

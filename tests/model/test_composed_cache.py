@@ -1,0 +1,187 @@
+"""The composed-model cache: a cached model is the fresh build's, a damaged entry is rebuilt."""
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import exosim.exo
+from exosim.comparison.pipeline import SupportMode as TrialMode
+from exosim.comparison.pipeline import TrialSettings, compare
+from exosim.exo.params import load_parameters
+from exosim.exo.skelex import DeviceSetting
+from exosim.mocap import JointAngles, read_mot
+from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.model import HumanOptions, Subject
+from exosim.model import composed_cache as cache_module
+from exosim.model.compose import BeltStiffness, ComposeOptions
+from exosim.model.composed_cache import composed_key, load_composed
+from exosim.model.device import DeviceOptions, SupportMode
+
+SETTING = DeviceSetting.from_mm(35.0, 160.0)  # TrialSettings' default
+OPTIONS = ComposeOptions(device=DeviceOptions(support_mode=SupportMode.PROFILE))
+TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
+
+
+@pytest.fixture(scope="module")
+def entry(tmp_path_factory):
+    """(fresh build, the same loaded from the disk cache, the entry's path)."""
+    folder = tmp_path_factory.mktemp("composed_cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EXOSIM_CACHE_DIR", str(folder))
+        mp.setattr(cache_module, "_memory", {})
+        fresh = load_composed(SETTING, OPTIONS)  # nothing cached: builds and writes
+        cache_module._memory.clear()
+        cached = load_composed(SETTING, OPTIONS)
+    key = composed_key(SETTING, OPTIONS, load_parameters())
+    return fresh, cached, folder / "models" / f"composed-{key}.bin"
+
+
+def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    return {
+        name: getattr(model, name)
+        for name in dir(model)
+        if not name.startswith("_") and isinstance(getattr(model, name), np.ndarray)
+    }
+
+
+def test_the_cached_model_is_the_fresh_build_array_for_array(entry):
+    fresh, cached, _ = entry
+    assert cached is not fresh
+    arrays = _model_arrays(fresh.model)
+    expected = {"body_pos", "jnt_axis", "wrap_type", "wrap_objid", "wrap_prm", "tendon_adr"}
+    assert expected | {"actuator_gainprm", "actuator_biasprm", "eq_data"} <= set(arrays)
+    assert set(_model_arrays(cached.model)) == set(arrays)
+    for name, value in arrays.items():
+        np.testing.assert_array_equal(getattr(cached.model, name), value, err_msg=name)
+    sizes = ("nq", "nv", "nu", "nbody", "njnt", "ntendon", "nwrap", "neq", "nmesh")
+    assert [getattr(cached.model, n) for n in sizes] == [getattr(fresh.model, n) for n in sizes]
+    assert cached.model.nq > cached.human_nq > 0
+
+
+def test_the_cached_layout_is_the_fresh_builds(entry):
+    fresh, cached, _ = entry
+    assert fresh.spec is None and cached.spec is None
+    for field in dataclasses.fields(fresh):
+        if field.name in ("model", "spec"):
+            continue
+        ours, theirs = getattr(cached, field.name), getattr(fresh, field.name)
+        if isinstance(theirs, np.ndarray):
+            np.testing.assert_array_equal(ours, theirs)
+        elif dataclasses.is_dataclass(theirs):
+            for inner in dataclasses.fields(theirs):
+                np.testing.assert_array_equal(
+                    getattr(ours, inner.name), getattr(theirs, inner.name), err_msg=inner.name
+                )
+        else:
+            assert ours == theirs, field.name
+
+
+def test_a_trial_gives_identical_results_on_the_cached_model(entry, human, monkeypatch):
+    fresh, cached, _ = entry
+    truth = read_mot(TRUTH)
+    frames = (truth.times_s >= 8.0) & (truth.times_s < 8.2)
+    angles = JointAngles(truth.names, truth.times_s[frames], truth.values[frames])
+    kinematics = kinematics_from_angles(human, angles)
+    settings = TrialSettings(support_mode=TrialMode.PROFILE)
+    key = composed_key(SETTING, dataclasses.replace(OPTIONS, human=human.options), fresh.params)
+    monkeypatch.setattr(cache_module, "build_composed", _no_build)
+    results = []
+    for composed in (fresh, cached):
+        monkeypatch.setattr(cache_module, "_memory", {key: composed})
+        results.append(compare(human, kinematics, "held", settings))
+    built, loaded = results
+    assert not built.device_flagged.any()
+    for name in ("activations", "gh_N", "exo_torque_Nm"):
+        np.testing.assert_array_equal(getattr(loaded.exo, name), getattr(built.exo, name))
+
+
+def _no_build(*args, **kwargs):
+    raise AssertionError("the composed model was built, not taken from the cache")
+
+
+def _flip_model_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[-1000] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:-1000])
+
+
+def _empty(path: Path) -> None:
+    path.write_bytes(b"")
+
+
+def _header_only(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:20])
+
+
+@pytest.mark.parametrize("damage", [_flip_model_byte, _truncate, _empty, _header_only])
+def test_a_damaged_entry_is_rebuilt_and_replaced(entry, tmp_path, monkeypatch, damage):
+    fresh, _, original = entry
+    path = tmp_path / "models" / original.name
+    path.parent.mkdir()
+    shutil.copyfile(original, path)
+    damage(path)
+    builds = []
+
+    def build(setting, options, *, params):
+        builds.append(setting)
+        return dataclasses.replace(fresh, spec=mujoco.MjSpec())
+
+    monkeypatch.setenv("EXOSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cache_module, "_memory", {})
+    monkeypatch.setattr(cache_module, "build_composed", build)
+    assert load_composed(SETTING, OPTIONS).model is fresh.model
+    assert builds == [SETTING]
+    assert path.read_bytes() == original.read_bytes()  # replaced by a whole entry
+    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary left
+
+
+def test_an_entry_for_another_key_is_not_used(entry, tmp_path, monkeypatch):
+    _, _, original = entry
+    other = composed_key(DeviceSetting.from_mm(50.0, 160.0), OPTIONS, load_parameters())
+    path = tmp_path / "models" / f"composed-{other}.bin"
+    path.parent.mkdir()
+    shutil.copyfile(original, path)
+    assert cache_module._read_entry(path, other) is None
+    assert cache_module._read_entry(original, original.stem.removeprefix("composed-")) is not None
+
+
+def test_the_key_follows_every_input(tmp_path, monkeypatch):
+    params = load_parameters()
+    base = composed_key(SETTING, OPTIONS, params)
+    assert (
+        composed_key(
+            DeviceSetting.from_mm(35.0, 160.0),
+            ComposeOptions(device=DeviceOptions(support_mode="profile")),
+            load_parameters(),
+        )
+        == base
+    )
+    variants = [
+        (DeviceSetting.from_mm(35.0, 170.0), OPTIONS, params),
+        (SETTING, dataclasses.replace(OPTIONS, device=DeviceOptions()), params),
+        (SETTING, dataclasses.replace(OPTIONS, belt=BeltStiffness(yaw_Nm_per_rad=5.0)), params),
+        (SETTING, dataclasses.replace(OPTIONS, frame_lateral_m=0.09), params),
+        (
+            SETTING,
+            dataclasses.replace(OPTIONS, human=HumanOptions(subject=Subject(height_m=1.8))),
+            params,
+        ),
+        (SETTING, OPTIONS, dataclasses.replace(params, EI_Nm2=params.EI_Nm2 * (1 + 1e-12))),
+    ]
+    keys = {composed_key(*variant) for variant in variants}
+    assert base not in keys and len(keys) == len(variants)
+    exo = tmp_path / "exo"
+    shutil.copytree(Path(exosim.exo.__file__).parent, exo)
+    monkeypatch.setattr(exosim.exo, "__file__", str(exo / "__init__.py"))
+    assert composed_key(SETTING, OPTIONS, params) == base
+    with open(exo / "profile.py", "a") as source:
+        source.write("\n# changed\n")
+    assert composed_key(SETTING, OPTIONS, params) != base
