@@ -9,15 +9,21 @@ dynamics, and both arms' problems and reactions assembled over runs of frames) a
 the frame-by-frame assembly it replaces; static optimisation (poly3, with and without
 the stability constraint, both arms); the worn device's equilibrium (profile and
 mechanism modes, the last frame's stiffness reused, and Newton's method with finite
-differences at every step); and the whole comparison (IK once, Free and Exo) in the
-ideal and the worn (profile) mode, their ratio, and the rate per condition-frame
-against OpenSim 4.6's StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine).
+differences at every step), with the composed model's cost: built with nothing cached
+(the human's spec included), from the disk cache, from memory; and the whole comparison
+(IK once, Free and Exo) in the ideal and the worn (profile) mode, their ratio, and the
+rate per condition-frame against OpenSim 4.6's StaticOptimization on MoBL-ARMS (4.35
+frames/s on this machine). The worn mode runs twice: as the first trial of a fresh
+process (the composed model in the disk cache, no model in memory) and warm. The
+composed models go to a temporary cache folder, so that the first build is cold.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py)
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,12 +35,14 @@ from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
+from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
-from exosim.model import load_human
-from exosim.model.compose import ComposeOptions, build_composed
-from exosim.model.device import DeviceOptions
+from exosim.model import composed_cache, load_human
+from exosim.model.compose import ComposeOptions
+from exosim.model.composed_cache import load_composed
+from exosim.model.device import DeviceOptions, fitted_frame
 from exosim.model.device import SupportMode as DeviceMode
 from exosim.model.frame_equilibrium import solve_frames
 
@@ -62,11 +70,24 @@ def floor_us(model: mujoco.MjModel, qpos, qvel, qacc, repeats: int = 3) -> float
     return best / qpos.shape[0] * 1e6
 
 
+def forget_composed() -> None:
+    """Drop what a fresh process would not hold: composed models, fitted chains and T(θ)."""
+    composed_cache._memory.clear()
+    fitted_frame.cache_clear()
+    setting_gauss5.cache_clear()
+
+
 def main() -> None:
     human = load_human()
+    with tempfile.TemporaryDirectory(prefix="bench_trial_") as folder:
+        measure(human, folder)
+
+
+def measure(human, cache_folder: str) -> None:
     trial = read_trial(TRIAL)
     n = trial.n_frames
     kinematics, ik_s = timed(kinematics_from_markers, human, trial)
+    os.environ["EXOSIM_CACHE_DIR"] = cache_folder  # from here on, for the composed models
     model = dynamics_model(human)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc)
     F = floor_us(model, *motion)
@@ -107,26 +128,35 @@ def main() -> None:
         label = "with" if stability else "without"
         row(f"static optimisation, both arms, {label} stability", time.perf_counter() - start)
     poses = kinematics.qpos[:DEVICE_FRAMES]
+    setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
     for mode in (DeviceMode.PROFILE, DeviceMode.MECHANISM):
         options = ComposeOptions(human=human.options, device=DeviceOptions(support_mode=mode))
-        composed, build_s = timed(build_composed, DeviceSetting.from_mm(35.0, 160.0), options)
+        composed, build_s = timed(load_composed, setting, options)  # nothing cached yet
+        forget_composed()
+        _, disk_s = timed(load_composed, setting, options)
+        _, memory_s = timed(load_composed, setting, options)
         _, secant_s = timed(solve_frames, composed, poses)
         _, newton_s = timed(solve_frames, composed, poses, reuse_stiffness=False)
-        print(f"worn device, {mode.value}: build {build_s:.1f} s")
+        print(
+            f"worn device, {mode.value}: build {build_s:.1f} s, from the disk cache "
+            f"{disk_s:.2f} s, from memory {memory_s * 1e3:.1f} ms"
+        )
         row(f"  equilibrium, {mode.value}, stiffness reused", secant_s, DEVICE_FRAMES)
         row(f"  equilibrium, {mode.value}, Newton (reference)", newton_s, DEVICE_FRAMES)
-    runs = [  # "warm": the process has built the human's spec (once, about 6 s) already
+    runs = [  # "fresh": a new process's first trial; "warm": the model in memory
         ("ideal", SupportMode.IDEAL),
-        ("profile", SupportMode.PROFILE),
+        ("profile, fresh", SupportMode.PROFILE),
         ("profile, warm", SupportMode.PROFILE),
     ]
     whole = {}
     for label, mode in runs:
+        if label == "profile, fresh":
+            forget_composed()
         settings = TrialSettings(support_mode=mode)
         _, whole[label] = timed(compare, human, kinematics, "bench", settings)
         row(f"Free + Exo after IK, {label}", whole[label])
         print(f"whole comparison with IK, {label:13s} {whole[label] + ik_s:8.2f} s")
-    for label in ("profile", "profile, warm"):
+    for label in ("profile, fresh", "profile, warm"):
         print(f"{label} / ideal, Free + Exo after IK: {whole[label] / whole['ideal']:6.2f}")
     per_condition_s = (ik_s + whole["ideal"]) / (2 * n)  # IK shared by both
     print(
