@@ -6,6 +6,10 @@ the model (every module of `exosim.model`) and the versions of exosim, myo-sim a
 MuJoCo. A cached model is MuJoCo's binary model file (.mjb), written to a
 temporary name and renamed into place. The directory is ``$EXOSIM_CACHE_DIR``, or
 ``~/.cache/exosim``.
+
+The uncompiled spec of the model this process built last is kept in memory too: the
+device's composition (`exosim.model.composed_cache`) starts from it, so that a new
+subject's human is built once, not once for each.
 """
 
 import dataclasses
@@ -24,6 +28,7 @@ from exosim.model.myoarm import quiet_mujoco
 from exosim.model.segments import ANTHROPOMETRY_PATH
 
 _memory: dict[str, HumanModel] = {}
+_last_spec: dict[str, mujoco.MjSpec] = {}  # at most one: a spec holds its meshes (~75 MB)
 
 
 def cache_dir() -> Path:
@@ -60,7 +65,7 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
     path = cache_dir() / f"human-{key}.mjb"
     model = _read_cached(path)
     if model is None:
-        spec, _ = build_human_spec(options)
+        spec = _build_spec(key, options)
         with quiet_mujoco():
             model = spec.compile()
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -70,6 +75,23 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
     human = human_from_model(model, options)
     _memory[key] = human
     return human
+
+
+def human_spec(options: HumanOptions) -> mujoco.MjSpec:
+    """A copy of the human's uncompiled spec for `options`: of the one this process built
+    last if it is for `options`, else of a new build (about 6 s)."""
+    key = cache_key(options)
+    spec = _last_spec.get(key)
+    if spec is None:
+        spec = _build_spec(key, options)
+    return spec.copy()
+
+
+def _build_spec(key: str, options: HumanOptions) -> mujoco.MjSpec:
+    spec, _ = build_human_spec(options)
+    _last_spec.clear()
+    _last_spec[key] = spec
+    return spec
 
 
 def _read_cached(path: Path) -> mujoco.MjModel | None:

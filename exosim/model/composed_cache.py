@@ -32,7 +32,7 @@ import exosim.exo
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.skelex import DeviceSetting
 from exosim.files import atomic_path
-from exosim.model.cache import cache_dir, cache_key
+from exosim.model.cache import cache_dir, cache_key, human_spec
 from exosim.model.compose import ComposedModel, ComposeOptions, build_composed
 
 __all__ = ["composed_key", "load_composed"]
@@ -79,11 +79,17 @@ def load_composed(
     path = cache_dir() / f"composed-{key}.bin"
     composed = _read_entry(path, key)
     if composed is None:
-        built = build_composed(setting, options, params=params)
-        composed = dataclasses.replace(built, spec=None)
+        composed = dataclasses.replace(_build(setting, options, params), spec=None)
         _write_entry(path, key, composed)
     _memory[key] = composed
     return composed
+
+
+def _build(
+    setting: DeviceSetting, options: ComposeOptions, params: SkelexParameters
+) -> ComposedModel:
+    spec = human_spec(options.human)
+    return build_composed(setting, options, params=params, human_spec=spec)
 
 
 def _write_entry(path: Path, key: str, composed: ComposedModel) -> None:

@@ -16,8 +16,9 @@ from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.model import HumanOptions, Subject
+from exosim.model import cache as human_cache
 from exosim.model import composed_cache as cache_module
-from exosim.model.compose import BeltStiffness, ComposeOptions
+from exosim.model.compose import BeltStiffness, ComposeOptions, build_composed
 from exosim.model.composed_cache import composed_key, load_composed
 from exosim.model.device import DeviceOptions, SupportMode
 
@@ -28,14 +29,19 @@ TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth
 
 @pytest.fixture(scope="module")
 def entry(tmp_path_factory):
-    """(fresh build, the same loaded from the disk cache, the entry's path)."""
+    """(a fresh build_composed, the model loaded from the disk cache, the entry's path).
+
+    The entry is written by load_composed, which starts from the human spec kept by
+    the process; the fresh build makes its own.
+    """
     folder = tmp_path_factory.mktemp("composed_cache")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("EXOSIM_CACHE_DIR", str(folder))
         mp.setattr(cache_module, "_memory", {})
-        fresh = load_composed(SETTING, OPTIONS)  # nothing cached: builds and writes
+        load_composed(SETTING, OPTIONS)  # nothing cached: builds and writes
         cache_module._memory.clear()
         cached = load_composed(SETTING, OPTIONS)
+    fresh = dataclasses.replace(build_composed(SETTING, OPTIONS), spec=None)
     key = composed_key(SETTING, OPTIONS, load_parameters())
     return fresh, cached, folder / "models" / f"composed-{key}.bin"
 
@@ -50,7 +56,6 @@ def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
 
 def test_the_cached_model_is_the_fresh_build_array_for_array(entry):
     fresh, cached, _ = entry
-    assert cached is not fresh
     arrays = _model_arrays(fresh.model)
     expected = {"body_pos", "jnt_axis", "wrap_type", "wrap_objid", "wrap_prm", "tendon_adr"}
     assert expected | {"actuator_gainprm", "actuator_biasprm", "eq_data"} <= set(arrays)
@@ -64,7 +69,7 @@ def test_the_cached_model_is_the_fresh_build_array_for_array(entry):
 
 def test_the_cached_layout_is_the_fresh_builds(entry):
     fresh, cached, _ = entry
-    assert fresh.spec is None and cached.spec is None
+    assert cached.spec is None
     for field in dataclasses.fields(fresh):
         if field.name in ("model", "spec"):
             continue
@@ -88,7 +93,7 @@ def test_a_trial_gives_identical_results_on_the_cached_model(entry, human, monke
     kinematics = kinematics_from_angles(human, angles)
     settings = TrialSettings(support_mode=TrialMode.PROFILE)
     key = composed_key(SETTING, dataclasses.replace(OPTIONS, human=human.options), fresh.params)
-    monkeypatch.setattr(cache_module, "build_composed", _no_build)
+    monkeypatch.setattr(cache_module, "_build", _no_build)
     results = []
     for composed in (fresh, cached):
         monkeypatch.setattr(cache_module, "_memory", {key: composed})
@@ -130,16 +135,17 @@ def test_a_damaged_entry_is_rebuilt_and_replaced(entry, tmp_path, monkeypatch, d
     damage(path)
     builds = []
 
-    def build(setting, options, *, params):
+    def build(setting, options, params):
         builds.append(setting)
         return dataclasses.replace(fresh, spec=mujoco.MjSpec())
 
     monkeypatch.setenv("EXOSIM_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(cache_module, "_memory", {})
-    monkeypatch.setattr(cache_module, "build_composed", build)
+    monkeypatch.setattr(cache_module, "_build", build)
     assert load_composed(SETTING, OPTIONS).model is fresh.model
     assert builds == [SETTING]
-    assert path.read_bytes() == original.read_bytes()  # replaced by a whole entry
+    key = original.stem.removeprefix("composed-")
+    assert cache_module._read_entry(path, key) is not None  # replaced by a whole entry
     assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary left
 
 
@@ -185,3 +191,25 @@ def test_the_key_follows_every_input(tmp_path, monkeypatch):
     with open(exo / "profile.py", "a") as source:
         source.write("\n# changed\n")
     assert composed_key(SETTING, OPTIONS, params) != base
+
+
+def test_the_human_spec_is_built_once_and_handed_out_as_copies(monkeypatch):
+    builds = []
+
+    def build(options):
+        builds.append(options)
+        spec = mujoco.MjSpec()
+        spec.worldbody.add_body(name="pelvis_of_" + str(options.subject.height_m))
+        return spec, None
+
+    monkeypatch.setattr(human_cache, "build_human_spec", build)
+    monkeypatch.setattr(human_cache, "_last_spec", {})
+    first = human_cache.human_spec(HumanOptions())
+    first.worldbody.add_body(name="device")  # composing changes the copy only
+    second = human_cache.human_spec(HumanOptions())
+    assert builds == [HumanOptions()]
+    assert [b.name for b in second.bodies] == ["world", "pelvis_of_1.75"]
+    tall = HumanOptions(subject=Subject(height_m=1.9))
+    human_cache.human_spec(tall)
+    human_cache.human_spec(HumanOptions())
+    assert builds == [HumanOptions(), tall, HumanOptions()]  # only the last one is kept
