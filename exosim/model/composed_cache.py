@@ -1,12 +1,13 @@
 """A disk cache of composed models (the human wearing the device), keyed by what shapes them.
 
 Building a composed model takes seconds: the human's spec (myo-sim's composition and
-exosim's edits delete some thousand elements, and each `MjSpec.delete` costs several
-milliseconds on a spec this size), the device's placement and two compilations. What
+exosim's edits make 785 calls of `MjSpec.delete`, each several milliseconds on a spec
+this size), the device's placement and two compilations. What
 comes out depends only on what the key hashes: the human model's key
 (`exosim.model.cache.cache_key`: its options, data files, the source of `exosim.model`
 and the versions of exosim, myo-sim and MuJoCo), the setting, the compose options, the
-device parameters' values, the source of `exosim.exo` and numpy's version.
+device parameters' values, the source of `exosim.exo` and numpy's version. The two
+models used last stay in memory as well.
 
 An entry is one file, ``composed-KEY.bin``: the SHA-256 of the rest, the length of the
 layout, the layout (every `ComposedModel` field but the model and its spec, with the
@@ -42,7 +43,8 @@ _LENGTH_BYTES = 8  # the layout's length, little-endian
 _UNCACHED_FIELDS = ("model", "spec")
 _MJB_NAME = "composed.mjb"  # the model's name in the in-memory file system it loads from
 
-_memory: dict[str, ComposedModel] = {}
+_MEMORY_ENTRIES = 2  # a model holds its meshes (about 76 MB); a batch worker meets many
+_memory: dict[str, ComposedModel] = {}  # the last used last
 
 
 def composed_key(setting: DeviceSetting, options: ComposeOptions, params: SkelexParameters) -> str:
@@ -74,14 +76,16 @@ def load_composed(
     options = options or ComposeOptions()
     params = params if params is not None else load_parameters()
     key = composed_key(setting, options, params)
-    if key in _memory:
-        return _memory[key]
-    path = cache_dir() / f"composed-{key}.bin"
-    composed = _read_entry(path, key)
+    composed = _memory.pop(key, None)
     if composed is None:
-        composed = dataclasses.replace(_build(setting, options, params), spec=None)
-        _write_entry(path, key, composed)
+        path = cache_dir() / f"composed-{key}.bin"
+        composed = _read_entry(path, key)
+        if composed is None:
+            composed = dataclasses.replace(_build(setting, options, params), spec=None)
+            _write_entry(path, key, composed)
     _memory[key] = composed
+    while len(_memory) > _MEMORY_ENTRIES:
+        del _memory[next(iter(_memory))]
     return composed
 
 
@@ -101,14 +105,13 @@ def _write_entry(path: Path, key: str, composed: ComposedModel) -> None:
     header = pickle.dumps((key, layout), protocol=pickle.HIGHEST_PROTOCOL)
     mjb = np.empty(mujoco.mj_sizeModel(composed.model), dtype=np.uint8)
     mujoco.mj_saveModel(composed.model, None, mjb)
-    digest = hashlib.sha256()
-    for part in (len(header).to_bytes(_LENGTH_BYTES, "little"), header, mjb):
-        digest.update(part)
+    prefix = len(header).to_bytes(_LENGTH_BYTES, "little") + header
+    digest = hashlib.sha256(prefix)
+    digest.update(mjb)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as temporary, open(temporary, "wb") as stream:
         stream.write(digest.digest())
-        stream.write(len(header).to_bytes(_LENGTH_BYTES, "little"))
-        stream.write(header)
+        stream.write(prefix)
         stream.write(mjb)
 
 

@@ -213,3 +213,23 @@ def test_the_human_spec_is_built_once_and_handed_out_as_copies(monkeypatch):
     human_cache.human_spec(tall)
     human_cache.human_spec(HumanOptions())
     assert builds == [HumanOptions(), tall, HumanOptions()]  # only the last one is kept
+
+
+def test_memory_keeps_the_two_models_used_last(entry, tmp_path, monkeypatch):
+    fresh, _, _ = entry
+    builds = []
+
+    def build(setting, options, params):
+        builds.append(setting.ba_m)
+        return fresh
+
+    monkeypatch.setenv("EXOSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cache_module, "_memory", {})
+    monkeypatch.setattr(cache_module, "_build", build)
+    monkeypatch.setattr(cache_module, "_read_entry", lambda path, key: None)
+    monkeypatch.setattr(cache_module, "_write_entry", lambda path, key, composed: None)
+    a, b, c = (DeviceSetting.from_mm(35.0, ba) for ba in (160.0, 170.0, 180.0))
+    for setting in (a, b, a, c, a, b):
+        load_composed(setting, OPTIONS)
+    assert builds == [0.16, 0.17, 0.18, 0.17]  # b was the least recently used when c came
+    assert len(cache_module._memory) == 2
