@@ -7,15 +7,17 @@ inverse kinematics; inverse dynamics frame by frame (the reference); the batched
 pass (`exosim.dynamics.frame_batch`: one MuJoCo pass per frame giving the inverse
 dynamics, and both arms' problems and reactions assembled over runs of frames) against
 the frame-by-frame assembly it replaces; static optimisation (poly3, with and without
-the stability constraint, both arms); the worn device's equilibrium (profile and
-mechanism modes, the last frame's stiffness reused, and Newton's method with finite
-differences at every step), with the composed model's cost: built with nothing cached
-(the human's spec included), from the disk cache, from memory; and the whole comparison
-(IK once, Free and Exo) in the ideal and the worn (profile) mode, their ratio, and the
-rate per condition-frame against OpenSim 4.6's StaticOptimization on MoBL-ARMS (4.35
-frames/s on this machine). The worn mode runs twice: as the first trial of a fresh
-process (the composed model in the disk cache, no model in memory) and warm. The
-composed models go to a temporary cache folder, so that the first build is cold.
+the stability constraint, both arms), frame by frame and batched over runs of frames
+(`exosim.dynamics.recruitment_batch`, stacking the problems included); the worn
+device's equilibrium (profile and mechanism modes, the last frame's stiffness reused,
+and Newton's method with finite differences at every step), with the composed model's
+cost: built with nothing cached (the human's spec included), from the disk cache, from
+memory; and the whole comparison (IK once, Free and Exo) in the ideal and the worn
+(profile) mode, their ratio, and the rate per condition-frame against OpenSim 4.6's
+StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine). The worn mode runs
+twice: as the first trial of a fresh process (the composed model in the disk cache,
+no model in memory) and warm. The composed models go to a temporary cache folder, so
+that the first build is cold.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py)
 """
@@ -35,6 +37,7 @@ from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
+from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import read_trial
@@ -127,6 +130,17 @@ def measure(human, cache_folder: str) -> None:
                 warm[side] = (solution.dual, solution.active)
         label = "with" if stability else "without"
         row(f"static optimisation, both arms, {label} stability", time.perf_counter() - start)
+        start = time.perf_counter()
+        warm = [(None, ()), (None, ())]
+        for first in range(0, n, CHUNK_FRAMES):
+            runs = [
+                FrameRun.from_problems(
+                    [frame[side].problem for frame in problems[first : first + CHUNK_FRAMES]]
+                )
+                for side in range(2)
+            ]
+            warm = [solved.warm for solved in solve_runs(runs, settings, warm=warm)]
+        row(f"  batched, runs of {CHUNK_FRAMES} frames", time.perf_counter() - start)
     poses = kinematics.qpos[:DEVICE_FRAMES]
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
     for mode in (DeviceMode.PROFILE, DeviceMode.MECHANISM):

@@ -46,6 +46,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
+from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
 from exosim.errors import ModelError
 from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
@@ -206,8 +207,9 @@ def analyse_conditions(
 
     The frames go in runs of `chunk_frames` (`frame_batch.py`): one MuJoCo pass per
     frame serves every condition, the problems are assembled as arrays over the run,
-    and each condition's optimisation runs frame by frame, warm-started from its own
-    previous frame. Memory beyond the results is bounded by the run's length.
+    and every condition's and arm's problems of the run are optimised in one batch
+    (`recruitment_batch.py`), warm-started from the previous run's last solution of the
+    same condition and arm. Memory beyond the results is bounded by the run's length.
     `progress`, when given, is called with the number of frames of each run done.
 
     Raises:
@@ -239,6 +241,7 @@ def analyse_conditions(
         batch = evaluate_frames(
             builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)
         )
+        problems = []
         for c, load in enumerate(loads):
             needed = batch.inverse_N.copy()
             if load.ideal is not None:
@@ -247,28 +250,25 @@ def analyse_conditions(
             if load.wrenches:
                 needed -= batch.device_N[c]
                 exo_torque[c, frames] = batch.device_N[c][:, rows]
-            for i, arm in enumerate(arms):
-                problems = arm_batch(batch, arm, i, needed, c)
-                for f, frame in enumerate(frames):
-                    problem = FrameProblem(  # copies: BLAS's results depend on alignment
-                        gain=problems.gain[f].copy(),
-                        target=problems.target[f].copy(),
-                        stability=(problems.facets[f].copy(), problems.limits[f].copy()),
-                    )
-                    solution = solve_frame(
-                        problem, settings, warm_dual=warm[c][i][0], warm_active=warm[c][i][1]
-                    )
-                    if solution.status is not SolveStatus.FAILED:
-                        warm[c][i] = (solution.dual, solution.active)
-                    activations[c, frame, arm.muscles] = solution.activations
-                    reserves[c, frame, i] = solution.reserves_Nm
-                    status[c, frame, i] = solution.status
-                    residual[c, frame, i] = solution.residual_Nm
-                    relaxation[c, frame, i] = solution.relaxation_N
-                    gh[c, frame, i] = (
-                        problems.gh_base_N[f]
-                        + problems.gh_per_activation_N[f] @ solution.activations
-                    )
+            problems.append([arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms)])
+        runs = [
+            FrameRun(arm.gain, arm.target, arm.facets, arm.limits)
+            for condition in problems
+            for arm in condition
+        ]
+        solutions = solve_runs(runs, settings, warm=[w for condition in warm for w in condition])
+        for c, condition in enumerate(problems):
+            for i, (arm, arm_problems) in enumerate(zip(arms, condition, strict=True)):
+                solution = solutions[c * len(arms) + i]
+                warm[c][i] = solution.warm
+                activations[c, frames[:, None], arm.muscles] = solution.activations
+                reserves[c, frames, i] = solution.reserves_Nm
+                status[c, frames, i] = solution.status
+                residual[c, frames, i] = solution.residual_Nm
+                relaxation[c, frames, i] = solution.relaxation_N
+                gh[c, frames, i] = arm_problems.gh_base_N + np.einsum(
+                    "fcm,fm->fc", arm_problems.gh_per_activation_N, solution.activations
+                )
     return tuple(
         _result(
             model,

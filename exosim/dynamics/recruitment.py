@@ -64,7 +64,9 @@ __all__ = [
     "FrameSolution",
     "RecruitmentSettings",
     "SolveStatus",
+    "activation_slope",
     "least_relaxation",
+    "primal_activations",
     "solve_frame",
 ]
 
@@ -386,6 +388,23 @@ def _failed(problem: FrameProblem, iterations: int) -> FrameSolution:
     )
 
 
+def primal_activations(s: np.ndarray, power: float) -> np.ndarray:
+    """The activations minimising ``aᵖ − s a`` over [0, 1], muscle by muscle: the
+    Lagrangian's minimiser at ``s = Aᵀλ − Cᵀν`` (any shape)."""
+    if power == 2.0:
+        return np.clip(0.5 * s, 0.0, 1.0)
+    return np.minimum(np.sqrt(np.maximum(s, 0.0) / 3.0), 1.0)
+
+
+def activation_slope(a: np.ndarray, power: float) -> np.ndarray:
+    """da/ds of `primal_activations` at activations `a`: 0 where a bound holds."""
+    interior = (a > 0.0) & (a < 1.0)
+    if power == 2.0:
+        return np.where(interior, 0.5, 0.0)
+    # a = sqrt(s / 3): da/ds = 1 / (6 a), capped where a is near 0
+    return np.where(interior, 1.0 / (6.0 * np.maximum(a, 1e-4)), 0.0)
+
+
 class _DualNewton:
     """The dual of the poly-p problem with some stability facets held as equalities."""
 
@@ -410,9 +429,7 @@ class _DualNewton:
         return self._activations(self.rows.T @ z)
 
     def _activations(self, s: np.ndarray) -> np.ndarray:
-        if self.power == 2.0:
-            return np.clip(0.5 * s, 0.0, 1.0)
-        return np.minimum(np.sqrt(np.maximum(s, 0.0) / 3.0), 1.0)
+        return primal_activations(s, self.power)
 
     def reserve(self, dual: np.ndarray) -> np.ndarray:
         """(k,) reserve activations at the equations' multipliers."""
@@ -430,12 +447,7 @@ class _DualNewton:
 
     def curvature(self, z: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Negative Hessian of the dual at `z` (positive definite); `a` its primal."""
-        interior = (a > 0.0) & (a < 1.0)
-        if self.power == 2.0:
-            slope = np.where(interior, 0.5, 0.0)
-        else:  # a = sqrt(s / 3): da/ds = 1 / (6 a), capped where a is near 0
-            slope = np.where(interior, 1.0 / (6.0 * np.maximum(a, 1e-4)), 0.0)
-        hessian = (self.rows * slope) @ self.rows.T
+        hessian = (self.rows * activation_slope(a, self.power)) @ self.rows.T
         hessian[np.diag_indices(self.k)] += self.reserve_curvature
         hessian[np.diag_indices_from(hessian)] += 1e-12
         return hessian

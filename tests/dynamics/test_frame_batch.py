@@ -1,5 +1,5 @@
 """The batched frames (`frame_batch.py`, `analyse_conditions`) against the frame-by-frame
-reference, exactly."""
+reference: the same problems exactly, the same solutions to the solver's tolerances."""
 
 from pathlib import Path
 
@@ -15,16 +15,15 @@ from exosim.dynamics.analysis import (
     analyse_condition_frame_by_frame,
     analyse_conditions,
 )
-from exosim.dynamics.frame_batch import evaluate_frames
+from exosim.dynamics.frame_batch import arm_batch, evaluate_frames
 from exosim.dynamics.inverse import BodyWrench, dynamics_model, inverse_dynamics
 from exosim.dynamics.reaction import batch_pull_directions, path_pull_directions
-from exosim.dynamics.recruitment import RecruitmentSettings
+from exosim.dynamics.recruitment import RecruitmentSettings, SolveStatus
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import read_mot
 
 TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
 FRAMES = slice(500, 540)  # arms rising
-FIELDS = ("activations", "reserves_Nm", "residual_Nm", "gh_N", "exo_torque_Nm", "flagged")
 
 
 @pytest.fixture(scope="module")
@@ -48,9 +47,49 @@ def _wrenches(qpos: np.ndarray) -> tuple[BodyWrench, ...]:
 
 
 def _assert_same(batched, reference):
-    for name in FIELDS:
-        np.testing.assert_array_equal(getattr(batched, name), getattr(reference, name), name)
-    assert (batched.status == reference.status).all()
+    """The same problems, each solved by the dual Newton method from another start (a
+    run's frames share the previous run's solution): equal to its tolerances. Both meet
+    the equations to 1e-6 of their target (tens of N·m), which pins the activations to
+    about 1e-5 and the glenohumeral force, hundreds of N per unit activation, to 1e-2 N,
+    where the muscles carry the load; where reserves carry some, the cost is flat in the
+    small activations and the optima are compared by cost.
+    On a frame at the edge of what the dual Newton method finishes, its start decides
+    whether it converges or falls back to the interior point (CONVERGED where the
+    reference is FALLBACK, or the reverse; both solved, at the same optimum); no other
+    status may differ."""
+    solved = (SolveStatus.CONVERGED, SolveStatus.FALLBACK)
+    swapped = (
+        (batched.status != reference.status)
+        & np.isin(batched.status, solved)
+        & np.isin(reference.status, solved)
+    )
+    assert ((batched.status == reference.status) | swapped).all()
+    np.testing.assert_array_equal(batched.flagged, reference.flagged)
+    np.testing.assert_array_equal(batched.exo_torque_Nm, reference.exo_torque_Nm)
+    np.testing.assert_allclose(batched.reserves_Nm, reference.reserves_Nm, rtol=0, atol=1e-6)
+    assert batched.residual_Nm.max() <= 1e-4 and reference.residual_Nm.max() <= 1e-4
+    for side, suffix in enumerate(("_r", "_l")):
+        muscles = np.array([name.endswith(suffix) for name in batched.muscles])
+        np.testing.assert_allclose(
+            _cost(batched, side, muscles), _cost(reference, side, muscles), rtol=1e-5
+        )  # each meets its equations to 1e-6 of the target, moving its cost by λ times that
+        loaded = np.abs(reference.reserves_Nm[:, side]).max(axis=1) > 0.1
+        compared = ~swapped[:, side] & ~loaded
+        np.testing.assert_allclose(
+            batched.activations[np.ix_(compared, muscles)],
+            reference.activations[np.ix_(compared, muscles)],
+            rtol=0,
+            atol=1e-5,
+        )
+        np.testing.assert_allclose(
+            batched.gh_N[compared, side], reference.gh_N[compared, side], rtol=0, atol=1e-2
+        )
+
+
+def _cost(result, side: int, muscles: np.ndarray) -> np.ndarray:
+    """(n,) each frame's Σa³ + w Σx² on one arm (reserves of 1 N·m, w = 1000)."""
+    a = result.activations[:, muscles]
+    return (a**3).sum(axis=1) + 1e3 * (result.reserves_Nm[:, side] ** 2).sum(axis=1)
 
 
 @pytest.mark.parametrize("passive_forces", [False, True])
@@ -70,6 +109,36 @@ def test_batched_frames_equal_the_frame_by_frame_reference(human, motion, device
         human, *motion, settings=settings, loads=(load,), chunk_frames=7
     )
     _assert_same(chunked, reference)
+
+
+@pytest.mark.parametrize("passive_forces", [False, True])
+@pytest.mark.parametrize("device", ["ideal", "wrenches"])
+def test_batched_problems_equal_the_frame_by_frame_assembly(human, motion, device, passive_forces):
+    qpos, qvel, qacc, _ = motion
+    model = dynamics_model(human)
+    wrenches = _wrenches(qpos) if device == "wrenches" else ()
+    needed = inverse_dynamics(human, qpos, qvel, qacc, wrenches=wrenches, model=model)
+    builder = FrameBuilder(human, model, wrenches, passive_forces=passive_forces)
+    batch = evaluate_frames(builder, qpos, qvel, qacc, np.arange(qpos.shape[0]), (wrenches,))
+    asked = batch.inverse_N - batch.device_N[0]
+    if device == "ideal":
+        for arm in builder.arms:
+            asked[:, arm.elevation_row] -= 3.0
+            needed[:, arm.elevation_row] -= 3.0
+    np.testing.assert_array_equal(asked, needed)
+    for i, arm in enumerate(builder.arms):
+        problems = arm_batch(batch, arm, i, asked, 0)
+        for f in range(qpos.shape[0]):
+            state = (qpos[f], qvel[f], qacc[f])
+            expected = builder.arm_frames(state, needed[f], f)[i]
+            np.testing.assert_array_equal(problems.gain[f], expected.problem.gain)
+            np.testing.assert_array_equal(problems.target[f], expected.problem.target)
+            np.testing.assert_array_equal(problems.facets[f], expected.problem.stability[0])
+            np.testing.assert_array_equal(problems.limits[f], expected.problem.stability[1])
+            np.testing.assert_array_equal(problems.gh_base_N[f], expected.gh_base_N)
+            np.testing.assert_array_equal(
+                problems.gh_per_activation_N[f], expected.gh_per_activation_N
+            )
 
 
 def test_conditions_sharing_the_frames_equal_each_alone(human, motion):

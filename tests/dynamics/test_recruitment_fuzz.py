@@ -3,9 +3,10 @@
 600 poses drawn over every independent hinge's whole range (both arms, the lumbar
 joint), with random velocities, accelerations and support torques, give 1200 arm
 problems, each solved by every criterion with and without the stability constraint.
-Every frame must end CONVERGED, FALLBACK or RELAXED and hold its equations, bounds
-and facets to the solver's tolerances (a RELAXED frame its facets' limits raised by
-its relaxation); a sample, and every RELAXED frame, is solved again by Clarabel
+Every frame must end CONVERGED, FALLBACK or RELAXED, solved frame by frame
+(`solve_frame`) or all at once (`solve_runs`, poly2 and poly3), and hold its
+equations, bounds and facets to the solver's tolerances (a RELAXED frame its facets'
+limits raised by its relaxation); a sample, and every RELAXED frame, is solved again by Clarabel
 (through cvxpy), an independent conic solver, and the optima must agree. A frame may
 be RELAXED only where Clarabel confirms that no activations meet the unrelaxed facets,
 and by the least relaxation Clarabel finds.
@@ -26,6 +27,8 @@ its equations' tolerance (1.5e-5 of 3.1e-5 N·m): Clarabel is now given the torq
 the solution gives.
 """
 
+from types import SimpleNamespace
+
 import cvxpy as cp
 import mujoco
 import numpy as np
@@ -40,6 +43,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
+from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
 
 N_POSES = 600
 CHECKED_BY_CLARABEL = 25  # problems per setting
@@ -125,18 +129,43 @@ def _cost(solution, settings: RecruitmentSettings) -> float:
     return float(np.sum(solution.activations**power) + settings.reserve_weight * x @ x)
 
 
-@pytest.mark.parametrize("stability", [True, False], ids=["stability", "no_stability"])
-@pytest.mark.parametrize("criterion", list(Criterion), ids=lambda c: c.value)
+def _solutions(problems: list[FrameProblem], settings: RecruitmentSettings, path: str) -> list:
+    """Each problem's solution: by `solve_frame` alone, or all in one batch (`solve_runs`,
+    which hands the frames it cannot finish to `solve_frame`)."""
+    if path == "frame":
+        return [solve_frame(problem, settings) for problem in problems]
+    (solved,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    fields = ("activations", "reserves_Nm", "status", "residual_Nm", "relaxation_N")
+    return [
+        SimpleNamespace(**{name: getattr(solved, name)[f] for name in fields})
+        for f in range(len(problems))
+    ]
+
+
+SETTINGS = [
+    (criterion, stability, path)
+    for criterion in Criterion
+    for stability in (True, False)
+    for path in ("frame", "batch")
+    if path == "frame" or criterion is not Criterion.MINMAX  # min/max: frame by frame
+]
+
+
+@pytest.mark.parametrize(
+    ("criterion", "stability", "path"),
+    SETTINGS,
+    ids=[f"{c.value}-{'stability' if s else 'no_stability'}-{p}" for c, s, p in SETTINGS],
+)
 def test_every_random_frame_is_solved_and_holds_its_equations(
-    random_problems, criterion, stability
+    random_problems, criterion, stability, path
 ):
     settings = RecruitmentSettings(criterion=criterion, stability=stability)
     assert len(random_problems) == 2 * N_POSES
     checked = set(np.linspace(0, len(random_problems) - 1, CHECKED_BY_CLARABEL, dtype=int))
     reserves_used = 0
     relaxed = []
-    for n, problem in enumerate(random_problems):
-        solution = solve_frame(problem, settings)
+    solutions = _solutions(random_problems, settings, path)
+    for n, (problem, solution) in enumerate(zip(random_problems, solutions, strict=True)):
         assert isinstance(solution.status, SolveStatus)
         solved = (SolveStatus.CONVERGED, SolveStatus.FALLBACK, SolveStatus.RELAXED)
         assert solution.status in solved, n

@@ -1,0 +1,286 @@
+"""Static optimisation of many frames at once: `recruitment.py`'s dual Newton method
+run on a stack of problems with array operations over the stack.
+
+The problems share their shapes (k equations, m muscles, n_c stability facets) and
+differ in gains, targets and facets. Each keeps its own active set of facets, held as
+a mask; a round of the active-set method solves every open problem's dual by Newton's
+method at once, the held facets gathered into the first rows of a system padded to
+the round's largest set (a padded row is zero, its multiplier stays 0). Problems that
+converge drop out of the iterations; those whose Newton system is singular, whose line
+search stalls, whose iterations run out or whose active set cycles are not finished
+here: `solve_runs` hands them to `solve_frame`, in time order and warm-started from
+the previous frame, so their FALLBACK, RELAXED and FAILED outcomes are those of the
+frame-by-frame path. The tolerances and the active set's tests are `solve_frame`'s;
+the problems are strictly convex, so a frame finished here has `solve_frame`'s optimum.
+
+Every frame of a run starts from the same warm start (the previous run's last
+solution), not from its predecessor's: the frames are solved together.
+
+The min/max criterion is a linear programme (HiGHS, one frame at a time): its runs go
+to `solve_frame` frame by frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from exosim.dynamics.dual_batch import StackedDual, maximise_stack
+from exosim.dynamics.recruitment import (
+    Criterion,
+    FrameProblem,
+    RecruitmentSettings,
+    SolveStatus,
+    solve_frame,
+)
+
+__all__ = ["FrameRun", "NewtonBatch", "RunSolution", "solve_newton_batch", "solve_runs"]
+
+Warm = tuple[np.ndarray | None, tuple[int, ...]]
+
+
+@dataclass(frozen=True)
+class FrameRun:
+    """One arm's problems over a run of c consecutive frames.
+
+    Attributes:
+        gain: (c, k, m) [N·m per unit activation]; target: (c, k) [N·m];
+        facets: (c, n_c, m) [N per unit activation]; limits: (c, n_c) [N]: the facets
+        ``facets @ a <= limits`` (`FrameProblem`'s fields, stacked).
+    """
+
+    gain: np.ndarray
+    target: np.ndarray
+    facets: np.ndarray
+    limits: np.ndarray
+
+    @classmethod
+    def from_problems(cls, problems: Sequence[FrameProblem]) -> FrameRun:
+        """The run of `problems` (each with its stability facets)."""
+        return cls(
+            gain=np.array([p.gain for p in problems]),
+            target=np.array([p.target for p in problems]),
+            facets=np.array([p.stability[0] for p in problems]),
+            limits=np.array([p.stability[1] for p in problems]),
+        )
+
+    def problem(self, f: int) -> FrameProblem:
+        """Frame `f` alone, on fresh copies (BLAS's results depend on alignment)."""
+        stability = (self.facets[f].copy(), self.limits[f].copy())
+        return FrameProblem(self.gain[f].copy(), self.target[f].copy(), stability)
+
+
+@dataclass(frozen=True)
+class RunSolution:
+    """The solutions of a `FrameRun`, as `FrameSolution`'s fields stacked over frames.
+
+    Attributes:
+        activations: (c, m); reserves_Nm: (c, k); status: (c,) `SolveStatus` values;
+        iterations: (c,); residual_Nm: (c,); relaxation_N: (c,).
+        warm: the last frame's multipliers and active facets that did not FAIL (the
+            given warm start if all did), to start the next run.
+    """
+
+    activations: np.ndarray
+    reserves_Nm: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    residual_Nm: np.ndarray
+    relaxation_N: np.ndarray
+    warm: Warm
+
+
+@dataclass(frozen=True)
+class NewtonBatch:
+    """The dual Newton method's outcome on a stack of P problems.
+
+    Attributes:
+        finished: (P,) converged with a final active set; the other rows are NaN.
+        activations: (P, m); reserves_Nm: (P, k); dual: (P, k) multipliers of the
+            equations; active: (P, n_c) facets held at the end; iterations: (P,)
+            Newton iterations; residual_Nm: (P,) largest equation error [N·m].
+    """
+
+    finished: np.ndarray
+    activations: np.ndarray
+    reserves_Nm: np.ndarray
+    dual: np.ndarray
+    active: np.ndarray
+    iterations: np.ndarray
+    residual_Nm: np.ndarray
+
+
+def solve_runs(
+    runs: Sequence[FrameRun], settings: RecruitmentSettings, *, warm: Sequence[Warm]
+) -> list[RunSolution]:
+    """Solve runs of frames (one per arm and condition, say) in one batch.
+
+    Args:
+        runs: the runs, each with its own warm start `warm[i]` (multipliers of the
+            equations, or None, and the facets held), as `solve_frame` takes them.
+    """
+    if settings.criterion is Criterion.MINMAX:
+        return [
+            _frame_by_frame(run, settings, start) for run, start in zip(runs, warm, strict=True)
+        ]
+    lengths = [run.target.shape[0] for run in runs]
+    gain = np.concatenate([run.gain for run in runs])
+    target = np.concatenate([run.target for run in runs])
+    n_c = runs[0].limits.shape[1] if settings.stability else 0
+    facets = np.concatenate([run.facets[:, :n_c] for run in runs])
+    limits = np.concatenate([run.limits[:, :n_c] for run in runs])
+    dual = np.concatenate(
+        [
+            np.broadcast_to(_warm_dual(dual, target.shape[1]), (c, target.shape[1]))
+            for (dual, _), c in zip(warm, lengths, strict=True)
+        ]
+    )
+    active = np.zeros((gain.shape[0], n_c), dtype=bool)
+    first = np.cumsum([0, *lengths])
+    for (_, held), start, stop in zip(warm, first[:-1], first[1:], strict=True):
+        active[start:stop, [i for i in held if i < n_c]] = True
+    batch = solve_newton_batch(
+        gain, target, facets, limits, settings, warm_dual=dual, warm_active=active
+    )
+    return [
+        _complete(run, settings, batch, slice(start, stop), start_warm)
+        for run, start, stop, start_warm in zip(runs, first[:-1], first[1:], warm, strict=True)
+    ]
+
+
+def _warm_dual(dual: np.ndarray | None, k: int) -> np.ndarray:
+    """The warm start's multipliers, zeros when there are none or they are not finite."""
+    if dual is None or not np.isfinite(dual).all():
+        return np.zeros(k)
+    return dual
+
+
+def _complete(
+    run: FrameRun, settings: RecruitmentSettings, batch: NewtonBatch, rows: slice, warm: Warm
+) -> RunSolution:
+    """One run's results: the batch's, and `solve_frame`'s for the frames it left."""
+    c = run.gain.shape[0]
+    finished = batch.finished[rows]
+    activations = batch.activations[rows].copy()
+    reserves = batch.reserves_Nm[rows].copy()
+    status = np.full(c, SolveStatus.CONVERGED, dtype=object)
+    iterations = batch.iterations[rows].copy()
+    residual = batch.residual_Nm[rows].copy()
+    relaxation = np.zeros(c)
+    dual, active = batch.dual[rows], batch.active[rows]
+    for f in range(c):
+        if finished[f]:
+            warm = (dual[f], tuple(int(i) for i in np.flatnonzero(active[f])))
+            continue
+        solution = solve_frame(run.problem(f), settings, warm_dual=warm[0], warm_active=warm[1])
+        activations[f], reserves[f], status[f] = (
+            solution.activations,
+            solution.reserves_Nm,
+            solution.status,
+        )
+        iterations[f] += solution.iterations
+        residual[f], relaxation[f] = solution.residual_Nm, solution.relaxation_N
+        if solution.status is not SolveStatus.FAILED:
+            warm = (solution.dual, solution.active)
+    return RunSolution(activations, reserves, status, iterations, residual, relaxation, warm)
+
+
+def _frame_by_frame(run: FrameRun, settings: RecruitmentSettings, warm: Warm) -> RunSolution:
+    """A run solved by `solve_frame` alone, each frame warm-started from the last."""
+    c, k, m = run.gain.shape
+    nothing = NewtonBatch(
+        finished=np.zeros(c, dtype=bool),
+        activations=np.full((c, m), np.nan),
+        reserves_Nm=np.full((c, k), np.nan),
+        dual=np.zeros((c, k)),
+        active=np.zeros((c, 0), dtype=bool),
+        iterations=np.zeros(c, dtype=int),
+        residual_Nm=np.full(c, np.nan),
+    )
+    return _complete(run, settings, nothing, slice(0, c), warm)
+
+
+def solve_newton_batch(
+    gain: np.ndarray,
+    target: np.ndarray,
+    facets: np.ndarray,
+    limits: np.ndarray,
+    settings: RecruitmentSettings,
+    *,
+    warm_dual: np.ndarray,
+    warm_active: np.ndarray,
+) -> NewtonBatch:
+    """`solve_frame`'s dual Newton method with its active set on P problems at once.
+
+    Args:
+        gain: (P, k, m); target: (P, k); facets: (P, n_c, m); limits: (P, n_c) (n_c
+            may be 0: no stability).
+        settings: poly2 or poly3 (the power of the criterion).
+        warm_dual: (P, k) starting multipliers; warm_active: (P, n_c) facets held first.
+    """
+    P, k, m = gain.shape
+    n_c = limits.shape[1]
+    power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
+    finite = [np.isfinite(a).reshape(P, -1).all(axis=1) for a in (gain, target, facets, limits)]
+    open_ = np.logical_and.reduce(finite)
+    dual, active = warm_dual.copy(), warm_active.copy()
+    finished = np.zeros(P, dtype=bool)
+    activations, reserves = np.full((P, m), np.nan), np.full((P, k), np.nan)
+    iterations = np.zeros(P, dtype=int)
+    facet_tolerance = 1e-6 * np.maximum(1.0, np.abs(limits).max(axis=1, initial=0.0))
+    history: list[np.ndarray] = []
+    for _ in range(2 * n_c + 4):
+        live = np.flatnonzero(open_)
+        cycled = np.zeros(live.size, dtype=bool)
+        for past in history:
+            cycled |= (past[live] == active[live]).all(axis=1)
+        open_[live[cycled]] = False
+        live = live[~cycled]
+        if not live.size:
+            break
+        history.append(active.copy())
+        held = active[live]
+        count = held.sum(axis=1)
+        order = np.argsort(~held, axis=1, kind="stable")[:, : count.max(initial=0)]
+        padded = np.arange(order.shape[1]) >= count[:, None]  # (L, A) rows beyond the set
+        held_facets = np.take_along_axis(facets[live], order[:, :, None], axis=1)
+        held_limits = np.take_along_axis(limits[live], order, axis=1)
+        held_facets[padded], held_limits[padded] = 0.0, 0.0
+        system = StackedDual(
+            rows=np.concatenate([gain[live], -held_facets], axis=1),
+            rhs=np.concatenate([target[live], -held_limits], axis=1),
+            padding=np.concatenate([np.zeros((live.size, k)), padded], axis=1),
+            k=k,
+            power=power,
+            settings=settings,
+        )
+        start = np.concatenate([dual[live], np.zeros(order.shape)], axis=1)
+        z, spent, converged = maximise_stack(system, start)
+        iterations[live] += spent
+        open_[live[~converged]] = False
+        live, z, order, padded = live[converged], z[converged], order[converged], padded[converged]
+        dual[live] = z[:, :k]
+        a = system.subset(converged).primal(z)
+        multipliers = np.where(padded, np.inf, z[:, k:])
+        leaving = multipliers.min(axis=1, initial=np.inf) < -1e-9
+        if leaving.any():
+            worst = order[leaving, np.argmin(multipliers[leaving], axis=1)]
+            active[live[leaving], worst] = False
+        live, a = live[~leaving], a[~leaving]
+        violation = np.einsum("pcm,pm->pc", facets[live], a) - limits[live]
+        violation[active[live]] = -np.inf
+        worst = np.argmax(violation, axis=1) if n_c else np.zeros(live.size, dtype=int)
+        joining = np.zeros(live.size, dtype=bool)
+        if n_c:
+            joining = violation[np.arange(live.size), worst] > facet_tolerance[live]
+            active[live[joining], worst[joining]] = True
+        done = live[~joining]
+        activations[done] = a[~joining]
+        reserves[done] = settings.reserve_Nm**2 * dual[done] / (2.0 * settings.reserve_weight)
+        finished[done], open_[done] = True, False
+    residual = np.abs(
+        np.einsum("pkm,pm->pk", gain, np.nan_to_num(activations)) + reserves - target
+    ).max(axis=1)
+    return NewtonBatch(finished, activations, reserves, dual, active, iterations, residual)

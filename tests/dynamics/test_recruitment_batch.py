@@ -1,0 +1,159 @@
+"""The batched static optimisation (`recruitment_batch.py`, `dual_batch.py`) against
+`solve_frame` frame by frame, closed forms and the frame-by-frame Newton iteration."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.dual_batch import StackedDual, maximise_stack
+from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
+from exosim.dynamics.recruitment import (
+    Criterion,
+    FrameProblem,
+    RecruitmentSettings,
+    SolveStatus,
+    _DualNewton,
+    solve_frame,
+)
+from exosim.dynamics.recruitment_batch import FrameRun, solve_newton_batch, solve_runs
+from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import read_mot
+
+TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
+FRAMES = slice(300, 1100, 2)  # 400 frames: arms rising, screwing overhead, lowering
+RUN = 64
+
+
+@pytest.fixture(scope="module")
+def trial_problems(human) -> list[list[FrameProblem]]:
+    """Both arms' problems (one list per arm) over part of the bundled trial."""
+    kinematics = kinematics_from_angles(human, read_mot(TRUTH))
+    qpos, qvel, qacc = (a[FRAMES] for a in (kinematics.qpos, kinematics.qvel, kinematics.qacc))
+    model = dynamics_model(human)
+    needed = inverse_dynamics(human, qpos, qvel, qacc, model=model)
+    builder = FrameBuilder(human, model)
+    arms: list[list[FrameProblem]] = [[], []]
+    for frame in range(qpos.shape[0]):
+        state = (qpos[frame], qvel[frame], qacc[frame])
+        for i, arm_frame in enumerate(builder.arm_frames(state, needed[frame], frame)):
+            arms[i].append(arm_frame.problem)
+    return arms
+
+
+@pytest.mark.parametrize("criterion", [Criterion.POLY3, Criterion.POLY2], ids=lambda c: c.value)
+def test_runs_of_the_trial_equal_solve_frame_frame_by_frame(trial_problems, criterion):
+    settings = RecruitmentSettings(criterion=criterion)
+    n = len(trial_problems[0])
+    reference = []
+    for problems in trial_problems:  # the frame-by-frame path, each frame warm from the last
+        warm, solutions = (None, ()), []
+        for problem in problems:
+            solutions.append(solve_frame(problem, settings, warm_dual=warm[0], warm_active=warm[1]))
+            warm = (solutions[-1].dual, solutions[-1].active)
+        reference.append(solutions)
+    warm = [(None, ()), (None, ())]
+    for start in range(0, n, RUN):  # runs of both arms in one batch, as the pipeline does
+        runs = [
+            FrameRun.from_problems(problems[start : start + RUN]) for problems in trial_problems
+        ]
+        solved = solve_runs(runs, settings, warm=warm)
+        warm = [solution.warm for solution in solved]
+        for arm, solution in enumerate(solved):
+            expected = reference[arm][start : start + RUN]
+            assert list(solution.status) == [s.status for s in expected]
+            # Both meet the equations to 1e-6 of their target (tens of N·m), which pins
+            # the activations to about 1e-5.
+            np.testing.assert_allclose(
+                solution.activations, [s.activations for s in expected], rtol=0, atol=1e-5
+            )
+            np.testing.assert_allclose(
+                solution.reserves_Nm, [s.reserves_Nm for s in expected], rtol=0, atol=1e-8
+            )
+            targets = np.abs(runs[arm].target).max(axis=1)
+            assert (solution.residual_Nm <= settings.tolerance_Nm * np.maximum(1, targets)).all()
+
+
+def test_a_stack_of_two_muscle_problems_meets_the_closed_form():
+    # min a1³ + a2³ + w x²  s.t.  g·a + r x = τ:  aᵢ = sqrt(λ gᵢ / 3), x = r λ / (2 w).
+    settings = RecruitmentSettings(stability=False)
+    g, r, w = np.array([30.0, 10.0]), settings.reserve_Nm, settings.reserve_weight
+    targets = np.array([5.0, 12.0, 20.0, 30.0])  # below 35.8: no muscle saturated
+    batch = solve_newton_batch(
+        np.tile(g, (targets.size, 1, 1)),
+        targets[:, None],
+        np.zeros((targets.size, 0, 2)),
+        np.zeros((targets.size, 0)),
+        settings,
+        warm_dual=np.zeros((targets.size, 1)),
+        warm_active=np.zeros((targets.size, 0), dtype=bool),
+    )
+    assert batch.finished.all()
+    for tau, activations in zip(targets, batch.activations, strict=True):
+        lam = brentq(
+            lambda lam, tau=tau: g @ np.sqrt(lam * g / 3) + r * r * lam / (2 * w) - tau,
+            0.0,
+            1e3,
+            xtol=1e-15,
+        )
+        # The equations hold to 1e-6 N·m: 2e-7 of the smallest target.
+        np.testing.assert_allclose(activations, np.sqrt(lam * g / 3), rtol=1e-6)
+
+
+@pytest.mark.parametrize("power", [2.0, 3.0])
+def test_the_stacked_newton_iteration_is_the_frame_by_frame_one(trial_problems, power):
+    # The trial's problems without their facets, each from the previous frame's start.
+    settings = RecruitmentSettings(stability=False)
+    problems = trial_problems[1][::10]
+    n, (k, m) = len(problems), problems[0].gain.shape
+    gain = np.array([p.gain for p in problems])
+    target = np.array([p.target for p in problems])
+    stacked = StackedDual(gain, target, np.zeros((n, k)), k, power, settings)
+    start = np.zeros((n, k))
+    z, iterations, converged = maximise_stack(stacked, start)
+    assert converged.all()
+    for i, problem in enumerate(problems):
+        one = _DualNewton(problem, np.zeros((0, m)), np.zeros(0), power, settings)
+        z_one, iterations_one, converged_one = one.maximise(start[i].copy())
+        assert (iterations[i], converged[i]) == (iterations_one, converged_one), i
+        np.testing.assert_allclose(z[i], z_one, rtol=1e-9, atol=1e-12)
+
+
+def test_frames_the_batch_cannot_finish_are_solve_frame_s():
+    # A facet holding muscle 2, the only muscle of coordinate 1, beside a saturated
+    # coordinate 0: the dual Newton method stalls, the interior point solves it
+    # (test_recruitment.py). Between two ordinary frames, with a NaN frame after.
+    settings = RecruitmentSettings()
+    gain = np.array([[30.0, 10.0, 0.0], [0.0, 0.0, 20.0]])
+    facets = np.array([[0.0, 0.0, 1.0]])
+    targets = [[12.0, 1.0], [45.0, 5.0], [12.0, 1.5], [np.nan, 1.0]]
+    problems = [FrameProblem(gain, np.array(t), (facets, np.array([0.1]))) for t in targets]
+    (solution,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    assert list(solution.status) == [
+        SolveStatus.CONVERGED,
+        SolveStatus.FALLBACK,
+        SolveStatus.CONVERGED,
+        SolveStatus.FAILED,
+    ]
+    # The stalled frame is solve_frame's from the previous frame's solution.
+    first = solve_frame(problems[0], settings)
+    second = solve_frame(problems[1], settings, warm_dual=first.dual, warm_active=first.active)
+    np.testing.assert_array_equal(solution.activations[1], second.activations)
+    np.testing.assert_array_equal(solution.reserves_Nm[1], second.reserves_Nm)
+    assert np.isnan(solution.activations[3]).all() and np.isnan(solution.reserves_Nm[3]).all()
+    # The next run starts from the last frame that did not fail.
+    third = solve_frame(problems[2], settings, warm_dual=second.dual, warm_active=second.active)
+    np.testing.assert_allclose(solution.warm[0], third.dual, rtol=1e-6)
+    assert solution.warm[1] == third.active
+
+
+def test_min_max_runs_are_solved_frame_by_frame(trial_problems):
+    settings = RecruitmentSettings(criterion=Criterion.MINMAX)
+    problems = trial_problems[0][:8]
+    (solution,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    for f, problem in enumerate(problems):
+        expected = solve_frame(problem, settings)
+        assert solution.status[f] is expected.status
+        np.testing.assert_array_equal(solution.activations[f], expected.activations)
