@@ -24,10 +24,10 @@ from exosim.dynamics.recruitment import (
 
 __all__ = ["StackedDual", "maximise_stack"]
 
-# The step lengths tried, in blocks: 1, then halvings down to 2⁻³³ (the last above
-# 1e-10), few at first (most steps pass at once or after one or two halvings).
-_STEP_BLOCKS = tuple(
-    0.5 ** np.arange(first, last) for first, last in ((0, 1), (1, 2), (2, 4), (4, 10), (10, 34))
+# The step's halvings tried after the full step, in blocks, down to 2⁻³³ (the last
+# above 1e-10); few at first: most steps pass after one or two.
+_HALVINGS = tuple(
+    0.5 ** np.arange(first, last) for first, last in ((1, 2), (2, 4), (4, 10), (10, 34))
 )
 
 
@@ -155,11 +155,21 @@ def _line_search(
     """Armijo backtracking along each `step`, updating z, value, g and a in place;
     (n,) where no step above 1e-10 of Newton's ascends (the system singular)."""
     slope = (g * step).sum(axis=1)
-    pending = np.arange(z.shape[0])
-    for t in _STEP_BLOCKS:
-        part = dual if pending.size == z.shape[0] else dual.subset(pending)
+    # The full step for every problem, without gathering them.
+    full = z + step
+    values, gradients, primals = (x[:, 0] for x in dual.evaluate(full[:, None, :]))
+    passes = values >= value + 1e-4 * slope
+    wide = passes[:, None]
+    np.copyto(z, full, where=wide)
+    np.copyto(g, gradients, where=wide)
+    np.copyto(a, primals, where=wide)
+    np.copyto(value, values, where=passes)
+    pending = np.flatnonzero(~passes)
+    for t in _HALVINGS:
+        if not pending.size:
+            break
         candidates = z[pending, None, :] + t[None, :, None] * step[pending, None, :]
-        values, gradients, primals = part.evaluate(candidates)
+        values, gradients, primals = dual.subset(pending).evaluate(candidates)
         passes = values >= value[pending, None] + 1e-4 * t[None, :] * slope[pending, None]
         found = passes.any(axis=1)
         first = np.argmax(passes[found], axis=1)
@@ -167,8 +177,6 @@ def _line_search(
         z[taken], value[taken] = candidates[found, first], values[found, first]
         g[taken], a[taken] = gradients[found, first], primals[found, first]
         pending = pending[~found]
-        if not pending.size:
-            break
     stalled = np.zeros(z.shape[0], dtype=bool)
     stalled[pending] = True
     return stalled

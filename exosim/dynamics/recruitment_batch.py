@@ -245,8 +245,8 @@ def solve_newton_batch(
         count = held.sum(axis=1)
         order = np.argsort(~held, axis=1, kind="stable")[:, : count.max(initial=0)]
         padded = np.arange(order.shape[1]) >= count[:, None]  # (L, A) rows beyond the set
-        held_facets = np.take_along_axis(facets[live], order[:, :, None], axis=1)
-        held_limits = np.take_along_axis(limits[live], order, axis=1)
+        held_facets = facets[live[:, None], order]  # (L, A, m)
+        held_limits = limits[live[:, None], order]
         held_facets[padded], held_limits[padded] = 0.0, 0.0
         system = StackedDual(
             rows=np.concatenate([gain[live], -held_facets], axis=1),
@@ -269,7 +269,7 @@ def solve_newton_batch(
             worst = order[leaving, np.argmin(multipliers[leaving], axis=1)]
             active[live[leaving], worst] = False
         live, a = live[~leaving], a[~leaving]
-        violation = np.einsum("pcm,pm->pc", facets[live], a) - limits[live]
+        violation = (facets[live] @ a[:, :, None])[:, :, 0] - limits[live]
         violation[active[live]] = -np.inf
         worst = np.argmax(violation, axis=1) if n_c else np.zeros(live.size, dtype=int)
         joining = np.zeros(live.size, dtype=bool)
@@ -280,7 +280,6 @@ def solve_newton_batch(
         activations[done] = a[~joining]
         reserves[done] = settings.reserve_Nm**2 * dual[done] / (2.0 * settings.reserve_weight)
         finished[done], open_[done] = True, False
-    residual = np.abs(
-        np.einsum("pkm,pm->pk", gain, np.nan_to_num(activations)) + reserves - target
-    ).max(axis=1)
+    torques = (gain @ np.nan_to_num(activations)[:, :, None])[:, :, 0]
+    residual = np.abs(torques + reserves - target).max(axis=1)
     return NewtonBatch(finished, activations, reserves, dual, active, iterations, residual)
