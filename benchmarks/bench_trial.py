@@ -19,12 +19,14 @@ twice: as the first trial of a fresh process (the composed model in the disk cac
 no model in memory) and warm. The composed models go to a temporary cache folder, so
 that the first build is cold.
 
-Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py)
+Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py [--cpu]: CPU time of
+the process instead of wall time)
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -54,10 +56,13 @@ OPENSIM_FRAMES_PER_S = 4.35  # StaticOptimization on MoBL-ARMS, this machine (RE
 DEVICE_FRAMES = 400
 
 
+clock = time.perf_counter  # wall time; --cpu: the process's CPU time
+
+
 def timed(function, *args, **kwargs):
-    start = time.perf_counter()
+    start = clock()
     result = function(*args, **kwargs)
-    return result, time.perf_counter() - start
+    return result, clock() - start
 
 
 def floor_us(model: mujoco.MjModel, qpos, qvel, qacc, repeats: int = 3) -> float:
@@ -65,11 +70,11 @@ def floor_us(model: mujoco.MjModel, qpos, qvel, qacc, repeats: int = 3) -> float
     data = mujoco.MjData(model)
     best = np.inf
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         for i in range(qpos.shape[0]):
             data.qpos[:], data.qvel[:], data.qacc[:] = qpos[i], qvel[i], qacc[i]
             mujoco.mj_inverse(model, data)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return best / qpos.shape[0] * 1e6
 
 
@@ -105,23 +110,23 @@ def measure(human, cache_folder: str) -> None:
     needed, id_s = timed(inverse_dynamics, human, *motion, model=model)
     row("inverse dynamics, frame by frame (reference)", id_s)
     builder = FrameBuilder(human, model)
-    start = time.perf_counter()
+    start = clock()
     problems = [
         builder.arm_frames((motion[0][i], motion[1][i], motion[2][i]), needed[i], i)
         for i in range(n)
     ]
-    row("problem assembly + reaction, frame by frame", time.perf_counter() - start)
-    start = time.perf_counter()
+    row("problem assembly + reaction, frame by frame", clock() - start)
+    start = clock()
     for first in range(0, n, CHUNK_FRAMES):
         frames = np.arange(first, min(n, first + CHUNK_FRAMES))
         batch = evaluate_frames(builder, *motion, frames, ((),))
         for i, arm in enumerate(builder.arms):
             arm_batch(batch, arm, i, batch.inverse_N, 0)
-    row("batched: inverse dynamics + assembly + reaction", time.perf_counter() - start)
+    row("batched: inverse dynamics + assembly + reaction", clock() - start)
     for stability in (True, False):
         settings = RecruitmentSettings(stability=stability)
         warm = [(None, ()), (None, ())]
-        start = time.perf_counter()
+        start = clock()
         for frame in problems:
             for side, arm in enumerate(frame):
                 solution = solve_frame(
@@ -129,8 +134,8 @@ def measure(human, cache_folder: str) -> None:
                 )
                 warm[side] = (solution.dual, solution.active)
         label = "with" if stability else "without"
-        row(f"static optimisation, both arms, {label} stability", time.perf_counter() - start)
-        start = time.perf_counter()
+        row(f"static optimisation, both arms, {label} stability", clock() - start)
+        start = clock()
         warm = [(None, ()), (None, ())]
         for first in range(0, n, CHUNK_FRAMES):
             runs = [
@@ -140,7 +145,7 @@ def measure(human, cache_folder: str) -> None:
                 for side in range(2)
             ]
             warm = [solved.warm for solved in solve_runs(runs, settings, warm=warm)]
-        row(f"  batched, runs of {CHUNK_FRAMES} frames", time.perf_counter() - start)
+        row(f"  batched, runs of {CHUNK_FRAMES} frames", clock() - start)
     poses = kinematics.qpos[:DEVICE_FRAMES]
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
     for mode in (DeviceMode.PROFILE, DeviceMode.MECHANISM):
@@ -180,4 +185,6 @@ def measure(human, cache_folder: str) -> None:
 
 
 if __name__ == "__main__":
+    if "--cpu" in sys.argv[1:]:  # robust to other work on a shared machine
+        clock = time.process_time
     main()
