@@ -11,10 +11,14 @@ search stalls, whose iterations run out or whose active set cycles are not finis
 here: `solve_runs` hands them to `solve_frame`, in time order and warm-started from
 the previous frame, so their FALLBACK, RELAXED and FAILED outcomes are those of the
 frame-by-frame path. The tolerances and the active set's tests are `solve_frame`'s;
-the problems are strictly convex, so a frame finished here has `solve_frame`'s optimum.
+the problems are strictly convex, so a frame finished here has `solve_frame`'s optimum
+to those tolerances.
 
 Every frame of a run starts from the same warm start (the previous run's last
-solution), not from its predecessor's: the frames are solved together.
+solution), not from its predecessor's: the frames are solved together. From that
+start, a frame at the edge of what the dual Newton method can finish may converge
+where `solve_frame` from the previous frame's solution would fall back to the interior
+point (FALLBACK), or the reverse; both at the same optimum.
 
 The min/max criterion is a linear programme (HiGHS, one frame at a time): its runs go
 to `solve_frame` frame by frame.
