@@ -1,29 +1,30 @@
-"""Marker-based inverse kinematics: joint angles from marker trajectories.
+"""Marker-based inverse kinematics of a trial: joint angles from marker trajectories.
 
-Per frame, a weighted least-squares fit of the model's marker sites to the
-measured markers, solved by Levenberg–Marquardt in the independent coordinates
-(`exosim.model.coupling`): the scapulohumeral couplings hold exactly, as with
-OpenSim's CoordinateCouplerConstraint. Limited joints stay inside their ranges
-(an active set: a coordinate at its bound whose step points out is held there).
-Each frame starts from the previous one; a small proximal term
-``prior_weight · |v − v_previous|²`` picks, among equally good fits, the one
-nearest the previous frame, so that coordinates the markers do not see stay put.
-The first frame starts from a rigid fit of the trunk and pelvis markers and
-tries the arms down, forward and overhead, keeping the best.
+Frame after frame, a weighted least-squares fit of the model's marker sites to the
+measured markers (`exosim.mocap.ik_frame`: Levenberg–Marquardt in the independent
+coordinates, so the scapulohumeral couplings hold exactly, as with OpenSim's
+CoordinateCouplerConstraint; joint limits kept). Each frame starts where the previous
+frames lead (a cubic through the last four, continued) and a small proximal term
+pulls it towards the previous frame, so that coordinates the markers do not see stay
+put. The first frame starts from a rigid fit of the trunk and pelvis markers and
+tries the arms down, forward and overhead, keeping the best; so does a frame whose
+error jumps.
 
-Jacobians come from MuJoCo's motion subspace (``cdof`` after `mj_comPos`): the
-velocity of a point p of a body is ``lin + ang × (p − c_root)`` summed over the
-body's ancestor dofs, as `mj_jacSite` computes it, here for all markers at once.
+On the bundled trial a frame takes one iteration: about 40 numpy and MuJoCo calls,
+whose call overhead bounds the speed.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
+from exosim.mocap.ik_frame import EXTRAPOLATION, FrameFit, FrameSolver, IKSettings
+from exosim.mocap.marker_kinematics import ancestor_dofs
 from exosim.model.human import LUMBAR_JOINTS, PELVIS_JOINT, HumanModel, marker_set_gaps
 from exosim.model.markerset import MarkerSet
 from exosim.model.segments import MARKERS_TO_FIX, body_segments
@@ -31,41 +32,8 @@ from exosim.model.segments import MARKERS_TO_FIX, body_segments
 __all__ = ["IKResult", "IKSettings", "MarkerIK", "solve_ik"]
 
 ARM_STARTS_RAD = (0.3, 1.6, 2.6)  # shoulder elevation of the first-frame starts
-# Converged also when an accepted step lowers the cost by less than this fraction: the
-# step then runs along a direction the markers do not see, which the proximal term holds.
-COST_TOLERANCE = 1e-6
 TRUNK_SEGMENTS = ("pelvis", "thorax")  # segment names of exosim.model.segments
-
-
-@dataclass(frozen=True)
-class IKSettings:
-    """How inverse kinematics solves each frame.
-
-    Attributes:
-        max_iterations: Levenberg–Marquardt iterations per frame.
-        step_tolerance: converged when no coordinate moves more than this [rad or m].
-            Gauss–Newton converges linearly on noisy markers (about 10× per iteration
-            for the forearm's rotation, whose markers sit 2–3 cm off its axis), so
-            stopping at 1e-4 rad leaves the frame about 1e-5 rad (0.001°) from its optimum.
-        prior_weight_m2: weight of the distance to the previous frame's coordinates
-            [m²/rad²]; 1e-6 m²/rad² makes a 1 rad change cost as much as a 1 mm marker
-            error, negligible where markers see a coordinate.
-        flag_rms_mm: frames whose RMS marker error exceeds this are flagged [mm]; 20 mm
-            is the upper end of what OpenSim's documentation calls acceptable for
-            skin markers (RMS under 1–2 cm).
-    """
-
-    max_iterations: int = 40
-    step_tolerance: float = 1e-4
-    prior_weight_m2: float = 1e-6
-    flag_rms_mm: float = 20.0
-
-    def __post_init__(self) -> None:
-        if self.max_iterations < 1:
-            raise TrialError(f"max_iterations must be at least 1, not {self.max_iterations}.")
-        for name in ("step_tolerance", "prior_weight_m2", "flag_rms_mm"):
-            if not getattr(self, name) > 0:
-                raise TrialError(f"{name} must be positive, not {getattr(self, name)}.")
+PROGRESS_FRAMES = 50  # frames between progress reports
 
 
 @dataclass(frozen=True)
@@ -96,7 +64,7 @@ class IKResult:
     held_coordinates: tuple[str, ...]
 
 
-class MarkerIK:
+class MarkerIK(FrameSolver):
     """Inverse kinematics of one marker layout on one human model.
 
     Args:
@@ -127,8 +95,7 @@ class MarkerIK:
         self.weights = np.array([in_set[label].weight for label in self.labels])
         self.sites = np.array([model.site(f"marker_{label}").id for label in self.labels])
         self.bodies = model.site_bodyid[self.sites]
-        self.roots = model.body_rootid[self.bodies]
-        self.dof_mask = np.array([_ancestor_dofs(model, b) for b in self.bodies])  # (k, nv)
+        self.dof_mask = np.array([ancestor_dofs(model, b) for b in self.bodies])  # (k, nv)
         coupling = human.coupling
         self.independent = coupling.independent_dofs
         segments = body_segments(model)
@@ -136,14 +103,7 @@ class MarkerIK:
             [segments.get(model.body(b).name, "") in TRUNK_SEGMENTS for b in self.bodies]
         )
         self.held = self._held_columns(segments)
-        self._limited = []  # (column, qpos address, low, high) of limited independent hinges
-        for column, dof in enumerate(self.independent):
-            joint = model.dof_jntid[dof]
-            if model.jnt_limited[joint] and model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_HINGE:
-                low, high = model.jnt_range[joint]
-                self._limited.append((column, model.jnt_qposadr[joint], low, high))
-        self.data = mujoco.MjData(model)
-        self._qvel = np.zeros(model.nv)
+        super().__init__(human, self.sites, self.weights, self.held, self.settings)
 
     def _held_columns(self, segments: dict[str, str]) -> np.ndarray:
         """(n_independent,) coordinates the markers cannot determine, held where they start.
@@ -168,137 +128,6 @@ class MarkerIK:
         model = self.human.model
         names = [model.joint(model.dof_jntid[d]).name for d in self.independent[self.held]]
         return tuple(dict.fromkeys(names))
-
-    # -- one frame ---------------------------------------------------------------------
-
-    def marker_positions(self, qpos: np.ndarray) -> np.ndarray:
-        """(k, 3) world positions of the used marker sites at `qpos` [m]."""
-        self.data.qpos[:] = qpos
-        mujoco.mj_kinematics(self.human.model, self.data)
-        return self.data.site_xpos[self.sites].copy()
-
-    def jacobian(self, qpos: np.ndarray) -> np.ndarray:
-        """(k, 3, n_independent) d(marker position)/d(independent coordinates) at `qpos`."""
-        model, data = self.human.model, self.data
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        return self._jacobian_from_data() @ self.human.coupling.jacobian(qpos)
-
-    def _jacobian_from_data(self) -> np.ndarray:
-        data = self.data
-        ang, lin = data.cdof[:, :3], data.cdof[:, 3:]
-        offset = data.site_xpos[self.sites] - data.subtree_com[self.roots]  # (k, 3)
-        ax, ay, az = ang.T  # (nv,) each
-        ox, oy, oz = offset.T[:, :, None]  # (k, 1) each
-        jac = np.stack(  # lin + ang × offset, (k, 3, nv)
-            [
-                lin[:, 0] + ay * oz - az * oy,
-                lin[:, 1] + az * ox - ax * oz,
-                lin[:, 2] + ax * oy - ay * ox,
-            ],
-            axis=1,
-        )
-        return jac * self.dof_mask[:, None, :]
-
-    def solve_frame(
-        self,
-        target_m: np.ndarray,
-        visible: np.ndarray,
-        qpos_start: np.ndarray,
-        qpos_reference: np.ndarray,
-    ) -> tuple[np.ndarray, int, bool, float]:
-        """Fit one frame.
-
-        Args:
-            target_m: (k, 3) measured positions of the used markers [m].
-            visible: (k,) which markers are measured in this frame.
-            qpos_start: (nq,) where the iterations start.
-            qpos_reference: (nq,) the coordinates the proximal term pulls towards.
-
-        Returns:
-            (qpos, iterations, converged, cost [m²]).
-        """
-        model, data, coupling = self.human.model, self.data, self.human.coupling
-        weight = np.sqrt(self.weights * visible)[:, None]
-        target = np.where(visible[:, None], target_m, 0.0)
-        mu = self.settings.prior_weight_m2
-        qpos = self._clamp(coupling.apply(qpos_start))
-        residual, cost = self._residual(qpos, target, weight, qpos_reference)
-        damping, growth = 1e-6, 2.0
-        n = self.independent.size
-        for iteration in range(1, self.settings.max_iterations + 1):
-            mujoco.mj_comPos(model, data)  # kinematics is current from _residual
-            jac = (self._jacobian_from_data() @ coupling.jacobian(qpos)) * weight[:, :, None]
-            jac = jac.reshape(-1, n)
-            hessian = jac.T @ jac + mu * np.eye(n)
-            gradient = jac.T @ residual[:-n] + np.sqrt(mu) * residual[-n:]
-            step = self._bounded_step(hessian, gradient, damping, qpos)
-            predicted = -(2.0 * gradient @ step + step @ hessian @ step)
-            candidate = self._clamp(self._integrate(qpos, step))
-            new_residual, new_cost = self._residual(candidate, target, weight, qpos_reference)
-            if new_cost <= cost:
-                moved = np.max(np.abs(step)) if step.size else 0.0
-                stalled = cost - new_cost <= COST_TOLERANCE * cost
-                gain = (cost - new_cost) / predicted if predicted > 0 else 1.0
-                qpos, residual, cost = candidate, new_residual, new_cost
-                # Nielsen's (1999) update: less damping the better the model predicted.
-                damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
-                damping, growth = max(damping, 1e-12), 2.0
-                if moved < self.settings.step_tolerance or stalled:
-                    return qpos, iteration, True, cost
-            else:
-                damping *= growth
-                growth *= 2.0
-                self._residual(qpos, target, weight, qpos_reference)  # restore kinematics
-                if damping > 1e8:
-                    return qpos, iteration, True, cost  # no descent direction left
-        return qpos, self.settings.max_iterations, False, cost
-
-    def _residual(
-        self, qpos: np.ndarray, target: np.ndarray, weight: np.ndarray, reference: np.ndarray
-    ) -> tuple[np.ndarray, float]:
-        """Stacked weighted marker residuals and proximal residuals, and the cost."""
-        markers = self.marker_positions(qpos)
-        mujoco.mj_differentiatePos(self.human.model, self._qvel, 1.0, reference, qpos)
-        prior = np.sqrt(self.settings.prior_weight_m2) * self._qvel[self.independent]
-        residual = np.concatenate([((markers - target) * weight).ravel(), prior])
-        return residual, float(residual @ residual)
-
-    def _bounded_step(
-        self, hessian: np.ndarray, gradient: np.ndarray, damping: float, qpos: np.ndarray
-    ) -> np.ndarray:
-        """Levenberg–Marquardt step; coordinates at a bound whose step points out are held."""
-        free = ~self.held
-        scaled = hessian + damping * np.diag(np.diag(hessian))
-        for _ in range(3):
-            step = np.zeros(gradient.size)
-            step[free] = -np.linalg.solve(scaled[np.ix_(free, free)], gradient[free])
-            blocked = [
-                column
-                for column, adr, low, high in self._limited
-                if free[column]
-                and (
-                    (qpos[adr] <= low + 1e-12 and step[column] < 0)
-                    or (qpos[adr] >= high - 1e-12 and step[column] > 0)
-                )
-            ]
-            if not blocked:
-                return step
-            free[blocked] = False
-        return step
-
-    def _integrate(self, qpos: np.ndarray, step: np.ndarray) -> np.ndarray:
-        qvel = self.human.coupling.jacobian(qpos) @ step
-        out = qpos.copy()
-        mujoco.mj_integratePos(self.human.model, out, qvel, 1.0)
-        return self.human.coupling.apply(out)
-
-    def _clamp(self, qpos: np.ndarray) -> np.ndarray:
-        out = qpos.copy()
-        for _, adr, low, high in self._limited:
-            out[adr] = min(max(out[adr], low), high)
-        return self.human.coupling.apply(out)
 
     # -- a trial -----------------------------------------------------------------------
 
@@ -333,6 +162,7 @@ class MarkerIK:
         times_s: np.ndarray | None = None,
         *,
         qpos_start: np.ndarray | None = None,
+        progress: Callable[[int], None] | None = None,
     ) -> IKResult:
         """Inverse kinematics of every frame.
 
@@ -341,7 +171,8 @@ class MarkerIK:
                 labels this solver was made with [m]; NaN where occluded.
             times_s: (n_frames,) frame times, used only in error messages [s].
             qpos_start: (n_frames, nq) a start for every frame (a previous solution);
-                without it each frame starts from the one before.
+                without it each frame starts from the ones before.
+            progress: called with the number of frames solved since its last call.
 
         Raises:
             TrialError: a marker of the set is missing from the whole trial and leaves a
@@ -351,46 +182,72 @@ class MarkerIK:
         visible = np.all(np.isfinite(targets), axis=2)
         self._check_markers_present(visible.any(axis=0))
         _check_visibility(visible, times_s, self.human.marker_set.name)
-        n_frames = targets.shape[0]
-        out_qpos = np.empty((n_frames, self.human.model.nq))
-        iterations = np.empty(n_frames, int)
-        converged = np.empty(n_frames, bool)
+        self.kinematics.sync_sites()
+        fits = self.fit_frames(targets, visible, qpos_start=qpos_start, progress=progress)
+        return self._result(targets, visible, fits)
+
+    def fit_frames(
+        self,
+        targets_m: np.ndarray,
+        visible: np.ndarray,
+        *,
+        qpos_start: np.ndarray | None = None,
+        progress: Callable[[int], None] | None = None,
+    ) -> list[FrameFit]:
+        """Fit frame after frame (the markers' columns already chosen, checked, synced).
+
+        Without `qpos_start`, the first frame tries `first_frame_start`'s poses, and
+        each later frame starts where the frames before it lead (`_extrapolated`) and
+        is pulled towards the last; a frame whose error jumps tries the first frame's
+        poses as well.
+        """
+        fits: list[FrameFit] = []
+        since_restart = 0  # frames fitted since the last one from distant starts
         previous_rms = np.inf
-        for frame in range(n_frames):
+        for frame, (target, seen) in enumerate(zip(targets_m, visible, strict=True)):
             if qpos_start is not None:
-                starts = [qpos_start[frame]]
+                best = self.solve_frame(target, seen, qpos_start[frame], qpos_start[frame])
+                far_start = False
             elif frame == 0:
-                starts = self.first_frame_start(targets[0], visible[0])
+                best, far_start = (
+                    self._best_of(target, seen, self.first_frame_start(target, seen)),
+                    True,
+                )
             else:
-                starts = [out_qpos[frame - 1]]
-            best = self._best_of(targets[frame], visible[frame], starts)
-            rms = np.sqrt(best[3] / max(np.count_nonzero(visible[frame]), 1))
-            far_start = len(starts) > 1
+                recent = [fit.qpos for fit in fits[-min(since_restart, len(EXTRAPOLATION)) :]]
+                best = self.solve_frame(target, seen, self._extrapolated(recent), recent[-1])
+                far_start = False
+            rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
             if frame > 0 and rms > max(2.0 * previous_rms, self.settings.flag_rms_mm / 1000.0):
-                restarts = self.first_frame_start(targets[frame], visible[frame])
-                best = min(best, self._best_of(targets[frame], visible[frame], restarts), key=_cost)
-                rms = np.sqrt(best[3] / max(np.count_nonzero(visible[frame]), 1))
+                restarts = self.first_frame_start(target, seen)
+                best = min(best, self._best_of(target, seen, restarts), key=_cost)
+                rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
                 far_start = True
             if far_start:
-                best = self._polished(targets[frame], visible[frame], best)
-            out_qpos[frame], iterations[frame], converged[frame], _ = best
+                best = self._polished(target, seen, best)
+            fits.append(best)
+            since_restart = 1 if far_start else since_restart + 1
             previous_rms = rms
-        errors = np.full(visible.shape, np.nan)
-        for frame in range(n_frames):
-            distance = np.linalg.norm(
-                self.marker_positions(out_qpos[frame]) - targets[frame], axis=1
-            )
-            errors[frame, visible[frame]] = distance[visible[frame]]
+            if progress is not None and (frame + 1) % PROGRESS_FRAMES == 0:
+                progress(PROGRESS_FRAMES)
+        if progress is not None and len(fits) % PROGRESS_FRAMES:
+            progress(len(fits) % PROGRESS_FRAMES)
+        return fits
+
+    def _result(self, targets: np.ndarray, visible: np.ndarray, fits: list[FrameFit]) -> IKResult:
+        """The trial's result from its frames' fits, with the marker errors."""
+        markers = np.array([fit.markers_m for fit in fits])
+        errors = np.where(visible, np.linalg.norm(markers - targets, axis=2), np.nan)
+        converged = np.array([fit.converged for fit in fits], bool)
         rms = np.sqrt(np.nanmean(errors**2, axis=1))
-        worst = np.nanmax(errors, axis=1)
         flagged = ~converged | (rms > self.settings.flag_rms_mm / 1000.0)
         return IKResult(
-            qpos=out_qpos,
+            qpos=np.array([fit.qpos for fit in fits]),
             marker_labels=self.labels,
             marker_error_m=errors,
             rms_m=rms,
-            max_m=worst,
-            iterations=iterations,
+            max_m=np.nanmax(errors, axis=1),
+            iterations=np.array([fit.iterations for fit in fits], int),
             converged=converged,
             flagged=flagged,
             held_coordinates=self.held_coordinates,
@@ -398,7 +255,7 @@ class MarkerIK:
 
     def _best_of(
         self, target_m: np.ndarray, visible: np.ndarray, starts: list[np.ndarray]
-    ) -> tuple[np.ndarray, int, bool, float]:
+    ) -> FrameFit:
         """The lowest-cost `solve_frame` result over `starts` (each its own reference)."""
         return min(
             (self.solve_frame(target_m, visible, start, start) for start in starts), key=_cost
@@ -408,16 +265,16 @@ class MarkerIK:
         self,
         target_m: np.ndarray,
         visible: np.ndarray,
-        solution: tuple[np.ndarray, int, bool, float],
-    ) -> tuple[np.ndarray, int, bool, float]:
+        solution: FrameFit,
+    ) -> FrameFit:
         """Solve again from `solution` with itself as the reference.
 
         A fit from a distant start is pulled towards that start by the proximal term;
         one more pass from the solution removes that pull (it shrinks by the ratio of
         the proximal weight to the markers' stiffness, about 1e-3 for a forearm).
         """
-        polished = self.solve_frame(target_m, visible, solution[0], solution[0])
-        return (polished[0], solution[1] + polished[1], polished[2], polished[3])
+        polished = self.solve_frame(target_m, visible, solution.qpos, solution.qpos)
+        return polished._replace(iterations=solution.iterations + polished.iterations)
 
     def _check_markers_present(self, seen: np.ndarray) -> None:
         """Refuse a trial whose missing markers leave a segment unfixed, naming them."""
@@ -454,18 +311,8 @@ def solve_ik(
     return MarkerIK(human, labels, settings=settings).solve(markers_m, times_s)
 
 
-def _cost(solution: tuple[np.ndarray, int, bool, float]) -> float:
-    return solution[3]
-
-
-def _ancestor_dofs(model: mujoco.MjModel, body: int) -> np.ndarray:
-    """(nv,) True for the dofs that move `body`."""
-    mask = np.zeros(model.nv, bool)
-    while body > 0:
-        adr, num = model.body_dofadr[body], model.body_dofnum[body]
-        mask[adr : adr + num] = True
-        body = model.body_parentid[body]
-    return mask
+def _cost(solution: FrameFit) -> float:
+    return solution.cost
 
 
 def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -88,6 +88,26 @@ class CoupledCoordinates:
         )
         return out
 
+    @property
+    def dof_columns(self) -> np.ndarray:
+        """(nv,) the independent coordinate (column of `jacobian`) each dof follows."""
+        columns = np.empty(self.nv, dtype=int)
+        columns[self.independent_dofs] = np.arange(self.independent_dofs.size)
+        columns[self._dependent_dof] = self._driver_column
+        return columns
+
+    def dof_slopes(self, qpos: np.ndarray) -> np.ndarray:
+        """(..., nv) each dof's rate per unit rate of the coordinate it follows, at `qpos`
+        (..., nq): 1 for an independent dof, its polynomial's derivative for a dependent
+        one; ``jacobian(qpos)[..., d, dof_columns[d]]``, the only nonzero of row d."""
+        x = np.asarray(qpos, dtype=float)[..., self._driver_qpos]
+        c = self.coefficients
+        slopes = np.ones((*x.shape[:-1], self.nv))
+        slopes[..., self._dependent_dof] = c[:, 1] + x * (
+            2 * c[:, 2] + x * (3 * c[:, 3] + x * 4 * c[:, 4])
+        )
+        return slopes
+
     def jacobian(self, qpos: np.ndarray) -> np.ndarray:
         """G (..., nv, n_independent) with qvel = G @ qvel[independent_dofs], at `qpos`
         (..., nq).

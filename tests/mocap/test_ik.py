@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap import MarkerIK, read_mot, read_trial
+from exosim.mocap import IKSettings, MarkerIK, read_mot, read_trial
 from exosim.mocap.calibration import fit_subject
 from exosim.mocap.kinematics import clean_markers, differentiate, kinematics_from_markers
 from exosim.model import HumanOptions
@@ -262,3 +262,38 @@ def test_segment_scales_from_a_static_trial_are_recovered(human):
     assert scales["upper_arm_r"] == pytest.approx(1.1 * uniform, rel=0.01)
     assert scales["forearm_l"] == pytest.approx(0.9 * uniform, rel=0.01)
     assert scales["upper_arm_l"] == pytest.approx(uniform, rel=0.01)
+
+
+def test_each_frame_lies_within_the_step_tolerance_of_its_optimum(human):
+    # The warm start, the stopping rules and the one-iteration frames they allow leave
+    # every coordinate within the step tolerance of the optimum the same cost has when
+    # the iterations run to 1e-10 rad (the stall rule off).
+    trial = clean_markers(read_trial(MOCAP_DIR / "overhead_screwing.c3d"))
+    markers = trial.markers_m[:400]  # the arms hang early on: the widest differences
+    settings = IKSettings()
+    fast = MarkerIK(human, trial.marker_labels, settings=settings).solve(markers)
+    tight = IKSettings(step_tolerance=1e-10, cost_tolerance=1e-15, max_iterations=100)
+    optimum = MarkerIK(human, trial.marker_labels, settings=tight).solve(markers)
+    assert optimum.converged.all() and optimum.iterations.mean() > 3 * fast.iterations.mean()
+    model = human.model
+    difference = coordinates_from_qpos(model, fast.qpos) - coordinates_from_qpos(
+        model, optimum.qpos
+    )
+    assert np.abs(difference).max() < settings.step_tolerance
+    assert np.sqrt(np.mean(difference**2)) < 0.1 * settings.step_tolerance
+
+
+def test_the_start_of_a_frame_continues_a_cubic_exactly(human):
+    model = human.model
+    solver = MarkerIK(human, human.marker_set.labels)
+    hinges = [model.jnt_qposadr[j] for j in range(1, model.njnt)]
+    rng = np.random.default_rng(1)
+    coefficients = rng.normal(0.0, 0.05, (4, len(hinges)))
+    trajectory = np.tile(human.default_qpos(), (5, 1))
+    for frame in range(5):  # every coordinate a cubic in the frame number (t = 0 … 4)
+        trajectory[frame, hinges] += np.polyval(coefficients, float(frame))
+        trajectory[frame, :3] += np.polyval(coefficients[:, :3], float(frame))
+    predicted = solver._extrapolated(list(trajectory[:4]))
+    np.testing.assert_allclose(predicted, trajectory[4], atol=1e-12)
+    line = solver._extrapolated(list(trajectory[2:4]))  # two frames: a straight line
+    np.testing.assert_allclose(line, 2 * trajectory[3] - trajectory[2], atol=1e-12)

@@ -82,6 +82,18 @@ def test_coupling_jacobian_matches_finite_differences(human):
     assert len(girdle) == 22
 
 
+def test_dof_slopes_and_columns_are_the_coupling_jacobians_only_nonzeros(human):
+    coupling = human.coupling
+    qpos = coupling.apply(human.model.qpos0)
+    qpos[human.model.jnt_qposadr[human.model.joint("shoulder_elv_l").id]] = 2.0
+    jac = coupling.jacobian(qpos)
+    rows = np.arange(coupling.nv)
+    slopes, columns = coupling.dof_slopes(qpos), coupling.dof_columns
+    np.testing.assert_array_equal(jac[rows, columns], slopes)
+    jac[rows, columns] = 0.0
+    assert not jac.any()
+
+
 def test_moment_arms_match_length_finite_differences(human):
     data = mujoco.MjData(human.model)
     h = 1e-5
