@@ -1,4 +1,5 @@
-"""`exosim trial`'s progress bar: frames counted, drawn on a terminal only."""
+"""The progress bars of `exosim trial` and `exosim ik`: frames counted, drawn on a terminal
+only."""
 
 import io
 from pathlib import Path
@@ -6,13 +7,16 @@ from pathlib import Path
 import pytest
 
 import exosim.app.progress
-from exosim.app.progress import frame_bar
+from exosim.app.ik_job import IKJob, run_ik_job
+from exosim.app.progress import counted_bar, frame_bar
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, comparison_frames
 from exosim.dynamics.frame_batch import CHUNK_FRAMES
 from exosim.mocap import JointAngles, read_mot
+from exosim.mocap.ik import PROGRESS_FRAMES
 from exosim.mocap.kinematics import kinematics_from_angles
 
 TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"
+TRIAL = TRUTH.with_name("overhead_screwing.c3d")
 
 
 class _Terminal(io.StringIO):
@@ -48,3 +52,34 @@ def test_compare_reports_every_frame_once(human):
     assert reports == [CHUNK_FRAMES] * whole + [rest]
     assert sum(reports) == comparison_frames(300, settings)
     assert comparison_frames(300, TrialSettings(support_mode=SupportMode.PROFILE)) == 600
+
+
+@pytest.mark.parametrize(("stream", "quiet"), [(io.StringIO(), False), (_Terminal(), True)])
+def test_no_counted_bar_when_quiet_or_off_a_terminal(stream, quiet):
+    with counted_bar(desc="trial IK", quiet=quiet, stream=stream) as progress:
+        assert progress is None
+    assert stream.getvalue() == ""
+
+
+def test_a_counted_bar_takes_its_total_from_the_first_report(monkeypatch):
+    monkeypatch.setattr(exosim.app.progress, "DELAY_S", 0.0)
+    silent = _Terminal()
+    with counted_bar(desc="trial IK", stream=silent):
+        pass  # a run that reports nothing (a .mot trial) draws nothing
+    assert silent.getvalue() == ""
+    stream = _Terminal()
+    with counted_bar(desc="trial IK", stream=stream) as progress:
+        progress(4, 60)
+        assert "trial IK:" in stream.getvalue() and "/60 [" in stream.getvalue()
+    assert stream.getvalue().endswith("\r")
+
+
+def test_the_ik_job_reports_every_frame_it_solves_once():
+    reports: list[tuple[int, int]] = []
+    run_ik_job(IKJob(trial_path=TRIAL), progress=lambda *report: reports.append(report))
+    # 2000 frames: registration solves them all, then 400 spread frames before its first
+    # pass and after each of its four, then inverse kinematics solves all 2000 again.
+    total = 2000 + 5 * 400 + 2000
+    assert {report_total for _, report_total in reports} == {total}
+    assert sum(frames for frames, _ in reports) == total
+    assert max(frames for frames, _ in reports) <= PROGRESS_FRAMES

@@ -140,6 +140,7 @@ def _model(args: argparse.Namespace) -> None:
 def _ik(args: argparse.Namespace) -> None:
     from exosim.app.ik_job import IKJob, run_ik_job, write_ik_outputs
     from exosim.app.preflight import check_trial_path
+    from exosim.app.progress import counted_bar
     from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
 
@@ -157,7 +158,8 @@ def _ik(args: argparse.Namespace) -> None:
     )
     check_trial_path(args.trial, markers_only=True)
     with output_folder(out, stale=STALE_PATTERNS):
-        result = run_ik_job(job)
+        with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
+            result = run_ik_job(job, progress=progress)
         written = write_ik_outputs(result, out)
     ik = result.kinematics.ik
     print(
@@ -186,7 +188,7 @@ def _ik(args: argparse.Namespace) -> None:
 
 def _trial(args: argparse.Namespace) -> None:
     from exosim.app.preflight import check_mcap_times, check_trial_path, check_window
-    from exosim.app.progress import frame_bar
+    from exosim.app.progress import counted_bar, frame_bar
     from exosim.app.provenance import provenance
     from exosim.app.trial_job import (
         TrialJob,
@@ -242,7 +244,8 @@ def _trial(args: argparse.Namespace) -> None:
         up_axis=UpAxis(args.up_axis),
     )
     with output_folder(out, stale=STALE_PATTERNS):
-        prepared = prepare_trial(job)
+        with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
+            prepared = prepare_trial(job, progress=progress)
         total = comparison_frames(prepared.kinematics.times_s.size, settings)
         with frame_bar(total, desc=prepared.name, quiet=args.quiet) as progress:
             outcome = compare_prepared(

@@ -395,6 +395,9 @@ def _ik_command(commands: Commands) -> None:
     _up_axis_argument(ik)
     _subject_arguments(ik)
     ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
+    ik.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
 
 
 def _calibration_argument(parser: argparse.ArgumentParser) -> None:

@@ -19,12 +19,13 @@ import csv
 import dataclasses
 import io
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from exosim.errors import TrialError
 from exosim.files import atomic_path
-from exosim.mocap.calibration import SubjectFit, fit_subject
+from exosim.mocap.calibration import SubjectFit, fit_subject, registration_frames
 from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import (
     MotionProcessing,
@@ -100,8 +101,12 @@ def choose_marker_set(labels: tuple[str, ...]) -> str:
     return best
 
 
-def run_ik_job(job: IKJob) -> IKJobResult:
-    """Run inverse kinematics for `job` (nothing is written)."""
+def run_ik_job(job: IKJob, *, progress: Callable[[int, int], None] | None = None) -> IKJobResult:
+    """Run inverse kinematics for `job` (nothing is written).
+
+    `progress` is called with the frames solved since its last call and the frames the
+    job solves in all (the registration's and the trial's).
+    """
     trial = read_trial(job.trial_path, subject=job.subject_name)
     marker_set = job.marker_set or choose_marker_set(trial.marker_labels)
     marker_set_path(marker_set)  # a clear error for an unknown name, before the build
@@ -113,18 +118,37 @@ def run_ik_job(job: IKJob) -> IKJobResult:
             read_trial(job.static_path, subject=job.subject_name), standing, job.up_axis
         )
         static = clean_markers(static)
-        fit = fit_subject(options, static, scale=True, register=job.register)
+        counted = _counter(progress, static.n_frames, trial.n_frames, job.register)
+        fit = fit_subject(options, static, scale=True, register=job.register, progress=counted)
     else:
+        counted = _counter(progress, trial.n_frames, trial.n_frames, job.register)
         fit = fit_subject(
             options,
             clean_markers(trial, job.processing),
             scale=False,
             register=job.register,
             settings=job.processing.ik,
+            progress=counted,
         )
-    kinematics = kinematics_from_markers(fit.human, trial, processing=job.processing)
+    kinematics = kinematics_from_markers(
+        fit.human, trial, processing=job.processing, progress=counted
+    )
     check_not_on_side(fit.human, kinematics.ik.qpos, trial.name)
     return IKJobResult(trial=trial, marker_set=str(marker_set), fit=fit, kinematics=kinematics)
+
+
+def _counter(
+    progress: Callable[[int, int], None] | None,
+    registered_frames: int,
+    trial_frames: int,
+    register: bool,
+) -> Callable[[int], None] | None:
+    """`progress` with the job's frames in all: the registration's on a trial of
+    `registered_frames` (if it registers), then the trial's."""
+    if progress is None:
+        return None
+    total = trial_frames + (registration_frames(registered_frames) if register else 0)
+    return lambda frames: progress(frames, total)
 
 
 def write_ik_outputs(result: IKJobResult, out_dir: Path) -> list[Path]:

@@ -141,8 +141,11 @@ class PreparedTrial:
     warnings: tuple[str, ...] = ()
 
 
-def prepare_trial(job: TrialJob) -> PreparedTrial:
-    """Read the trial and find its motion: inverse kinematics, or the .mot's angles."""
+def prepare_trial(
+    job: TrialJob, *, progress: Callable[[int, int], None] | None = None
+) -> PreparedTrial:
+    """Read the trial and find its motion: inverse kinematics (`progress` as
+    `exosim.app.ik_job.run_ik_job` calls it), or the .mot's angles."""
     path = Path(job.trial_path)
     if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
@@ -168,7 +171,8 @@ def prepare_trial(job: TrialJob) -> PreparedTrial:
                 register=job.register,
                 processing=job.processing,
                 up_axis=job.up_axis,
-            )
+            ),
+            progress=progress,
         )
         human, kinematics, trial = ik.fit.human, ik.kinematics, ik.trial
         warnings = trial.notes

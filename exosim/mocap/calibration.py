@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -42,6 +43,7 @@ __all__ = [
     "SubjectFit",
     "fit_subject",
     "register_markers",
+    "registration_frames",
     "segment_scales_from_markers",
 ]
 
@@ -89,6 +91,7 @@ def fit_subject(
     scale: bool = True,
     register: bool = True,
     settings: IKSettings | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> SubjectFit:
     """Scale the model's segments from `trial`'s marker pairs, then register its markers.
 
@@ -99,6 +102,8 @@ def fit_subject(
         scale: find segment lengths from the marker set's ``[scaling]`` pairs.
         register: move the model's markers to where the trial puts them.
         settings: inverse-kinematics settings for the registration.
+        progress: called with the frames the registration's inverse kinematics solved
+            since its last call (`registration_frames` in all).
     """
     human = load_human(options)
     scales: dict[str, float] = {}
@@ -109,7 +114,9 @@ def fit_subject(
                 options.subject, segment_scales=tuple(sorted(scales.items()))
             )
             human = load_human(dataclasses.replace(options, subject=subject))
-    registration = register_markers(human, trial, settings=settings) if register else None
+    registration = (
+        register_markers(human, trial, settings=settings, progress=progress) if register else None
+    )
     return SubjectFit(
         human=registration.human if registration else human,
         segment_scales=scales,
@@ -160,6 +167,7 @@ def register_markers(
     settings: IKSettings | None = None,
     iterations: int = REGISTRATION_ITERATIONS,
     max_frames: int = REGISTRATION_FRAMES,
+    progress: Callable[[int], None] | None = None,
 ) -> Registration:
     """Move the model's marker sites to where the trial puts them on their segments.
 
@@ -169,6 +177,7 @@ def register_markers(
         settings: inverse-kinematics settings.
         iterations: registration passes after the first inverse kinematics.
         max_frames: the passes use at most this many frames, evenly spread.
+        progress: called with the frames solved since its last call.
 
     Returns:
         The registered model (a copy; `human` is unchanged) and what moved.
@@ -179,12 +188,12 @@ def register_markers(
     model = copy.copy(human.model)
     registered = dataclasses.replace(human, model=model)
     solver = MarkerIK(registered, trial.marker_labels, settings=settings)
-    frames = np.unique(np.linspace(0, trial.n_frames - 1, max_frames).astype(int))
+    frames = _registration_frames(trial.n_frames, max_frames)
     markers = trial.markers_m[frames]
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    qpos = solver.solve(trial.markers_m, trial.times_s).qpos[frames]
-    before = solver.solve(markers, qpos_start=qpos)
+    qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos[frames]
+    before = solver.solve(markers, qpos_start=qpos, progress=progress)
     result = before
     data = mujoco.MjData(model)
     segments = body_segments(model)
@@ -205,7 +214,7 @@ def register_markers(
         proposed = model.site_pos[solver.sites].copy()
         proposed[seen] = local[seen] / count[seen, None]
         model.site_pos[solver.sites] = _without_trunk_turn(original, proposed, segment_of)
-        result = solver.solve(markers, qpos_start=result.qpos)
+        result = solver.solve(markers, qpos_start=result.qpos, progress=progress)
     moved = np.linalg.norm(model.site_pos[solver.sites] - original, axis=1)
     if moved.max() > MAX_MARKER_MOVE_M:
         worst = solver.labels[int(np.argmax(moved))]
@@ -219,6 +228,18 @@ def register_markers(
         rms_before_mm=float(np.nanmean(before.rms_m)) * 1000.0,
         rms_after_mm=float(np.nanmean(result.rms_m)) * 1000.0,
     )
+
+
+def registration_frames(n_frames: int) -> int:
+    """Frames the inverse kinematics of `register_markers` solves on an `n_frames` trial:
+    the whole trial once, then its spread frames once per pass and once before."""
+    spread = _registration_frames(n_frames, REGISTRATION_FRAMES).size
+    return n_frames + (REGISTRATION_ITERATIONS + 1) * spread
+
+
+def _registration_frames(n_frames: int, max_frames: int) -> np.ndarray:
+    """The frames the registration passes use: at most `max_frames`, evenly spread."""
+    return np.unique(np.linspace(0, n_frames - 1, max_frames).astype(int))
 
 
 def _without_trunk_turn(

@@ -11,6 +11,7 @@ rotation group); the first and last frames use one-sided differences.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -173,9 +174,14 @@ def kinematics_from_angles(
 
 
 def kinematics_from_markers(
-    human: HumanModel, trial: Trial, *, processing: MotionProcessing | None = None
+    human: HumanModel,
+    trial: Trial,
+    *,
+    processing: MotionProcessing | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> TrialKinematics:
-    """Joint motion from a trial's markers: fill, filter, inverse kinematics, derivatives.
+    """Joint motion from a trial's markers: fill, filter, inverse kinematics, derivatives
+    (`progress` called with the frames solved since its last call).
 
     Raises:
         TrialError: the trial and marker set share no label, a segment is left without
@@ -183,7 +189,7 @@ def kinematics_from_markers(
     """
     processing = processing or MotionProcessing()
     solver = MarkerIK(human, trial.marker_labels, settings=processing.ik)
-    ik = solver.solve(clean_markers(trial, processing).markers_m, trial.times_s)
+    ik = solver.solve(clean_markers(trial, processing).markers_m, trial.times_s, progress=progress)
     qpos = _smoothed(human, ik.qpos, trial.rate_hz, processing.angle_cutoff_hz)
     qvel, qacc = differentiate(human.model, qpos, trial.rate_hz)
     return TrialKinematics(times_s=trial.times_s, qpos=qpos, qvel=qvel, qacc=qacc, ik=ik)
