@@ -85,6 +85,7 @@ TRIAL_CASES = {
     "rerun not rrd": (["--rerun", "{tmp}/r.c3d"], "does not end in .rrd"),
     "rerun under a file": (["--rerun", "{tmp}/afile/r.rrd"], "afile is a file, not a folder"),
     "mcap every 0": (["--mcap-every", "0", "--mcap", "{tmp}/s.mcap"], "--mcap-every must be"),
+    "workers 0": (["--workers", "0"], "--workers must be at least 1, not 0."),
     "mcap not mcap": (["--mcap", "{tmp}/s.rrd"], "s.rrd does not end in .mcap; give a file"),
     "mcap under a file": (["--mcap", "{tmp}/afile/s.mcap"], "afile is a file, not a folder"),
     "bc negative": (
@@ -137,6 +138,11 @@ def test_trial_options_are_refused_before_the_work(capsys, tmp_path, a_file, cas
     refused(capsys, ["trial", ANGLES, *args, "--out", out], message, tmp_path)
 
 
+def test_ik_refuses_no_workers_before_the_work(capsys, tmp_path):
+    args = ["ik", SCREWING, "--workers", "-1", "--out", tmp_path / "out"]
+    refused(capsys, args, "--workers must be at least 1, not -1.", tmp_path)
+
+
 def test_an_mcap_that_is_a_folder_or_a_trial_before_time_zero(capsys, tmp_path):
     folder = tmp_path / "scene.mcap"
     folder.mkdir()
@@ -172,7 +178,7 @@ def test_a_trial_folder_in_use_is_refused(capsys, tmp_path):
 
 
 def test_ctrl_c_is_one_line_and_status_130(capsys, tmp_path, monkeypatch):
-    def interrupted(job):
+    def interrupted(job, **_):
         raise KeyboardInterrupt
 
     monkeypatch.setattr("exosim.app.trial_job.prepare_trial", interrupted)

@@ -141,10 +141,12 @@ def _ik(args: argparse.Namespace) -> None:
     from exosim.app.ik_job import IKJob, run_ik_job, write_ik_outputs
     from exosim.app.preflight import check_trial_path
     from exosim.app.progress import counted_bar
+    from exosim.mocap.ik import IKSettings
     from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
 
     gap = {} if args.max_gap_s is None else {"max_gap_s": args.max_gap_s}
+    ik = IKSettings(workers=_ik_workers(args))
     out = check_output_dir(args.out)
     job = IKJob(
         trial_path=args.trial,
@@ -153,7 +155,7 @@ def _ik(args: argparse.Namespace) -> None:
         subject=Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex),
         static_path=args.static,
         register=not args.no_register,
-        processing=MotionProcessing(marker_cutoff_hz=args.cutoff_hz, **gap),
+        processing=MotionProcessing(marker_cutoff_hz=args.cutoff_hz, ik=ik, **gap),
         up_axis=UpAxis(args.up_axis),
     )
     check_trial_path(args.trial, markers_only=True)
@@ -186,6 +188,17 @@ def _ik(args: argparse.Namespace) -> None:
     print(f"wrote {', '.join(str(p) for p in written)}")
 
 
+def _ik_workers(args: argparse.Namespace) -> int:
+    """The processes inverse kinematics runs on: --workers, or every core."""
+    from exosim.app.batch.run import available_cores
+
+    if args.workers is None:
+        return available_cores()
+    if args.workers < 1:
+        raise SettingError(f"--workers must be at least 1, not {args.workers}.")
+    return args.workers
+
+
 def _trial(args: argparse.Namespace) -> None:
     from exosim.app.preflight import check_mcap_times, check_trial_path, check_window
     from exosim.app.progress import counted_bar, frame_bar
@@ -199,9 +212,12 @@ def _trial(args: argparse.Namespace) -> None:
     from exosim.app.trial_summary import summary_lines
     from exosim.comparison.pipeline import TrialSettings, comparison_frames
     from exosim.exo.profile import read_gauss5
+    from exosim.mocap.ik import IKSettings
+    from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
 
     _check_settings([args.bc_mm], [args.ba_mm], args.calibration)
+    processing = MotionProcessing(ik=IKSettings(workers=_ik_workers(args)))
     settings = TrialSettings(
         bc_mm=args.bc_mm,
         ba_mm=args.ba_mm,
@@ -242,6 +258,7 @@ def _trial(args: argparse.Namespace) -> None:
         register=not args.no_register,
         emg_map=tuple(_emg_pair(text) for text in args.emg),
         up_axis=UpAxis(args.up_axis),
+        processing=processing,
     )
     with output_folder(out, stale=STALE_PATTERNS):
         with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:

@@ -317,6 +317,7 @@ def _trial_command(commands: Commands) -> None:
     trial.add_argument(
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
     )
+    _workers_argument(trial)
 
 
 def _view_command(commands: Commands) -> None:
@@ -397,6 +398,16 @@ def _ik_command(commands: Commands) -> None:
     ik.add_argument("--out", type=Path, default=DEFAULT_IK_DIR, help="output folder")
     ik.add_argument(
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
+    _workers_argument(ik)
+
+
+def _workers_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes for the inverse kinematics, in chunks of frames (default: every core)",
     )
 
 

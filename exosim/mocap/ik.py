@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
+from exosim.mocap.ik_chunks import fit_in_chunks
 from exosim.mocap.ik_frame import EXTRAPOLATION, FrameFit, FrameSolver, IKSettings
 from exosim.mocap.marker_kinematics import ancestor_dofs
 from exosim.model.human import LUMBAR_JOINTS, PELVIS_JOINT, HumanModel, marker_set_gaps
@@ -183,7 +184,14 @@ class MarkerIK(FrameSolver):
         self._check_markers_present(visible.any(axis=0))
         _check_visibility(visible, times_s, self.human.marker_set.name)
         self.kinematics.sync_sites()
-        fits = self.fit_frames(targets, visible, qpos_start=qpos_start, progress=progress)
+        fits = fit_in_chunks(
+            self,
+            targets,
+            visible,
+            workers=self.settings.workers,
+            qpos_start=qpos_start,
+            progress=progress,
+        )
         return self._result(targets, visible, fits)
 
     def fit_frames(

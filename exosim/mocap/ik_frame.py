@@ -49,6 +49,9 @@ class IKSettings:
         flag_rms_mm: frames whose RMS marker error exceeds this are flagged [mm]; 20 mm
             is the upper end of what OpenSim's documentation calls acceptable for
             skin markers (RMS under 1–2 cm).
+        workers: processes a trial's frames are solved on, in chunks
+            (`exosim.mocap.ik_chunks`); the fits do not depend on it beyond the step
+            tolerance.
     """
 
     max_iterations: int = 40
@@ -56,10 +59,12 @@ class IKSettings:
     cost_tolerance: float = 1e-6
     prior_weight_m2: float = 1e-6
     flag_rms_mm: float = 20.0
+    workers: int = 1
 
     def __post_init__(self) -> None:
-        if self.max_iterations < 1:
-            raise TrialError(f"max_iterations must be at least 1, not {self.max_iterations}.")
+        for name in ("max_iterations", "workers"):
+            if getattr(self, name) < 1:
+                raise TrialError(f"{name} must be at least 1, not {getattr(self, name)}.")
         for name in ("step_tolerance", "cost_tolerance", "prior_weight_m2", "flag_rms_mm"):
             if not getattr(self, name) > 0:
                 raise TrialError(f"{name} must be positive, not {getattr(self, name)}.")
@@ -191,8 +196,6 @@ class FrameSolver:
                 growth *= 2.0
                 if damping > 1e8:  # no descent direction left
                     return FrameFit(qpos, iteration, True, cost, markers)
-        if not linearised:  # the kinematics are the last candidate's: put them back
-            kinematics.positions(qpos)
         return FrameFit(qpos, self.settings.max_iterations, False, cost, markers)
 
     def _residual(
@@ -239,13 +242,8 @@ class FrameSolver:
             free = np.setdiff1d(free, blocked)
         return step
 
-    def _integrate(self, qpos: np.ndarray, step: np.ndarray) -> np.ndarray:
-        """`qpos` moved by `step` (n_independent,) in the independent coordinates."""
-        return self.human.coupling.apply(
-            self._step_from(qpos, self.human.coupling.jacobian(qpos) @ step)
-        )
-
     def _step_from(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """`qpos` moved by `qvel` (nv,) over unit time (couplings not re-applied)."""
         out = qpos.copy()
         mujoco.mj_integratePos(self.kinematics.model, out, qvel, 1.0)
         return out

@@ -41,6 +41,13 @@ def angle_rms_deg(result_angles, truth, name, select=slice(None)):
     return float(np.degrees(np.sqrt(np.mean(error**2))))
 
 
+def moved(human, qpos, step):
+    """`qpos` moved by `step` in the independent coordinates, couplings applied."""
+    out = qpos.copy()
+    mujoco.mj_integratePos(human.model, out, human.coupling.jacobian(qpos) @ step, 1.0)
+    return human.coupling.apply(out)
+
+
 def test_jacobian_matches_finite_differences(human):
     solver = MarkerIK(human, human.marker_set.labels)
     rng = np.random.default_rng(11)
@@ -52,8 +59,8 @@ def test_jacobian_matches_finite_differences(human):
         for column in range(solver.independent.size):
             dv = np.zeros(solver.independent.size)
             dv[column] = step
-            plus = solver.marker_positions(solver._integrate(qpos, dv))
-            minus = solver.marker_positions(solver._integrate(qpos, -dv))
+            plus = solver.marker_positions(moved(human, qpos, dv))
+            minus = solver.marker_positions(moved(human, qpos, -dv))
             numeric[:, :, column] = (plus - minus) / (2 * step)
         np.testing.assert_allclose(analytic, numeric, atol=1e-7)
 

@@ -33,7 +33,14 @@ from exosim.app.batch.tasks import TaskRecord, TaskStatus, now
 from exosim.app.provenance import provenance
 from exosim.errors import SettingError
 
-__all__ = ["BatchResult", "Executor", "report_lines", "run_batch", "run_batch_command"]
+__all__ = [
+    "BatchResult",
+    "Executor",
+    "available_cores",
+    "report_lines",
+    "run_batch",
+    "run_batch_command",
+]
 
 
 class Executor(enum.Enum):
@@ -58,7 +65,8 @@ class BatchResult:
         return tuple(r for r in self.records if r.status is TaskStatus.FAILED)
 
 
-def _cores() -> int:
+def available_cores() -> int:
+    """The cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
@@ -109,7 +117,7 @@ def run_batch(
         raise SettingError(f"The number of workers must be a whole number, not {workers!r}.")
     if workers is not None and workers < 1:
         raise SettingError(f"The number of workers must be at least 1, not {workers}.")
-    workers = int(workers) if workers is not None else _cores()
+    workers = int(workers) if workers is not None else available_cores()
     out_dir = Path(out_dir).absolute()
     hashes = trial_hashes(config)
     check_windows(config)
