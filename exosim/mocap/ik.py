@@ -205,9 +205,9 @@ class MarkerIK(FrameSolver):
         """Fit frame after frame (the markers' columns already chosen, checked, synced).
 
         Without `qpos_start`, the first frame tries `first_frame_start`'s poses, and
-        each later frame starts where the frames before it lead (`_extrapolated`) and
-        is pulled towards the last; a frame whose error jumps tries the first frame's
-        poses as well.
+        each later frame starts where the frames before it lead (`_extrapolated`), or
+        from the last when that one fitted poorly, and is pulled towards the last; a
+        frame whose error jumps tries the first frame's poses as well.
         """
         fits: list[FrameFit] = []
         since_restart = 0  # frames fitted since the last one from distant starts
@@ -222,7 +222,11 @@ class MarkerIK(FrameSolver):
                     True,
                 )
             else:
-                recent = [fit.qpos for fit in fits[-min(since_restart, len(EXTRAPOLATION)) :]]
+                # A poor fit (RMS over the flag threshold) may jump between nearby
+                # minima; its frames are no trend to continue, so start from the last.
+                smooth = previous_rms <= self.settings.flag_rms_mm / 1000.0
+                depth = min(since_restart, len(EXTRAPOLATION)) if smooth else 1
+                recent = [fit.qpos for fit in fits[-depth:]]
                 best = self.solve_frame(target, seen, self._extrapolated(recent), recent[-1])
                 far_start = False
             rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
