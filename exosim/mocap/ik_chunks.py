@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["MIN_CHUNK_FRAMES", "WARM_UP_FRAMES", "chunk_bounds", "fit_in_chunks"]
 
 WARM_UP_FRAMES = 10  # chosen: the pull of a cold start fades within one frame (above)
-MIN_CHUNK_FRAMES = 500  # chosen: a process's start and a chunk's cold start cost ~40 frames
+MIN_CHUNK_FRAMES = 2000  # measured: a shorter trial solves faster on one process
 CHUNKS_PER_WORKER = 4  # smaller chunks near the end keep every process busy
 _POLL_S = 0.1
 

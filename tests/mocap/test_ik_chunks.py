@@ -1,5 +1,6 @@
 """Inverse kinematics in chunks on several processes: the one-process fits, every frame once."""
 
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from exosim.model.coordinates import coordinates_from_qpos
 TRIAL = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
 
 
-@pytest.mark.parametrize(("n_frames", "workers"), [(10, 4), (999, 2), (2000, 2), (60001, 3)])
+@pytest.mark.parametrize(("n_frames", "workers"), [(10, 4), (3999, 2), (4000, 2), (60001, 3)])
 def test_chunks_cover_every_frame_once_in_order(n_frames, workers):
     bounds = chunk_bounds(n_frames, workers)
     assert bounds[0][0] == 0 and bounds[-1][1] == n_frames
@@ -26,7 +27,10 @@ def test_chunks_cover_every_frame_once_in_order(n_frames, workers):
 
 @pytest.fixture(scope="module")
 def screwing():
-    return clean_markers(read_trial(TRIAL))
+    """The bundled trial played forward and back: 4000 frames, two chunks."""
+    trial = clean_markers(read_trial(TRIAL))
+    markers = np.concatenate([trial.markers_m, trial.markers_m[::-1]])
+    return dataclasses.replace(trial, markers_m=markers)
 
 
 def test_two_processes_give_one_process_fits_within_the_step_tolerance(human, screwing):
