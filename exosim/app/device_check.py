@@ -306,6 +306,8 @@ def plot_chain_beside_beam(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from exosim.review.figures import save_frame_panels
+
     pairs = [(s, p) for check in checks for s, p in zip(check.sweeps, check.profiles, strict=True)]
     figure, axes = plt.subplots(
         1, len(pairs), figsize=(4 * len(pairs), 5), squeeze=False, sharey=True
@@ -324,14 +326,7 @@ def plot_chain_beside_beam(
             centre = state.shoulder_centre_m * 1000
             ax.plot(*centre, "x", color=colour, ms=4)
         ax.set_title(f"{sweep.setting.label}\nbeam (wide), MJCF chain (dots)", fontsize=9)
-        ax.set_xlabel("anterior [mm]")
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("superior [mm]")
-    mappable = plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(lo, hi))
-    figure.colorbar(mappable, ax=axes[0].tolist(), label="shoulder angle [deg]")
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_frame_panels(figure, axes, colours, (lo, hi), "shoulder angle [deg]", path)
 
 
 # -- the command ------------------------------------------------------------------------

@@ -13,7 +13,7 @@ import numpy as np
 
 from exosim.exo.profile import SupportProfile
 
-__all__ = ["plot_beam_shapes", "plot_support_profiles"]
+__all__ = ["plot_beam_shapes", "plot_support_profiles", "save_frame_panels"]
 
 
 def plot_support_profiles(profiles: Sequence[SupportProfile], path: Path) -> None:
@@ -63,11 +63,20 @@ def plot_beam_shapes(
             ax.plot([centre[0], cable[0]], [centre[1], cable[1]], color=colour, lw=0.8)
             ax.plot(*centre, "o", color=colour, ms=3)
         ax.set_title(profile.setting.label, fontsize=9)
+    save_frame_panels(figure, axes, colours, (lo, hi), "shoulder flexion [deg]", path)
+
+
+def save_frame_panels(
+    figure, axes, colours, angle_range_deg: tuple[float, float], label: str, path: Path
+) -> None:
+    """Finish a row of back-frame panels (trunk frame, mm, equal axes), add the colour bar
+    of the shoulder angle over `angle_range_deg` [deg], write `path` and close."""
+    for ax in axes[0]:
         ax.set_xlabel("anterior [mm]")
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("superior [mm]")
-    mappable = plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(lo, hi))
-    figure.colorbar(mappable, ax=axes[0].tolist(), label="shoulder flexion [deg]")
+    mappable = plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(*angle_range_deg))
+    figure.colorbar(mappable, ax=axes[0].tolist(), label=label)
     figure.savefig(path, dpi=120)
     plt.close(figure)
