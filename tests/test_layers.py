@@ -13,6 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "exosim"
 LAYER = {
     "errors": 0,
     "files": 1,
+    "processes": 1,
     "exo": 2,
     "model": 3,
     "mocap": 4,

@@ -189,7 +189,8 @@ def _ik(args: argparse.Namespace) -> None:
 
 
 def _ik_workers(args: argparse.Namespace) -> int:
-    """The processes inverse kinematics runs on: --workers, or every core."""
+    """The processes inverse kinematics (and a trial's runs of frames) run on:
+    --workers, or every core."""
     from exosim.app.batch.run import available_cores
 
     if args.workers is None:
@@ -205,6 +206,7 @@ def _trial(args: argparse.Namespace) -> None:
     from exosim.app.provenance import provenance
     from exosim.app.trial_job import (
         TrialJob,
+        compare_and_write_in_runs,
         compare_prepared,
         prepare_trial,
         write_trial_outputs,
@@ -263,18 +265,27 @@ def _trial(args: argparse.Namespace) -> None:
     with output_folder(out, stale=STALE_PATTERNS):
         with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
             prepared = prepare_trial(job, progress=progress)
-        total = comparison_frames(prepared.kinematics.times_s.size, settings)
+        total = comparison_frames(prepared.motion.times_s.size, settings)
+        made_by = provenance(args.command_line, trial_path=args.trial)
+        whole = args.rerun is not None or args.mcap is not None or args.opensim
         with frame_bar(total, desc=prepared.name, quiet=args.quiet) as progress:
-            outcome = compare_prepared(
-                prepared, job.settings, emg_map=job.emg_map, progress=progress
-            )
-        written = write_trial_outputs(
-            outcome,
-            out,
-            provenance=provenance(args.command_line, trial_path=args.trial),
-            opensim=args.opensim,
-        )
-        written += _write_reviews(args, outcome, prepared)
+            if whole:  # the review files need every frame's whole result
+                outcome = compare_prepared(
+                    prepared, job.settings, emg_map=job.emg_map, progress=progress
+                )
+            else:
+                outcome, written = compare_and_write_in_runs(
+                    prepared,
+                    job.settings,
+                    out,
+                    provenance=made_by,
+                    emg_map=job.emg_map,
+                    progress=progress,
+                    workers=processing.ik.workers,
+                )
+        if whole:
+            written = write_trial_outputs(outcome, out, provenance=made_by, opensim=args.opensim)
+            written += _write_reviews(args, outcome, prepared)
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")
 

@@ -317,7 +317,7 @@ def _trial_command(commands: Commands) -> None:
     trial.add_argument(
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
     )
-    _workers_argument(trial)
+    _workers_argument(trial, runs=True)
 
 
 def _view_command(commands: Commands) -> None:
@@ -402,12 +402,13 @@ def _ik_command(commands: Commands) -> None:
     _workers_argument(ik)
 
 
-def _workers_argument(parser: argparse.ArgumentParser) -> None:
+def _workers_argument(parser: argparse.ArgumentParser, *, runs: bool = False) -> None:
+    what = "the inverse kinematics and the comparison" if runs else "the inverse kinematics"
     parser.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="processes for the inverse kinematics, in chunks of frames (default: every core)",
+        help=f"processes for {what}, in chunks of frames (default: every core)",
     )
 
 

@@ -25,14 +25,16 @@ staging folder that replaces the output folder's files at the end.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,12 +48,13 @@ from exosim.comparison.pipeline import (
     compare,
     summary,
 )
+from exosim.comparison.runs import RUN_FRAMES, compare_in_runs, kept_muscles, run_bounds
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import compare_to_activation, emg_envelope
 from exosim.mocap.io import read_trial
-from exosim.mocap.kinematics import MotionProcessing, TrialKinematics, kinematics_from_angles
+from exosim.mocap.kinematics import AngleMotion, MotionProcessing, TrialKinematics, angle_motion
 from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
@@ -67,6 +70,7 @@ __all__ = [
     "PreparedTrial",
     "TrialJob",
     "TrialOutcome",
+    "compare_and_write_in_runs",
     "compare_prepared",
     "prepare_trial",
     "run_trial_job",
@@ -75,6 +79,7 @@ __all__ = [
 
 GH_COLUMNS = ("infero_superior", "antero_posterior", "distraction")
 REPORT_NAME = "report.html"
+FRAMES_CSV = {"free": "frames_free.csv", "exo": "frames_exo.csv"}
 
 
 @dataclass(frozen=True)
@@ -126,7 +131,8 @@ class PreparedTrial:
     Attributes:
         name: the trial's name (file stem).
         human: the model the motion was fitted on.
-        kinematics: the joint motion.
+        motion: the joint motion: the inverse kinematics' (whole), or a .mot's, made
+            a run of frames at a time.
         sides: the arms the trial moves.
         trial: the recording (None for a .mot), for its EMG.
         warnings: sentences about the input that did not stop it (a .mot's dependent
@@ -135,10 +141,17 @@ class PreparedTrial:
 
     name: str
     human: HumanModel
-    kinematics: TrialKinematics
+    motion: TrialKinematics | AngleMotion
     sides: tuple[str, ...]
     trial: Trial | None
     warnings: tuple[str, ...] = ()
+
+    @functools.cached_property
+    def kinematics(self) -> TrialKinematics:
+        """The whole trial's joint motion (computed once)."""
+        if isinstance(self.motion, TrialKinematics):
+            return self.motion
+        return self.motion.frames(0, self.motion.times_s.size)
 
 
 def prepare_trial(
@@ -155,7 +168,7 @@ def prepare_trial(
             human, _with_model_names(read_mot(path), human)
         )
         warnings = tuple(m.sentence() for m in mismatches)
-        kinematics = kinematics_from_angles(human, angles, processing=job.processing)
+        motion = angle_motion(human, angles, processing=job.processing)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
         trial = None
     else:
@@ -174,15 +187,15 @@ def prepare_trial(
             ),
             progress=progress,
         )
-        human, kinematics, trial = ik.fit.human, ik.kinematics, ik.trial
+        human, motion, trial = ik.fit.human, ik.kinematics, ik.trial
         warnings = trial.notes
-        held = set(kinematics.ik.held_coordinates)
+        held = set(motion.ik.held_coordinates)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
     if not sides:
         raise TrialError(
             f"{path.name} moves neither shoulder (no shoulder_elv_r or _l); nothing to compare."
         )
-    return PreparedTrial(path.stem, human, kinematics, sides, trial, warnings)
+    return PreparedTrial(path.stem, human, motion, sides, trial, warnings)
 
 
 def run_trial_job(job: TrialJob) -> TrialOutcome:
@@ -264,7 +277,9 @@ def _has_joint(model: mujoco.MjModel, name: str) -> bool:
 
 def _frames_csv(human: HumanModel, result: ComparisonResult, condition: ConditionResult) -> str:
     buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(_frame_rows(human, result, condition))
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(_frame_columns(human, result, condition))
+    writer.writerows(_frame_rows(human, result, condition))
     return buffer.getvalue()
 
 
@@ -273,19 +288,26 @@ def _write_frames_csv(
 ) -> None:
     """The per-frame table, row by row into `path` (the text is never held whole)."""
     with path.open("w", newline="") as file:
-        csv.writer(file, lineterminator="\n").writerows(_frame_rows(human, result, condition))
+        writer = csv.writer(file, lineterminator="\n")
+        writer.writerow(_frame_columns(human, result, condition))
+        writer.writerows(_frame_rows(human, result, condition))
 
 
-def _frame_rows(human: HumanModel, result: ComparisonResult, condition: ConditionResult):
-    """The header, then one row of strings per frame."""
+def _joints(human: HumanModel) -> list[str]:
+    """The independent hinge coordinates whose angles the per-frame table gives."""
     model = human.model
-    coupling = human.coupling
-    joints = [
+    return [
         model.joint(model.dof_jntid[d]).name
-        for d in coupling.independent_dofs
+        for d in human.coupling.independent_dofs
         if model.jnt_type[model.dof_jntid[d]] == mujoco.mjtJoint.mjJNT_HINGE
     ]
-    columns = ["time_s", *(f"{j}_deg" for j in joints)]
+
+
+def _frame_columns(
+    human: HumanModel, result: ComparisonResult, condition: ConditionResult
+) -> list[str]:
+    """The per-frame table's header."""
+    columns = ["time_s", *(f"{j}_deg" for j in _joints(human))]
     columns += ["shoulder_flexion_deg", "shoulder_flexion_l_deg", *condition.muscles]
     for prefix in ("gh", "gh_l"):
         columns += [f"{prefix}_{c}_N" for c in GH_COLUMNS] + [f"{prefix}_magnitude_N"]
@@ -293,12 +315,20 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
     columns += [f"reserve_{side_name(j, s)}_Nm" for s in ("r", "l") for j in ARM_JOINTS]
     columns += ["status_r", "status_l", "residual_r_Nm", "residual_l_Nm"]
     columns += ["relaxation_r_N", "relaxation_l_N", "flagged"]
+    if condition is result.exo and result.device_flag is not None:
+        columns += ["device_flagged", "device_flag_reason"]
+    return columns
+
+
+def _frame_rows(
+    human: HumanModel, result: ComparisonResult, condition: ConditionResult
+) -> Iterator[list[str]]:
+    """One row of strings per frame, in `_frame_columns`' order."""
+    model = human.model
     device = result.device_flag if condition is result.exo else None
     if device is not None:
-        columns += ["device_flagged", "device_flag_reason"]
         device_flagged = device.flagged
-    qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in joints]
-    yield columns
+    qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in _joints(human)]
     gh_magnitude = condition.gh_magnitude_N  # once: it is computed over every frame
     for frame in range(condition.times_s.size):
         row = [f"{condition.times_s[frame]:.4f}"]
@@ -319,6 +349,18 @@ def _frame_rows(human: HumanModel, result: ComparisonResult, condition: Conditio
         yield row
 
 
+@contextlib.contextmanager
+def _staging(out_dir: Path) -> Iterator[Path]:
+    """A hidden folder inside `out_dir` (created if needed) for the block's files,
+    removed at its end: the files are moved out of it only when all are written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
+    try:
+        yield staging
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
 def write_trial_outputs(
     outcome: TrialOutcome,
     out_dir: Path,
@@ -330,30 +372,105 @@ def write_trial_outputs(
     and with `opensim` the results in OpenSim's files (`exosim.review.opensim_results`);
     `provenance` (`exosim.app.provenance.provenance`) is what the report says made them."""
     human, result = outcome.human, outcome.comparison
+    with _staging(Path(out_dir)) as staging:
+        _write_frames_csv(staging / FRAMES_CSV["free"], human, result, result.free)
+        _write_frames_csv(staging / FRAMES_CSV["exo"], human, result, result.exo)
+        return _finish_outputs(outcome, staging, Path(out_dir), provenance, opensim=opensim)
+
+
+def compare_and_write_in_runs(
+    prepared: PreparedTrial,
+    settings: TrialSettings,
+    out_dir: Path,
+    *,
+    provenance: Provenance,
+    emg_map: tuple[tuple[str, str], ...] = (),
+    progress: Callable[[int], None] | None = None,
+    run_frames: int = RUN_FRAMES,
+    workers: int = 1,
+) -> tuple[TrialOutcome, list[Path]]:
+    """The comparison of a prepared trial run by run (`exosim.comparison.runs`), each
+    run's rows written as it is done (on `workers` processes), then the summary,
+    figures and report as `write_trial_outputs` writes them; memory stays bounded
+    whatever the trial's length.
+
+    Returns:
+        The outcome (activations kept only of the deltoids and the EMG-mapped muscles),
+        and the files written.
+    """
+    human = prepared.human
+    motion = prepared.motion
+    ik = motion.ik if isinstance(motion, TrialKinematics) else None
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
-    names = ["frames_free.csv", "frames_exo.csv", "summary.json"]
-    try:
-        summary_data = outcome.summary()
-        _write_frames_csv(staging / names[0], human, result, result.free)
-        _write_frames_csv(staging / names[1], human, result, result.exo)
-        (staging / names[2]).write_text(json.dumps(summary_data, indent=2) + "\n")
-        figures = plot_comparison(result, staging)
-        names += figures
-        if opensim:
-            names += write_opensim_results(human, result, staging)
-        report = trial_report_html(
-            result,
-            summary_data,
-            {name: (staging / name).read_bytes() for name in figures},
-            provenance,
-            files=[name for name in names if name not in figures],
+    with _staging(out_dir) as staging:
+
+        def write_run(index: int, result: ComparisonResult) -> None:
+            for key, condition in (("free", result.free), ("exo", result.exo)):
+                with _run_rows(staging, index, key).open("w", newline="") as file:
+                    writer = csv.writer(file, lineterminator="\n")
+                    if index == 0:
+                        writer.writerow(_frame_columns(human, result, condition))
+                    writer.writerows(_frame_rows(human, result, condition))
+
+        comparison = compare_in_runs(
+            human,
+            motion,
+            prepared.name,
+            settings,
+            sides=prepared.sides,
+            ik=ik,
+            muscles=kept_muscles(prepared.sides, [muscle for _, muscle in emg_map]),
+            on_run=write_run,
+            progress=progress,
+            run_frames=run_frames,
+            workers=workers,
         )
-        (staging / REPORT_NAME).write_text(report, encoding="utf-8")
-        names.append(REPORT_NAME)
-        for name in names:
-            os.replace(staging / name, out_dir / name)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        runs = len(run_bounds(motion.times_s.size, run_frames))
+        for key, name in FRAMES_CSV.items():
+            with (staging / name).open("wb") as table:
+                for index in range(runs):
+                    with _run_rows(staging, index, key).open("rb") as part:
+                        shutil.copyfileobj(part, table)
+                    _run_rows(staging, index, key).unlink()
+        emg = tuple(
+            _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
+        )
+        outcome = TrialOutcome(human, comparison, emg=emg, warnings=prepared.warnings)
+        return outcome, _finish_outputs(outcome, staging, out_dir, provenance)
+
+
+def _run_rows(staging: Path, index: int, key: str) -> Path:
+    """Where run `index` writes its rows of condition `key` (``free``, ``exo``)."""
+    return staging / f"rows-{index:05d}-{key}.csv"
+
+
+def _finish_outputs(
+    outcome: TrialOutcome,
+    staging: Path,
+    out_dir: Path,
+    provenance: Provenance,
+    *,
+    opensim: bool = False,
+) -> list[Path]:
+    """Beside the per-frame tables in `staging`: the summary, figures, OpenSim's files
+    and the report; then every file moved into `out_dir`."""
+    human, result = outcome.human, outcome.comparison
+    names = [*FRAMES_CSV.values(), "summary.json"]
+    summary_data = outcome.summary()
+    (staging / "summary.json").write_text(json.dumps(summary_data, indent=2) + "\n")
+    figures = plot_comparison(result, staging)
+    names += figures
+    if opensim:
+        names += write_opensim_results(human, result, staging)
+    report = trial_report_html(
+        result,
+        summary_data,
+        {name: (staging / name).read_bytes() for name in figures},
+        provenance,
+        files=[name for name in names if name not in figures],
+    )
+    (staging / REPORT_NAME).write_text(report, encoding="utf-8")
+    names.append(REPORT_NAME)
+    for name in names:
+        os.replace(staging / name, out_dir / name)
     return [out_dir / name for name in names]

@@ -72,6 +72,7 @@ __all__ = [
     "selected_frames",
     "summary",
     "support_torque",
+    "trial_window",
 ]
 
 DEVICE_RANGE_DEG = (20.0, 200.0)  # paper 3.1: mechanical stop at 20°; recorded to 200°
@@ -226,6 +227,7 @@ def compare(
     sides: tuple[str, ...] = ("r", "l"),
     free: ConditionResult | None = None,
     progress: Callable[[int], None] | None = None,
+    window: np.ndarray | None = None,
 ) -> ComparisonResult:
     """Analyse the motion without and with the device.
 
@@ -233,20 +235,16 @@ def compare(
         free: the Free condition if already computed (same criterion and stability).
         progress: called with the number of frames done: of the worn device's
             equilibrium, then of the analysis (`comparison_frames` in all).
+        window: (n,) the motion's frames inside the settings' window, when the motion
+            is a run of a longer trial (`trial_window` of the whole trial checked it);
+            None to compute and check it here.
 
     Raises:
         TrialError: the window holds no frame of the trial.
     """
     times = kinematics.times_s
-    window = np.ones(times.size, bool)
-    if settings.window_s is not None:
-        start, end = settings.window_s
-        window = (times >= start) & (times <= end)
-        if not window.any():
-            raise TrialError(
-                f"The window {start}–{end} s holds no frame of the trial, which runs "
-                f"{times[0]:.2f}–{times[-1]:.2f} s; choose a window inside it."
-            )
+    if window is None:
+        window = trial_window(times, settings.window_s)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc, times)
     device_flag = device = None
     if settings.support_mode is SupportMode.IDEAL:
@@ -274,6 +272,24 @@ def compare(
         device_flag=device_flag,
         device=device,
     )
+
+
+def trial_window(times_s: np.ndarray, window_s: tuple[float, float] | None) -> np.ndarray:
+    """(n,) the frames inside the time window (every frame without one).
+
+    Raises:
+        TrialError: the window holds no frame.
+    """
+    if window_s is None:
+        return np.ones(times_s.size, bool)
+    start, end = window_s
+    window = (times_s >= start) & (times_s <= end)
+    if not window.any():
+        raise TrialError(
+            f"The window {start}–{end} s holds no frame of the trial, which runs "
+            f"{times_s[0]:.2f}–{times_s[-1]:.2f} s; choose a window inside it."
+        )
+    return window
 
 
 def comparison_frames(n_frames: int, settings: TrialSettings) -> int:

@@ -10,21 +10,19 @@ pose in every chunk, so after the warm-up a chunk's fits are the whole sequence'
 within the step tolerance. Frames given their own starts (`qpos_start`) need no
 warm-up and are split as they are.
 
-The processes are forked (Linux), so they inherit the solver and the markers without
-copying them; each reports its frames as it goes.
+The processes are forked (`exosim.processes`), so they inherit the solver and the
+markers without copying them; each reports its frames as it goes.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import queue
 from collections.abc import Callable
-from multiprocessing.pool import AsyncResult
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from exosim.mocap.ik_frame import FrameFit
+from exosim.processes import forked_map
 
 if TYPE_CHECKING:
     from exosim.mocap.ik import MarkerIK
@@ -34,9 +32,6 @@ __all__ = ["MIN_CHUNK_FRAMES", "WARM_UP_FRAMES", "chunk_bounds", "fit_in_chunks"
 WARM_UP_FRAMES = 10  # chosen: the pull of a cold start fades within one frame (above)
 MIN_CHUNK_FRAMES = 2000  # measured: a shorter trial solves faster on one process
 CHUNKS_PER_WORKER = 4  # smaller chunks near the end keep every process busy
-_POLL_S = 0.1
-
-_job: dict = {}  # what the forked processes inherit: solver, markers, starts, reports
 
 
 def chunk_bounds(n_frames: int, workers: int) -> list[tuple[int, int]]:
@@ -61,60 +56,40 @@ def fit_in_chunks(
     bounds = chunk_bounds(targets_m.shape[0], workers)
     if workers == 1 or len(bounds) == 1:
         return solver.fit_frames(targets_m, visible, qpos_start=qpos_start, progress=progress)
-    context = multiprocessing.get_context("fork")
-    reports = context.Queue()
-    _job.update(
-        solver=solver, targets=targets_m, visible=visible, qpos_start=qpos_start, reports=reports
+
+    def fit_chunk(chunk: tuple[int, int], report: Callable[[int], None]) -> list[FrameFit]:
+        return _fit_chunk(solver, targets_m, visible, qpos_start, chunk, report)
+
+    chunks = forked_map(
+        fit_chunk, bounds, workers=workers, total=targets_m.shape[0], progress=progress
     )
-    try:
-        with context.Pool(min(workers, len(bounds))) as pool:
-            pending = pool.map_async(_fit_chunk, bounds, chunksize=1)
-            _pass_reports(reports, progress, pending, targets_m.shape[0])
-            chunks = pending.get()
-    finally:
-        _job.clear()
     return [fit for chunk in chunks for fit in chunk]
 
 
-def _pass_reports(
-    reports: multiprocessing.Queue,
-    progress: Callable[[int], None] | None,
-    pending: AsyncResult,
-    n_frames: int,
-) -> None:
-    """Hand the processes' frame counts to `progress` until the chunks are done and
-    every frame is counted (a count may arrive just after its chunk's fits)."""
-    counted = 0
-    while counted < n_frames or not pending.ready():
-        try:
-            frames = reports.get(timeout=_POLL_S)
-        except queue.Empty:
-            if pending.ready():
-                return  # a failed chunk: its error comes with the results
-            continue
-        counted += frames
-        if progress is not None:
-            progress(frames)
-
-
-def _fit_chunk(bounds: tuple[int, int]) -> list[FrameFit]:
-    """In a forked process: the fits of frames first…end − 1, after the warm-up."""
+def _fit_chunk(
+    solver: MarkerIK,
+    targets_m: np.ndarray,
+    visible: np.ndarray,
+    qpos_start: np.ndarray | None,
+    bounds: tuple[int, int],
+    report: Callable[[int], None],
+) -> list[FrameFit]:
+    """In a forked process: the fits of frames first…end − 1, after the warm-up, each
+    frame fitted counted to `report` (the warm-up's not)."""
     first, end = bounds
-    qpos_start = _job["qpos_start"]
     begin = first if qpos_start is not None else max(0, first - WARM_UP_FRAMES)
-    reports = _job["reports"]
     skipped = [first - begin]  # warm-up frames not to report
 
-    def report(frames: int) -> None:
+    def count(frames: int) -> None:
         counted = max(0, frames - skipped[0])
         skipped[0] = max(0, skipped[0] - frames)
         if counted:
-            reports.put(counted)
+            report(counted)
 
-    fits = _job["solver"].fit_frames(
-        _job["targets"][begin:end],
-        _job["visible"][begin:end],
+    fits = solver.fit_frames(
+        targets_m[begin:end],
+        visible[begin:end],
         qpos_start=None if qpos_start is None else qpos_start[begin:end],
-        progress=report,
+        progress=count,
     )
     return fits[first - begin :]

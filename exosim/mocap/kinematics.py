@@ -19,15 +19,17 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKResult, IKSettings, MarkerIK
-from exosim.mocap.markers import DEFAULT_MAX_GAP_S, fill_gaps, lowpass
+from exosim.mocap.markers import DEFAULT_MAX_GAP_S, fill_gaps, lowpass, lowpass_settling_frames
 from exosim.mocap.opensim_files import JointAngles
 from exosim.mocap.trial import Trial
 from exosim.model import HumanModel
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
 
 __all__ = [
+    "AngleMotion",
     "MotionProcessing",
     "TrialKinematics",
+    "angle_motion",
     "clean_markers",
     "differentiate",
     "kinematics_from_angles",
@@ -76,6 +78,20 @@ class TrialKinematics:
     qvel: np.ndarray
     qacc: np.ndarray
     ik: IKResult | None
+
+    @classmethod
+    def times_only(cls, times_s: np.ndarray, ik: IKResult | None) -> TrialKinematics:
+        """A motion's times and inverse kinematics without its coordinates (zero
+        columns): what the summary of a trial compared in runs keeps."""
+        empty = np.empty((times_s.size, 0))
+        return cls(times_s=times_s, qpos=empty, qvel=empty, qacc=empty, ik=ik)
+
+    def frames(self, start: int, stop: int) -> TrialKinematics:
+        """Frames [start, stop) of the motion, without the inverse kinematics' result."""
+        rows = slice(start, stop)
+        return TrialKinematics(
+            self.times_s[rows], self.qpos[rows], self.qvel[rows], self.qacc[rows], ik=None
+        )
 
     def angles(self, model: mujoco.MjModel) -> JointAngles:
         """The positions as named coordinates [m, rad] (as a .mot file holds them)."""
@@ -142,13 +158,64 @@ def _check_finite(angles: JointAngles) -> None:
             )
 
 
-def kinematics_from_angles(
+@dataclass(frozen=True)
+class AngleMotion:
+    """A joint-angle trial's motion, made into q, q̇, q̈ a run of frames at a time.
+
+    A run is filtered and differentiated with `margin` frames of the trial on each
+    side (fewer at the trial's ends), enough for the low-pass's start-up transient
+    to decay (`lowpass_settling_frames`): a run's frames equal those of the whole
+    trial's kinematics to 1e-13 relative, and a long trial never needs its whole
+    q, q̇, q̈ at once.
+
+    Attributes:
+        angles: the trial's named coordinates, checked (`angle_motion`).
+        rate_hz: its frame rate [Hz].
+        margin: frames of context on each side of a run.
+    """
+
+    human: HumanModel
+    angles: JointAngles
+    processing: MotionProcessing
+    rate_hz: float
+    margin: int
+
+    @property
+    def times_s(self) -> np.ndarray:
+        """(n_frames,) [s]."""
+        return self.angles.times_s
+
+    def frames(self, start: int, stop: int) -> TrialKinematics:
+        """The kinematics of frames [start, stop)."""
+        low = max(start - self.margin, 0)
+        high = min(stop + self.margin, self.times_s.size)
+        qpos = qpos_from_coordinates(
+            self.human.model,
+            self.human.coupling,
+            self.angles.names,
+            self.angles.values[low:high],
+            default_qpos=self.human.default_qpos(),
+        )
+        qpos = _smoothed(self.human, qpos, self.rate_hz, self.processing.angle_cutoff_hz)
+        qvel, qacc = differentiate(self.human.model, qpos, self.rate_hz)
+        rows = slice(start - low, stop - low)
+        return TrialKinematics(
+            times_s=self.times_s[start:stop],
+            qpos=qpos[rows],
+            qvel=qvel[rows],
+            qacc=qacc[rows],
+            ik=None,
+        )
+
+
+def angle_motion(
     human: HumanModel, angles: JointAngles, *, processing: MotionProcessing | None = None
-) -> TrialKinematics:
-    """Joint motion from named coordinates (a .mot file), skipping inverse kinematics.
+) -> AngleMotion:
+    """The motion of named coordinates (a .mot file), skipping inverse kinematics.
 
     Raises:
-        TrialError: the times are not evenly spaced, or a name is not a coordinate.
+        TrialError: fewer than 3 frames, times not evenly spaced, a value not a
+            number, or a name that is not a coordinate.
     """
     processing = processing or MotionProcessing()
     times = angles.times_s
@@ -161,16 +228,27 @@ def kinematics_from_angles(
         )
     rate_hz = 1.0 / spacing.mean()
     _check_finite(angles)
-    qpos = qpos_from_coordinates(
+    qpos_from_coordinates(  # a name that is no coordinate is refused here, before any run
         human.model,
         human.coupling,
         angles.names,
-        angles.values,
+        angles.values[:1],
         default_qpos=human.default_qpos(),
     )
-    qpos = _smoothed(human, qpos, rate_hz, processing.angle_cutoff_hz)
-    qvel, qacc = differentiate(human.model, qpos, rate_hz)
-    return TrialKinematics(times_s=times, qpos=qpos, qvel=qvel, qacc=qacc, ik=None)
+    margin = lowpass_settling_frames(rate_hz=rate_hz, cutoff_hz=processing.angle_cutoff_hz)
+    return AngleMotion(human, angles, processing, rate_hz, margin)
+
+
+def kinematics_from_angles(
+    human: HumanModel, angles: JointAngles, *, processing: MotionProcessing | None = None
+) -> TrialKinematics:
+    """The whole motion of named coordinates (see `angle_motion`).
+
+    Raises:
+        TrialError: as `angle_motion`.
+    """
+    motion = angle_motion(human, angles, processing=processing)
+    return motion.frames(0, motion.times_s.size)
 
 
 def kinematics_from_markers(

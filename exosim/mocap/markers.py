@@ -16,7 +16,7 @@ from scipy.interpolate import CubicSpline
 
 from exosim.errors import TrialError
 
-__all__ = ["DEFAULT_MAX_GAP_S", "fill_gaps", "lowpass", "lowpass_gain"]
+__all__ = ["DEFAULT_MAX_GAP_S", "fill_gaps", "lowpass", "lowpass_gain", "lowpass_settling_frames"]
 
 DEFAULT_MAX_GAP_S = 0.1
 """Longest gap `fill_gaps` fills [s]: about half a period at 6 Hz, the usual cut-off
@@ -125,6 +125,21 @@ def lowpass_gain(
         np.pi * cutoff_hz / rate_hz
     )
     return 1.0 / (1.0 + (math.sqrt(2.0) - 1.0) * ratio**order)
+
+
+def lowpass_settling_frames(
+    *, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4, decay: float = 1e-13
+) -> int:
+    """Frames after which a start-up transient of `lowpass` has decayed below `decay`.
+
+    The transient of each pass decays as r^k after k frames, r the largest pole
+    magnitude of the designed filter; both passes are covered by twice that count.
+    Filtering a run of frames with this many frames of the signal on either side
+    gives the run's frames as filtering the whole signal does, to `decay` relative.
+    """
+    sos = _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
+    radius = max(float(np.abs(np.roots(section[3:])).max()) for section in sos)
+    return 2 * math.ceil(math.log(decay) / math.log(radius)) + 3 * (2 * sos.shape[0] + 1)
 
 
 def _design(*, rate_hz: float, cutoff_hz: float, order: int) -> np.ndarray:

@@ -5,7 +5,7 @@ import pytest
 
 from exosim.errors import TrialError
 from exosim.mocap import fill_gaps, lowpass, read_trial
-from exosim.mocap.markers import DEFAULT_MAX_GAP_S, lowpass_gain
+from exosim.mocap.markers import DEFAULT_MAX_GAP_S, lowpass_gain, lowpass_settling_frames
 
 RATE_HZ = 100.0
 
@@ -158,3 +158,18 @@ def test_fill_gaps_rejects_bad_settings():
         fill_gaps(np.zeros((5, 1, 3)), rate_hz=RATE_HZ, max_gap_s=-1.0)
     with pytest.raises(TrialError, match="rate_hz must be > 0"):
         fill_gaps(np.zeros((5, 1, 3)), rate_hz=0.0)
+
+
+@pytest.mark.parametrize("cutoff_hz", [6.0, 0.5])
+def test_a_run_filtered_with_the_settling_margin_equals_the_whole_signal_filtered(cutoff_hz):
+    rng = np.random.default_rng(7)
+    walk = np.cumsum(rng.normal(size=(6000, 3)), axis=0)  # every frequency, drifting
+    whole = lowpass(walk, rate_hz=RATE_HZ, cutoff_hz=cutoff_hz)
+    margin = lowpass_settling_frames(rate_hz=RATE_HZ, cutoff_hz=cutoff_hz)
+    start, stop = 2500, 3500
+    run = lowpass(walk[start - margin : stop + margin], rate_hz=RATE_HZ, cutoff_hz=cutoff_hz)
+    scale = np.abs(whole).max()
+    np.testing.assert_allclose(run[margin:-margin], whole[start:stop], rtol=0, atol=1e-12 * scale)
+    short = margin // 8  # a margin the transient has not died out in
+    run = lowpass(walk[start - short : stop + short], rate_hz=RATE_HZ, cutoff_hz=cutoff_hz)
+    assert np.abs(run[short:-short] - whole[start:stop]).max() > 1e-6 * scale
