@@ -2,18 +2,20 @@
 
 The bundled overhead-screwing truth (2000 frames at 100 Hz) is played forward and
 back until the trial has N frames, written as a .mot, and `exosim trial --support-mode
-ideal` runs on it in a fresh process (no inverse kinematics). Per length: the wall time,
-the cost per condition-frame (Free and Exo each count), the marginal cost per
-condition-frame between consecutive lengths, and the process's peak memory. Time that
-grows linearly with the trial gives equal marginal costs.
+ideal --workers W` runs on it in a fresh process (no inverse kinematics). Per length:
+the wall time, the cost per condition-frame (Free and Exo each count), the marginal
+cost per condition-frame between consecutive lengths, and the peak memory of the
+command with its worker processes: the largest sum of their proportional set sizes
+(PSS: a page shared by k processes counts 1/k in each), sampled every 0.2 s. Time
+that grows linearly with the trial gives equal marginal costs.
 
-Run: make bench   (or .venv/bin/python benchmarks/bench_scale.py [--frames 6000,60000])
+Run: make bench   (or .venv/bin/python benchmarks/bench_scale.py [--frames 6000,60000]
+[--workers 1])
 """
 
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -38,27 +40,57 @@ def tiled(n_frames: int, out: Path) -> Path:
     return path
 
 
+def _tree(pid: int) -> list[int]:
+    """`pid` and its descendants, as far as /proc lists them now."""
+    pids = [pid]
+    for parent in pids:
+        try:
+            children = Path(f"/proc/{parent}/task/{parent}/children").read_text().split()
+        except OSError:
+            continue
+        pids += [int(child) for child in children]
+    return pids
+
+
+def _pss_mb(pid: int) -> float:
+    """The proportional set size of `pid` [MB], 0 when it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/smaps_rollup").read_text()
+    except OSError:
+        return 0.0
+    line = next(line for line in text.splitlines() if line.startswith("Pss:"))
+    return int(line.split()[1]) / 1024
+
+
+def run_measured(command: list[str]) -> tuple[float, float]:
+    """(wall time [s], peak PSS of the process tree [MB]) of `command`."""
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+    peak_mb = 0.0
+    while process.poll() is None:
+        peak_mb = max(peak_mb, sum(_pss_mb(pid) for pid in _tree(process.pid)))
+        time.sleep(0.2)
+    if process.returncode:
+        raise SystemExit(f"{' '.join(command)} failed with exit status {process.returncode}")
+    return time.perf_counter() - start, peak_mb
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", default="2000,20000", help="trial lengths, ascending")
+    parser.add_argument("--workers", type=int, default=2, help="exosim trial --workers")
     args = parser.parse_args()
     lengths = sorted(int(n) for n in args.frames.split(","))
     exosim = Path(sys.executable).with_name("exosim")
+    print(f"exosim trial --support-mode ideal --workers {args.workers}")
     print(f"{'frames':>8} {'wall s':>8} {'ms/cond-frame':>14} {'marginal ms':>12} {'peak MB':>8}")
     previous = None
     with tempfile.TemporaryDirectory() as tmp:
         for n in lengths:
             trial = tiled(n, Path(tmp))
             command = [str(exosim), "trial", str(trial), "--support-mode", "ideal"]
-            start = time.perf_counter()
-            subprocess.run(
-                [*command, "--out", str(Path(tmp) / f"out_{n}")],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
-            wall_s = time.perf_counter() - start
-            # the children's peak so far: the largest, as the lengths ascend [kB]
-            peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            command += ["--workers", str(args.workers), "--out", str(Path(tmp) / f"out_{n}")]
+            wall_s, peak_mb = run_measured(command)
             marginal = ""
             if previous is not None:
                 marginal = f"{(wall_s - previous[1]) / (2 * (n - previous[0])) * 1e3:12.3f}"

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -38,6 +38,7 @@ __all__ = [
 ]
 
 TRANSLATION_SUFFIXES = ("_tx", "_ty", "_tz")
+_ROWS_PER_BLOCK = 4096  # rows of a .mot parsed into one array before the next
 """OpenSim's names for translational coordinates end so (pelvis_tx, ...)."""
 
 TRC_KEYS = (
@@ -238,36 +239,29 @@ def read_mot(
             ragged rows or text that is not a number (the message names the line).
     """
     file = Path(path)
-    lines = _read_lines(file)
-    try:
-        end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
-    except StopIteration:
-        raise TrialError(f"{file} has no 'endheader' line; it is not an OpenSim table.") from None
+    lines = _numbered_lines(file)  # read as parsed: the text is never held whole
     header: dict[str, str] = {}
-    for line in lines[:end]:
+    for number, line in lines:
+        if line.strip().lower() == "endheader":
+            end = number
+            break
         if "=" in line:
             key, _, value = line.partition("=")
             header[key.strip().lower()] = value.strip()
+    else:
+        raise TrialError(f"{file} has no 'endheader' line; it is not an OpenSim table.")
     in_degrees = header.get("indegrees", "").lower()
     if in_degrees not in ("yes", "no"):
         raise TrialError(
-            f"{file}: the header must say inDegrees=yes or inDegrees=no, above line {end + 1}."
+            f"{file}: the header must say inDegrees=yes or inDegrees=no, above line {end}."
         )
-    body = [(n, line) for n, line in enumerate(lines[end + 1 :], start=end + 2) if line.strip()]
-    if not body:
-        raise TrialError(f"{file} has no column names after endheader (line {end + 1}).")
-    names_line, names_text = body[0]
+    names_line, names_text = next(((n, line) for n, line in lines if line.strip()), (0, ""))
+    if not names_text:
+        raise TrialError(f"{file} has no column names after endheader (line {end}).")
     columns = names_text.split()
     if not columns or columns[0].lower() != "time":
         raise TrialError(f"{file}, line {names_line}: the first column must be 'time'.")
-    table = np.empty((len(body) - 1, len(columns)))  # filled row by row: no list per value
-    for row, (number, line) in enumerate(body[1:]):
-        fields = line.split()
-        if len(fields) != len(columns):
-            raise TrialError(
-                f"{file}, line {number}: {len(fields)} values for {len(columns)} columns."
-            )
-        table[row] = [_number(field, f"{file}, line {number}") for field in fields]
+    table = _table_rows(file, lines, len(columns))
     if "ncolumns" in header and int(_number(header["ncolumns"], f"{file} (nColumns)")) != len(
         columns
     ):
@@ -325,6 +319,47 @@ def write_mot(
     for time_s, row in zip(angles.times_s.tolist(), values.tolist(), strict=True):
         lines.append("\t".join(f"{v:.10f}" for v in (time_s, *row)))
     _write_text(file, lines)
+
+
+def _numbered_lines(file: Path) -> Iterator[tuple[int, str]]:
+    """(line number from 1, text without its end) of each line of `file`, as read.
+
+    Raises:
+        TrialError: `file` is a folder, missing or unreadable.
+    """
+    if file.is_dir():
+        raise TrialError(f"{file} is a folder, not a file; give a file inside it.")
+    if not file.is_file():
+        raise TrialError(f"{file} does not exist.")
+    try:
+        with file.open(encoding="utf-8", errors="replace", newline=None) as stream:
+            for number, line in enumerate(stream, start=1):
+                yield number, line.rstrip("\n")
+    except OSError as error:
+        raise TrialError(f"cannot read {file}: {error.strerror}.") from error
+
+
+def _table_rows(file: Path, lines: Iterator[tuple[int, str]], n_columns: int) -> np.ndarray:
+    """(n_rows, n_columns) of the remaining non-blank lines, parsed in blocks of rows
+    so that no Python list holds a value per number."""
+    blocks: list[np.ndarray] = []
+    block = np.empty((_ROWS_PER_BLOCK, n_columns))
+    filled = 0
+    for number, line in lines:
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != n_columns:
+            raise TrialError(
+                f"{file}, line {number}: {len(fields)} values for {n_columns} columns."
+            )
+        block[filled] = [_number(field, f"{file}, line {number}") for field in fields]
+        filled += 1
+        if filled == _ROWS_PER_BLOCK:
+            blocks.append(block)
+            block, filled = np.empty((_ROWS_PER_BLOCK, n_columns)), 0
+    blocks.append(block[:filled])
+    return np.concatenate(blocks)
 
 
 def _read_lines(file: Path) -> list[str]:
