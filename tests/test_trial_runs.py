@@ -16,7 +16,7 @@ from exosim.app.trial_job import (
     write_trial_outputs,
 )
 from exosim.comparison.pipeline import SupportMode, TrialSettings
-from exosim.comparison.runs import compare_in_runs
+from exosim.comparison.runs import compare_in_runs, run_bounds
 from exosim.mocap import read_mot
 from exosim.mocap.kinematics import angle_motion, kinematics_from_angles
 from tests.test_trial import _screwing_truth_mot
@@ -176,3 +176,19 @@ def test_two_processes_write_the_files_one_process_writes(lowering_mot, tmp_path
     for name in ("frames_free.csv", "frames_exo.csv", "summary.json"):
         assert (tmp_path / "2" / name).read_text() == (tmp_path / "1" / name).read_text(), name
     assert sum(counted) == 2 * 500  # every frame counted once in each run
+
+
+@pytest.mark.parametrize(
+    ("n_frames", "workers", "lengths"),
+    [
+        (2000, 2, [1000, 1000]),
+        (2000, 1, [2000]),
+        (600, 2, [500, 100]),
+        (25_000, 2, [10_000] * 2 + [5000]),
+    ],
+)
+def test_runs_cover_every_frame_once_and_give_each_process_one(n_frames, workers, lengths):
+    bounds = run_bounds(n_frames, workers=workers)
+    assert [stop - start for start, stop in bounds] == lengths
+    assert bounds[0][0] == 0 and bounds[-1][1] == n_frames
+    assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:], strict=False))

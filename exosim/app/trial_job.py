@@ -48,7 +48,7 @@ from exosim.comparison.pipeline import (
     compare,
     summary,
 )
-from exosim.comparison.runs import RUN_FRAMES, compare_in_runs, kept_muscles, run_bounds
+from exosim.comparison.runs import RUN_FRAMES, compare_in_runs, kept_muscles
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
 from exosim.errors import TrialError
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
@@ -425,13 +425,12 @@ def compare_and_write_in_runs(
             run_frames=run_frames,
             workers=workers,
         )
-        runs = len(run_bounds(motion.times_s.size, run_frames))
         for key, name in FRAMES_CSV.items():
             with (staging / name).open("wb") as table:
-                for index in range(runs):
-                    with _run_rows(staging, index, key).open("rb") as part:
-                        shutil.copyfileobj(part, table)
-                    _run_rows(staging, index, key).unlink()
+                for part in sorted(staging.glob(f"rows-*-{key}.csv")):  # the runs' order
+                    with part.open("rb") as rows:
+                        shutil.copyfileobj(rows, table)
+                    part.unlink()
         emg = tuple(
             _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
         )
@@ -440,8 +439,9 @@ def compare_and_write_in_runs(
 
 
 def _run_rows(staging: Path, index: int, key: str) -> Path:
-    """Where run `index` writes its rows of condition `key` (``free``, ``exo``)."""
-    return staging / f"rows-{index:05d}-{key}.csv"
+    """Where run `index` writes its rows of condition `key` (``free``, ``exo``); the
+    names sort in the runs' order."""
+    return staging / f"rows-{index:06d}-{key}.csv"
 
 
 def _finish_outputs(

@@ -51,7 +51,7 @@ from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel
-from exosim.model.compose import ComposeOptions
+from exosim.model.compose import ComposedModel, ComposeOptions
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
@@ -69,6 +69,7 @@ __all__ = [
     "comparison_frames",
     "device_loads",
     "free_condition",
+    "prepare_support",
     "selected_frames",
     "summary",
     "support_torque",
@@ -311,15 +312,7 @@ def device_loads(
         The three wrenches, the device's equilibria (their flags and messages), and
         the device's geometry at each frame.
     """
-    options = ComposeOptions(
-        device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
-        human=human.options,
-    )
-    composed = load_composed(
-        DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm),
-        options,
-        params=settings.device_parameters(),
-    )
+    composed = _worn_model(human, settings)
     trajectory = solve_frames(composed, kinematics.qpos, progress=progress)
     cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
     cuffs = trajectory.cuff_wrench  # (n, 2, 6)
@@ -341,6 +334,28 @@ def device_loads(
     )
     wrenches = (*cuff_wrenches, belt_wrench)
     return wrenches, trajectory, device_frames(composed, kinematics.qpos, trajectory)
+
+
+def _worn_model(human: HumanModel, settings: TrialSettings) -> ComposedModel:
+    """The human wearing the device at the setting (`load_composed`, cached)."""
+    options = ComposeOptions(
+        device=DeviceOptions(support_mode=DeviceSupportMode(settings.support_mode.value)),
+        human=human.options,
+    )
+    return load_composed(
+        DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm),
+        options,
+        params=settings.device_parameters(),
+    )
+
+
+def prepare_support(human: HumanModel, settings: TrialSettings) -> None:
+    """Make, once, what every comparison at `settings` reads, into its caches: the ideal
+    mode's T(θ), or the worn device's model. Processes forked after it inherit them."""
+    if settings.support_mode is SupportMode.IDEAL:
+        support_torque(settings)
+    else:
+        _worn_model(human, settings)
 
 
 def _failed(condition: ConditionResult) -> np.ndarray:

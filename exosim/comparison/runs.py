@@ -29,6 +29,7 @@ from exosim.comparison.pipeline import (
     TrialSettings,
     compare,
     comparison_frames,
+    prepare_support,
     trial_window,
 )
 from exosim.dynamics.analysis import ConditionResult
@@ -37,12 +38,23 @@ from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel
 from exosim.processes import forked_map
 
-__all__ = ["RUN_FRAMES", "Motion", "compare_in_runs", "kept_muscles", "run_bounds"]
+__all__ = [
+    "MIN_RUN_FRAMES",
+    "RUN_FRAMES",
+    "Motion",
+    "compare_in_runs",
+    "kept_muscles",
+    "run_bounds",
+]
 
 RUN_FRAMES = 10_000
 """Frames compared at once: 100 s at 100 Hz, about 60 MB of results and kinematics;
 long enough that the kinematics' filter margins (`AngleMotion.margin`, 191 frames at
 6 Hz and 100 Hz) add 4 % of the work."""
+MIN_RUN_FRAMES = 500
+"""The shortest run made to give every process one (chosen: a run's fixed costs, the
+fork and its kinematics' margins at about 50 µs a frame, are then under 5 % of its
+analysis at about 2 ms a frame)."""
 
 
 class Motion(Protocol):
@@ -62,10 +74,14 @@ def kept_muscles(sides: Sequence[str], extra: Sequence[str] = ()) -> tuple[str, 
     return tuple(dict.fromkeys((*deltoids, *extra)))
 
 
-def run_bounds(n_frames: int, run_frames: int = RUN_FRAMES) -> list[tuple[int, int]]:
-    """(start, stop) of each run: consecutive, every frame once, `run_frames` long
-    but the last."""
-    return [(start, min(start + run_frames, n_frames)) for start in range(0, n_frames, run_frames)]
+def run_bounds(
+    n_frames: int, *, workers: int = 1, run_frames: int = RUN_FRAMES
+) -> list[tuple[int, int]]:
+    """(start, stop) of each run: consecutive, every frame once, of equal length but
+    the last: `run_frames`, or shorter (not below `MIN_RUN_FRAMES`) so that each of
+    the `workers` processes has a run."""
+    length = min(run_frames, max(MIN_RUN_FRAMES, -(-n_frames // workers)))
+    return [(start, min(start + length, n_frames)) for start in range(0, n_frames, length)]
 
 
 def compare_in_runs(
@@ -118,10 +134,11 @@ def compare_in_runs(
         on_run(index, result)
         return _kept(result, muscles)
 
-    runs = list(enumerate(run_bounds(times.size, run_frames)))
+    runs = list(enumerate(run_bounds(times.size, workers=workers, run_frames=run_frames)))
     if workers == 1 or len(runs) == 1:
         kept = [compare_run(run, progress) for run in runs]
     else:
+        prepare_support(human, settings)  # made once, inherited by every process
         total = comparison_frames(times.size, settings)
         kept = forked_map(compare_run, runs, workers=workers, total=total, progress=progress)
     return _joined(kept, TrialKinematics.times_only(times, ik))
