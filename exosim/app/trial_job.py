@@ -19,8 +19,9 @@ In the output folder:
   versions that made it (`exosim.review.report_html`);
 - with ``opensim``, OpenSim's files of the results (`exosim.review.opensim_results`).
 
-Everything is computed before anything is written; the files are then written to a
-staging folder that replaces the output folder's files at the end.
+The files are written to a staging folder (the tables of a trial compared in runs
+run by run, as each is done) and moved into the output folder only once all are
+written.
 """
 
 from __future__ import annotations
@@ -277,9 +278,7 @@ def _has_joint(model: mujoco.MjModel, name: str) -> bool:
 
 def _frames_csv(human: HumanModel, result: ComparisonResult, condition: ConditionResult) -> str:
     buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(_frame_columns(human, result, condition))
-    writer.writerows(_frame_rows(human, result, condition))
+    _write_frames(buffer, human, result, condition)
     return buffer.getvalue()
 
 
@@ -288,9 +287,15 @@ def _write_frames_csv(
 ) -> None:
     """The per-frame table, row by row into `path` (the text is never held whole)."""
     with path.open("w", newline="") as file:
-        writer = csv.writer(file, lineterminator="\n")
-        writer.writerow(_frame_columns(human, result, condition))
-        writer.writerows(_frame_rows(human, result, condition))
+        _write_frames(file, human, result, condition)
+
+
+def _write_frames(
+    stream, human: HumanModel, result: ComparisonResult, condition: ConditionResult
+) -> None:
+    writer = csv.writer(stream, lineterminator="\n")
+    writer.writerow(_frame_columns(human, result, condition))
+    writer.writerows(_frame_rows(human, result, condition))
 
 
 def _joints(human: HumanModel) -> list[str]:
