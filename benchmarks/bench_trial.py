@@ -14,7 +14,8 @@ and Newton's method with finite differences at every step), with the composed mo
 cost: built with nothing cached (the human's spec included), from the disk cache, from
 memory; and the whole comparison (IK once, Free and Exo) in the ideal and the worn
 (profile) mode, their ratio, and the rate per condition-frame against OpenSim 4.6's
-StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine). The worn mode runs
+StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine), on one core and, in
+wall time, on every core (`--workers`: IK chunks and runs of frames). The worn mode runs
 twice: as the first trial of a fresh process (the composed model in the disk cache,
 no model in memory) and warm. The composed models go to a temporary cache folder, so
 that the first build is cold.
@@ -34,7 +35,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exosim.app.batch.run import available_cores
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare
+from exosim.comparison.runs import compare_in_runs
 from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
@@ -43,7 +46,8 @@ from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap import read_trial
-from exosim.mocap.kinematics import kinematics_from_markers
+from exosim.mocap.ik import IKSettings
+from exosim.mocap.kinematics import MotionProcessing, kinematics_from_markers
 from exosim.model import composed_cache, load_human
 from exosim.model.compose import ComposeOptions
 from exosim.model.composed_cache import load_composed
@@ -180,6 +184,27 @@ def measure(human, cache_folder: str) -> None:
     per_condition_s = (ik_s + whole["ideal"]) / (2 * n)  # IK shared by both
     print(
         f"per condition-frame, ideal, IK shared:        {per_condition_s * 1e3:.3f} ms, "
+        f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
+    )
+    every_core(human, trial, n)
+
+
+def every_core(human, trial, n: int) -> None:
+    """IK and the ideal comparison on every core, in wall time (CPU time would miss the
+    worker processes): the per-condition-frame rate against OpenSim's."""
+    cores = available_cores()
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    processing = MotionProcessing(ik=IKSettings(workers=cores))
+    start = time.perf_counter()
+    kinematics = kinematics_from_markers(human, trial, processing=processing)
+    ik_s = time.perf_counter() - start
+    start = time.perf_counter()
+    compare_in_runs(human, kinematics, "bench", settings, workers=cores)
+    compare_s = time.perf_counter() - start
+    per_condition_s = (ik_s + compare_s) / (2 * n)
+    print(
+        f"on {cores} processes, wall time: IK {ik_s:.2f} s, Free + Exo ideal {compare_s:.2f} s, "
+        f"per condition-frame {per_condition_s * 1e3:.3f} ms, "
         f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
     )
 

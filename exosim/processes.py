@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import queue
-from collections.abc import Callable, Sequence
-from multiprocessing.pool import AsyncResult
+from collections.abc import Callable, Iterator, Sequence
 from typing import TypeVar
 
 __all__ = ["forked_map"]
@@ -30,20 +29,31 @@ def forked_map(
     workers: int,
     total: int,
     progress: Callable[[int], None] | None = None,
-) -> list[Result]:
-    """``work(piece, report)`` of every piece on `workers` forked processes, results in
-    the pieces' order; ``report(n)`` counts n of the `total` units done.
+) -> Iterator[Result]:
+    """``work(piece, report)`` of every piece on `workers` forked processes, each result
+    yielded in the pieces' order as soon as it and those before it are done (the
+    caller holds one at a time); ``report(n)`` counts n of the `total` units done.
 
-    A piece's exception is raised here once the others are done or stopped.
+    A piece's exception is raised here, in the pieces' order.
     """
     context = multiprocessing.get_context("fork")
     reports = context.Queue()
+    counter = _Counter(reports, progress)
     _job.update(work=work, reports=reports)
     try:
         with context.Pool(min(workers, len(pieces))) as pool:
-            pending = pool.map_async(_do_piece, pieces, chunksize=1)
-            _pass_reports(reports, progress, pending, total)
-            return pending.get()
+            results = pool.imap(_do_piece, pieces, chunksize=1)
+            for _ in pieces:
+                while True:
+                    counter.take(timeout_s=0.0)
+                    try:
+                        result = results.next(timeout=_POLL_S)
+                        break
+                    except multiprocessing.TimeoutError:
+                        continue
+                yield result
+            while counter.counted < total and counter.take(timeout_s=_POLL_S):
+                pass  # a count may arrive just after its piece's result
     finally:
         _job.clear()
 
@@ -53,22 +63,24 @@ def _do_piece(piece):
     return _job["work"](piece, _job["reports"].put)
 
 
-def _pass_reports(
-    reports: multiprocessing.Queue,
-    progress: Callable[[int], None] | None,
-    pending: AsyncResult,
-    total: int,
-) -> None:
-    """Hand the processes' counts to `progress` until the pieces are done and every
-    unit is counted (a count may arrive just after its piece's result)."""
-    counted = 0
-    while counted < total or not pending.ready():
-        try:
-            done = reports.get(timeout=_POLL_S)
-        except queue.Empty:
-            if pending.ready():
-                return  # a failed piece: its error comes with the results
-            continue
-        counted += done
-        if progress is not None:
-            progress(done)
+class _Counter:
+    """The processes' counts, handed to `progress` as they arrive."""
+
+    def __init__(self, reports: multiprocessing.Queue, progress: Callable[[int], None] | None):
+        self.reports, self.progress, self.counted = reports, progress, 0
+
+    def take(self, *, timeout_s: float) -> bool:
+        """Pass on every count waiting (the first waited for up to `timeout_s`); False
+        when none came."""
+        came = False
+        while True:
+            try:
+                done = (
+                    self.reports.get(timeout=timeout_s) if not came else self.reports.get_nowait()
+                )
+            except queue.Empty:
+                return came
+            came = True
+            self.counted += done
+            if self.progress is not None:
+                self.progress(done)

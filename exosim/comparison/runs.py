@@ -5,8 +5,8 @@ The motion's frames are compared (`exosim.comparison.pipeline.compare`) in runs 
 is then dropped; what the summary, the figures and the report read is kept for every
 frame: the times, the inverse kinematics, each condition's statuses, reserves,
 glenohumeral forces, elevations and flags, the activations of the anterior deltoids
-and of the muscles asked for, and the device's flags. Memory then grows by about
-0.6 kB a frame instead of the 5 kB of a whole-trial comparison.
+and of the muscles asked for, and the device's flags, in arrays for the whole trial
+(about 0.53 kB a frame, against the 5 kB of a whole-trial comparison).
 
 Every run is the same comparison as the whole trial's: the kinematics of a run
 equal the whole trial's (`exosim.mocap.kinematics.AngleMotion`), frames are
@@ -17,7 +17,6 @@ the run's first frame, converges to the same static equilibrium.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
@@ -136,12 +135,15 @@ def compare_in_runs(
 
     runs = list(enumerate(run_bounds(times.size, workers=workers, run_frames=run_frames)))
     if workers == 1 or len(runs) == 1:
-        kept = [compare_run(run, progress) for run in runs]
+        results = (compare_run(run, progress) for run in runs)
     else:
         prepare_support(human, settings)  # made once, inherited by every process
         total = comparison_frames(times.size, settings)
-        kept = forked_map(compare_run, runs, workers=workers, total=total, progress=progress)
-    return _joined(kept, TrialKinematics.times_only(times, ik))
+        results = forked_map(compare_run, runs, workers=workers, total=total, progress=progress)
+    kept = _KeptFrames(times.size)
+    for (_, (start, _)), result in zip(runs, results, strict=True):
+        kept.put(start, result)
+    return kept.result(TrialKinematics.times_only(times, ik))
 
 
 def _kept(result: ComparisonResult, muscles: Sequence[str]) -> ComparisonResult:
@@ -158,31 +160,59 @@ def _kept(result: ComparisonResult, muscles: Sequence[str]) -> ComparisonResult:
     )
 
 
-def _joined(runs: list[ComparisonResult], kinematics: TrialKinematics) -> ComparisonResult:
-    """The runs' kept results as one, frames in order."""
-    first = runs[0]
+class _KeptFrames:
+    """What is kept of every frame: arrays for the whole trial, made at the first run
+    and filled run by run (no run's copy outlives its turn, nothing is concatenated)."""
 
-    def condition(pick: Callable[[ComparisonResult], ConditionResult]) -> ConditionResult:
-        parts = [pick(run) for run in runs]
-        arrays = {
-            field.name: np.concatenate([getattr(part, field.name) for part in parts])
-            for field in dataclasses.fields(ConditionResult)
-            if field.name != "muscles"
-        }
-        return ConditionResult(muscles=parts[0].muscles, **arrays)
+    def __init__(self, n_frames: int) -> None:
+        self.n_frames = n_frames
+        self.first: ComparisonResult | None = None
+        self.arrays: dict[str, dict[str, np.ndarray]] = {}
+        self.window = np.empty(n_frames, bool)
+        self.device_status: list[str] = []
+        self.device_reason: list[str] = []
 
-    device_flag = None
-    if first.device_flag is not None:
-        chain = itertools.chain.from_iterable
-        device_flag = DeviceFlags(
-            status=tuple(chain(run.device_flag.status for run in runs)),
-            reason=tuple(chain(run.device_flag.reason for run in runs)),
+    def put(self, start: int, run: ComparisonResult) -> None:
+        """Keep `run`'s frames, which begin at frame `start` of the trial."""
+        if self.first is None:
+            self.first = run
+            for key in _CONDITIONS:
+                self.arrays[key] = {
+                    name: np.empty((self.n_frames, *part.shape[1:]), part.dtype)
+                    for name, part in _fields(getattr(run, key)).items()
+                }
+        rows = slice(start, start + run.window.size)
+        for key in _CONDITIONS:
+            for name, part in _fields(getattr(run, key)).items():
+                self.arrays[key][name][rows] = part
+        self.window[rows] = run.window
+        if run.device_flag is not None:
+            self.device_status += run.device_flag.status
+            self.device_reason += run.device_flag.reason
+
+    def result(self, kinematics: TrialKinematics) -> ComparisonResult:
+        """The kept frames of every run as one comparison."""
+        first = self.first
+        device_flag = None
+        if first.device_flag is not None:
+            device_flag = DeviceFlags(tuple(self.device_status), tuple(self.device_reason))
+        return dataclasses.replace(
+            first,
+            kinematics=kinematics,
+            free=ConditionResult(muscles=first.free.muscles, **self.arrays["free"]),
+            exo=ConditionResult(muscles=first.exo.muscles, **self.arrays["exo"]),
+            window=self.window,
+            device_flag=device_flag,
         )
-    return dataclasses.replace(
-        first,
-        kinematics=kinematics,
-        free=condition(lambda run: run.free),
-        exo=condition(lambda run: run.exo),
-        window=np.concatenate([run.window for run in runs]),
-        device_flag=device_flag,
-    )
+
+
+_CONDITIONS = ("free", "exo")
+
+
+def _fields(condition: ConditionResult) -> dict[str, np.ndarray]:
+    """The per-frame arrays of a condition's result, by field name."""
+    return {
+        field.name: getattr(condition, field.name)
+        for field in dataclasses.fields(ConditionResult)
+        if field.name != "muscles"
+    }

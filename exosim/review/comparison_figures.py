@@ -30,7 +30,7 @@ def plot_comparison(result: ComparisonResult, folder: Path) -> list[str]:
         ax.plot(t, result.exo.shoulder_elevation_deg[:, i], "--", label=f"Exo, {side}")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("shoulder elevation [deg]")
-    ax.legend(fontsize=8)
+    _legend(ax)
     ax.grid(alpha=0.3)
     names.append(_save(figure, folder / "shoulder_angle.png"))
 
@@ -42,7 +42,7 @@ def plot_comparison(result: ComparisonResult, folder: Path) -> list[str]:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("anterior deltoid activation")
     ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8)
+    _legend(ax)
     ax.grid(alpha=0.3)
     names.append(_save(figure, folder / "anterior_deltoid.png"))
 
@@ -53,10 +53,16 @@ def plot_comparison(result: ComparisonResult, folder: Path) -> list[str]:
             ax.plot(t, result.exo.gh_N[:, i, c], label=f"Exo, {side}")
         ax.set_ylabel(f"{label} [N]")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    _legend(axes[0])
     axes[-1].set_xlabel("time [s]")
     names.append(_save(figure, folder / "gh_forces.png"))
     return names
+
+
+def _legend(ax: plt.Axes) -> None:
+    """The legend beside the axes, on the right: it hides no curve, and placing it costs
+    nothing however many frames are drawn (matplotlib's "best" place searches them)."""
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
 
 
 def _save(figure: plt.Figure, path: Path) -> str:
