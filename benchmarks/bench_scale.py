@@ -41,14 +41,15 @@ def tiled(n_frames: int, out: Path) -> Path:
 
 
 def _tree(pid: int) -> list[int]:
-    """`pid` and its descendants, as far as /proc lists them now."""
+    """`pid` and its descendants, as far as /proc lists them now (the children of
+    every thread: a process pool forks its workers from a thread of its own)."""
     pids = [pid]
     for parent in pids:
-        try:
-            children = Path(f"/proc/{parent}/task/{parent}/children").read_text().split()
-        except OSError:
-            continue
-        pids += [int(child) for child in children]
+        for task in Path(f"/proc/{parent}/task").glob("*"):
+            try:
+                pids += [int(child) for child in (task / "children").read_text().split()]
+            except OSError:
+                continue
     return pids
 
 

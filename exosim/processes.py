@@ -1,8 +1,9 @@
 """Independent pieces of work on forked processes, their progress counted back.
 
-The processes are forked (Linux), so they inherit the models and arrays of the
-calling process without copying them; only each piece's description and result
-cross between processes. Each piece reports its progress (a count of frames) as it
+Each piece runs in a process of its own, forked (Linux) when the piece starts, so it
+inherits the models and arrays of the calling process without copying them and gives
+its memory back when done; only each piece's description and result cross between
+processes. Each piece reports its progress (a count of frames) as it
 goes, and the counts reach the caller's `progress` in the calling process.
 """
 
@@ -41,7 +42,8 @@ def forked_map(
     counter = _Counter(reports, progress)
     _job.update(work=work, reports=reports)
     try:
-        with context.Pool(min(workers, len(pieces))) as pool:
+        # a new process per piece: none grows with the pieces it did before
+        with context.Pool(min(workers, len(pieces)), maxtasksperchild=1) as pool:
             results = pool.imap(_do_piece, pieces, chunksize=1)
             for _ in pieces:
                 while True:
