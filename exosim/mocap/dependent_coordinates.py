@@ -33,6 +33,7 @@ __all__ = [
 # chosen: far above a file's rounding (OpenSim writes 8 significant digits) and below a
 # change of posture that matters to the shoulder's muscles
 COUPLING_TOLERANCE_DEG = 1.0
+_CHECK_FRAMES = 10_000  # frames whose couplings are checked at once
 # MoBL-ARMS's CoordinateCouplerConstraints for the coordinates MyoArm has no joint for:
 # dependent -> (driver, knots x [rad], knots y [rad]) of the SimmSpline in
 # MoBL_ARMS_module6_7_CMC.osim (wrist_hand_r1_con "f18", wrist_hand_r3_con "f19"; Saul et
@@ -102,24 +103,31 @@ def check_dependent_coordinates(
     wrist = _mobl_wrist_columns(angles.names, human)
     kept = [i for i, name in enumerate(angles.names) if name not in wrist]
     names = tuple(angles.names[i] for i in kept)
-    out = JointAngles(names=names, times_s=angles.times_s, values=angles.values[:, kept])
-    qpos = qpos_from_coordinates(
-        model, human.coupling, names, out.values, default_qpos=human.default_qpos()
-    )
-    expected: dict[str, tuple[str, np.ndarray]] = {}
-    for dependent, driver in zip(
-        human.coupling.dependent_joints, human.coupling.driver_joints, strict=True
-    ):
-        if dependent in angles.names:
-            expected[dependent] = (driver, qpos[:, model.jnt_qposadr[model.joint(dependent).id]])
-    for name, (dependent, driver) in wrist.items():
-        driver_rad = qpos[:, model.jnt_qposadr[model.joint(driver).id]]
-        expected[name] = (driver, mobl_wrist_coupling_rad(dependent, driver_rad))
-    mismatches = []
-    for name, (driver, value_rad) in expected.items():
-        error_deg = np.degrees(np.abs(angles.coordinate(name) - value_rad))
-        worst = int(np.argmax(error_deg))
-        if error_deg[worst] > tolerance_deg:
-            time_s = float(angles.times_s[worst])
-            mismatches.append(CouplingMismatch(name, driver, float(error_deg[worst]), time_s))
+    out = angles
+    if wrist:
+        out = JointAngles(names=names, times_s=angles.times_s, values=angles.values[:, kept])
+    drivers = dict(zip(human.coupling.dependent_joints, human.coupling.driver_joints, strict=True))
+    checked = {name: driver for name, driver in drivers.items() if name in angles.names}
+    checked |= {name: driver for name, (_, driver) in wrist.items()}
+    worst = {name: (0.0, 0.0) for name in checked}  # largest error [deg] and its time [s]
+    for start in range(0, angles.times_s.size, _CHECK_FRAMES):  # memory bounded by a run
+        rows = slice(start, start + _CHECK_FRAMES)
+        qpos = qpos_from_coordinates(
+            model, human.coupling, names, out.values[rows], default_qpos=human.default_qpos()
+        )
+        for name, driver in checked.items():
+            if name in wrist:
+                driver_rad = qpos[:, model.jnt_qposadr[model.joint(driver).id]]
+                value_rad = mobl_wrist_coupling_rad(wrist[name][0], driver_rad)
+            else:
+                value_rad = qpos[:, model.jnt_qposadr[model.joint(name).id]]
+            error_deg = np.degrees(np.abs(angles.coordinate(name)[rows] - value_rad))
+            at = int(np.argmax(error_deg))
+            if error_deg[at] > worst[name][0]:
+                worst[name] = (float(error_deg[at]), float(angles.times_s[rows][at]))
+    mismatches = [
+        CouplingMismatch(name, checked[name], error_deg, time_s)
+        for name, (error_deg, time_s) in worst.items()
+        if error_deg > tolerance_deg
+    ]
     return out, tuple(mismatches)

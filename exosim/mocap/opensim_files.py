@@ -261,7 +261,8 @@ def read_mot(
     columns = names_text.split()
     if not columns or columns[0].lower() != "time":
         raise TrialError(f"{file}, line {names_line}: the first column must be 'time'.")
-    table = _table_rows(file, lines, len(columns))
+    n_rows = header.get("nrows", "")
+    table = _table_rows(file, lines, len(columns), int(n_rows) if n_rows.isdigit() else None)
     if "ncolumns" in header and int(_number(header["ncolumns"], f"{file} (nColumns)")) != len(
         columns
     ):
@@ -273,7 +274,8 @@ def read_mot(
     names = tuple(columns[1:])
     values = table[:, 1:]
     if in_degrees == "yes":
-        values = np.where(_rotational_mask(names, rotational), np.radians(values), values)
+        for column in np.flatnonzero(_rotational_mask(names, rotational)):
+            np.radians(values[:, column], out=values[:, column])  # in place: no copy
     times = table[:, 0].copy()  # a view would keep the whole table alive
     return JointAngles(names=names, times_s=times, values=values)
 
@@ -339,11 +341,14 @@ def _numbered_lines(file: Path) -> Iterator[tuple[int, str]]:
         raise TrialError(f"cannot read {file}: {error.strerror}.") from error
 
 
-def _table_rows(file: Path, lines: Iterator[tuple[int, str]], n_columns: int) -> np.ndarray:
-    """(n_rows, n_columns) of the remaining non-blank lines, parsed in blocks of rows
-    so that no Python list holds a value per number."""
+def _table_rows(
+    file: Path, lines: Iterator[tuple[int, str]], n_columns: int, n_rows: int | None
+) -> np.ndarray:
+    """(rows, n_columns) of the remaining non-blank lines, parsed as they are read into
+    one array of the `n_rows` the header gives (blocks of rows joined when it gives none
+    or another count), so that no Python list holds a value per number."""
     blocks: list[np.ndarray] = []
-    block = np.empty((_ROWS_PER_BLOCK, n_columns))
+    block = np.empty((n_rows or _ROWS_PER_BLOCK, n_columns))
     filled = 0
     for number, line in lines:
         fields = line.split()
@@ -353,13 +358,14 @@ def _table_rows(file: Path, lines: Iterator[tuple[int, str]], n_columns: int) ->
             raise TrialError(
                 f"{file}, line {number}: {len(fields)} values for {n_columns} columns."
             )
-        block[filled] = [_number(field, f"{file}, line {number}") for field in fields]
-        filled += 1
-        if filled == _ROWS_PER_BLOCK:
+        if filled == block.shape[0]:
             blocks.append(block)
             block, filled = np.empty((_ROWS_PER_BLOCK, n_columns)), 0
-    blocks.append(block[:filled])
-    return np.concatenate(blocks)
+        block[filled] = [_number(field, f"{file}, line {number}") for field in fields]
+        filled += 1
+    if not blocks and filled == block.shape[0]:
+        return block
+    return np.concatenate([*blocks, block[:filled]])
 
 
 def _read_lines(file: Path) -> list[str]:

@@ -131,6 +131,25 @@ def test_mot_round_trip(tmp_path, angles, in_degrees):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ik.mot"]
 
 
+@pytest.mark.parametrize("n_rows", ["given", "absent"])
+def test_a_long_mot_reads_the_same_with_or_without_its_row_count(tmp_path, n_rows):
+    rng = np.random.default_rng(5)
+    frames = 9000  # more than two blocks of parsed rows
+    long = JointAngles(
+        names=("shoulder_elv", "pelvis_tx"),
+        times_s=np.arange(frames) / 100.0,
+        values=rng.uniform(-2.0, 2.0, size=(frames, 2)),
+    )
+    path = tmp_path / "long.mot"
+    write_mot(path, long)
+    if n_rows == "absent":
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join(line for line in lines if not line.startswith("nRows")) + "\n")
+    back = read_mot(path)
+    np.testing.assert_allclose(back.times_s, long.times_s, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(back.values, long.values, rtol=0, atol=0.51e-10)
+
+
 def test_mot_header_and_translations_stay_in_metres(tmp_path, angles):
     path = tmp_path / "ik.mot"
     write_mot(path, angles)
