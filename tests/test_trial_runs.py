@@ -184,7 +184,7 @@ def test_two_processes_write_the_files_one_process_writes(lowering_mot, tmp_path
         (2000, 2, [1000, 1000]),
         (2000, 1, [2000]),
         (600, 2, [500, 100]),
-        (25_000, 2, [10_000] * 2 + [5000]),
+        (12_000, 2, [5000] * 2 + [2000]),
     ],
 )
 def test_runs_cover_every_frame_once_and_give_each_process_one(n_frames, workers, lengths):

@@ -46,10 +46,11 @@ __all__ = [
     "run_bounds",
 ]
 
-RUN_FRAMES = 10_000
-"""Frames compared at once: 100 s at 100 Hz, about 60 MB of results and kinematics;
-long enough that the kinematics' filter margins (`AngleMotion.margin`, 191 frames at
-6 Hz and 100 Hz) add 4 % of the work."""
+RUN_FRAMES = 5000
+"""Frames compared at once (chosen): 50 s at 100 Hz, about 50 MB of a process's memory
+for the run's results, kinematics and tables; the kinematics' filter margins
+(`AngleMotion.margin`, 191 frames at 6 Hz and 100 Hz) then add 8 % to the
+kinematics, which is about 3 % of a run's work."""
 MIN_RUN_FRAMES = 500
 """The shortest run made to give every process one (chosen: a run's fixed costs, the
 fork and its kinematics' margins at about 50 µs a frame, are then under 5 % of its
