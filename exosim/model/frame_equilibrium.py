@@ -23,153 +23,14 @@ import numpy.typing as npt
 
 from exosim.errors import SettingError
 from exosim.exo.skelex import SkelexChain
-from exosim.model.compose import BELT, BELT_JOINTS, ComposedModel, side_parameters
-from exosim.model.device import SupportMode, axis_in_trunk, shoulder_angle_rad
-from exosim.model.myoarm import SIDES, side_name
-from exosim.model.statics import (
-    ConstraintRows,
-    StaticsProblem,
-    StaticsStatus,
-    cable_row,
-    fixed_tendon_row,
-    joint_springs,
-    site_jacobians,
-    solve_statics,
-    spring_energy_J,
-)
+from exosim.model.compose import ComposedModel
+from exosim.model.myoarm import SIDES
+from exosim.model.statics import StaticsStatus, solve_statics
+from exosim.model.worn_statics import WornStatics
 
 __all__ = ["FrameEquilibrium", "FrameStatus", "Trajectory", "solve_frames"]
 
-
-def _rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis times angle (3,) of a rotation matrix [rad]."""
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, R.reshape(-1))
-    if quat[0] < 0.0:
-        quat = -quat
-    sin_half = float(np.linalg.norm(quat[1:]))
-    if sin_half < 1e-12:
-        return 2.0 * quat[1:]
-    return 2.0 * math.atan2(sin_half, quat[0]) * quat[1:] / sin_half
-
-
-class _Side:
-    """Indices of one side in the compiled composed model."""
-
-    def __init__(self, composed: ComposedModel, side: str) -> None:
-        model, names = composed.model, composed.names[side]
-        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
-
-        def dof(joint: str) -> int:
-            return column[int(model.jnt_dofadr[model.joint(joint).id])]
-
-        def qadr(joint: str) -> int:
-            return int(model.jnt_qposadr[model.joint(joint).id])
-
-        self.names = names
-        self.base = model.body(names.frame_base).id
-        self.shoulder = model.body(names.shoulder).id
-        self.shoulder_dof = dof(names.shoulder)
-        self.shoulder_q = qadr(names.shoulder)
-        self.hinge_q = np.array([qadr(h) for h in names.hinges])
-        swing, slide, ball = names.arm_joints
-        self.swing_q, self.slide_q, self.ball_q = qadr(swing), qadr(slide), qadr(ball)
-        self.swing_body = model.body(names.arm_swing).id
-        self.arm_link = model.body(names.arm_link).id
-        self.cuff = model.site(names.cuff).id
-        self.point = model.site(names.cable_point).id
-        self.anchor = model.site(names.cable_anchor).id
-        weld = model.equality(f"skelex_{side}_cuff").id
-        self.humerus = int(model.eq_obj1id[weld])
-        self.rel_pos = model.eq_data[weld][3:6].copy()
-        rel = np.zeros(9)
-        mujoco.mju_quat2Mat(rel, model.eq_data[weld][6:10])
-        self.rel_R = rel.reshape(3, 3)
-        self.glenoid = model.site(f"glenoid_{side}").id
-        self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
-        inclined = names.axis is not None
-        self.axis_frame = (
-            axis_in_trunk(side_parameters(composed.params, side)) if inclined else None
-        )
-        self.axis_q = qadr(names.axis) if inclined else None
-        self.axis_turn = model.tendon(names.axis_turn).id if inclined else None
-
-    def in_element(self, v: np.ndarray) -> np.ndarray:
-        """A vector (3,) in D in the shoulder element's frame at θ = 0."""
-        return v if self.axis_frame is None else self.axis_frame.T @ v
-
-    def from_element(self, v: np.ndarray) -> np.ndarray:
-        """A vector (3,) in the element's frame at θ = 0 in D."""
-        return v if self.axis_frame is None else self.axis_frame @ v
-
-    def hinge_axis(self, data) -> np.ndarray:
-        """The shoulder element's hinge axis (3,), world."""
-        return data.xmat[self.base].reshape(3, 3) @ self.from_element(np.array([0.0, 0.0, 1.0]))
-
-    def target(self, data) -> tuple[np.ndarray, np.ndarray]:
-        """The cuff's place on the humerus: point (3,) and orientation (3, 3), world."""
-        R_h = data.xmat[self.humerus].reshape(3, 3)
-        return data.xpos[self.humerus] + R_h @ self.rel_pos, R_h @ self.rel_R
-
-
-class _ComposedProblem(StaticsProblem):
-    """The device's coordinates with the human's held: springs, profile torques, the
-    cuff welds (3 translations, 3 rotations each), in mechanism mode the cables, and with
-    the inclined axis the carriers' equalities (last)."""
-
-    def __init__(self, composed: ComposedModel) -> None:
-        self.model = composed.model
-        self.data = mujoco.MjData(self.model)
-        self.dofs = composed.device_dofs
-        self.mechanism = composed.mode is SupportMode.MECHANISM
-        self.sides = [_Side(composed, side) for side in SIDES]
-        self.inclined = self.sides[0].axis_turn is not None
-        self.one_sided = np.array(
-            [False] * 12 + [True] * (2 * self.mechanism) + [False] * (2 * self.inclined)
-        )
-        self.springs = joint_springs(self.model, self.dofs)
-        column = {int(dof): i for i, dof in enumerate(self.dofs)}
-        self.belt_columns = np.array(
-            [
-                column[int(self.model.jnt_dofadr[self.model.joint(f"{BELT}_{j}").id])]
-                for j in BELT_JOINTS
-            ]
-        )
-        self.gauss5 = composed.gauss5
-        self.cable_length = composed.params.cable_length_m
-
-    def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
-        model, data, dofs = self.model, self.data, self.dofs
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        force = self.springs(qpos)
-        values, gradients = [], []
-        for side in self.sides:
-            if not self.mechanism:
-                theta = shoulder_angle_rad(data, side.base, side.shoulder, side.axis_frame)
-                force[side.shoulder_dof] += float(self.gauss5.torque_Nm(math.degrees(theta)))
-            point, R_target = side.target(data)
-            jp, jr = site_jacobians(model, data, side.cuff, dofs)
-            R_cuff = data.site_xmat[side.cuff].reshape(3, 3)
-            values += [data.site_xpos[side.cuff] - point]
-            values += [R_target @ _rotation_vector(R_target.T @ R_cuff)]
-            gradients += [jp, jr]
-        value, gradient = np.concatenate(values), np.vstack(gradients)
-        force_jacobian = gradient
-        if self.mechanism:
-            rows = [cable_row(model, data, s.point, s.anchor, dofs) for s in self.sides]
-            value = np.concatenate([value, [length - self.cable_length for length, _ in rows]])
-            cable = np.array([g for _, g in rows])
-            gradient = np.vstack([gradient, cable])
-            force_jacobian = np.vstack([force_jacobian, -cable])
-        if self.inclined:
-            rows = [fixed_tendon_row(model, qpos, s.axis_turn, dofs) for s in self.sides]
-            value = np.concatenate([value, [turn for turn, _ in rows]])
-            turns = np.array([g for _, g in rows])
-            gradient = np.vstack([gradient, turns])
-            force_jacobian = np.vstack([force_jacobian, turns])
-        return ConstraintRows(force, value, gradient, force_jacobian)
+_PREDICTED_MAX_STEP = 0.02  # chosen [rad or m]: a 100 Hz trial's frames move less
 
 
 class FrameStatus(enum.Enum):
@@ -286,10 +147,12 @@ class Trajectory:
         return self.column("belt_wrench")
 
 
-def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.ndarray):
+def _guess(composed: ComposedModel, problem: WornStatics, human_qpos: np.ndarray, data):
     """A closed configuration to start from: each frame bent as the analytic device bends
-    it at the shoulder angle the arm gives, the arm link pointed at the cuff's place."""
-    model, data, params = composed.model, problem.data, composed.params
+    it at the shoulder angle the arm gives, the arm link pointed at the cuff's place.
+    data: an MjData of the composed model to work in (not the problem's, which keeps
+    its last evaluation)."""
+    model, params = composed.model, composed.params
     analytic = SkelexChain(params)
     lo, hi = params.angle_range_rad
     offset = params.shoulder_centre_in_top_frame_m
@@ -340,8 +203,36 @@ def _guess(composed: ComposedModel, problem: _ComposedProblem, human_qpos: np.nd
     return q, multipliers, active
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two (3,) vectors (np.cross costs tens of µs on a 3-vector)."""
+    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _extrapolated(
+    composed: ComposedModel, pose: np.ndarray, before: FrameEquilibrium, last: FrameEquilibrium
+):
+    """The start one frame on from two converged ones: the device's coordinates moved
+    on from the last by the step between them (in the dofs' tangent space, so that the
+    cuff balls stay unit quaternions), the multipliers likewise where both frames had
+    the closure active (else the last's), the last's active set. None when the step
+    moved a coordinate more than `_PREDICTED_MAX_STEP` (poses further apart than a
+    trial's frames: the last equilibrium is the safer start)."""
+    model = composed.model
+    q_before = np.concatenate([pose, before.device_qpos])
+    q = np.concatenate([pose, last.device_qpos])
+    step = np.zeros(model.nv)
+    mujoco.mj_differentiatePos(model, step, 1.0, q_before, q)
+    if float(np.abs(step).max()) > _PREDICTED_MAX_STEP:
+        return None
+    mujoco.mj_integratePos(model, q, step, 1.0)
+    both = last.active & before.active
+    multipliers = np.where(both, 2.0 * last.multipliers - before.multipliers, last.multipliers)
+    return q, multipliers, last.active
+
+
 def _frame(
-    composed: ComposedModel, problem: _ComposedProblem, solution, seconds: float
+    composed: ComposedModel, problem: WornStatics, solution, seconds: float
 ) -> FrameEquilibrium:
     model, data, params = composed.model, problem.data, composed.params
     q = solution.qpos
@@ -352,7 +243,7 @@ def _frame(
     cuff_point, cuff_wrench, glenoid, moment, elevation, device = [], [], [], [], [], []
     centres = []
     for k, side in enumerate(problem.sides):
-        theta.append(shoulder_angle_rad(data, side.base, side.shoulder, side.axis_frame))
+        theta.append(side.angle_rad(data))
         swing.append(float(q[side.swing_q]))
         extension.append(float(q[side.slide_q]))
         hinges.append(q[side.hinge_q])
@@ -362,7 +253,7 @@ def _frame(
         force, torque = -lam[6 * k : 6 * k + 3], -lam[6 * k + 3 : 6 * k + 6]
         point = data.site_xpos[side.cuff].copy()
         centre = data.site_xpos[side.glenoid].copy()
-        about_gh = np.cross(point - centre, force) + torque
+        about_gh = _cross(point - centre, force) + torque
         cuff_point.append(point)
         cuff_wrench.append(np.concatenate([force, torque]))
         glenoid.append(centre)
@@ -371,18 +262,13 @@ def _frame(
         hinge_axis = side.hinge_axis(data)
         centres.append(data.xpos[side.shoulder].copy())
         lever = point - data.xpos[side.shoulder]
-        device.append(float((np.cross(lever, force) + torque) @ hinge_axis))
+        device.append(float((_cross(lever, force) + torque) @ hinge_axis))
     # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
-    belt = model.body(BELT).id
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacBody(model, data, jacp, jacr, belt)
+    mujoco.mj_jacBody(model, data, jacp, jacr, problem.belt)
     columns = composed.device_dofs[problem.belt_columns]
     J_belt = np.vstack([jacp[:, columns], jacr[:, columns]])
     on_belt = np.linalg.solve(J_belt.T, problem.springs(q)[problem.belt_columns])
-    belt_q = np.array([q[model.jnt_qposadr[model.joint(f"{BELT}_{j}").id]] for j in BELT_JOINTS])
-    joints = [f"{BELT}_{j}" for j in BELT_JOINTS] + [
-        h for side in problem.sides for h in side.names.hinges
-    ]
     flag, message = FrameStatus.CONVERGED, ""
     travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
     if not solution.status.converged:
@@ -407,19 +293,19 @@ def _frame(
         swing_deg=np.degrees(swing),
         link_extension_m=np.array(extension),
         hinge_angles_rad=np.array(hinges),
-        belt_displacement=belt_q,
+        belt_displacement=q[problem.belt_q],
         cable_force_N=np.array(tension),
         cable_slack=np.array(slack),
         cuff_point_m=np.array(cuff_point),
         cuff_wrench=np.array(cuff_wrench),
-        belt_point_m=data.xpos[belt].copy(),
+        belt_point_m=data.xpos[problem.belt].copy(),
         belt_wrench=-on_belt,
         glenoid_m=np.array(glenoid),
         shoulder_centre_m=np.array(centres),
         shoulder_moment_Nm=np.array(moment),
         elevation_moment_Nm=np.array(elevation),
         device_torque_Nm=np.array(device),
-        elastic_energy_J=spring_energy_J(model, q, joints),
+        elastic_energy_J=problem.elastic_energy_J(q),
         multipliers=lam.copy(),
         active=active.copy(),
         seconds=seconds,
@@ -432,12 +318,13 @@ def solve_frames(
     *,
     warm_start: bool = True,
     reuse_stiffness: bool = True,
+    predict: bool = True,
     progress: Callable[[int], None] | None = None,
 ) -> Trajectory:
     """The device's static equilibrium at each human pose, in order.
 
     Every human coordinate is prescribed (couplings applied); the device's are solved.
-    Each frame starts from the previous frame's equilibrium (warm_start) or, for the
+    Each frame starts from the previous frames' equilibria (warm_start) or, for the
     first frame and after a failure, from a closed configuration built from the
     analytic device; a frame that does not converge is retried from that and, if it
     still fails, kept with flag NOT_CONVERGED. Nothing is raised for a frame.
@@ -450,6 +337,8 @@ def solve_frames(
             frame's stiffness, secant-updated (`solve_statics`), instead of finite
             differences at every step: the same tolerances, about a tenth of the
             model evaluations.
+        predict: a frame after two converged ones starts from their equilibria
+            extrapolated (`_extrapolated`), then from the last alone if that fails.
         progress: called with 1 after each frame, when given.
 
     Raises:
@@ -466,7 +355,8 @@ def solve_frames(
     if not np.all(np.isfinite(poses)):
         raise SettingError("a human pose is not finite; fill or drop the frame first.")
     poses = composed.coupling.apply(poses)
-    problem = _ComposedProblem(composed)
+    problem = WornStatics(composed)
+    guess_data = mujoco.MjData(composed.model)
     frames: list[FrameEquilibrium] = []
     stiffness = None  # the last frame's, to start the next from
     for pose in poses:
@@ -474,10 +364,15 @@ def solve_frames(
         starts = []
         if warm_start and frames and frames[-1].converged:
             last = frames[-1]
+            if predict and len(frames) > 1 and frames[-2].converged:
+                predicted = _extrapolated(composed, pose, frames[-2], last)
+                starts += [] if predicted is None else [predicted]
             starts.append((np.concatenate([pose, last.device_qpos]), last.multipliers, last.active))
         starts.append(None)
         for start in starts:
-            q, multipliers, active = start if start is not None else _guess(composed, problem, pose)
+            q, multipliers, active = (
+                start if start is not None else _guess(composed, problem, pose, guess_data)
+            )
             warm = stiffness if start is not None and reuse_stiffness else None
             solution = solve_statics(problem, q, multipliers, active, stiffness=warm)
             if solution.status.converged:
@@ -487,6 +382,3 @@ def solve_frames(
         if progress is not None:
             progress(1)
     return Trajectory(tuple(frames))
-
-
-# -- export ---------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+from scipy.linalg import lapack
 
 from exosim.errors import ModelError
 
@@ -217,21 +218,30 @@ def _newton(
     secant = stiffness is not None
     fresh, refresh = False, not secant
     rows_on = np.flatnonzero(active)
-    length_scale = 1e-3  # a closure error of 1 mm weighs like 1 N of force residual
+    every_row = rows_on.size == active.size
+    m = rows_on.size
+    length_weight = 1e6  # (1 / 1e-3)²: a closure error of 1 mm weighs like 1 N of force
+
+    def on(matrix: np.ndarray) -> np.ndarray:
+        return matrix if every_row else matrix[rows_on]
 
     def residual(rows: ConstraintRows, lam_on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r1 = rows.force + rows.force_jacobian[rows_on].T @ lam_on
-        return r1, rows.value[rows_on]
+        return rows.force + lam_on @ on(rows.force_jacobian), on(rows.value)
 
     def merit(r1, r2) -> float:
-        return float(np.sum(r1**2) + np.sum((r2 / length_scale) ** 2))
+        with np.errstate(over="ignore"):  # an overflowing trial point is refused
+            return float(r1 @ r1 + length_weight * (r2 @ r2))
+
+    def largest(v: np.ndarray) -> float:
+        return float(np.abs(v).max(initial=0.0))
 
     lam_on = lam[rows_on].copy()
     rows = problem.evaluate(q)
     r1, r2 = residual(rows, lam_on)
+    kkt = np.zeros((n + m, n + m))
     for iteration in range(max_iterations + 1):
-        res, viol = float(np.max(np.abs(r1), initial=0.0)), float(np.max(np.abs(r2), initial=0.0))
-        if not (np.isfinite(res) and np.isfinite(viol)):
+        res, viol = largest(r1), largest(r2)
+        if not (math.isfinite(res) and math.isfinite(viol)):
             break
         if res < force_tol and viol < closure_tol:
             lam = lam.copy()
@@ -240,23 +250,23 @@ def _newton(
         if iteration == max_iterations:
             break
         if refresh or not secant:
-            stiffness = _stiffness(problem, q, r1, lambda rows, on=lam_on: residual(rows, on)[0], n)
+            stiffness = _stiffness(
+                problem, q, r1, lambda rows, held=lam_on: residual(rows, held)[0], n
+            )
             fresh, refresh = True, False
-        m = rows_on.size
-        kkt = np.zeros((n + m, n + m))
         kkt[:n, :n] = stiffness
-        kkt[:n, n:] = rows.force_jacobian[rows_on].T
-        kkt[n:, :n] = rows.gradient[rows_on]
+        kkt[:n, n:] = on(rows.force_jacobian).T
+        kkt[n:, :n] = on(rows.gradient)
         rhs = -np.concatenate([r1, r2])
-        try:
-            delta = np.linalg.solve(kkt, rhs)
-        except np.linalg.LinAlgError:
+        _, _, delta, info = lapack.dgesv(kkt, rhs)
+        if info != 0:
             delta = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
         dq, dlam = delta[:n], delta[n:]
-        if not fresh and float(np.max(np.abs(dq), initial=0.0)) > _SECANT_MAX_STEP:
+        longest = largest(dq)
+        if not fresh and longest > _SECANT_MAX_STEP:
             refresh = True  # far from the solution: Newton's own steps find the same one
             continue
-        alpha = min(1.0, max_step / max(float(np.max(np.abs(dq), initial=0.0)), 1e-300))
+        alpha = min(1.0, max_step / max(longest, 1e-300))
         current = merit(r1, r2)
         for _ in range(30 if fresh else 2):  # a stale stiffness is refreshed, not searched
             q_try = _moved(model, q, dofs, alpha * dq)
@@ -273,15 +283,14 @@ def _newton(
         if secant:  # Broyden: the stiffness maps this step to the change of r1 it made
             lam_try = lam_on + alpha * dlam
             step = alpha * dq
-            change = r1_try - (rows.force + rows.force_jacobian[rows_on].T @ lam_try)
-            stiffness = stiffness + np.outer(change - stiffness @ step, step) / (step @ step)
+            change = r1_try - (rows.force + lam_try @ on(rows.force_jacobian))
+            stiffness = stiffness + np.outer(change - stiffness @ step, step / (step @ step))
             fresh = False
             refresh = merit(r1_try, r2_try) > _STALE_MERIT_RATIO * current
         q, lam_on, rows, r1, r2 = q_try, lam_on + alpha * dlam, rows_try, r1_try, r2_try
     lam = lam.copy()
     lam[rows_on] = lam_on
-    res = float(np.max(np.abs(r1), initial=0.0))
-    viol = float(np.max(np.abs(r2), initial=0.0))
+    res, viol = largest(r1), largest(r2)
     message = (
         f"no static equilibrium after {iteration} Newton steps (force residual {res:.1e}, "
         f"closure violation {viol:.1e})"

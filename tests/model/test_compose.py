@@ -12,9 +12,10 @@ from exosim.exo.skelex import DeviceSetting
 from exosim.model import compose as compose_module
 from exosim.model.compose import BELT, ComposeOptions, build_composed, export_composed, flexion_pose
 from exosim.model.device import DeviceOptions, SupportMode
-from exosim.model.frame_equilibrium import FrameStatus, _ComposedProblem, solve_frames
+from exosim.model.frame_equilibrium import FrameStatus, solve_frames
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import quiet_mujoco
+from exosim.model.worn_statics import WornStatics
 
 SETTING = DeviceSetting.from_mm(35, 160)
 FLEXION_DEG = np.arange(180.0, 19.99, -10.0)
@@ -105,7 +106,7 @@ def test_statics_closure_is_mujocos_weld(mechanism):
         0.0, 1e-3, composed.device_dofs.size
     )
     mujoco.mj_integratePos(model, q, step, 1.0)
-    mine = _ComposedProblem(composed).evaluate(q).value
+    mine = WornStatics(composed).evaluate(q).value
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_forward(model, data)

@@ -1,0 +1,220 @@
+"""The worn device's statics problem: its coordinates solved, the human's held.
+
+What `exosim.model.statics.solve_statics` evaluates at each trial configuration of a
+frame (exosim.model.frame_equilibrium): the joint springs, in profile mode the support
+torque T(θ) on each shoulder element, the cuff welds (3 translations, 3 rotations each),
+in mechanism mode the cables, and with the inclined axis the carriers' equalities (last).
+The indices are looked up once and the rows written into arrays of their final shape, so
+that an evaluation costs one `mj_kinematics` and `mj_comPos` of the composed model and a
+few dozen small array operations; the last evaluation is kept, so that asking again at the
+same configuration (the active-set check, the frame's report) costs nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from exosim.model.compose import BELT, BELT_JOINTS, ComposedModel, side_parameters
+from exosim.model.device import SupportMode, axis_in_trunk, shoulder_angle_rad
+from exosim.model.myoarm import SIDES, side_name
+from exosim.model.statics import ConstraintRows, joint_springs
+
+__all__ = ["WornSide", "WornStatics", "rotation_vector"]
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (3,) of a rotation matrix (3, 3) [rad], the angle in [0, π]."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(-1))
+    w, x, y, z = quat.tolist()
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    sin_half = math.sqrt(x * x + y * y + z * z)
+    if sin_half < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    angle = 2.0 * math.atan2(sin_half, w)
+    return np.array([angle * x / sin_half, angle * y / sin_half, angle * z / sin_half])
+
+
+class WornSide:
+    """Indices of one side in the compiled composed model."""
+
+    def __init__(self, composed: ComposedModel, side: str) -> None:
+        model, names = composed.model, composed.names[side]
+        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
+
+        def dof(joint: str) -> int:
+            return column[int(model.jnt_dofadr[model.joint(joint).id])]
+
+        def qadr(joint: str) -> int:
+            return int(model.jnt_qposadr[model.joint(joint).id])
+
+        self.names = names
+        self.base = model.body(names.frame_base).id
+        self.shoulder = model.body(names.shoulder).id
+        self.shoulder_dof = dof(names.shoulder)
+        self.shoulder_q = qadr(names.shoulder)
+        self.hinge_q = np.array([qadr(h) for h in names.hinges])
+        swing, slide, ball = names.arm_joints
+        self.swing_q, self.slide_q, self.ball_q = qadr(swing), qadr(slide), qadr(ball)
+        self.swing_body = model.body(names.arm_swing).id
+        self.arm_link = model.body(names.arm_link).id
+        self.cuff = model.site(names.cuff).id
+        self.point = model.site(names.cable_point).id
+        self.anchor = model.site(names.cable_anchor).id
+        weld = model.equality(f"skelex_{side}_cuff").id
+        self.humerus = int(model.eq_obj1id[weld])
+        self.rel_pos = model.eq_data[weld][3:6].copy()
+        rel = np.zeros(9)
+        mujoco.mju_quat2Mat(rel, model.eq_data[weld][6:10])
+        self.rel_R = rel.reshape(3, 3)
+        self.glenoid = model.site(f"glenoid_{side}").id
+        self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
+        inclined = names.axis is not None
+        self.axis_frame = (
+            axis_in_trunk(side_parameters(composed.params, side)) if inclined else None
+        )
+        self.axis_q = qadr(names.axis) if inclined else None
+        self.axis_turn = _FixedTendon(composed, names.axis_turn) if inclined else None
+
+    def in_element(self, v: np.ndarray) -> np.ndarray:
+        """A vector (3,) in D in the shoulder element's frame at θ = 0."""
+        return v if self.axis_frame is None else self.axis_frame.T @ v
+
+    def from_element(self, v: np.ndarray) -> np.ndarray:
+        """A vector (3,) in the element's frame at θ = 0 in D."""
+        return v if self.axis_frame is None else self.axis_frame @ v
+
+    def hinge_axis(self, data) -> np.ndarray:
+        """The shoulder element's hinge axis (3,), world."""
+        return data.xmat[self.base].reshape(3, 3) @ self.from_element(np.array([0.0, 0.0, 1.0]))
+
+    def target(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """The cuff's place on the humerus: point (3,) and orientation (3, 3), world."""
+        R_h = data.xmat[self.humerus].reshape(3, 3)
+        return data.xpos[self.humerus] + R_h @ self.rel_pos, R_h @ self.rel_R
+
+    def angle_rad(self, data) -> float:
+        """The shoulder element's angle θ in the device's frame [rad]."""
+        return shoulder_angle_rad(data, self.base, self.shoulder, self.axis_frame)
+
+
+class _FixedTendon:
+    """A fixed tendon of hinge and slide joints held at its rest length (an mjEQ_TENDON
+    equality): its length change from qpos0 Σ coef·(q − q0) [rad or m] and its constant
+    gradient (n,) on the device's dofs."""
+
+    def __init__(self, composed: ComposedModel, name: str) -> None:
+        model = composed.model
+        tendon = model.tendon(name).id
+        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
+        wraps = range(
+            int(model.tendon_adr[tendon]), int(model.tendon_adr[tendon] + model.tendon_num[tendon])
+        )
+        joints = [int(model.wrap_objid[w]) for w in wraps]
+        self.coef = np.array([float(model.wrap_prm[w]) for w in wraps])
+        self.qadr = np.array([int(model.jnt_qposadr[j]) for j in joints])
+        self.rest = model.qpos0[self.qadr].copy()
+        self.gradient = np.zeros(composed.device_dofs.size)
+        for joint, coef in zip(joints, self.coef, strict=True):
+            self.gradient[column[int(model.jnt_dofadr[joint])]] += coef
+
+    def turn(self, qpos: np.ndarray) -> float:
+        """Σ coef·(q − q0) at qpos (nq,) [rad or m]."""
+        return float(self.coef @ (qpos[self.qadr] - self.rest))
+
+
+class WornStatics:
+    """The device's coordinates with the human's held (an exosim.model.statics
+    StaticsProblem): springs, profile torques, cuff welds, cables, carriers' equalities.
+
+    Attributes:
+        model, data: the composed model and the data every evaluation leaves at its
+            configuration (nothing else may move it: the last evaluation is kept).
+        dofs: (n,) the device's dofs, indices into qvel.
+        one_sided: (m,) the cables' rows (mechanism mode).
+        sides: (right, left) the sides' indices.
+    """
+
+    def __init__(self, composed: ComposedModel) -> None:
+        model = composed.model
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.dofs = composed.device_dofs
+        self.mechanism = composed.mode is SupportMode.MECHANISM
+        self.sides = [WornSide(composed, side) for side in SIDES]
+        self.inclined = self.sides[0].axis_turn is not None
+        self.one_sided = np.array(
+            [False] * 12 + [True] * (2 * self.mechanism) + [False] * (2 * self.inclined)
+        )
+        self.springs = joint_springs(model, self.dofs)
+        column = {int(dof): i for i, dof in enumerate(self.dofs)}
+        belt_joints = [model.joint(f"{BELT}_{j}").id for j in BELT_JOINTS]
+        self.belt = model.body(BELT).id
+        self.belt_columns = np.array([column[int(model.jnt_dofadr[j])] for j in belt_joints])
+        self.belt_q = np.array([int(model.jnt_qposadr[j]) for j in belt_joints])
+        sprung = belt_joints + [model.joint(h).id for s in self.sides for h in s.names.hinges]
+        self.sprung_q = np.array([int(model.jnt_qposadr[j]) for j in sprung])
+        self.sprung_stiffness = np.array([float(model.jnt_stiffness[j]) for j in sprung])
+        self.shoulder_dofs = np.array([s.shoulder_dof for s in self.sides])
+        self.gauss5 = composed.gauss5
+        self.cable_length = composed.params.cable_length_m
+        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        self._anchor_jacp = np.zeros((3, model.nv))
+        self._last: tuple[np.ndarray, ConstraintRows] | None = None
+
+    def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
+        """The forces and closures at configuration qpos (nq,); self.data left there."""
+        if self._last is not None and np.array_equal(qpos, self._last[0]):
+            return self._last[1]
+        model, data, dofs = self.model, self.data, self.dofs
+        jacp, jacr = self._jacp, self._jacr
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        force = self.springs(qpos)
+        if not self.mechanism:
+            theta_deg = np.degrees([side.angle_rad(data) for side in self.sides])
+            force[self.shoulder_dofs] += self.gauss5.torque_Nm(theta_deg)
+        m = self.one_sided.size
+        value, gradient = np.empty(m), np.empty((m, dofs.size))
+        for k, side in enumerate(self.sides):
+            point, R_target = side.target(data)
+            mujoco.mj_jacSite(model, data, jacp, jacr, side.cuff)
+            gradient[6 * k : 6 * k + 3] = jacp[:, dofs]
+            gradient[6 * k + 3 : 6 * k + 6] = jacr[:, dofs]
+            R_cuff = data.site_xmat[side.cuff].reshape(3, 3)
+            value[6 * k : 6 * k + 3] = data.site_xpos[side.cuff] - point
+            value[6 * k + 3 : 6 * k + 6] = R_target @ rotation_vector(R_target.T @ R_cuff)
+        if self.inclined:
+            for k, side in enumerate(self.sides):
+                value[m - 2 + k] = side.axis_turn.turn(qpos)
+                gradient[m - 2 + k] = side.axis_turn.gradient
+        force_jacobian = gradient
+        if self.mechanism:
+            for k, side in enumerate(self.sides):
+                length, row = self._cable(side)
+                value[12 + k] = length - self.cable_length
+                gradient[12 + k] = row
+            force_jacobian = gradient.copy()
+            force_jacobian[12:14] *= -1.0  # a tension pulls against the cable's lengthening
+        rows = ConstraintRows(force, value, gradient, force_jacobian)
+        self._last = (np.array(qpos, dtype=float), rows)
+        return rows
+
+    def _cable(self, side: WornSide) -> tuple[float, np.ndarray]:
+        """Length [m] of the straight cable between its two sites and its gradient (n,)."""
+        model, data, dofs = self.model, self.data, self.dofs
+        mujoco.mj_jacSite(model, data, self._jacp, None, side.point)
+        mujoco.mj_jacSite(model, data, self._anchor_jacp, None, side.anchor)
+        span = data.site_xpos[side.point] - data.site_xpos[side.anchor]
+        length = float(np.linalg.norm(span))
+        return length, (span / length) @ (self._jacp[:, dofs] - self._anchor_jacp[:, dofs])
+
+    def elastic_energy_J(self, qpos: np.ndarray) -> float:
+        """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J]."""
+        strain = qpos[self.sprung_q] - self.model.qpos_spring[self.sprung_q]
+        return float(0.5 * np.sum(self.sprung_stiffness * strain**2))

@@ -1,0 +1,157 @@
+"""The worn device's statics problem against MuJoCo's own quantities and finite differences."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.exo.params import load_parameters
+from exosim.exo.skelex import DeviceSetting
+from exosim.model import worn_statics
+from exosim.model.compose import ComposeOptions, flexion_pose
+from exosim.model.composed_cache import load_composed
+from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.frame_equilibrium import solve_frames
+from exosim.model.worn_statics import WornStatics, rotation_vector
+
+SETTING = DeviceSetting.from_mm(35, 160)
+
+
+@pytest.fixture(scope="module", params=["profile", "mechanism", "inclined"])
+def worn(request, human):
+    """A composed model, a configuration near its equilibrium at 100° flexion but off
+    it (every closure violated), and the problem."""
+    mode = SupportMode.PROFILE if request.param == "profile" else SupportMode.MECHANISM
+    params = load_parameters()
+    if request.param == "inclined":
+        params = params.with_values(shoulder_axis_inclination_rad=math.radians(15.0))
+    options = ComposeOptions(device=DeviceOptions(support_mode=mode), human=human.options)
+    composed = load_composed(SETTING, options, params=params)
+    pose = flexion_pose(composed.model, 100.0)[: composed.human_nq]
+    frame = solve_frames(composed, pose).frames[0]
+    assert frame.converged
+    q = np.concatenate([composed.coupling.apply(pose[None])[0], frame.device_qpos])
+    step = np.zeros(composed.model.nv)
+    step[composed.device_dofs] = np.random.default_rng(1).normal(
+        0.0, 1e-3, composed.device_dofs.size
+    )
+    mujoco.mj_integratePos(composed.model, q, step, 1.0)
+    return composed, q, WornStatics(composed)
+
+
+def _moved(model, q, dofs, j, h):
+    step = np.zeros(model.nv)
+    step[dofs[j]] = h
+    out = q.copy()
+    mujoco.mj_integratePos(model, out, step, 1.0)
+    return out
+
+
+def test_every_exported_name_exists():
+    for name in worn_statics.__all__:
+        assert getattr(worn_statics, name) is not None
+
+
+def _numeric_gradient(problem, q, h=1e-6):
+    model, dofs = problem.model, problem.dofs
+    numeric = np.empty((problem.one_sided.size, dofs.size))
+    for j in range(dofs.size):
+        ahead = problem.evaluate(_moved(model, q, dofs, j, h)).value
+        behind = problem.evaluate(_moved(model, q, dofs, j, -h)).value
+        numeric[:, j] = (ahead - behind) / (2 * h)
+    return numeric
+
+
+def test_the_closures_gradient_is_their_finite_difference(worn):
+    # Off the closure: the translations, the cables and the carriers' turns exactly; the
+    # cuffs' rotation rows are the angular velocity's Jacobian, the rotation vector's
+    # only where the rotation error vanishes, so within its size here.
+    _, q, problem = worn
+    rows = problem.evaluate(q)
+    numeric = _numeric_gradient(problem, q)
+    rotation = np.zeros(problem.one_sided.size, dtype=bool)
+    rotation[[3, 4, 5, 9, 10, 11]] = True
+    np.testing.assert_allclose(rows.gradient[~rotation], numeric[~rotation], atol=1e-7)
+    error = float(np.abs(rows.value[rotation]).max())
+    assert 1e-4 < error < 1e-2
+    assert np.abs(rows.gradient[rotation] - numeric[rotation]).max() < error
+
+
+def test_at_the_closure_the_rotation_rows_are_exact(worn):
+    composed, q, problem = worn
+    pose = q[: composed.human_nq]
+    closed = np.concatenate([pose, solve_frames(composed, pose).frames[0].device_qpos])
+    rows = problem.evaluate(closed)
+    assert np.abs(rows.value).max() < 1e-10
+    np.testing.assert_allclose(rows.gradient, _numeric_gradient(problem, closed), atol=1e-7)
+
+
+def test_a_multiplier_acts_along_its_closure_and_a_tension_against_it(worn):
+    composed, q, problem = worn
+    rows = problem.evaluate(q)
+    sign = np.where(problem.one_sided, -1.0, 1.0)  # the cables' tensions pull
+    np.testing.assert_array_equal(rows.force_jacobian, sign[:, None] * rows.gradient)
+    assert problem.one_sided.sum() == (2 if composed.mode is SupportMode.MECHANISM else 0)
+
+
+def test_the_closures_are_mujocos_tendons(worn):
+    # Cable rows: MuJoCo's tendon length less L_c; the inclined axis's carrier rows:
+    # MuJoCo's fixed tendon length less its rest length.
+    composed, q, problem = worn
+    model = composed.model
+    rows = problem.evaluate(q)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_fwdPosition(model, data)
+    rest = mujoco.MjData(model)
+    mujoco.mj_fwdPosition(model, rest)
+    m = problem.one_sided.size
+    for k, side in enumerate("rl"):
+        names = composed.names[side]
+        if problem.mechanism:
+            cable = model.tendon(names.cable).id
+            length = data.ten_length[cable] - composed.params.cable_length_m
+            assert rows.value[12 + k] == pytest.approx(length, abs=1e-14)
+        if problem.inclined:
+            turn = model.tendon(names.axis_turn).id
+            change = data.ten_length[turn] - rest.ten_length[turn]
+            assert rows.value[m - 2 + k] == pytest.approx(change, abs=1e-14)
+    assert m == 12 + 2 * problem.mechanism + 2 * problem.inclined
+
+
+def test_the_force_is_mujocos_springs_and_the_profile_torque(worn):
+    composed, q, problem = worn
+    model, dofs = composed.model, composed.device_dofs
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_forward(model, data)
+    expected = data.qfrc_spring[dofs].copy()
+    if not problem.mechanism:
+        for side in problem.sides:
+            theta_deg = math.degrees(side.angle_rad(data))
+            expected[side.shoulder_dof] += float(composed.gauss5.torque_Nm(theta_deg))
+    np.testing.assert_allclose(problem.evaluate(q).force, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_asking_again_after_another_point_evaluates_again(worn):
+    composed, q, problem = worn
+    first = problem.evaluate(q)
+    assert problem.evaluate(q.copy()) is first  # the same point: kept
+    other = _moved(composed.model, q, composed.device_dofs, 0, 1e-3)
+    assert not np.array_equal(problem.evaluate(other).value, first.value)
+    again = problem.evaluate(q)
+    assert again is not first
+    np.testing.assert_array_equal(again.value, first.value)
+    np.testing.assert_array_equal(problem.data.qpos, q)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 1e-7, 30.0, 179.0, 180.0])
+def test_rotation_vector_round_trips(angle_deg):
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    vector = math.radians(angle_deg) * axis
+    quat = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(quat, axis, math.radians(angle_deg))
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, quat)
+    np.testing.assert_allclose(rotation_vector(R.reshape(3, 3)), vector, atol=1e-12)
