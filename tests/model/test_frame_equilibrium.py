@@ -1,0 +1,86 @@
+"""The fast path of the worn device's equilibrium (the last frame's stiffness reused,
+the start extrapolated from the last two frames) against Newton's method from the last
+frame alone, frame by frame: the same equilibria and the same flags."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exosim.comparison.pipeline import TrialSettings
+from exosim.exo.skelex import DeviceSetting
+from exosim.mocap import read_trial
+from exosim.mocap.kinematics import kinematics_from_markers
+from exosim.model.compose import ComposeOptions, flexion_pose
+from exosim.model.composed_cache import load_composed
+from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.frame_equilibrium import FrameStatus, solve_frames
+
+SCREWING = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
+RAISE_FRAMES = slice(250, 450)  # the bundled trial: arms resting at 10°, raised to 120°
+
+
+@pytest.fixture(scope="module")
+def trial_poses(human):
+    return kinematics_from_markers(human, read_trial(SCREWING)).qpos[RAISE_FRAMES]
+
+
+@pytest.fixture(scope="module", params=["profile", "mechanism"])
+def composed(request, human):
+    mode = SupportMode(request.param)
+    options = ComposeOptions(device=DeviceOptions(support_mode=mode), human=human.options)
+    setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
+    return load_composed(setting, options)
+
+
+def _sweep(composed, elevations_deg, plane_deg=90.0):
+    model, nq = composed.model, composed.human_nq
+    return np.array([flexion_pose(model, a, plane_deg=plane_deg)[:nq] for a in elevations_deg])
+
+
+def _assert_same_equilibria(fast, reference):
+    assert [f.flag for f in fast.frames] == [f.flag for f in reference.frames]
+    solved = fast.converged
+    np.testing.assert_array_equal(solved, reference.converged)
+    for name, atol in [("device_qpos", 1e-8), ("shoulder_angle_deg", 1e-6)]:
+        np.testing.assert_allclose(
+            fast.column(name)[solved], reference.column(name)[solved], rtol=0.0, atol=atol
+        )
+    np.testing.assert_allclose(fast.cuff_wrench[solved], reference.cuff_wrench[solved], atol=1e-6)
+    np.testing.assert_allclose(fast.belt_wrench[solved], reference.belt_wrench[solved], atol=1e-6)
+
+
+def _both(composed, poses):
+    fast = solve_frames(composed, poses)
+    reference = solve_frames(composed, poses, reuse_stiffness=False, predict=False)
+    return fast, reference
+
+
+def test_the_trial_s_frames_are_newton_s(composed, trial_poses):
+    fast, reference = _both(composed, trial_poses)
+    assert not reference.flagged.any()
+    _assert_same_equilibria(fast, reference)
+
+
+def test_the_arm_low_at_the_device_s_stop_is_newton_s(composed):
+    # Flexion lowered through the device's 20° stop in 0.5° steps, as a trial lowers it.
+    fast, reference = _both(composed, _sweep(composed, np.arange(35.0, 4.9, -0.5)))
+    theta = reference.column("shoulder_angle_deg")
+    assert theta.min() < 20.0 < theta.max()  # the sweep crosses the stop
+    _assert_same_equilibria(fast, reference)
+
+
+def test_the_arm_high_is_newton_s(composed):
+    fast, reference = _both(composed, _sweep(composed, np.arange(160.0, 180.01, 0.5)))
+    assert not reference.flagged.any()
+    _assert_same_equilibria(fast, reference)
+
+
+def test_frames_the_cuff_cannot_reach_are_flagged_alike(composed):
+    # Abduction raised towards 90° in 1° steps: the arm link swings out of the device's
+    # plane until the cuff cannot reach the arm (or the solve fails); both paths flag
+    # the same frames.
+    fast, reference = _both(composed, _sweep(composed, np.arange(50.0, 90.01, 1.0), 0.0))
+    flags = {f.flag for f in reference.frames}
+    assert FrameStatus.CONVERGED in flags and len(flags) > 1
+    _assert_same_equilibria(fast, reference)
