@@ -39,6 +39,11 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     return np.array([angle * x / sin_half, angle * y / sin_half, angle * z / sin_half])
 
 
+def _dot(a, b) -> float:
+    """a · b of two 3-sequences of floats."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 class WornSide:
     """Indices of one side in the compiled composed model."""
 
@@ -162,33 +167,72 @@ class WornStatics:
         self.shoulder_dofs = np.array([s.shoulder_dof for s in self.sides])
         self.gauss5 = composed.gauss5
         self.cable_length = composed.params.cable_length_m
-        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-        self._anchor_jacp = np.zeros((3, model.nv))
+        # both sides at once: (2,) body and site ids, (2, ...) their constant parts
+        self._bases = [s.base for s in self.sides]
+        self._shoulders = [s.shoulder for s in self.sides]
+        self._humeri = np.array([s.humerus for s in self.sides])
+        self._cuffs = np.array([s.cuff for s in self.sides])
+        self._rel_pos = np.array([s.rel_pos for s in self.sides])[..., None]
+        self._rel_R = np.array([s.rel_R for s in self.sides])
+        self._element_xy = [s.from_element(np.eye(3))[:, :2].T.tolist() for s in self.sides]
+        g5 = composed.gauss5
+        self._gauss5 = list(
+            zip(g5.a_Nm.tolist(), g5.b_deg.tolist(), g5.c_deg.tolist(), strict=True)
+        )
+        contiguous = np.array_equal(self.dofs, np.arange(self.dofs[0], self.dofs[-1] + 1))
+        self._columns = (
+            slice(int(self.dofs[0]), int(self.dofs[-1]) + 1) if contiguous else self.dofs
+        )
+        self._cuff_jac = np.zeros((2, 2, 3, model.nv))  # side, (translation, rotation)
+        self._jacp, self._anchor_jacp = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._last: tuple[np.ndarray, ConstraintRows] | None = None
+
+    def angles_rad(self, data) -> list[float]:
+        """(2,) the shoulder elements' angles θ, as WornSide.angle_rad [rad], in floats
+        (numpy's calls cost more than the arithmetic on 3-vectors)."""
+        angles = []
+        for base, shoulder, (x_el, y_el) in zip(
+            self._bases, self._shoulders, self._element_xy, strict=True
+        ):
+            B, S = data.xmat[base].tolist(), data.xmat[shoulder].tolist()
+            x_el_world = (_dot(B[0:3], x_el), _dot(B[3:6], x_el), _dot(B[6:9], x_el))
+            y_el_world = (_dot(B[0:3], y_el), _dot(B[3:6], y_el), _dot(B[6:9], y_el))
+            x_shoulder = (S[0], S[3], S[6])  # the element's x axis, world
+            angle = math.atan2(_dot(x_shoulder, y_el_world), _dot(x_shoulder, x_el_world))
+            angles.append(angle + 2 * math.pi if angle <= -math.pi / 2 else angle)
+        return angles
+
+    def support_torques_Nm(self, angles_rad: list[float]) -> list[float]:
+        """T(θ) at each angle [N·m], as Gauss5.torque_Nm, in floats."""
+        return [
+            sum(a * math.exp(-(((math.degrees(t) - b) / c) ** 2)) for a, b, c in self._gauss5)
+            for t in angles_rad
+        ]
 
     def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
         """The forces and closures at configuration qpos (nq,); self.data left there."""
         if self._last is not None and np.array_equal(qpos, self._last[0]):
             return self._last[1]
-        model, data, dofs = self.model, self.data, self.dofs
-        jacp, jacr = self._jacp, self._jacr
+        model, data = self.model, self.data
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         force = self.springs(qpos)
         if not self.mechanism:
-            theta_deg = np.degrees([side.angle_rad(data) for side in self.sides])
-            force[self.shoulder_dofs] += self.gauss5.torque_Nm(theta_deg)
+            force[self.shoulder_dofs] += self.support_torques_Nm(self.angles_rad(data))
         m = self.one_sided.size
-        value, gradient = np.empty(m), np.empty((m, dofs.size))
+        value, gradient = np.empty(m), np.empty((m, self.dofs.size))
+        R_humerus = data.xmat[self._humeri].reshape(2, 3, 3)
+        point = data.xpos[self._humeri] + (R_humerus @ self._rel_pos)[..., 0]
+        R_target = R_humerus @ self._rel_R
+        R_cuff = data.site_xmat[self._cuffs].reshape(2, 3, 3)
+        turn = np.array([rotation_vector(R) for R in R_target.transpose(0, 2, 1) @ R_cuff])
+        closure = value[:12].reshape(2, 2, 3)  # side, (translation, rotation), xyz
+        closure[:, 0] = data.site_xpos[self._cuffs] - point
+        closure[:, 1] = (R_target @ turn[..., None])[..., 0]
         for k, side in enumerate(self.sides):
-            point, R_target = side.target(data)
-            mujoco.mj_jacSite(model, data, jacp, jacr, side.cuff)
-            gradient[6 * k : 6 * k + 3] = jacp[:, dofs]
-            gradient[6 * k + 3 : 6 * k + 6] = jacr[:, dofs]
-            R_cuff = data.site_xmat[side.cuff].reshape(3, 3)
-            value[6 * k : 6 * k + 3] = data.site_xpos[side.cuff] - point
-            value[6 * k + 3 : 6 * k + 6] = R_target @ rotation_vector(R_target.T @ R_cuff)
+            mujoco.mj_jacSite(model, data, self._cuff_jac[k, 0], self._cuff_jac[k, 1], side.cuff)
+        gradient[:12] = self._cuff_jac.reshape(12, model.nv)[:, self._columns]
         if self.inclined:
             for k, side in enumerate(self.sides):
                 value[m - 2 + k] = side.axis_turn.turn(qpos)
@@ -207,12 +251,12 @@ class WornStatics:
 
     def _cable(self, side: WornSide) -> tuple[float, np.ndarray]:
         """Length [m] of the straight cable between its two sites and its gradient (n,)."""
-        model, data, dofs = self.model, self.data, self.dofs
+        model, data, columns = self.model, self.data, self._columns
         mujoco.mj_jacSite(model, data, self._jacp, None, side.point)
         mujoco.mj_jacSite(model, data, self._anchor_jacp, None, side.anchor)
         span = data.site_xpos[side.point] - data.site_xpos[side.anchor]
         length = float(np.linalg.norm(span))
-        return length, (span / length) @ (self._jacp[:, dofs] - self._anchor_jacp[:, dofs])
+        return length, (span / length) @ (self._jacp[:, columns] - self._anchor_jacp[:, columns])
 
     def elastic_energy_J(self, qpos: np.ndarray) -> float:
         """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J]."""

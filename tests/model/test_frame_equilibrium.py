@@ -39,10 +39,13 @@ def _sweep(composed, elevations_deg, plane_deg=90.0):
 
 
 def _assert_same_equilibria(fast, reference):
+    # Both meet the solver's tolerances (force 1e-8 N or N·m, closure 1e-10 m or rad)
+    # from different starts; in the device's soft directions that leaves its
+    # coordinates up to 1.3e-8 apart (measured: the trial's raise, mechanism mode).
     assert [f.flag for f in fast.frames] == [f.flag for f in reference.frames]
     solved = fast.converged
     np.testing.assert_array_equal(solved, reference.converged)
-    for name, atol in [("device_qpos", 1e-8), ("shoulder_angle_deg", 1e-6)]:
+    for name, atol in [("device_qpos", 1e-7), ("shoulder_angle_deg", 1e-5)]:
         np.testing.assert_allclose(
             fast.column(name)[solved], reference.column(name)[solved], rtol=0.0, atol=atol
         )
