@@ -204,9 +204,10 @@ def _guess(composed: ComposedModel, problem: WornStatics, human_qpos: np.ndarray
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two (3,) vectors (np.cross costs tens of µs on a 3-vector)."""
-    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    """a × b row by row of two (k, 3) arrays (np.cross costs tens of µs on so few)."""
+    a0, a1, a2 = a.T
+    b0, b1, b2 = b.T
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def _extrapolated(
@@ -239,30 +240,20 @@ def _frame(
     problem.evaluate(q)  # leaves problem.data at the solution
     lam, active = solution.multipliers, solution.active
     lo, hi = params.angle_range_rad
-    theta, swing, extension, hinges, tension, slack = [], [], [], [], [], []
-    cuff_point, cuff_wrench, glenoid, moment, elevation, device = [], [], [], [], [], []
-    centres = []
-    for k, side in enumerate(problem.sides):
-        theta.append(side.angle_rad(data))
-        swing.append(float(q[side.swing_q]))
-        extension.append(float(q[side.slide_q]))
-        hinges.append(q[side.hinge_q])
-        taut = bool(problem.mechanism and active[12 + k])
-        tension.append(float(lam[12 + k]) if taut else 0.0)
-        slack.append(problem.mechanism and not taut)
-        force, torque = -lam[6 * k : 6 * k + 3], -lam[6 * k + 3 : 6 * k + 6]
-        point = data.site_xpos[side.cuff].copy()
-        centre = data.site_xpos[side.glenoid].copy()
-        about_gh = _cross(point - centre, force) + torque
-        cuff_point.append(point)
-        cuff_wrench.append(np.concatenate([force, torque]))
-        glenoid.append(centre)
-        moment.append(about_gh)
-        elevation.append(float(about_gh @ data.xaxis[side.elevation_joint]))
-        hinge_axis = side.hinge_axis(data)
-        centres.append(data.xpos[side.shoulder].copy())
-        lever = point - data.xpos[side.shoulder]
-        device.append(float((_cross(lever, force) + torque) @ hinge_axis))
+    sides = problem.sides
+    theta = problem.angles_rad(data)
+    swing = [float(q[side.swing_q]) for side in sides]
+    extension = [float(q[side.slide_q]) for side in sides]
+    taut = [bool(problem.mechanism and active[12 + k]) for k in range(2)]
+    wrench = -lam[:12].reshape(2, 6)  # the device's on each humerus: force, moment
+    force, torque = wrench[:, :3], wrench[:, 3:]
+    point = data.site_xpos[[side.cuff for side in sides]]
+    glenoid = data.site_xpos[[side.glenoid for side in sides]]
+    centre = data.xpos[[side.shoulder for side in sides]]
+    about_gh = _cross(point - glenoid, force) + torque
+    elevation_axis = data.xaxis[[side.elevation_joint for side in sides]]
+    hinge_axis = np.array([side.hinge_axis(data) for side in sides])
+    about_hinge = _cross(point - centre, force) + torque
     # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     mujoco.mj_jacBody(model, data, jacp, jacr, problem.belt)
@@ -292,19 +283,19 @@ def _frame(
         in_device_range=np.array([lo - 1e-9 <= t <= hi + 1e-9 for t in theta]),
         swing_deg=np.degrees(swing),
         link_extension_m=np.array(extension),
-        hinge_angles_rad=np.array(hinges),
+        hinge_angles_rad=np.array([q[side.hinge_q] for side in sides]),
         belt_displacement=q[problem.belt_q],
-        cable_force_N=np.array(tension),
-        cable_slack=np.array(slack),
-        cuff_point_m=np.array(cuff_point),
-        cuff_wrench=np.array(cuff_wrench),
+        cable_force_N=np.where(taut, lam[12:14] if problem.mechanism else 0.0, 0.0),
+        cable_slack=np.array([problem.mechanism and not t for t in taut]),
+        cuff_point_m=point,
+        cuff_wrench=wrench,
         belt_point_m=data.xpos[problem.belt].copy(),
         belt_wrench=-on_belt,
-        glenoid_m=np.array(glenoid),
-        shoulder_centre_m=np.array(centres),
-        shoulder_moment_Nm=np.array(moment),
-        elevation_moment_Nm=np.array(elevation),
-        device_torque_Nm=np.array(device),
+        glenoid_m=glenoid,
+        shoulder_centre_m=centre,
+        shoulder_moment_Nm=about_gh,
+        elevation_moment_Nm=np.sum(about_gh * elevation_axis, axis=1),
+        device_torque_Nm=np.sum(about_hinge * hinge_axis, axis=1),
         elastic_energy_J=problem.elastic_energy_J(q),
         multipliers=lam.copy(),
         active=active.copy(),

@@ -155,3 +155,10 @@ def test_rotation_vector_round_trips(angle_deg):
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, quat)
     np.testing.assert_allclose(rotation_vector(R.reshape(3, 3)), vector, atol=1e-12)
+
+
+def test_both_angles_at_once_are_each_side_s(worn):
+    _, q, problem = worn
+    problem.evaluate(q)
+    each = [side.angle_rad(problem.data) for side in problem.sides]
+    np.testing.assert_allclose(problem.angles_rad(problem.data), each, rtol=0.0, atol=1e-14)
