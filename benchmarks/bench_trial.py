@@ -1,22 +1,23 @@
 """Throughput of the Free-vs-Exo comparison, stage by stage, on the bundled trial.
 
-The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core. The
-floor F is one `mj_inverse` of the bilateral model at the trial's states, measured in
-the same run; every stage's cost per frame is given in µs and as a multiple of F:
-inverse kinematics; inverse dynamics frame by frame (the reference); the batched
-pass (`exosim.dynamics.frame_batch`: one MuJoCo pass per frame giving the inverse
-dynamics, and both arms' problems and reactions assembled over runs of frames) against
-the frame-by-frame assembly it replaces; static optimisation (poly3, with and without
-the stability constraint, both arms), frame by frame and batched over runs of frames
-(`exosim.dynamics.recruitment_batch`, stacking the problems included); the worn
-device's equilibrium (profile and mechanism modes, the last frame's stiffness reused,
-and Newton's method with finite differences at every step), with the composed model's
-cost: built with nothing cached (the human's spec included), from the disk cache, from
-memory; and the whole comparison (IK once, Free and Exo) in the ideal and the worn
-(profile) mode, their ratio, and the rate per condition-frame against OpenSim 4.6's
-StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine), on one core and, in
-wall time, on every core (`--workers`: IK chunks and runs of frames). The worn mode runs
-twice: as the first trial of a fresh process (the composed model in the disk cache,
+The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core. The floor
+F is one `mj_inverse` of the bilateral model at the trial's states, measured in the same
+run; every stage's cost per frame is given in µs and as a multiple of F: inverse
+kinematics; inverse dynamics frame by frame (the reference); the batched pass
+(`exosim.dynamics.frame_batch`: one MuJoCo pass per frame giving the inverse dynamics,
+and both arms' problems and reactions assembled over runs of frames) against the
+frame-by-frame assembly it replaces; static optimisation (poly3, with and without the
+stability constraint, both arms), frame by frame and batched over runs of frames
+(`exosim.dynamics.recruitment_batch`, stacking the problems included); the worn device's
+equilibrium (profile and mechanism modes, the fast path: the last frame's stiffness
+reused and the start extrapolated from the last two frames; and the reference: Newton's
+method with finite differences at every step from the last frame), with the composed
+model's cost: built with nothing cached (the human's spec included), from the disk
+cache, from memory; and the whole comparison (IK once, Free and Exo) in the ideal and
+the worn (profile) mode, their ratio, and the rate per condition-frame against OpenSim
+4.6's StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine), on one core and,
+in wall time, on every core (`--workers`: IK chunks and runs of frames). The worn mode
+runs twice: as the first trial of a fresh process (the composed model in the disk cache,
 no model in memory) and warm. The composed models go to a temporary cache folder, so
 that the first build is cold.
 
@@ -159,7 +160,7 @@ def measure(human, cache_folder: str) -> None:
         _, disk_s = timed(load_composed, setting, options)
         _, memory_s = timed(load_composed, setting, options)
         _, secant_s = timed(solve_frames, composed, poses)
-        _, newton_s = timed(solve_frames, composed, poses, reuse_stiffness=False)
+        _, newton_s = timed(solve_frames, composed, poses, reuse_stiffness=False, predict=False)
         print(
             f"worn device, {mode.value}: build {build_s:.1f} s, from the disk cache "
             f"{disk_s:.2f} s, from memory {memory_s * 1e3:.1f} ms"
