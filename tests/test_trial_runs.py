@@ -1,6 +1,7 @@
 """A trial compared a run of frames at a time gives the whole trial's files."""
 
 import csv
+import itertools
 import json
 from pathlib import Path
 
@@ -191,4 +192,4 @@ def test_runs_cover_every_frame_once_and_give_each_process_one(n_frames, workers
     bounds = run_bounds(n_frames, workers=workers)
     assert [stop - start for start, stop in bounds] == lengths
     assert bounds[0][0] == 0 and bounds[-1][1] == n_frames
-    assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:], strict=False))
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(bounds))
