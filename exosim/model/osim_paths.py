@@ -323,6 +323,38 @@ def wrap_variants(model: mujoco.MjModel, qpos: np.ndarray, osim: OsimPath) -> li
     return variants[:MAX_VARIANTS]
 
 
+SIDE_TURNS = 6  # directions a wrap's side site is turned to, each a further start
+
+
+def turned_sides(path: MusclePath) -> list[MusclePath]:
+    """`path` with one wrap's side site moved, wrap by wrap, to each of `SIDE_TURNS`
+    directions `SIDE_DISTANCE_RADII` radii out from the object's centre: a sphere's local
+    ±x, ±y and ±z, a cylinder's six directions 60° apart around its axis. The fit tries
+    them as starts: where the quadrant (or the side the segment passes on average) puts
+    the side site, the path can be held on a side it leaves elsewhere in the grid.
+    A turn onto the side site's own place is left out.
+    """
+    out = []
+    for k, wrap in enumerate(path.elements):
+        if not isinstance(wrap, PathWrap):
+            continue
+        w, x, y, z = wrap.quat
+        rotation = Rotation.from_quat([x, y, z, w])
+        if wrap.kind == "cylinder":
+            turns = np.arange(SIDE_TURNS) * 2 * np.pi / SIDE_TURNS
+            local = np.column_stack([np.cos(turns), np.sin(turns), np.zeros(SIDE_TURNS)])
+        else:
+            local = np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]]
+        for direction in rotation.apply(local):
+            side = np.array(wrap.pos_m) + SIDE_DISTANCE_RADII * wrap.radius_m * direction
+            if wrap.side_m is not None and np.allclose(side, wrap.side_m, rtol=0.0, atol=1e-9):
+                continue
+            elements = list(path.elements)
+            elements[k] = replace(wrap, side_m=tuple(side.tolist()))
+            out.append(MusclePath(path.muscle, tuple(elements)))
+    return out
+
+
 def _wrap_variants(
     model: mujoco.MjModel, qpos: np.ndarray, osim: OsimPath, *, infinite: bool
 ) -> list[MusclePath]:

@@ -2,7 +2,9 @@
 
 Per muscle, the candidate starts are MoBL-ARMS's own path mapped to MuJoCo's
 site–wrap–site form in each combination of its wrap objects (`exosim.model.osim_paths`),
-MyoArm's path, and the path the table holds now (so that a refit keeps a continuous path
+the first of them with each wrap's side site turned to six other sides of its object
+(which side a wrap holds the path on is not a continuous parameter the solver can move
+across), MyoArm's path, and the path the table holds now (so that a refit keeps a continuous path
 it has found before: from MoBL-ARMS's and MyoArm's starts alone, the cheapest fit can
 jump). Each candidate's geometry — every via site's position (a moving
 site's whole curve shifts; its shape stays MoBL-ARMS's), every wrap object's centre
@@ -49,7 +51,7 @@ from exosim.model.muscle_paths import (
     moving_body_name,
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
-from exosim.model.osim_paths import read_osim_paths, wrap_variants
+from exosim.model.osim_paths import read_osim_paths, turned_sides, wrap_variants
 from exosim.model.path_continuity import PathJumps, path_jumps
 from exosim.model.reference import (
     COORDINATES,
@@ -371,15 +373,17 @@ def start_paths(
     muscles: tuple[str, ...],
     current: dict[str, MusclePath] | None = None,
 ) -> dict[str, list[MusclePath]]:
-    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, MyoArm's,
-    and the muscle's path in `current` (the table's) if it has one."""
+    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, the first
+    of them with each wrap's side site turned (`turned_sides`), MyoArm's, and the muscle's
+    path in `current` (the table's) if it has one."""
     base = base_model()
     check_poses = GridEvaluator(base, reference.poses_deg, ()).qpos[::CHECK_POSE_STRIDE]
     osim = read_osim_paths(folder, muscles)
     out = {}
     for muscle in muscles:
-        variants = wrap_variants(base, check_poses, osim[muscle])
-        out[muscle] = [*variants[:MAX_STARTS], path_from_model(base, muscle)]
+        variants = wrap_variants(base, check_poses, osim[muscle])[:MAX_STARTS]
+        turned = turned_sides(variants[0]) if variants else []
+        out[muscle] = [*variants, *turned, path_from_model(base, muscle)]
         if current and muscle in current:
             out[muscle].append(current[muscle])
     return out
