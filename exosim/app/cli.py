@@ -56,7 +56,14 @@ def _fit_paths(args: argparse.Namespace) -> None:
     elbow = load_elbow_reference()
     kept = load_muscle_paths() if DEFAULT_PATHS_PATH.exists() else {}
     fits = fit_paths(
-        reference, folder, muscles, extra=elbow, current=kept, jobs=args.jobs, progress=print
+        reference,
+        folder,
+        muscles,
+        extra=elbow,
+        current=kept,
+        jobs=args.jobs,
+        turned=args.turned_sides,
+        progress=print,
     )
     paths = {
         m: fits[m].path if m in fits else kept[m]

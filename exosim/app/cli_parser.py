@@ -200,6 +200,12 @@ def _model_command(commands: Commands) -> None:
     fit_paths.add_argument(
         "--jobs", type=int, default=1, help="muscles fitted at once, one process each"
     )
+    fit_paths.add_argument(
+        "--turned-sides",
+        action="store_true",
+        help="also start from MoBL-ARMS's path with each wrap's side site turned to six sides "
+        "(the table was fitted without)",
+    )
 
 
 def _device_command(commands: Commands) -> None:

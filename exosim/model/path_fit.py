@@ -2,18 +2,18 @@
 
 Per muscle, the candidate starts are MoBL-ARMS's own path mapped to MuJoCo's
 site–wrap–site form in each combination of its wrap objects (`exosim.model.osim_paths`),
-the first of them with each wrap's side site turned to six other sides of its object
-(which side a wrap holds the path on is not a continuous parameter the solver can move
-across), MyoArm's path, and the path the table holds now (so that a refit keeps a continuous path
-it has found before: from MoBL-ARMS's and MyoArm's starts alone, the cheapest fit can
-jump). Each candidate's geometry — every via site's position (a moving
-site's whole curve shifts; its shape stays MoBL-ARMS's), every wrap object's centre
-and radius, and its side site's offset from the centre (which side MuJoCo wraps on) —
-is fitted by least squares to the reference's musculotendon lengths and −dL/dq moment
-arms about every coordinate the muscle crosses, on the reference's pose grid
-(`exosim.model.reference`); the best of them with no jump over fine sweeps of the
-grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if it
-stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
+on request (`--turned-sides`) the first of them with each wrap's side site turned to six
+other sides of its object (which side a wrap holds the path on is not a continuous
+parameter the solver can move across), MyoArm's path, and the path the table holds now
+(so that a refit keeps a continuous path it has found before: from MoBL-ARMS's and
+MyoArm's starts alone, the cheapest fit can jump). Each candidate's geometry — every via
+site's position (a moving site's whole curve shifts; its shape stays MoBL-ARMS's), every
+wrap object's centre and radius, and its side site's offset from the centre (which side
+MuJoCo wraps on) — is fitted by least squares to the reference's musculotendon lengths
+and −dL/dq moment arms about every coordinate the muscle crosses, on the reference's
+pose grid (`exosim.model.reference`); the best of them with no jump over fine sweeps of
+the grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if
+it stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
 
 Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
 the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
@@ -372,18 +372,20 @@ def start_paths(
     folder: Path,
     muscles: tuple[str, ...],
     current: dict[str, MusclePath] | None = None,
+    *,
+    turned: bool = False,
 ) -> dict[str, list[MusclePath]]:
-    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, the first
-    of them with each wrap's side site turned (`turned_sides`), MyoArm's, and the muscle's
-    path in `current` (the table's) if it has one."""
+    """Muscle -> its candidate starts: MoBL-ARMS's path in each wrap combination, with
+    `turned` the first of them with each wrap's side site turned (`turned_sides`),
+    MyoArm's, and the muscle's path in `current` (the table's) if it has one."""
     base = base_model()
     check_poses = GridEvaluator(base, reference.poses_deg, ()).qpos[::CHECK_POSE_STRIDE]
     osim = read_osim_paths(folder, muscles)
     out = {}
     for muscle in muscles:
         variants = wrap_variants(base, check_poses, osim[muscle])[:MAX_STARTS]
-        turned = turned_sides(variants[0]) if variants else []
-        out[muscle] = [*variants, *turned, path_from_model(base, muscle)]
+        sides = turned_sides(variants[0]) if turned and variants else []
+        out[muscle] = [*variants, *sides, path_from_model(base, muscle)]
         if current and muscle in current:
             out[muscle].append(current[muscle])
     return out
@@ -423,15 +425,17 @@ def fit_paths(
     extra: ReferencePaths | None = None,
     current: dict[str, MusclePath] | None = None,
     jobs: int = 1,
+    turned: bool = False,
     progress: Callable[[str], None] = lambda line: None,
 ) -> dict[str, MuscleFit]:
     """Fit the paths of `muscles` to `reference` (read from `folder` with its model file).
 
-    Starts come from `reference`'s grid and `current` (the table's paths); the fit also
+    Starts come from `reference`'s grid and `current` (the table's paths), with `turned`
+    the turned side sites as well (`start_paths`); the fit also
     uses `extra`'s poses (the denser elbow grid) when given. Muscles are fitted
     independently, `jobs` at a time.
     """
-    starts = start_paths(reference, folder, muscles, current)
+    starts = start_paths(reference, folder, muscles, current, turned=turned)
     target = reference if extra is None else reference.joined(extra)
     fits: dict[str, MuscleFit] = {}
     with concurrent.futures.ProcessPoolExecutor(
