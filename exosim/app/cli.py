@@ -1,5 +1,9 @@
 """The `exosim` command. Thin: parses options and calls the library.
 
+Each command imports what it uses inside its function, so that a command (and
+``--help``) loads only its own libraries: MuJoCo, SciPy, matplotlib, rerun and Dask
+take seconds together (`tests/test_cli_imports.py`).
+
 Errors a user can cause are printed as one sentence, without a traceback, and the
 command exits with status 1 (2 for a malformed command line, as argparse does).
 """
@@ -12,17 +16,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from exosim.app.cli_parser import build_parser
 from exosim.app.outputs import check_output_dir, check_output_file, output_folder
-from exosim.comparison.pipeline import SupportMode
-from exosim.dynamics.recruitment import Criterion
+from exosim.comparison.support_mode import SupportMode
+from exosim.dynamics.criterion import Criterion
 from exosim.errors import ExosimError, SettingError
-from exosim.exo.calibrate import Search
 from exosim.exo.params import SkelexParameters, load_parameters
-from exosim.exo.skelex import check_setting_mm
-from exosim.mocap.vertical import UpAxis
+from exosim.exo.search import Search
+from exosim.mocap.up_axis import UpAxis
 
 __all__ = ["main"]
 
@@ -87,6 +88,7 @@ def _model(args: argparse.Namespace) -> None:
     subject = Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex)
     options = HumanOptions(subject=subject)
     if args.model_command == "export":
+        from exosim.exo.skelex import check_setting_mm
         from exosim.model.export import assets_dir_for, check_xml_path, export_human
 
         check_xml_path(args.out)
@@ -145,6 +147,8 @@ def _model(args: argparse.Namespace) -> None:
 
 
 def _ik(args: argparse.Namespace) -> None:
+    import numpy as np
+
     from exosim.app.ik_job import IKJob, run_ik_job, write_ik_outputs
     from exosim.app.preflight import check_trial_path
     from exosim.app.progress import counted_bar
@@ -298,24 +302,31 @@ def _trial(args: argparse.Namespace) -> None:
 
 
 def _write_reviews(args: argparse.Namespace, outcome, prepared) -> list[Path]:
-    """The rerun recording and the Foxglove scene the options ask for."""
-    from exosim.review.foxglove_scene import write_foxglove_scene
-    from exosim.review.recording import write_review
-
+    """The rerun recording and the Foxglove scene the options ask for (each imports its
+    library, rerun or Foxglove's schemas, only when asked for)."""
     trial = prepared.trial
     markers = {
         "markers_m": trial.markers_m if trial is not None else None,
         "marker_labels": trial.marker_labels if trial is not None else (),
     }
-    requested = (
-        (write_review, args.rerun, args.rerun_every),
-        (write_foxglove_scene, args.mcap, args.mcap_every),
-    )
-    return [
-        write(outcome.human, outcome.comparison, path, every=every, **markers)
-        for write, path, every in requested
-        if path is not None
-    ]
+    written = []
+    if args.rerun is not None:
+        from exosim.review.recording import write_review
+
+        written.append(
+            write_review(
+                outcome.human, outcome.comparison, args.rerun, every=args.rerun_every, **markers
+            )
+        )
+    if args.mcap is not None:
+        from exosim.review.foxglove_scene import write_foxglove_scene
+
+        written.append(
+            write_foxglove_scene(
+                outcome.human, outcome.comparison, args.mcap, every=args.mcap_every, **markers
+            )
+        )
+    return written
 
 
 def _view(args: argparse.Namespace) -> None:
@@ -330,6 +341,8 @@ def _check_settings(
     """The device's parameters (`calibration` as --calibration gives it), with every B_c
     and B_a the options give inside the device's range (SettingError naming the option
     otherwise; ModelError for a bad calibration file)."""
+    from exosim.exo.skelex import check_setting_mm
+
     params = load_parameters(calibration=calibration)
     for bc in bc_mm:
         for ba in ba_mm:
@@ -426,7 +439,6 @@ def _profile(args: argparse.Namespace) -> None:
 
 
 def _reach(args: argparse.Namespace) -> None:
-    from exosim.exo.params import load_parameters
     from exosim.exo.reach import reach_map, reach_table, write_reach
 
     if args.reach < 1:
@@ -447,7 +459,7 @@ def _reach(args: argparse.Namespace) -> None:
 
 def _calibrate(args: argparse.Namespace) -> None:
     from exosim.exo.calibrate import calibrate, report_lines, write_calibration
-    from exosim.exo.params import DEFAULT_CALIBRATED_PATH, load_parameters
+    from exosim.exo.params import DEFAULT_CALIBRATED_PATH
     from exosim.exo.profile import DEFAULT_ANGLES_DEG
 
     for name in ("evaluations", "workers"):

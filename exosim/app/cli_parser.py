@@ -1,6 +1,8 @@
 """The `exosim` command's options: one parser, a function per command.
 
-exosim.app.cli runs the commands it parses.
+exosim.app.cli runs the commands it parses. The parser imports only the choices it
+offers (small modules of their own), so that `exosim --help` and every command start
+without the libraries the other commands use.
 """
 
 from __future__ import annotations
@@ -8,10 +10,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from exosim.comparison.pipeline import SupportMode
-from exosim.dynamics.recruitment import Criterion
-from exosim.exo.calibrate import Search
-from exosim.mocap.vertical import UpAxis
+from exosim.comparison.support_mode import SupportMode
+from exosim.dynamics.criterion import Criterion
+from exosim.exo.search import Search
+from exosim.mocap.up_axis import UpAxis
 
 __all__ = ["DEFAULT_IK_DIR", "DEFAULT_PROFILE_DIR", "build_parser"]
 

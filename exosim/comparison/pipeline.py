@@ -27,7 +27,6 @@ Support modes:
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from exosim.comparison.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
+from exosim.comparison.support_mode import SupportMode
 from exosim.dynamics.analysis import (
     ConditionLoads,
     ConditionResult,
@@ -79,14 +79,6 @@ __all__ = [
 DEVICE_RANGE_DEG = (20.0, 200.0)  # paper 3.1: mechanical stop at 20°; recorded to 200°
 SIDE_PREFIX = {"r": "", "l": "_l"}
 GH_COMPONENTS = ("infero_superior", "antero_posterior", "distraction")
-
-
-class SupportMode(enum.Enum):
-    """How the device's support reaches the body."""
-
-    PROFILE = "profile"
-    MECHANISM = "mechanism"
-    IDEAL = "ideal"
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linprog
 
+from exosim.dynamics.criterion import Criterion
 from exosim.dynamics.interior import solve_interior
 from exosim.errors import SettingError
 
@@ -69,14 +70,6 @@ __all__ = [
     "primal_activations",
     "solve_frame",
 ]
-
-
-class Criterion(enum.Enum):
-    """The recruitment criterion."""
-
-    POLY3 = "poly3"
-    POLY2 = "poly2"
-    MINMAX = "minmax"
 
 
 class SolveStatus(enum.Enum):

@@ -12,7 +12,6 @@ closely each target is met.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from scipy.optimize import differential_evolution, minimize
 from exosim.errors import ExosimError
 from exosim.exo.params import DEFAULT_CALIBRATED_PATH, SkelexParameters
 from exosim.exo.profile import SupportProfile, support_profile
+from exosim.exo.search import Search
 from exosim.exo.skelex import DeviceSetting
 
 __all__ = [
@@ -244,15 +244,6 @@ def _fitted_values(params: SkelexParameters) -> dict[str, float]:
 
 def _score(results: list[TargetResult]) -> float:
     return sum((r.miss / r.target.weight) ** 2 for r in results)
-
-
-class Search(enum.Enum):
-    """How calibrate() searches."""
-
-    LOCAL = "local"
-    """Nelder–Mead from INITIAL_GUESS (minutes)."""
-    GLOBAL = "global"
-    """Seeded differential evolution over the bounds, then Nelder–Mead (tens of minutes)."""
 
 
 INITIAL_GUESS = {

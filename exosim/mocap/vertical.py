@@ -18,7 +18,6 @@ the motion after inverse kinematics if the trunk lies on its side.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 
 import mujoco
@@ -26,6 +25,7 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.trial import Trial
+from exosim.mocap.up_axis import UpAxis
 from exosim.model import HumanModel
 from exosim.model.markerset import MARKER_SITE_PREFIX
 from exosim.model.segments import body_segments, segment_kind
@@ -45,18 +45,6 @@ _TRUNK_SEGMENTS = ("pelvis", "thorax", "shoulder")  # with the head, which is on
 MAX_LIST_DEG = 45.0
 """A subject whose trunk's lateral axis leans further than this from the horizontal lies on
 its side [deg]."""
-
-
-class UpAxis(enum.Enum):
-    """The axis of a marker file that points up."""
-
-    AUTO = "auto"
-    Z = "z"
-    Y = "y"
-    X = "x"
-    MINUS_Z = "-z"
-    MINUS_Y = "-y"
-    MINUS_X = "-x"
 
 
 # R_zup_file of each axis: a proper rotation taking that axis to +z.
