@@ -30,7 +30,7 @@ from pathlib import Path
 
 from exosim.app.batch import run_batch
 from exosim.comparison.pipeline import SupportMode
-from exosim.mocap import JointAngles, read_mot, write_mot
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
 from exosim.model import load_human
 
 TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"

@@ -17,7 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from exosim.mocap import MarkerIK, read_trial
+from exosim.mocap.ik import MarkerIK
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import clean_markers
 from exosim.model import load_human
 

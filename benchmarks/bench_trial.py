@@ -46,8 +46,8 @@ from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
 from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
-from exosim.mocap import read_trial
 from exosim.mocap.ik import IKSettings
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import MotionProcessing, kinematics_from_markers
 from exosim.model import composed_cache, load_human
 from exosim.model.compose import ComposeOptions

@@ -19,8 +19,9 @@ from exosim.app.batch.config import load_batch_config
 from exosim.app.outputs import LOCK_NAME
 from exosim.errors import ModelError, SettingError, TrialError
 from exosim.exo.profile import read_gauss5
-from exosim.mocap import JointAngles, Trial, read_mot, read_trial, write_c3d, write_mot
-from exosim.mocap.opensim_files import write_trc
+from exosim.mocap.io import read_trial, write_c3d
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot, write_trc
+from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial
 from exosim.model import HumanOptions, load_human
 from exosim.model.markerset import load_marker_set

@@ -44,7 +44,7 @@ from exosim.app.batch.tasks import KILL_ONCE_ENV, Prepared, prepare_task
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, ModelError, SettingError
-from exosim.mocap import JointAngles, read_mot, write_mot
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
 from tests.review.html_checks import assert_self_contained, cell_value, parse
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"

@@ -11,7 +11,9 @@ import pytest
 
 from exosim.app.cli import main
 from exosim.app.profile_job import CSV_COLUMNS
-from exosim.mocap import Trial, read_mot, read_trial, write_c3d
+from exosim.mocap.io import read_trial, write_c3d
+from exosim.mocap.opensim_files import read_mot
+from exosim.mocap.trial import Trial
 
 
 def run(*args):

@@ -11,9 +11,9 @@ from exosim.app.ik_job import IKJob, run_ik_job
 from exosim.app.progress import counted_bar, frame_bar
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, comparison_frames
 from exosim.dynamics.frame_batch import CHUNK_FRAMES
-from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.ik import PROGRESS_FRAMES
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot
 
 TRUTH = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing_truth.mot"
 TRIAL = TRUTH.with_name("overhead_screwing.c3d")

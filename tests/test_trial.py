@@ -10,8 +10,8 @@ import pytest
 from exosim.app.cli import main
 from exosim.app.trial_job import TrialJob, _frames_csv, prepare_trial
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, summary, support_torque
-from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
 from tests.mocap.test_dependent_coordinates import mobl_motion_deg, write_opensim_mot
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"

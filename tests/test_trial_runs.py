@@ -18,8 +18,8 @@ from exosim.app.trial_job import (
 )
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.comparison.runs import compare_in_runs, run_bounds
-from exosim.mocap import read_mot
 from exosim.mocap.kinematics import angle_motion, kinematics_from_angles
+from exosim.mocap.opensim_files import read_mot
 from tests.test_trial import _screwing_truth_mot
 
 # What the recruitment's tolerance leaves free between two solves of one frame from

@@ -18,7 +18,7 @@ from exosim.dynamics.recruitment import (
     least_relaxation,
     solve_frame,
 )
-from exosim.mocap import read_trial
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
 
 GAINS = np.array([[30.0, 10.0]])  # N·m per unit activation of two muscles on one joint

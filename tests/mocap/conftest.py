@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim.mocap import Trial
+from exosim.mocap.trial import Trial
 
 DATA_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap import Trial, read_trial, write_c3d
 from exosim.mocap.c3d_reader import Processor, _decode_dec_float, read_c3d
+from exosim.mocap.io import read_trial, write_c3d
+from exosim.mocap.trial import Trial
 
 FORMATS = ("pc_int", "dec_int", "sgi_int", "pc_real", "dec_real", "sgi_real")
 EZC3D_READABLE = (

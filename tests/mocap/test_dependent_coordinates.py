@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from exosim.app.trial_job import _with_model_names
-from exosim.mocap import read_mot
 from exosim.mocap.dependent_coordinates import (
     check_dependent_coordinates,
     mobl_wrist_coupling_rad,
 )
+from exosim.mocap.opensim_files import read_mot
 
 # MoBL_ARMS_module6_7_CMC.osim's CoordinateCouplerConstraints: dependent -> (driver, the
 # end knot's driver value, its dependent value) of each two-knot spline through zero [rad].

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap import IKSettings, MarkerIK, read_mot, read_trial
 from exosim.mocap.calibration import fit_subject
+from exosim.mocap.ik import IKSettings, MarkerIK
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import clean_markers, differentiate, kinematics_from_markers
+from exosim.mocap.opensim_files import read_mot
 from exosim.model import HumanOptions
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
 
@@ -249,8 +251,8 @@ def test_a_mot_file_drives_the_model_to_the_recorded_markers(human):
 
 
 def test_segment_scales_from_a_static_trial_are_recovered(human):
-    from exosim.mocap import Trial
     from exosim.mocap.calibration import segment_scales_from_markers
+    from exosim.mocap.trial import Trial
     from exosim.model import HumanOptions, Subject, load_human
     from exosim.model.scaling import applied_segment_factors
 

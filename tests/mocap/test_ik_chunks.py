@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exosim.mocap import IKSettings, MarkerIK, read_trial
+from exosim.mocap.ik import IKSettings, MarkerIK
 from exosim.mocap.ik_chunks import MIN_CHUNK_FRAMES, chunk_bounds
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import clean_markers
 from exosim.model.coordinates import coordinates_from_qpos
 

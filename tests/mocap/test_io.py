@@ -1,18 +1,11 @@
-"""The Trial record, subject selection, atomic writes and the package's public names."""
+"""The Trial record, subject selection and atomic writes."""
 
 import numpy as np
 import pytest
 
-import exosim.mocap
 from exosim.errors import TrialError
 from exosim.files import atomic_path
-from exosim.mocap import Trial
-from exosim.mocap.trial import select_subject
-
-
-def test_all_names_import():
-    for name in exosim.mocap.__all__:
-        assert getattr(exosim.mocap, name) is not None
+from exosim.mocap.trial import Trial, select_subject
 
 
 def _trial(**changes):

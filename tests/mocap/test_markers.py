@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap import fill_gaps, lowpass, read_trial
-from exosim.mocap.markers import DEFAULT_MAX_GAP_S, lowpass_gain, lowpass_settling_frames
+from exosim.mocap.io import read_trial
+from exosim.mocap.markers import (
+    DEFAULT_MAX_GAP_S,
+    fill_gaps,
+    lowpass,
+    lowpass_gain,
+    lowpass_settling_frames,
+)
 
 RATE_HZ = 100.0
 

@@ -9,7 +9,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from exosim.errors import TrialError
-from exosim.mocap import JointAngles, read_trial, read_trial_mcap, write_trial_mcap
+from exosim.mocap.io import read_trial
+from exosim.mocap.mcap_trial import read_trial_mcap, write_trial_mcap
+from exosim.mocap.opensim_files import JointAngles
 
 
 @pytest.fixture

@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 
 from exosim.errors import TrialError
-from exosim.mocap import JointAngles, read_mot, read_trc, read_trial, write_mot, write_trc
-from exosim.mocap.opensim_files import is_rotational
+from exosim.mocap.io import read_trial
+from exosim.mocap.opensim_files import (
+    JointAngles,
+    is_rotational,
+    read_mot,
+    read_trc,
+    write_mot,
+    write_trc,
+)
 
 TRC_HEADER = (
     "PathFileType\t4\t(X/Y/Z)\thand.trc\n"

@@ -13,8 +13,8 @@ from exosim.comparison.pipeline import SupportMode as TrialMode
 from exosim.comparison.pipeline import TrialSettings, compare
 from exosim.exo.params import load_parameters
 from exosim.exo.skelex import DeviceSetting
-from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.model import HumanOptions, Subject
 from exosim.model import cache as human_cache
 from exosim.model import composed_cache as cache_module

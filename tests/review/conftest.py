@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from exosim.comparison.pipeline import TrialSettings, compare
-from exosim.mocap import JointAngles, read_mot
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot
 
 MOCAP_DIR = Path(__file__).resolve().parents[2] / "mocap"
 N_FRAMES = 50

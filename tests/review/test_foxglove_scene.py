@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 from exosim.app.cli import main
 from exosim.dynamics.reaction import reaction_in_glenoid
 from exosim.errors import TrialError
-from exosim.mocap import JointAngles, read_mot, write_mot
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
 from exosim.review import foxglove_scene
 from exosim.review.foxglove_messages import rotation_from_x
 from exosim.review.foxglove_scene import SERIES_SCHEMA, TOPICS, write_foxglove_scene

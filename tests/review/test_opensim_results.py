@@ -13,9 +13,9 @@ from exosim.comparison.pipeline import SupportMode, TrialSettings, compare
 from exosim.dynamics.analysis import ARM_JOINTS
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import SolveStatus
-from exosim.mocap import JointAngles, read_mot, write_mot
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
 from exosim.model.coordinates import coordinates_from_qpos, qpos_from_coordinates
 from exosim.model.myoarm import side_name
 from exosim.review.opensim_results import (

@@ -22,8 +22,10 @@ from exosim.app.cli import main
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, summary
 from exosim.comparison.study import STUDY_REDUCTIONS_PCT
 from exosim.dynamics.recruitment import SolveStatus
-from exosim.mocap import JointAngles, Trial, read_mot, read_trial, write_c3d
+from exosim.mocap.io import read_trial, write_c3d
 from exosim.mocap.kinematics import kinematics_from_angles
+from exosim.mocap.opensim_files import JointAngles, read_mot
+from exosim.mocap.trial import Trial
 from exosim.review.html_page import Provenance
 from exosim.review.report_html import frame_intervals, trial_report_html
 from tests.review.html_checks import Page, assert_self_contained, cell_value, parse, png_images
