@@ -61,9 +61,7 @@ from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
-from exosim.review.comparison_figures import plot_comparison
 from exosim.review.html_page import Provenance
-from exosim.review.opensim_results import write_opensim_results
 from exosim.review.report_html import trial_report_html
 
 __all__ = [
@@ -459,6 +457,8 @@ def _finish_outputs(
 ) -> list[Path]:
     """Beside the per-frame tables in `staging`: the summary, figures, OpenSim's files
     and the report; then every file moved into `out_dir`."""
+    from exosim.review.comparison_figures import plot_comparison  # matplotlib, only here
+
     human, result = outcome.human, outcome.comparison
     names = [*FRAMES_CSV.values(), "summary.json"]
     summary_data = outcome.summary()
@@ -466,6 +466,8 @@ def _finish_outputs(
     figures = plot_comparison(result, staging)
     names += figures
     if opensim:
+        from exosim.review.opensim_results import write_opensim_results
+
         names += write_opensim_results(human, result, staging)
     report = trial_report_html(
         result,

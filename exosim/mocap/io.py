@@ -11,13 +11,11 @@ import os
 from pathlib import Path
 from typing import Literal
 
-import ezc3d
 import numpy as np
 
 from exosim.errors import TrialError
 from exosim.files import atomic_path
 from exosim.mocap import c3d_reader
-from exosim.mocap.mcap_trial import read_trial_mcap
 from exosim.mocap.opensim_files import read_trc
 from exosim.mocap.trial import UNIT_TO_M, Trial, select_subject, unit_to_m
 
@@ -53,6 +51,8 @@ def read_trial(path: str | os.PathLike[str], *, subject: str | None = None) -> T
         return _non_finite_as_missing(_read_c3d_trial(file, subject), file)
     if extension == ".trc":
         return _non_finite_as_missing(read_trc(file, subject=subject), file)
+    from exosim.mocap.mcap_trial import read_trial_mcap  # the mcap package, for .mcap only
+
     trial, _ = read_trial_mcap(file)
     if subject is not None and subject != trial.subject:
         found = trial.subject if trial.subject is not None else "none"
@@ -141,6 +141,8 @@ def write_c3d(
                 f"cannot write trial {trial.name!r} as C3D: {trial.analogs.shape[0]} analog "
                 f"samples for {trial.n_frames} frames at {samples_per_frame} per frame."
             )
+    import ezc3d  # for writing only: every C3D file is read by `c3d_reader`
+
     prefix = f"{trial.subject}:" if trial.subject else ""
     c3d = ezc3d.c3d()
     point = c3d["parameters"]["POINT"]
