@@ -1,0 +1,99 @@
+"""Each `exosim` command imports only the libraries it uses.
+
+A command runs in a fresh interpreter, which then lists the modules it holds: the
+parser and ``--help`` need none of the scientific libraries, `exosim profile` no
+MuJoCo, and a trial the libraries of the outputs it was asked for only.
+"""
+
+import subprocess
+import sys
+
+import pytest
+
+from tests.test_trial import _screwing_truth_mot
+
+SCIENTIFIC = (
+    "numpy",
+    "scipy",
+    "mujoco",
+    "myo_sim",
+    "matplotlib",
+    "rerun",
+    "foxglove_schemas_protobuf",
+    "mcap",
+    "ezc3d",
+    "dask",
+    "distributed",
+    "tqdm",
+)
+"""Libraries that take from tens of milliseconds to a second each to import."""
+
+REVIEW_ONLY = ("rerun", "foxglove_schemas_protobuf", "mcap", "dask", "distributed")
+"""Libraries of options a plain trial does not take (--rerun, --mcap, exosim batch)."""
+
+LIST_MODULES = """
+import contextlib, io, sys
+from exosim.app.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    try:
+        status = main(sys.argv[1:])
+    except SystemExit as exit:  # --help
+        status = exit.code
+print(status)
+print("\\n".join(sorted({name.split('.')[0] for name in sys.modules})))
+"""
+
+
+def imported_by(*args: str) -> set[str]:
+    """The top-level packages a fresh interpreter holds after ``exosim ARGS``."""
+    run = subprocess.run(
+        [sys.executable, "-c", LIST_MODULES, *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    status, *modules = run.stdout.split()
+    assert status in ("0", "None"), run.stderr
+    return set(modules)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--help"],
+        ["trial", "--help"],
+        ["profile", "--help"],
+        ["ik", "--help"],
+        ["batch", "--help"],
+        ["device", "check", "--help"],
+        ["model", "report", "--help"],
+    ],
+    ids=" ".join,
+)
+def test_help_imports_no_scientific_library(args):
+    modules = imported_by(*args)
+    assert "exosim" in modules and "argparse" in modules  # the listing works
+    assert not modules & set(SCIENTIFIC)
+
+
+def test_profile_imports_no_mujoco(tmp_path):
+    modules = imported_by(
+        "profile", "--bc-mm", "35", "--ba-mm", "160", "--step-deg", "10", "--out", str(tmp_path)
+    )
+    assert {"numpy", "matplotlib"} <= modules  # it solves the device and draws its figures
+    assert not modules & {"mujoco", "myo_sim", *REVIEW_ONLY}
+
+
+@pytest.fixture(scope="module")
+def short_mot(tmp_path_factory):
+    return _screwing_truth_mot(tmp_path_factory.mktemp("mot"), "short", 8.0, 8.5)
+
+
+def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
+    modules = imported_by(
+        "trial", str(short_mot), "--support-mode", "ideal", "--out", str(tmp_path), "--quiet"
+    )
+    assert {"mujoco", "scipy", "matplotlib"} <= modules  # the comparison and its figures
+    assert not modules & set(REVIEW_ONLY)
+    assert (tmp_path / "report.html").is_file()
