@@ -53,7 +53,6 @@ import enum
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linprog
 
 from exosim.dynamics.criterion import Criterion
 from exosim.dynamics.interior import solve_interior
@@ -326,6 +325,8 @@ def _facet_tolerance(limits: np.ndarray) -> float:
 def least_relaxation(facets: np.ndarray, limits: np.ndarray) -> tuple[float, int]:
     """The least t ≥ 0 for which some a in [0, 1] satisfies ``facets @ a <= limits +
     t`` [N], by HiGHS, and HiGHS's iterations (always feasible: a = 0, t = max(0, −h))."""
+    from scipy.optimize import linprog  # SciPy for the linear programmes only
+
     n_c, m = facets.shape
     result = linprog(
         np.concatenate([np.zeros(m), [1.0]]),
@@ -473,6 +474,8 @@ class _DualNewton:
 
 def _solve_minmax(problem: FrameProblem, settings: RecruitmentSettings) -> FrameSolution:
     """min t + w Σ|x| subject to the equations, a ≤ t, stability; a linear programme."""
+    from scipy.optimize import linprog
+
     k, m = problem.gain.shape
     r = settings.reserve_Nm
     # variables: a (m), t (1), x+ (k), x- (k)

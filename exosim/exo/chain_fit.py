@@ -29,7 +29,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
 
 from exosim.errors import ModelError, SettingError, SolverError
 from exosim.exo.beam import CoRotationalBeam, Support
@@ -349,6 +348,8 @@ def fit_hinge_chain(
             flexible length, or a negative weight.
         SolverError: the chain found no equilibrium under a device load.
     """
+    from scipy.optimize import least_squares  # SciPy's optimisers for the fit only
+
     started = time.perf_counter()
     for name, value in (("rotation_weight_m", rotation_weight_m), ("prior_weight", prior_weight)):
         if value is not None and not (math.isfinite(value) and value >= 0.0):

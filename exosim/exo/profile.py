@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
 
 from exosim.errors import SettingError
 from exosim.exo.params import SkelexParameters, load_parameters
@@ -243,6 +242,8 @@ def fit_gauss5(angles_deg: npt.ArrayLike, torque_Nm: npt.ArrayLike) -> Gauss5:
     Raises:
         SettingError: fewer than 15 points, or non-finite values.
     """
+    from scipy.optimize import least_squares  # SciPy's optimisers for the fit only
+
     theta = np.asarray(angles_deg, dtype=float)
     torque = np.asarray(torque_Nm, dtype=float)
     if theta.shape != torque.shape or theta.size < 15:

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from exosim.errors import TrialError
 from exosim.mocap.markers import lowpass
@@ -58,6 +57,8 @@ def emg_envelope(signal: np.ndarray, rate_hz: float) -> np.ndarray:
     Raises:
         TrialError: the rate is too low for the band, or the signal is flat.
     """
+    from scipy.signal import butter, sosfiltfilt  # see `exosim.mocap.markers`
+
     signal = np.asarray(signal, dtype=float)
     high = min(BAND_HZ[1], 0.45 * rate_hz)
     if high <= BAND_HZ[0] or not np.all(np.isfinite(signal)):

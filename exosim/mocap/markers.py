@@ -3,6 +3,11 @@
 Both work on arrays with time first, (n_frames, n_markers, 3) for a trial's
 `markers_m`, one coordinate at a time, and leave NaN (occluded) samples alone
 except where a gap is filled.
+
+SciPy's parts are imported where they are used, `scipy.interpolate` by the gap
+filling (which imports SciPy's optimisers too) and `scipy.signal` by the filter
+(which imports `scipy.stats`): 0.2–0.6 s each, which a command that reads joint
+angles spends only on the filter, after its model is loaded.
 """
 
 from __future__ import annotations
@@ -11,8 +16,6 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
-from scipy.interpolate import CubicSpline
 
 from exosim.errors import TrialError
 
@@ -45,6 +48,8 @@ def fill_gaps(
     Raises:
         TrialError: rate_hz not > 0 or max_gap_s < 0.
     """
+    from scipy.interpolate import CubicSpline
+
     data = _time_first(markers_m)
     if not rate_hz > 0.0:
         raise TrialError(f"fill_gaps: rate_hz must be > 0, got {rate_hz}.")
@@ -97,6 +102,8 @@ def lowpass(
         TrialError: rate_hz not > 0, cutoff_hz not in (0, rate_hz/2), or order not a
             positive even number.
     """
+    from scipy import signal
+
     data = _time_first(markers_m)
     sos = _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
     padlen = 3 * (2 * sos.shape[0] + 1)
@@ -144,6 +151,8 @@ def lowpass_settling_frames(
 
 def _design(*, rate_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
     """Second-order sections of the one-pass filter, with Winter's correction."""
+    from scipy import signal
+
     if not rate_hz > 0.0:
         raise TrialError(f"lowpass: rate_hz must be > 0, got {rate_hz}.")
     if not 0.0 < cutoff_hz < rate_hz / 2.0:

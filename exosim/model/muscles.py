@@ -24,7 +24,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy.optimize import least_squares
 
 from exosim.errors import ModelError
 
@@ -143,7 +142,13 @@ def mujoco_curves(
 def fit_curve_shape(
     active: Callable[[np.ndarray], np.ndarray], passive: Callable[[np.ndarray], np.ndarray]
 ) -> tuple[float, float, float]:
-    """(lmin, lmax, fpmax) of MuJoCo's curves closest to `active`, `passive` over 0.4–1.6 L0."""
+    """(lmin, lmax, fpmax) of MuJoCo's curves closest to `active`, `passive` over 0.4–1.6 L0.
+
+    Only `exosim.model.mobl_arms` fits them, when it writes the table: SciPy's
+    optimisers are imported here, not by every command that builds the model.
+    """
+    from scipy.optimize import least_squares
+
     length = np.linspace(0.4, 1.6, 121)
     target = np.concatenate([np.maximum(active(length), 0.0), np.maximum(passive(length), 0.0)])
 
