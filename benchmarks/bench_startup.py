@@ -18,7 +18,8 @@ time / 4.35.
 The models go to a temporary cache folder, which one run of each trial fills first
 (not counted). Each row is over --repeats fresh processes, taken in turn: the
 fastest, median and slowest wall time, and the median CPU time of the process and its
-children (the machine is shared: CPU time is the steadier).
+children (the machine is shared: CPU time is the steadier); the ratio to OpenSim is
+given by wall time and, beside it, by the median CPU time.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_startup.py [--repeats 5])
 """
@@ -114,13 +115,17 @@ def main() -> None:
                     for part, seconds in zip(parts, out.split(), strict=True):
                         parts[part].append(float(seconds))
     print(f"{args.repeats} fresh processes each; the model in the disk cache")
-    print(f"{'':46s} {'wall s: min median  max':>23} {'CPU s':>7}  x OpenSim (min-max)")
+    print(f"{'':46s} {'wall s: min median  max':>23} {'CPU s':>7}  x OpenSim: wall (min-max), CPU")
     for name in commands:
         row, ratio = name, ""
         label = name.removeprefix("exosim trial ")
         if label in frames:
             per_s = [2 * frames[label] / s / OPENSIM_FRAMES_PER_S for s in wall[name]]
-            ratio = f"  {statistics.median(per_s):4.0f}x ({min(per_s):.0f}-{max(per_s):.0f})"
+            by_cpu = 2 * frames[label] / statistics.median(cpu[name]) / OPENSIM_FRAMES_PER_S
+            ratio = (
+                f"  {statistics.median(per_s):4.0f}x ({min(per_s):.0f}-{max(per_s):.0f}), "
+                f"{by_cpu:.0f}x"
+            )
             row = f"{name} ({frames[label]} frames)"
         print(f"{row:46s} {spread(wall[name]):>23} {statistics.median(cpu[name]):7.2f}{ratio}")
         if name.startswith("start-up"):
