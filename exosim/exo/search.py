@@ -15,6 +15,6 @@ class Search(enum.Enum):
     """How calibrate() searches."""
 
     LOCAL = "local"
-    """Nelder–Mead from INITIAL_GUESS (minutes)."""
+    """Nelder–Mead from `exosim.exo.calibrate.INITIAL_GUESS` (minutes)."""
     GLOBAL = "global"
     """Seeded differential evolution over the bounds, then Nelder–Mead (tens of minutes)."""
