@@ -9,7 +9,7 @@ import pytest
 
 from exosim.comparison.pipeline import TrialSettings
 from exosim.exo.skelex import DeviceSetting
-from exosim.mocap import read_trial
+from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
