@@ -36,8 +36,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+# exosim imports these where first used; imported here, no stage's time holds an import
+# (start-up is bench_startup.py's)
+import scipy.interpolate
+import scipy.optimize
+import scipy.signal
+
 from exosim.app.batch.run import available_cores
-from exosim.comparison.pipeline import SupportMode, TrialSettings, compare
+from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, support_torque
 from exosim.comparison.runs import compare_in_runs
 from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
@@ -177,8 +183,14 @@ def measure(human, cache_folder: str) -> None:
         if label == "profile, fresh":
             forget_composed()
         settings = TrialSettings(support_mode=mode)
-        _, whole[label] = timed(compare, human, kinematics, "bench", settings)
-        row(f"Free + Exo after IK, {label}", whole[label])
+        fit_s = 0.0
+        if mode is SupportMode.IDEAL:  # once per setting, not per frame: shown apart
+            setting_gauss5.cache_clear()
+            _, fit_s = timed(support_torque, settings)
+            print(f"T(θ) of the setting (sweep and fit, once):      {fit_s:.2f} s")
+        _, frames_s = timed(compare, human, kinematics, "bench", settings)
+        row(f"Free + Exo after IK, {label}", frames_s)
+        whole[label] = fit_s + frames_s
         print(f"whole comparison with IK, {label:13s} {whole[label] + ik_s:8.2f} s")
     for label in ("profile, fresh", "profile, warm"):
         print(f"{label} / ideal, Free + Exo after IK: {whole[label] / whole['ideal']:6.2f}")
