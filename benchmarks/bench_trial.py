@@ -38,9 +38,9 @@ import numpy as np
 
 # exosim imports these where first used; imported here, no stage's time holds an import
 # (start-up is bench_startup.py's)
-import scipy.interpolate
-import scipy.optimize
-import scipy.signal
+import scipy.interpolate  # noqa: F401
+import scipy.optimize  # noqa: F401
+import scipy.signal  # noqa: F401
 
 from exosim.app.batch.run import available_cores
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, support_torque
