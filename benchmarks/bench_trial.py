@@ -27,6 +27,7 @@ the process instead of wall time)
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import tempfile
@@ -35,12 +36,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
-# exosim imports these where first used; imported here, no stage's time holds an import
-# (start-up is bench_startup.py's)
-import scipy.interpolate  # noqa: F401
-import scipy.optimize  # noqa: F401
-import scipy.signal  # noqa: F401
 
 from exosim.app.batch.run import available_cores
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, support_torque
@@ -96,7 +91,14 @@ def forget_composed() -> None:
     setting_gauss5.cache_clear()
 
 
+FIRST_USE_IMPORTS = ("scipy.interpolate", "scipy.optimize", "scipy.signal")
+"""What exosim imports where first used: imported before the stages, so that no stage's
+time holds an import (start-up is bench_startup.py's)."""
+
+
 def main() -> None:
+    for library in FIRST_USE_IMPORTS:
+        importlib.import_module(library)
     human = load_human()
     with tempfile.TemporaryDirectory(prefix="bench_trial_") as folder:
         measure(human, folder)
