@@ -52,9 +52,11 @@ for the run's results, kinematics and tables; the kinematics' filter margins
 (`AngleMotion.margin`, 191 frames at 6 Hz and 100 Hz) then add 8 % to the
 kinematics, which is about 3 % of a run's work."""
 MIN_RUN_FRAMES = 500
-"""The shortest run made to give every process one (chosen: a run's fixed costs, the
-fork and its kinematics' margins at about 50 µs a frame, are then under 5 % of its
-analysis at about 2 ms a frame)."""
+"""The shortest run made to give every process one (chosen). Each process pays fixed
+costs (the fork, its copy of the dynamics model, its first frames): the bundled trial's
+2000 frames as two runs on two processes took 1.28 s of wall time, against 1.20 s of
+CPU time on one (`benchmarks/bench_trial.py`), so a trial that short gains nothing; a
+long one gains 1.8 times (`benchmarks/bench_scale.py`)."""
 
 
 class Motion(Protocol):
