@@ -221,6 +221,7 @@ def compare(
     free: ConditionResult | None = None,
     progress: Callable[[int], None] | None = None,
     window: np.ndarray | None = None,
+    device_geometry: bool = True,
 ) -> ComparisonResult:
     """Analyse the motion without and with the device.
 
@@ -231,6 +232,8 @@ def compare(
         window: (n,) the motion's frames inside the settings' window, when the motion
             is a run of a longer trial (`trial_window` of the whole trial checked it);
             None to compute and check it here.
+        device_geometry: in the worn modes, the device's geometry at each frame (for
+            the review files) in the result; False leaves it out (None).
 
     Raises:
         TrialError: the window holds no frame of the trial.
@@ -246,7 +249,9 @@ def compare(
         ideal = IdealTorque(torque_Nm=lambda theta: fit.torque_Nm(np.clip(theta, low, high)))
         load = ConditionLoads(ideal=ideal)
     else:
-        wrenches, trajectory, device = device_loads(human, kinematics, settings, progress=progress)
+        wrenches, trajectory = device_loads(human, kinematics, settings, progress=progress)
+        if device_geometry:
+            device = device_frames(_worn_model(human, settings), kinematics.qpos, trajectory)
         device_flag = DeviceFlags.from_trajectory(trajectory)
         load = ConditionLoads(wrenches=wrenches)
     loads = (load,) if free is not None else (ConditionLoads(), load)  # Free shares the frames
@@ -297,12 +302,11 @@ def device_loads(
     settings: TrialSettings,
     *,
     progress: Callable[[int], None] | None = None,
-) -> tuple[tuple[BodyWrench, ...], Trajectory, DeviceFrames]:
+) -> tuple[tuple[BodyWrench, ...], Trajectory]:
     """The worn device's wrenches on the humeri (cuffs) and the sacrum (belt), per frame.
 
     Returns:
-        The three wrenches, the device's equilibria (their flags and messages), and
-        the device's geometry at each frame.
+        The three wrenches, and the device's equilibria (their flags and messages).
     """
     composed = _worn_model(human, settings)
     trajectory = solve_frames(composed, kinematics.qpos, progress=progress)
@@ -325,7 +329,7 @@ def device_loads(
         point_m=trajectory.column("belt_point_m"),
     )
     wrenches = (*cuff_wrenches, belt_wrench)
-    return wrenches, trajectory, device_frames(composed, kinematics.qpos, trajectory)
+    return wrenches, trajectory
 
 
 def _worn_model(human: HumanModel, settings: TrialSettings) -> ComposedModel:

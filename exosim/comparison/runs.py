@@ -132,6 +132,7 @@ def compare_in_runs(
             sides=sides,
             progress=report,
             window=window[start:stop],
+            device_geometry=False,  # for the review files only, which need the whole trial
         )
         on_run(index, result)
         return _kept(result, muscles)
