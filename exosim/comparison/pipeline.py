@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exosim.comparison.objectives import design_objectives
 from exosim.comparison.reduction import FLOOR_ACTIVATION, FLOOR_FORCE_N, reduction, task_phase
 from exosim.comparison.support_mode import SupportMode
 from exosim.dynamics.analysis import (
@@ -408,6 +409,7 @@ def summary(result: ComparisonResult) -> dict:
         out[f"{gh}_magnitude"] = reduction(
             result.free.gh_magnitude_N[s, i], result.exo.gh_magnitude_N[s, i], floor=FLOOR_FORCE_N
         )
+    out["objectives"] = design_objectives(result, selected)
     out["flagged_frames"] = {
         "free": int(result.free.flagged[w].sum()),
         "exo": int(result.exo.flagged[w].sum()),

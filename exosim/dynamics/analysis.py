@@ -52,6 +52,7 @@ from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
 from exosim.model.muscles import load_muscle_table
 from exosim.model.myoarm import SIDES, side_name
+from exosim.model.reference import CROSSED
 
 __all__ = [
     "ARM_JOINTS",
@@ -75,6 +76,8 @@ ARM_JOINTS = (
     "flexion_r",
 )
 FLAG_RESERVE_NM = 1.0
+SHOULDER_MUSCLES = frozenset(m for m, crossed in CROSSED.items() if "shoulder_elv" in crossed)
+"""The muscles that cross the glenohumeral joint in MoBL-ARMS (`exosim.model.reference`)."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,8 @@ class ConditionResult:
         exo_torque_Nm: (n, 2) the device's torque about each shoulder's elevation [N·m].
         shoulder_elevation_deg: (n, 2) [deg].
         flagged: (n,) a side did not converge (or was RELAXED) or leaned on its reserves.
+        shoulder_effort: (n, 2) per side, Σ a³ over the muscles that cross the shoulder
+            (`SHOULDER_MUSCLES`), poly3's cost restricted to them (NaN when FAILED).
     """
 
     times_s: np.ndarray
@@ -120,6 +125,7 @@ class ConditionResult:
     shoulder_elevation_deg: np.ndarray
     flagged: np.ndarray
     relaxation_N: np.ndarray
+    shoulder_effort: np.ndarray
 
     @property
     def gh_magnitude_N(self) -> np.ndarray:
@@ -292,6 +298,11 @@ def _result(
 ) -> ConditionResult:
     solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
     flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
+    names = [model.actuator(a).name for a in range(model.nu)]
+    shoulder = [
+        [a for a in arm.muscles if names[a].removesuffix("_l") in SHOULDER_MUSCLES] for arm in arms
+    ]
+    effort = np.stack([(activations[:, m] ** 3).sum(axis=1) for m in shoulder], axis=1)
     return ConditionResult(
         times_s=times_s,
         muscles=tuple(model.actuator(a).name for a in range(model.nu)),
@@ -304,6 +315,7 @@ def _result(
         shoulder_elevation_deg=np.degrees(qpos[:, [arm.elevation_qpos for arm in arms]]),
         flagged=flagged,
         relaxation_N=relaxation,
+        shoulder_effort=effort,
     )
 
 
