@@ -40,12 +40,14 @@ with contextlib.redirect_stdout(io.StringIO()):
     except SystemExit as exit:  # --help
         status = exit.code
 print(status)
-print("\\n".join(sorted({name.split('.')[0] for name in sys.modules})))
+names = {".".join(name.split(".")[:depth]) for name in sys.modules for depth in (1, 2)}
+print("\\n".join(sorted(names)))
 """
 
 
 def imported_by(*args: str) -> set[str]:
-    """The top-level packages a fresh interpreter holds after ``exosim ARGS``."""
+    """The top-level packages a fresh interpreter holds after ``exosim ARGS``, and their
+    subpackages (``scipy.signal``)."""
     run = subprocess.run(
         [sys.executable, "-c", LIST_MODULES, *args],
         capture_output=True,
@@ -96,4 +98,5 @@ def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
     )
     assert {"mujoco", "scipy", "matplotlib"} <= modules  # the comparison and its figures
     assert not modules & set(REVIEW_ONLY)
+    assert not modules & {"scipy.signal", "scipy.stats"}  # 0.5 s; the filter needs neither
     assert (tmp_path / "report.html").is_file()

@@ -47,7 +47,7 @@ from exosim.dynamics.inverse import BodyWrench
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
 from exosim.exo.params import SkelexParameters, load_parameters
-from exosim.exo.profile import Gauss5, read_gauss5, setting_gauss5
+from exosim.exo.profile import Gauss5, read_gauss5
 from exosim.exo.skelex import DeviceSetting, check_setting_mm
 from exosim.mocap.ik import IKResult
 from exosim.mocap.kinematics import TrialKinematics
@@ -58,6 +58,7 @@ from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
 from exosim.model.device_frames import DeviceFrames, device_frames
 from exosim.model.frame_equilibrium import FrameStatus, Trajectory, solve_frames
+from exosim.model.gauss5_cache import cached_setting_gauss5
 from exosim.model.myoarm import side_name
 
 __all__ = [
@@ -187,7 +188,7 @@ def support_torque(settings: TrialSettings) -> Gauss5:
     """
     if settings.support_profile is not None:
         return read_gauss5(settings.support_profile)
-    return setting_gauss5(
+    return cached_setting_gauss5(
         DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm), settings.device_parameters()
     )
 

@@ -4,10 +4,10 @@ Both work on arrays with time first, (n_frames, n_markers, 3) for a trial's
 `markers_m`, one coordinate at a time, and leave NaN (occluded) samples alone
 except where a gap is filled.
 
-SciPy's parts are imported where they are used, `scipy.interpolate` by the gap
-filling (which imports SciPy's optimisers too) and `scipy.signal` by the filter
-(which imports `scipy.stats`): 0.2–0.6 s each, which a command that reads joint
-angles spends only on the filter, after its model is loaded.
+`scipy.interpolate` is imported where it is used, by the gap filling (it imports
+SciPy's optimisers too, 0.2–0.6 s). The filter (`exosim.mocap.butterworth`) needs no
+`scipy.signal`, whose import (with the `scipy.stats` it imports) took 0.5 s of every
+command that filters.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from exosim.errors import TrialError
+from exosim.mocap.butterworth import butter_lowpass_sections, forward_backward
 
 __all__ = ["DEFAULT_MAX_GAP_S", "fill_gaps", "lowpass", "lowpass_gain", "lowpass_settling_frames"]
 
@@ -75,18 +76,19 @@ def lowpass(
 ) -> np.ndarray:
     """Zero-lag Butterworth low-pass, as in Winter's biomechanics practice.
 
-    A Butterworth of order `order`/2 runs forward and backward (scipy's
-    `sosfiltfilt`), which cancels its phase lag and squares its gain: the result is
-    an `order`-th order zero-lag response. Two passes would move the −3 dB point
-    below the design cut-off, so the design cut-off is raised by Winter's correction
-    C = (2^(1/2) − 1)^(1/order) (0.802 for order 4), applied to the pre-warped
-    frequency: tan(π·f_design/rate) = tan(π·cutoff/rate)/C. The −3 dB point of the
-    result is then exactly `cutoff_hz` (see `lowpass_gain`). Source: D. A. Winter,
-    Biomechanics and Motor Control of Human Movement, 4th ed., Wiley, 2009, §3.4.
+    A Butterworth of order `order`/2 runs forward and backward
+    (`exosim.mocap.butterworth.forward_backward`), which cancels its phase lag and
+    squares its gain: the result is an `order`-th order zero-lag response. Two passes
+    would move the −3 dB point below the design cut-off, so the design cut-off is raised
+    by Winter's correction C = (2^(1/2) − 1)^(1/order) (0.802 for order 4), applied to
+    the pre-warped frequency: tan(π·f_design/rate) = tan(π·cutoff/rate)/C. The −3 dB
+    point of the result is then exactly `cutoff_hz` (see `lowpass_gain`). Source: D. A.
+    Winter, Biomechanics and Motor Control of Human Movement, 4th ed., Wiley, 2009,
+    §3.4.
 
     Each contiguous run of visible samples is filtered on its own (odd padding at
     its ends); NaN samples stay NaN. Runs no longer than the edge padding,
-    3·(2·n_sections + 1) samples (scipy's default; 9 for order 4), are returned
+    3·(2·n_sections + 1) samples (9 for order 4), are returned
     unfiltered.
 
     Args:
@@ -102,20 +104,18 @@ def lowpass(
         TrialError: rate_hz not > 0, cutoff_hz not in (0, rate_hz/2), or order not a
             positive even number.
     """
-    from scipy import signal
-
     data = _time_first(markers_m)
     sos = _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
     padlen = 3 * (2 * sos.shape[0] + 1)
     columns = data.reshape(data.shape[0], -1)
     complete = np.all(np.isfinite(columns), axis=0)
     if complete.any() and columns.shape[0] > padlen:
-        columns[:, complete] = signal.sosfiltfilt(sos, columns[:, complete], axis=0, padlen=padlen)
+        columns[:, complete] = forward_backward(sos, columns[:, complete], padlen)
     for index in np.flatnonzero(~complete):
         column = columns[:, index]
         for start, stop in _runs(np.isfinite(column)):
             if stop - start > padlen:
-                column[start:stop] = signal.sosfiltfilt(sos, column[start:stop], padlen=padlen)
+                column[start:stop] = forward_backward(sos, column[start:stop], padlen)
     return data
 
 
@@ -151,8 +151,6 @@ def lowpass_settling_frames(
 
 def _design(*, rate_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
     """Second-order sections of the one-pass filter, with Winter's correction."""
-    from scipy import signal
-
     if not rate_hz > 0.0:
         raise TrialError(f"lowpass: rate_hz must be > 0, got {rate_hz}.")
     if not 0.0 < cutoff_hz < rate_hz / 2.0:
@@ -168,7 +166,7 @@ def _design(*, rate_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
     correction = (math.sqrt(2.0) - 1.0) ** (1.0 / order)
     warped = math.tan(math.pi * cutoff_hz / rate_hz) / correction
     design_hz = rate_hz / math.pi * math.atan(warped)
-    return signal.butter(order // 2, design_hz, btype="low", fs=rate_hz, output="sos")
+    return butter_lowpass_sections(order // 2, design_hz, rate_hz)
 
 
 def _time_first(markers_m: npt.ArrayLike) -> np.ndarray:
