@@ -32,6 +32,11 @@ import numpy as np
 __all__ = ["InteriorResult", "facets_infeasible", "solve_interior"]
 
 _STEP_TO_BOUNDARY = 0.995
+MAX_ITERATIONS = 200
+"""Interior-point iterations before a frame is given up (chosen). Where the reserves
+carry part of the load and the stability cone binds, the multipliers reach ~1e3 and the
+method needs more than its usual 20–60: a frame of the bundled arm-elevation sweep at
+168° elevation took 98 (`tests/dynamics/test_interior.py`)."""
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,7 @@ def solve_interior(
     power: float,
     reserve_curvature: float,
     tolerance: float,
-    max_iterations: int = 80,
+    max_iterations: int = MAX_ITERATIONS,
 ) -> InteriorResult:
     """Solve the frame problem of the module docstring by interior point.
 

@@ -25,6 +25,7 @@ from exosim.mocap.opensim_files import read_mot
 TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
 FRAMES = slice(300, 1100, 2)  # 400 frames: arms rising, screwing overhead, lowering
 RUN = 64
+SOLVED = {SolveStatus.CONVERGED, SolveStatus.FALLBACK}
 
 
 @pytest.fixture(scope="module")
@@ -63,11 +64,25 @@ def test_runs_of_the_trial_equal_solve_frame_frame_by_frame(trial_problems, crit
         warm = [solution.warm for solution in solved]
         for arm, solution in enumerate(solved):
             expected = reference[arm][start : start + RUN]
-            assert list(solution.status) == [s.status for s in expected]
+            # A frame at the edge of what the dual Newton method finishes may converge
+            # from the run's shared start where the reference, from its predecessor,
+            # falls back to the interior point, or the reverse (the module's
+            # docstring); both solve it, to the same optimum. No other status differs.
+            statuses = [(a, b.status) for a, b in zip(solution.status, expected, strict=True)]
+            assert all(a == b or {a, b} <= SOLVED for a, b in statuses), statuses
+            same = np.array([a == b for a, b in statuses])
             # Both meet the equations to 1e-6 of their target (tens of N·m), which pins
-            # the activations to about 1e-5.
+            # the activations to about 1e-5; the interior point leaves an unneeded
+            # muscle at ~1e-4 where Newton's has 0 (a cost of 1e-12): swapped frames
+            # are compared by cost.
+            activations = np.array([s.activations for s in expected])
             np.testing.assert_allclose(
-                solution.activations, [s.activations for s in expected], rtol=0, atol=1e-5
+                solution.activations[same], activations[same], rtol=0, atol=1e-5
+            )
+            power = 3.0 if criterion is Criterion.POLY3 else 2.0
+            cost = (solution.activations**power).sum(axis=1)
+            np.testing.assert_allclose(
+                cost[~same], (activations[~same] ** power).sum(axis=1), rtol=1e-5
             )
             np.testing.assert_allclose(
                 solution.reserves_Nm, [s.reserves_Nm for s in expected], rtol=0, atol=1e-8
