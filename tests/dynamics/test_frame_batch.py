@@ -21,6 +21,7 @@ from exosim.dynamics.reaction import batch_pull_directions, path_pull_directions
 from exosim.dynamics.recruitment import RecruitmentSettings, SolveStatus
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import read_mot
+from exosim.model.reference import REFERENCE_MUSCLES
 
 TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
 FRAMES = slice(500, 540)  # arms rising
@@ -51,8 +52,11 @@ def _assert_same(batched, reference):
     run's frames share the previous run's solution): equal to its tolerances. Both meet
     the equations to 1e-6 of their target (tens of N·m), which pins the activations to
     about 1e-5 and the glenohumeral force, hundreds of N per unit activation, to 1e-2 N,
-    where the muscles carry the load; where reserves carry some, the cost is flat in the
-    small activations and the optima are compared by cost.
+    where the muscles carry the load. That holds for the shoulder's and elbow's muscles;
+    the rows of the forearm and wrist need 0.01–0.1 N·m, met to 1e-6 of the frame's
+    largest target, that is to about 1e-3 of their own, and so are their muscles'
+    activations (compared to 1e-2 of their value). Where reserves carry some, the cost
+    is flat in the small activations and the optima are compared by cost.
     On a frame at the edge of what the dual Newton method finishes, its start decides
     whether it converges or falls back to the interior point (CONVERGED where the
     reference is FALLBACK, or the reverse; both solved, at the same optimum); no other
@@ -68,19 +72,21 @@ def _assert_same(batched, reference):
     np.testing.assert_array_equal(batched.exo_torque_Nm, reference.exo_torque_Nm)
     np.testing.assert_allclose(batched.reserves_Nm, reference.reserves_Nm, rtol=0, atol=1e-6)
     assert batched.residual_Nm.max() <= 1e-4 and reference.residual_Nm.max() <= 1e-4
-    for side, suffix in enumerate(("_r", "_l")):
-        muscles = np.array([name.endswith(suffix) for name in batched.muscles])
+    upper_arm = np.array([name.removesuffix("_l") in REFERENCE_MUSCLES for name in batched.muscles])
+    for side in range(2):  # the left arm's names end in _l, the right's in nothing
+        muscles = np.array([name.endswith("_l") == (side == 1) for name in batched.muscles])
         np.testing.assert_allclose(
             _cost(batched, side, muscles), _cost(reference, side, muscles), rtol=1e-5
         )  # each meets its equations to 1e-6 of the target, moving its cost by λ times that
         loaded = np.abs(reference.reserves_Nm[:, side]).max(axis=1) > 0.1
         compared = ~swapped[:, side] & ~loaded
-        np.testing.assert_allclose(
-            batched.activations[np.ix_(compared, muscles)],
-            reference.activations[np.ix_(compared, muscles)],
-            rtol=0,
-            atol=1e-5,
-        )
+        for group, rtol in ((muscles & upper_arm, 0.0), (muscles & ~upper_arm, 1e-2)):
+            np.testing.assert_allclose(
+                batched.activations[np.ix_(compared, group)],
+                reference.activations[np.ix_(compared, group)],
+                rtol=rtol,
+                atol=1e-5,
+            )
         np.testing.assert_allclose(
             batched.gh_N[compared, side], reference.gh_N[compared, side], rtol=0, atol=1e-2
         )

@@ -303,7 +303,7 @@ def _misses(errors, elbow_errors, muscle) -> list[str]:
 
 # Muscles whose fitted paths miss some geometry target (each miss is listed in the
 # header of models/human/muscle_paths.toml and in the README's known limitations).
-MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3 TRIlong".split()
+MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3".split()
 
 
 @needs_reference
