@@ -28,7 +28,7 @@ from exosim.mocap.up_axis import UpAxis
 __all__ = ["main"]
 
 # hidden staging a killed run leaves in its output folder (the next run removes them)
-STALE_PATTERNS = (".trial-*", ".profile-*", ".*.tmp.*")
+STALE_PATTERNS = (".trial-*", ".profile-*", ".design-*", ".*.tmp.*")
 OPTION_NAMES = ("B_c (--bc-mm)", "B_a (--ba-mm)")  # how a setting's messages name the two
 
 
@@ -492,6 +492,60 @@ def _calibrate(args: argparse.Namespace) -> None:
         print(f"wrote models/skelex/{path.name}")
 
 
+def _design(args: argparse.Namespace) -> None:
+    {"device": _design_device}[args.design_command](args)
+
+
+def _design_device(args: argparse.Namespace) -> None:
+    from exosim.app.batch.run import available_cores
+    from exosim.app.design_device_job import (
+        STARTS_DIR,
+        evaluate_design,
+        summary_lines,
+        write_design,
+    )
+    from exosim.app.progress import counted_bar
+    from exosim.exo.design_starts import design_device
+    from exosim.exo.design_target import read_target
+    from exosim.exo.device_design import DEFAULT_FREE, design_problem
+
+    for name, least in (("starts", 0), ("steps", 1), ("workers", 1)):
+        value = getattr(args, name)
+        if value is not None and value < least:
+            raise SettingError(f"--{name} must be at least {least}, got {value}.")
+    narrowed = {}
+    for key, low, high in args.bound:
+        if key in narrowed:
+            raise SettingError(f"--bound {key} is given twice; give each parameter's once.")
+        narrowed[key] = (low, high)
+    params = load_parameters(calibration=args.calibration)
+    target = read_target(args.target, step_deg=args.step_deg, setting_index=args.setting_index)
+    problem = design_problem(
+        target,
+        params,
+        bc_mm=args.bc_mm,
+        ba_mm=args.ba_mm,
+        free=args.free or DEFAULT_FREE,
+        narrowed=narrowed,
+        max_steps=args.steps,
+    )
+    out = check_output_dir(args.out)
+    command = " ".join(args.command_line)
+    with output_folder(out, stale=STALE_PATTERNS):
+        with counted_bar(desc="design starts", quiet=args.quiet, unit="start") as progress:
+            result = design_device(
+                problem,
+                starts=args.starts,
+                seed=args.seed,
+                workers=args.workers or available_cores(),
+                store_dir=out / STARTS_DIR,
+                progress=progress,
+            )
+        outcome = evaluate_design(result)
+        write_design(outcome, out, command=command)
+    print("\n".join(summary_lines(outcome, out)))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line (`argv`, default ``sys.argv[1:]``); returns the exit status.
 
@@ -511,6 +565,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "view": _view,
             "device": _device,
             "batch": _batch,
+            "design": _design,
         }
         status = commands[args.command](args)
     except ExosimError as exc:

@@ -15,10 +15,11 @@ from exosim.dynamics.criterion import Criterion
 from exosim.exo.search import Search
 from exosim.mocap.up_axis import UpAxis
 
-__all__ = ["DEFAULT_IK_DIR", "DEFAULT_PROFILE_DIR", "build_parser"]
+__all__ = ["DEFAULT_DESIGN_DEVICE_DIR", "DEFAULT_IK_DIR", "DEFAULT_PROFILE_DIR", "build_parser"]
 
 DEFAULT_PROFILE_DIR = Path("results") / "profile"
 DEFAULT_IK_DIR = Path("results") / "ik"
+DEFAULT_DESIGN_DEVICE_DIR = Path("results") / "design" / "device"
 
 Commands = argparse._SubParsersAction
 """What add_subparsers returns; each command adds its parser to it."""
@@ -52,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     _demo_command(commands)
     _synthesize_command(commands)
     _ik_command(commands)
+    _design_command(commands)
     return parser
 
 
@@ -408,6 +410,100 @@ def _ik_command(commands: Commands) -> None:
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
     )
     _workers_argument(ik)
+
+
+def _design_command(commands: Commands) -> None:
+    """`exosim design` and its subcommand device."""
+    design = commands.add_parser("design", help="design the device for a wanted support")
+    design_commands = design.add_subparsers(dest="design_command", required=True)
+    _design_device_command(design_commands)
+
+
+def _bound(text: str) -> tuple[str, float, float]:
+    key, sep, span = text.partition("=")
+    low, colon, high = span.partition(":")
+    try:
+        if not (sep and colon and key):
+            raise ValueError
+        return key, float(low), float(high)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not KEY=LOW:HIGH (e.g. cable_length_m=0.28:0.34)"
+        ) from None
+
+
+def _design_device_command(design_commands: Commands) -> None:
+    """`exosim design device`: the Skelex parameters that deliver a target profile."""
+    device = design_commands.add_parser(
+        "device",
+        help="the Skelex parameters, within manufacturable bounds, whose support profile comes "
+        "closest to a target",
+    )
+    device.add_argument(
+        "--target",
+        type=Path,
+        required=True,
+        help="the wanted T(θ): a gauss5.json, or a CSV with shoulder_angle_deg and "
+        "support_torque_Nm (as support_profile.csv)",
+    )
+    device.add_argument(
+        "--setting-index",
+        type=int,
+        default=None,
+        help="which profile of a file holding several (from 0; required then)",
+    )
+    device.add_argument(
+        "--step-deg",
+        type=float,
+        choices=(1.0, 2.0),
+        default=2.0,
+        help="the target's angle step over 20°–200° (default 2)",
+    )
+    device.add_argument(
+        "--free",
+        type=lambda text: tuple(k.strip() for k in text.split(",") if k.strip()),
+        default=None,
+        help="comma-separated parameters to fit (default EI_Nm2, initial_curvature_per_m, "
+        "cable_length_m, anchor_across_m, bc_mm, ba_mm, centre_along_m, centre_across_m; "
+        "base_tilt_deg may be added)",
+    )
+    device.add_argument(
+        "--bound",
+        type=_bound,
+        action="append",
+        default=[],
+        metavar="KEY=LOW:HIGH",
+        help="a narrower range for a free parameter, inside the manufacturable box (repeatable)",
+    )
+    device.add_argument(
+        "--bc-mm", type=float, default=35.0, help="B_c where not free, and the first start's"
+    )
+    device.add_argument(
+        "--ba-mm", type=float, default=160.0, help="B_a where not free, and the first start's"
+    )
+    device.add_argument(
+        "--starts", type=int, default=8, help="quasi-random starts besides the calibrated device"
+    )
+    device.add_argument("--seed", type=int, default=0, help="the starts' seed (default 0)")
+    device.add_argument(
+        "--steps",
+        type=int,
+        default=60,
+        help="least-squares steps (function evaluations) per start (default 60)",
+    )
+    device.add_argument(
+        "--workers", type=int, default=None, help="processes for the starts (default: every core)"
+    )
+    _calibration_argument(device)
+    device.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_DESIGN_DEVICE_DIR,
+        help=f"output folder (default {DEFAULT_DESIGN_DEVICE_DIR}); its starts/ resumes a rerun",
+    )
+    device.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
 
 
 def _workers_argument(parser: argparse.ArgumentParser, *, runs: bool = False) -> None:

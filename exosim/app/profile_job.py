@@ -31,7 +31,14 @@ from exosim.exo.profile import Gauss5, SupportProfile, fit_gauss5, support_profi
 from exosim.exo.skelex import DeviceSetting, SkelexChain
 from exosim.review.figures import plot_beam_shapes, plot_support_profiles
 
-__all__ = ["ProfileResult", "angle_sweep_deg", "run_profiles", "summary_rows", "write_outputs"]
+__all__ = [
+    "ProfileResult",
+    "angle_sweep_deg",
+    "gauss5_json",
+    "run_profiles",
+    "summary_rows",
+    "write_outputs",
+]
 
 MAX_ANGLES = 100_000  # 0.0018° steps over the device's range; each angle takes ~0.4 ms
 CSV_COLUMNS = (
@@ -155,7 +162,8 @@ def _csv_text(results: Sequence[ProfileResult]) -> str:
     return buffer.getvalue()
 
 
-def _gauss5_json(results: Sequence[ProfileResult]) -> str:
+def gauss5_json(results: Sequence[ProfileResult]) -> str:
+    """gauss5.json's text: per setting bc_mm, ba_mm, the fit's errors and its terms."""
     entries = [
         {
             "bc_mm": r.profile.setting.bc_m * 1000,
@@ -181,7 +189,7 @@ def write_outputs(results: Sequence[ProfileResult], out_dir: Path) -> list[Path]
         with tempfile.TemporaryDirectory(dir=out_dir, prefix=".profile-") as staging:
             staging = Path(staging)
             (staging / "support_profile.csv").write_text(_csv_text(results), encoding="utf-8")
-            (staging / "gauss5.json").write_text(_gauss5_json(results), encoding="utf-8")
+            (staging / "gauss5.json").write_text(gauss5_json(results), encoding="utf-8")
             profiles = [r.profile for r in results]
             plot_support_profiles(profiles, staging / "support_force.png")
             extremes = _shape_panels(profiles)

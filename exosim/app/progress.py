@@ -43,11 +43,12 @@ def frame_bar(
 
 @contextlib.contextmanager
 def counted_bar(
-    *, desc: str, quiet: bool = False, stream: TextIO | None = None
+    *, desc: str, quiet: bool = False, stream: TextIO | None = None, unit: str = "frame"
 ) -> Iterator[Callable[[int, int], None] | None]:
     """As `frame_bar`, for a run that gives its frames in all as it reports: yields the
     function to call with (frames done since the last call, frames in all), or None.
-    The bar starts with the first report: a run that reports nothing draws none."""
+    The bar starts with the first report: a run that reports nothing draws none.
+    `unit` names what is counted (a device design counts its starts)."""
     stream = sys.stderr if stream is None else stream
     if quiet or not stream.isatty():
         yield None
@@ -57,15 +58,17 @@ def counted_bar(
 
         def report(frames: int, total: int) -> None:
             if not bars:
-                bars.append(stack.enter_context(_bar(total, desc, stream)))
+                bars.append(stack.enter_context(_bar(total, desc, stream, unit)))
             bars[0].total = total
             bars[0].update(frames)
 
         yield report
 
 
-def _bar(total: int, desc: str, stream: TextIO) -> contextlib.AbstractContextManager:
-    """tqdm's bar of `total` frames on `stream`, shown after `DELAY_S`, erased at the end."""
+def _bar(
+    total: int, desc: str, stream: TextIO, unit: str = "frame"
+) -> contextlib.AbstractContextManager:
+    """tqdm's bar of `total` units on `stream`, shown after `DELAY_S`, erased at the end."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="frame", file=stream, delay=DELAY_S, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, file=stream, delay=DELAY_S, leave=False)
