@@ -10,17 +10,23 @@ goes, and the counts reach the caller's `progress` in the calling process.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 from collections.abc import Callable, Iterator, Sequence
 from typing import TypeVar
 
-__all__ = ["forked_map"]
+__all__ = ["available_cores", "forked_map"]
 
 Piece = TypeVar("Piece")
 Result = TypeVar("Result")
 
 _POLL_S = 0.1
 _job: dict = {}  # what the forked processes inherit: the work and the report queue
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 def forked_map(

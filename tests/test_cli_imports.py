@@ -69,6 +69,7 @@ def imported_by(*args: str) -> set[str]:
         ["ik", "--help"],
         ["batch", "--help"],
         ["device", "check", "--help"],
+        ["design", "device", "--help"],
         ["model", "report", "--help"],
     ],
     ids=" ".join,

@@ -497,7 +497,6 @@ def _design(args: argparse.Namespace) -> None:
 
 
 def _design_device(args: argparse.Namespace) -> None:
-    from exosim.app.batch.run import available_cores
     from exosim.app.design_device_job import (
         STARTS_DIR,
         evaluate_design,
@@ -508,6 +507,7 @@ def _design_device(args: argparse.Namespace) -> None:
     from exosim.exo.design_starts import design_device
     from exosim.exo.design_target import read_target
     from exosim.exo.device_design import DEFAULT_FREE, design_problem
+    from exosim.processes import available_cores
 
     for name, least in (("starts", 0), ("steps", 1), ("workers", 1)):
         value = getattr(args, name)

@@ -160,6 +160,7 @@ def _fit_json(outcome: DesignOutcome, command: str) -> str:
         "starts": [dataclasses.asdict(s) for s in result.starts],
         "reused_starts": result.reused,
         "evaluations": sum(s.evaluations for s in result.starts),
+        "evaluations_run": result.evaluations_run,
     }
     return json.dumps(data, indent=1) + "\n"
 
@@ -206,9 +207,9 @@ def summary_lines(outcome: DesignOutcome, out_dir: Path) -> list[str]:
     worst = int(np.argmax(np.abs(miss)))
     lines = [
         f"target: {problem.target.source}, {angles.size} angles {angles[0]:g}°–{angles[-1]:g}°",
-        f"starts: {len(result.starts)} ({result.reused} reused), "
-        f"{sum(s.evaluations for s in result.starts)} model evaluations; best start "
-        f"{result.best.index}",
+        f"starts: {len(result.starts)} ({result.reused} reused from {STARTS_DIR}/), "
+        f"{sum(s.evaluations for s in result.starts)} model evaluations "
+        f"({result.evaluations_run} in this run); best start {result.best.index}",
         "best device: " + ", ".join(f"{k} {values[k]:.6g}" for k in problem.free),
         f"miss: RMS {np.sqrt(np.mean(miss**2)):.4f} N·m, largest {abs(miss[worst]):.4f} N·m at "
         f"{angles[worst]:g}° (unreached above {limits.tolerance_Nm:.3f} N·m)",
@@ -219,6 +220,7 @@ def summary_lines(outcome: DesignOutcome, out_dir: Path) -> list[str]:
             f"{u.worst_deg:g}°):"
         )
         lines += [f"  - {cause}" for cause in u.causes]
+    lines.append("determination (the change the others make up to 0.01 N·m RMS):")
     for d in limits.determinations:
         how = (
             f"held at its {d.at_bound} bound"

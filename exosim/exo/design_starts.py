@@ -153,6 +153,7 @@ class DesignResult:
         starts: (K+1,) each start's result, by index.
         best: the start with the least RMS miss (the lower index on a tie).
         reused: starts read from the store instead of run.
+        evaluations_run: model evaluations of the starts run (not reused).
     """
 
     problem: DesignProblem
@@ -160,6 +161,7 @@ class DesignResult:
     starts: tuple[StartResult, ...]
     best: StartResult
     reused: int
+    evaluations_run: int
 
     def best_values(self) -> dict[str, float]:
         """Every DESIGN_KEYS value of the best device, to 6 significant digits (as
@@ -226,4 +228,11 @@ def design_device(
             "bounds (--bound) or free more parameters (--free)."
         )
     best = min(closed, key=lambda r: (r.rms_Nm, r.index))
-    return DesignResult(problem, seed, ordered, best, reused=len(ordered) - len(todo))
+    return DesignResult(
+        problem,
+        seed,
+        ordered,
+        best,
+        reused=len(ordered) - len(todo),
+        evaluations_run=sum(done[i].evaluations for i in todo),
+    )

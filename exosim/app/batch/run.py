@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import enum
-import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -32,6 +31,7 @@ from exosim.app.batch.reports import (
 from exosim.app.batch.tasks import TaskRecord, TaskStatus, now
 from exosim.app.provenance import provenance
 from exosim.errors import SettingError
+from exosim.processes import available_cores
 
 __all__ = [
     "BatchResult",
@@ -63,11 +63,6 @@ class BatchResult:
     @property
     def failed(self) -> tuple[TaskRecord, ...]:
         return tuple(r for r in self.records if r.status is TaskStatus.FAILED)
-
-
-def available_cores() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 def run_batch(
