@@ -443,6 +443,7 @@ def _design_device_command(design_commands: Commands) -> None:
         "--target",
         type=Path,
         required=True,
+        metavar="FILE",
         help="the wanted T(θ): a gauss5.json, or a CSV with shoulder_angle_deg and "
         "support_torque_Nm (as support_profile.csv)",
     )
@@ -450,6 +451,7 @@ def _design_device_command(design_commands: Commands) -> None:
         "--setting-index",
         type=int,
         default=None,
+        metavar="N",
         help="which profile of a file holding several (from 0; required then)",
     )
     device.add_argument(
@@ -463,6 +465,7 @@ def _design_device_command(design_commands: Commands) -> None:
         "--free",
         type=lambda text: tuple(k.strip() for k in text.split(",") if k.strip()),
         default=None,
+        metavar="KEYS",
         help="comma-separated parameters to fit (default EI_Nm2, initial_curvature_per_m, "
         "cable_length_m, anchor_across_m, bc_mm, ba_mm, centre_along_m, centre_across_m; "
         "base_tilt_deg may be added)",
@@ -476,23 +479,40 @@ def _design_device_command(design_commands: Commands) -> None:
         help="a narrower range for a free parameter, inside the manufacturable box (repeatable)",
     )
     device.add_argument(
-        "--bc-mm", type=float, default=35.0, help="B_c where not free, and the first start's"
+        "--bc-mm",
+        type=float,
+        default=35.0,
+        help="B_c [mm] where not free, and the first start's (default 35)",
     )
     device.add_argument(
-        "--ba-mm", type=float, default=160.0, help="B_a where not free, and the first start's"
+        "--ba-mm",
+        type=float,
+        default=160.0,
+        help="B_a [mm] where not free, and the first start's (default 160)",
     )
     device.add_argument(
-        "--starts", type=int, default=8, help="quasi-random starts besides the calibrated device"
+        "--starts",
+        type=int,
+        default=8,
+        metavar="K",
+        help="seeded quasi-random starts besides the calibrated device (default 8)",
     )
-    device.add_argument("--seed", type=int, default=0, help="the starts' seed (default 0)")
+    device.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="the starts' seed (default 0)"
+    )
     device.add_argument(
         "--steps",
         type=int,
         default=60,
+        metavar="N",
         help="least-squares steps (function evaluations) per start (default 60)",
     )
     device.add_argument(
-        "--workers", type=int, default=None, help="processes for the starts (default: every core)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes for the starts (default: every core)",
     )
     _calibration_argument(device)
     device.add_argument(

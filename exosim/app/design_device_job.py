@@ -30,6 +30,7 @@ import numpy as np
 
 from exosim.app.profile_job import ProfileResult, gauss5_json
 from exosim.errors import ExosimError
+from exosim.exo.calibrate import calibrated_table
 from exosim.exo.design_limits import DesignLimits, design_limits
 from exosim.exo.design_starts import DesignResult
 from exosim.exo.device_design import device_from_values
@@ -80,7 +81,8 @@ def evaluate_design(result: DesignResult) -> DesignOutcome:
 
 def _device_toml(outcome: DesignOutcome, command: str) -> str:
     v, problem = outcome.values, outcome.result.problem
-    base, miss = problem.base, outcome.miss_Nm
+    params, _ = device_from_values(problem.base, v)
+    miss = outcome.miss_Nm
     lines = [
         "# Skelex 360 parameters written by `exosim design device` (exosim/exo/device_design.py):",
         f"#   {command}",
@@ -89,25 +91,7 @@ def _device_toml(outcome: DesignOutcome, command: str) -> str:
         "# Read with --calibration FILE (exosim profile, trial, device check); give the",
         "# [setting] below as --bc-mm and --ba-mm.",
         "",
-        "[calibrated]",
-        f"EI_Nm2 = {v['EI_Nm2']:.6g}",
-        f"initial_curvature_per_m = {v['initial_curvature_per_m']:.6g}",
-        f"base_tilt_deg = {v['base_tilt_deg']:.6g}",
-        f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
-        f"cable_length_m = {v['cable_length_m']:.6g}",
-        "cable_anchor_in_base_frame_m = "
-        f"[{base.cable_anchor_in_base_frame_m[0]:.6g}, {v['anchor_across_m']:.6g}]",
-    ]
-    if base.shoulder_axis_inclination_rad != 0.0:
-        inclination, direction = (
-            math.degrees(base.shoulder_axis_inclination_rad),
-            math.degrees(base.shoulder_axis_direction_rad),
-        )
-        lines += [
-            f"shoulder_axis_inclination_deg = {inclination:.6g}",
-            f"shoulder_axis_direction_deg = {direction:.6g}",
-        ]
-    lines += [
+        *calibrated_table(params),
         "",
         "[setting]  # pass as --bc-mm and --ba-mm",
         f"bc_mm = {v['bc_mm']:.6g}",

@@ -34,6 +34,7 @@ __all__ = [
     "Target",
     "TargetResult",
     "calibrate",
+    "calibrated_table",
     "evaluate_targets",
     "report_lines",
     "write_calibration",
@@ -378,29 +379,13 @@ def write_calibration(
     The shoulder axis's keys are written only for an inclined axis, so that a planar
     calibration is written as before.
     """
-    v = _fitted_values(params)
     lines = [
         "# Calibrated Skelex 360 parameters, written by `exosim calibrate --write`.",
         "# Fitted within plausible bounds (exosim/exo/calibrate.py, FITTED) to the",
         "# paper's published targets. How closely each target is met (1° sweeps):",
         *(f"#   {line}" for line in report_lines(results)),
-    ]
-    lines += [
         "",
-        "[calibrated]",
-        f"EI_Nm2 = {v['EI_Nm2']:.6g}",
-        f"initial_curvature_per_m = {v['initial_curvature_per_m']:.6g}",
-        f"base_tilt_deg = {v['base_tilt_deg']:.6g}",
-        f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
-        f"cable_length_m = {v['cable_length_m']:.6g}",
-        f"cable_anchor_in_base_frame_m = [{ANCHOR_ALONG_M:g}, {v['anchor_across_m']:.6g}]",
-    ]
-    if params.shoulder_axis_inclination_rad != 0.0:
-        lines += [
-            f"shoulder_axis_inclination_deg = {v['shoulder_axis_inclination_deg']:.6g}",
-            f"shoulder_axis_direction_deg = {v['shoulder_axis_direction_deg']:.6g}",
-        ]
-    lines += [
+        *calibrated_table(params),
         "",
         "[report]  # model value and miss beyond the published range, per target",
         *(f'"{r.target.name}" = {{ got = {r.value:.6g}, miss = {r.miss:.6g} }}' for r in results),
@@ -409,3 +394,25 @@ def write_calibration(
     temporary = path.with_name(path.name + ".tmp")
     temporary.write_text("\n".join(lines), encoding="utf-8")
     temporary.replace(path)
+
+
+def calibrated_table(params: SkelexParameters) -> list[str]:
+    """The lines of calibrated.toml's [calibrated] table for `params` (6 significant
+    digits); the shoulder axis's keys only for an inclined axis."""
+    v = _fitted_values(params)
+    anchor_along_m = params.cable_anchor_in_base_frame_m[0]
+    lines = [
+        "[calibrated]",
+        f"EI_Nm2 = {v['EI_Nm2']:.6g}",
+        f"initial_curvature_per_m = {v['initial_curvature_per_m']:.6g}",
+        f"base_tilt_deg = {v['base_tilt_deg']:.6g}",
+        f"shoulder_centre_in_top_frame_m = [{v['centre_along_m']:.6g}, {v['centre_across_m']:.6g}]",
+        f"cable_length_m = {v['cable_length_m']:.6g}",
+        f"cable_anchor_in_base_frame_m = [{anchor_along_m:g}, {v['anchor_across_m']:.6g}]",
+    ]
+    if params.shoulder_axis_inclination_rad != 0.0:
+        lines += [
+            f"shoulder_axis_inclination_deg = {v['shoulder_axis_inclination_deg']:.6g}",
+            f"shoulder_axis_direction_deg = {v['shoulder_axis_direction_deg']:.6g}",
+        ]
+    return lines
