@@ -26,7 +26,9 @@ def gauss5_file(path, *settings_mm):
     fits = []
     for bc, ba in settings_mm:
         profile = support_profile(DeviceSetting.from_mm(bc, ba), params=TRUE)
-        fits.append(ProfileResult(profile, fit_gauss5(profile.angles_deg, profile.support_torque_Nm)))
+        fits.append(
+            ProfileResult(profile, fit_gauss5(profile.angles_deg, profile.support_torque_Nm))
+        )
     path.write_text(gauss5_json(fits))
     return path
 
@@ -99,11 +101,12 @@ def test_the_written_device_is_the_known_one_and_what_profile_reads(designed, tm
     np.testing.assert_allclose(written, again.support_torque_Nm, atol=1e-3)
     assert (out / "profile_fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     profile_out = tmp_path / "profile"
-    status = cli.main(
-        ["profile", "--calibration", str(out / "device.toml"), "--bc-mm", "40", "--ba-mm", "180"]
-        + ["--out", str(profile_out), "--json"]
+    args = ["profile", "--calibration", str(out / "device.toml"), "--bc-mm", "40", "--ba-mm"]
+    assert cli.main([*args, "180", "--out", str(profile_out), "--json"]) == 0
+    # `exosim profile` of device.toml writes the T(θ) the design wrote
+    assert json.loads((profile_out / "gauss5.json").read_text()) == json.loads(
+        (out / "gauss5.json").read_text()
     )
-    assert status == 0 and (profile_out / "gauss5.json").is_file()
 
 
 def test_a_rerun_reuses_the_stored_starts(designed, tmp_path, capsys):
@@ -113,9 +116,10 @@ def test_a_rerun_reuses_the_stored_starts(designed, tmp_path, capsys):
     assert cli.main(design_args(target, copy)) == 0
     printed = capsys.readouterr().out
     assert "starts: 2 (2 reused from starts/)" in printed and "(0 in this run)" in printed
-    assert json.loads((copy / "fit.json").read_text())["best"] == json.loads(
-        (out / "fit.json").read_text()
-    )["best"]
+    assert (
+        json.loads((copy / "fit.json").read_text())["best"]
+        == json.loads((out / "fit.json").read_text())["best"]
+    )
 
 
 @pytest.fixture(scope="module")

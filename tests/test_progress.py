@@ -74,6 +74,14 @@ def test_a_counted_bar_takes_its_total_from_the_first_report(monkeypatch):
     assert stream.getvalue().endswith("\r")
 
 
+def test_a_counted_bar_names_what_it_counts(monkeypatch):
+    monkeypatch.setattr(exosim.app.progress, "DELAY_S", 0.0)
+    stream = _Terminal()
+    with counted_bar(desc="design starts", stream=stream, unit="start") as progress:
+        progress(1, 9)
+        assert "design starts:" in stream.getvalue() and "start/s" in stream.getvalue()
+
+
 def test_the_ik_job_reports_every_frame_it_solves_once():
     reports: list[tuple[int, int]] = []
     run_ik_job(IKJob(trial_path=TRIAL), progress=lambda *report: reports.append(report))

@@ -43,9 +43,14 @@ def target_of(torque_Nm, source="test"):
     return DesignTarget(GRID_DEG, np.asarray(torque_Nm, dtype=float), source)
 
 
-def fit(problem, tmp_path, *, starts=0, workers=1, seed=0, store="starts"):
+def fit(problem, tmp_path, *, starts=0, workers=1, seed=0, store="starts", progress=None):
     return design_device(
-        problem, starts=starts, seed=seed, workers=workers, store_dir=tmp_path / store
+        problem,
+        starts=starts,
+        seed=seed,
+        workers=workers,
+        store_dir=tmp_path / store,
+        progress=progress,
     )
 
 
@@ -171,17 +176,22 @@ def test_a_rerun_reuses_every_start_and_two_workers_give_what_one_does(tmp_path,
     problem = design_problem(
         target, CALIBRATED, bc_mm=40, ba_mm=180, free=("EI_Nm2", "cable_length_m"), max_steps=8
     )
-    one = fit(problem, tmp_path, starts=2, workers=1, store="one")
+    reports = []
+    one = fit(problem, tmp_path, starts=2, store="one", progress=lambda *r: reports.append(r))
     two = fit(problem, tmp_path, starts=2, workers=2, store="two")
     _same(one, two)
     assert one.reused == 0 and len(list((tmp_path / "one").glob("start-*.json"))) == 3
+    assert reports == [(1, 3)] * 3  # each start counted once, of the three to fit
+    reports.clear()
 
     def no_fit(*args):
         raise AssertionError("a stored start was fitted again")
 
     monkeypatch.setattr(design_starts, "_fit_start", no_fit)
-    again = fit(problem, tmp_path, starts=2, workers=2, store="one")
-    assert again.reused == 3
+    again = fit(
+        problem, tmp_path, starts=2, workers=2, store="one", progress=lambda *r: reports.append(r)
+    )
+    assert again.reused == 3 and again.evaluations_run == 0 and reports == []
     _same(one, again)
 
 
