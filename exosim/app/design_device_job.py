@@ -141,6 +141,7 @@ def _fit_json(outcome: DesignOutcome, command: str) -> str:
             for d in limits.determinations
         ],
         "weakest_combination": limits.weakest,
+        "weakest_rms_Nm": limits.weakest_rms_Nm,
         "starts": [dataclasses.asdict(s) for s in result.starts],
         "reused_starts": result.reused,
         "evaluations": sum(s.evaluations for s in result.starts),
@@ -199,23 +200,21 @@ def summary_lines(outcome: DesignOutcome, out_dir: Path) -> list[str]:
         f"{angles[worst]:g}° (unreached above {limits.tolerance_Nm:.3f} N·m)",
     ]
     for u in limits.unreached:
-        lines.append(
-            f"unreached {u.from_deg:g}°–{u.to_deg:g}° (miss {u.worst_miss_Nm:+.2f} N·m at "
-            f"{u.worst_deg:g}°):"
-        )
+        where = f"{u.from_deg:g}°" + (f"–{u.to_deg:g}°" if u.to_deg > u.from_deg else "")
+        lines.append(f"unreached {where} (miss {u.worst_miss_Nm:+.2f} N·m at {u.worst_deg:g}°):")
         lines += [f"  - {cause}" for cause in u.causes]
     lines.append("determination (the change the others make up to 0.01 N·m RMS):")
     for d in limits.determinations:
-        how = (
-            f"held at its {d.at_bound} bound"
-            if d.at_bound
-            else f"±{d.uncertainty:.3g} per 0.01 N·m RMS"
-            + ("" if d.determined else ", not determined by the target")
-        )
+        if d.at_bound:
+            how = f"held at its {d.at_bound} bound"
+        elif d.uncertainty >= d.span:
+            how = "not determined: over its whole range the others keep T within 0.01 N·m RMS"
+        else:
+            how = f"±{d.uncertainty:.3g}" + ("" if d.determined else ", not determined")
         lines.append(f"  {d.key} = {d.value:.6g}: {how}")
     if limits.weakest:
         lines.append(
-            "T changes by only 0.01 N·m RMS along: "
+            f"T changes by only {limits.weakest_rms_Nm:.2g} N·m RMS along: "
             + ", ".join(f"{k} {v:+.3g}" for k, v in limits.weakest.items())
         )
     lines.append(

@@ -15,15 +15,18 @@ each computed at the fitted device:
 - more support is wanted near the frame's least deformed angle, where T falls with the
   frame's deflection;
 - the target changes faster than the fitted profile does anywhere (N·m/°);
-- none of these: the least-squares compromise with the other angles.
+- none of these: the least-squares compromise with the other angles, naming the free
+  parameter that the range alone would move the most, and which way.
 
 Determination (local, at the fit): with J = dT/du, the Jacobian per unit of each
 free parameter's scaled range, the largest change of one parameter that the others
 can compensate to within `IDENTIFY_RMS_NM` of RMS torque is ε·√((JᵀJ/n)⁻¹)ⱼⱼ. A
 parameter is determined when that is at most 1 % of its range. The weakest
 combination, the singular vector of the smallest singular value, says which
-parameters trade off against each other (E·I against the profile's other scales).
-Parameters held at a bound are left out (the bound holds them).
+parameters trade off against each other (E·I against the profile's other scales);
+it is given as the step that moves its largest part by a tenth of that parameter's
+range, with the RMS change of T it makes (linearised). Parameters held at a bound
+are left out (the bound holds them).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ IDENTIFY_RMS_NM = 0.01
 """The RMS torque change a parameter's change must cause to count as seen [N·m]
 (chosen: a tenth of a percent of the device's peak of about 8 N·m)."""
 DETERMINED_FRACTION = 0.01  # of the parameter's range
+WEAKEST_STEP = 0.1  # the weakest combination's largest part, in its parameter's range
 AT_BOUND_U = 1e-6  # scaled distance from a bound that counts as on it
 NEAR_DEG = 30.0  # how near the least deformed angle a range is said to be near it [deg]
 STEEPER = 1.5  # how much steeper than the fitted profile a target's slope is reported
@@ -85,6 +89,7 @@ class Determination:
         value: its fitted value.
         uncertainty: the change of it the others compensate to within IDENTIFY_RMS_NM
             (inf: none of T's change is its own); 0 when held at a bound.
+        span: its range, high − low.
         at_bound: "low" or "high" when held at that bound, else "".
         determined: at a bound, or uncertainty within 1 % of its range.
     """
@@ -92,6 +97,7 @@ class Determination:
     key: str
     value: float
     uncertainty: float
+    span: float
     at_bound: str
     determined: bool
 
@@ -104,14 +110,17 @@ class DesignLimits:
         tolerance_Nm: the miss above which an angle is unreached [N·m].
         unreached: the ranges missed.
         determinations: per free parameter.
-        weakest: the combination of changes (by key, in its unit) that changes T by
-            only IDENTIFY_RMS_NM RMS; empty with fewer than two parameters off bounds.
+        weakest: the step along the weakest combination (by key, in its unit), its
+            largest part a tenth of that parameter's range; empty with fewer than two
+            parameters off their bounds.
+        weakest_rms_Nm: the RMS change of T along `weakest` (linearised) [N·m].
     """
 
     tolerance_Nm: float
     unreached: tuple[Unreached, ...]
     determinations: tuple[Determination, ...]
     weakest: dict[str, float]
+    weakest_rms_Nm: float
 
 
 def _ranges(mask: np.ndarray) -> list[np.ndarray]:
@@ -210,6 +219,21 @@ def _undeformed_cause(profile: SupportProfile, torque, target, idx) -> str | Non
     )
 
 
+def _compromise(problem, u, jacobian, miss, idx) -> str:
+    """The fallback cause: which free parameter this range alone pulls hardest."""
+    text = "the cable is taut and no bound holds a parameter that would help"
+    gradient = miss[idx] @ jacobian[idx]
+    inside = [j for j in range(u.size) if AT_BOUND_U <= u[j] <= 1 - AT_BOUND_U]
+    if not inside or not np.any(gradient[inside]):
+        return text + f": {', '.join(problem.free)} cannot shape T(θ) to follow here"
+    j = max(inside, key=lambda j: abs(gradient[j]))
+    way = "up" if gradient[j] < 0 else "down"
+    return (
+        f"{text}: a compromise; this range alone would move {problem.bounds[j].key} {way} "
+        "(of the free parameters the most), and the other angles hold it where it is"
+    )
+
+
 def _slope_cause(torque, target, angles, idx) -> str | None:
     target_slope = np.abs(np.gradient(target, angles))
     fitted_slope = np.abs(np.gradient(torque, angles))
@@ -223,13 +247,14 @@ def _slope_cause(torque, target, angles, idx) -> str | None:
     )
 
 
-def _determinations(problem, values, u, jacobian) -> tuple[list[Determination], dict]:
+def _determinations(problem, values, u, jacobian) -> tuple[list[Determination], dict, float]:
     """Per free parameter, and the weakest combination (module docstring)."""
     on_low, on_high = u < AT_BOUND_U, u > 1 - AT_BOUND_U
     inside = np.flatnonzero(~(on_low | on_high))
     spans = np.array([b.high - b.low for b in problem.bounds])
     uncertainty_u = np.zeros(u.size)
     weakest: dict[str, float] = {}
+    weakest_rms = math.nan
     if inside.size:
         scaled = jacobian[:, inside] / math.sqrt(jacobian.shape[0])
         _, singular, v_t = np.linalg.svd(scaled, full_matrices=False)
@@ -238,7 +263,9 @@ def _determinations(problem, values, u, jacobian) -> tuple[list[Determination], 
         variance = (v_t.T**2 * np.where(v_t.T**2 > 0, inverse, 0.0)).sum(axis=1)
         uncertainty_u[inside] = IDENTIFY_RMS_NM * np.sqrt(variance)
         if inside.size > 1 and seen[-1]:
-            step = IDENTIFY_RMS_NM / singular[-1] * v_t[-1] * spans[inside]
+            step_u = WEAKEST_STEP * v_t[-1] / np.max(np.abs(v_t[-1]))
+            weakest_rms = float(singular[-1] * np.linalg.norm(step_u))
+            step = step_u * spans[inside]
             weakest = {problem.bounds[j].key: float(d) for j, d in zip(inside, step, strict=True)}
     rows = []
     for j, bound in enumerate(problem.bounds):
@@ -248,11 +275,12 @@ def _determinations(problem, values, u, jacobian) -> tuple[list[Determination], 
                 key=bound.key,
                 value=values[bound.key],
                 uncertainty=float(uncertainty_u[j] * spans[j]),
+                span=float(spans[j]),
                 at_bound=at_bound,
                 determined=bool(at_bound) or bool(uncertainty_u[j] <= DETERMINED_FRACTION),
             )
         )
-    return rows, weakest
+    return rows, weakest, weakest_rms
 
 
 def design_limits(problem: DesignProblem, values: dict[str, float]) -> DesignLimits:
@@ -281,11 +309,7 @@ def design_limits(problem: DesignProblem, values: dict[str, float]) -> DesignLim
             if c
         ]
         if not causes:
-            causes.append(
-                "the cable is taut and no bound holds a parameter that would help: the least-"
-                f"squares compromise with the other angles; {', '.join(problem.free)} cannot "
-                "shape T(θ) to follow here"
-            )
+            causes.append(_compromise(problem, u, jacobian, miss, idx))
         if idx[0] == 0:
             causes.insert(0, f"at the {angles[0]:g}° stop: T there is {torque[0]:.2f} N·m")
         k = idx[int(np.argmax(np.abs(miss[idx])))]
@@ -298,5 +322,5 @@ def design_limits(problem: DesignProblem, values: dict[str, float]) -> DesignLim
                 tuple(causes),
             )
         )
-    determinations, weakest = _determinations(problem, values, u, jacobian)
-    return DesignLimits(tol, tuple(unreached), tuple(determinations), weakest)
+    determinations, weakest, weakest_rms = _determinations(problem, values, u, jacobian)
+    return DesignLimits(tol, tuple(unreached), tuple(determinations), weakest, weakest_rms)

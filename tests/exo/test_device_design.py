@@ -103,11 +103,14 @@ def test_with_B_c_and_B_a_free_B_a_is_what_the_profile_does_not_determine(tmp_pa
     # B_a only sets the support arm's share of the force on the frame top: T hardly feels it
     assert not by_key["ba_mm"].determined and by_key["ba_mm"].uncertainty > 5.0
     assert by_key["cable_length_m"].determined
-    # the weakest combination really changes T by only 0.01 N·m RMS (the model, not the
-    # linearisation, says so)
+    # B_a leads the weakest combination (a tenth of its range), and the model, not the
+    # linearisation, changes T by what the report says
+    assert max(limits.weakest, key=lambda k: abs(limits.weakest[k])) == "ba_mm"
+    assert abs(limits.weakest["ba_mm"]) == pytest.approx(4.0)
     moved = {k: values[k] + limits.weakest.get(k, 0.0) for k in values}
     change = device_torque_Nm(problem, moved) - device_torque_Nm(problem, values)
-    assert math.sqrt(np.mean(change**2)) == pytest.approx(0.01, rel=0.2)
+    assert math.sqrt(np.mean(change**2)) == pytest.approx(limits.weakest_rms_Nm, rel=0.2)
+    assert limits.weakest_rms_Nm < 0.01
 
 
 def test_a_torque_wanted_where_the_cable_is_slack_is_unreached(tmp_path):
