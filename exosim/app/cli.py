@@ -384,6 +384,52 @@ def _batch(args: argparse.Namespace) -> int:
     )
 
 
+def _mm_values(text: str, option: str) -> tuple[float, ...]:
+    """A comma-separated list of millimetres, e.g. ``20,35,50``."""
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise SettingError(
+            f"{option} {text!r} is not a comma-separated list of numbers; write e.g. 20,35,50."
+        ) from None
+
+
+def _design_setting(args: argparse.Namespace) -> int:
+    from exosim.app.design.setting_job import SettingDesign, run_design_setting
+    from exosim.comparison.objectives import parse_objective
+    from exosim.model import Subject
+
+    if args.bc_mm is None:
+        bc_mm = tuple(bc * 1000 for bc in load_parameters().bc_levels_m)
+    else:
+        bc_mm = _mm_values(args.bc_mm, "--bc-mm")
+    design = SettingDesign(
+        trials=tuple(args.trials),
+        bc_mm=bc_mm,
+        ba_mm=_mm_values(args.ba_mm, "--ba-mm"),
+        support_mode=SupportMode(args.support_mode),
+        objective=parse_objective(args.objective),
+        refine=args.refine,
+        criterion=Criterion(args.criterion),
+        window_s=tuple(args.window_s) if args.window_s else None,
+        subject=Subject(height_m=args.subject_height_m, mass_kg=args.subject_mass_kg, sex=args.sex),
+    )
+    result = run_design_setting(
+        design,
+        out_dir=check_output_dir(args.out),
+        executor=args.executor,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        quiet=args.quiet,
+        command=args.command_line,
+    )
+    print("\n".join(result.lines()))
+    if result.failed_tasks:
+        print(f"{result.failed_tasks} tasks failed; see {result.batch_dir / 'summary.csv'}")
+    print(f"wrote {', '.join(str(p) for p in result.files)} and the batch in {result.batch_dir}/")
+    return 1 if result.failed_tasks else 0
+
+
 def _demo(args: argparse.Namespace) -> None:
     from exosim.app.demo import comparison_lines, run_demo
     from exosim.app.trial_summary import summary_lines
@@ -492,8 +538,9 @@ def _calibrate(args: argparse.Namespace) -> None:
         print(f"wrote models/skelex/{path.name}")
 
 
-def _design(args: argparse.Namespace) -> None:
-    {"device": _design_device}[args.design_command](args)
+def _design(args: argparse.Namespace) -> int | None:
+    commands = {"setting": _design_setting, "device": _design_device}
+    return commands[args.design_command](args)
 
 
 def _design_device(args: argparse.Namespace) -> None:

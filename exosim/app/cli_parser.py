@@ -15,11 +15,18 @@ from exosim.dynamics.criterion import Criterion
 from exosim.exo.search import Search
 from exosim.mocap.up_axis import UpAxis
 
-__all__ = ["DEFAULT_DESIGN_DEVICE_DIR", "DEFAULT_IK_DIR", "DEFAULT_PROFILE_DIR", "build_parser"]
+__all__ = [
+    "DEFAULT_DESIGN_DEVICE_DIR",
+    "DEFAULT_DESIGN_SETTING_DIR",
+    "DEFAULT_IK_DIR",
+    "DEFAULT_PROFILE_DIR",
+    "build_parser",
+]
 
 DEFAULT_PROFILE_DIR = Path("results") / "profile"
 DEFAULT_IK_DIR = Path("results") / "ik"
 DEFAULT_DESIGN_DEVICE_DIR = Path("results") / "design" / "device"
+DEFAULT_DESIGN_SETTING_DIR = Path("results") / "design" / "setting"
 
 Commands = argparse._SubParsersAction
 """What add_subparsers returns; each command adds its parser to it."""
@@ -242,13 +249,7 @@ def _trial_command(commands: Commands) -> None:
     trial.add_argument(
         "--ba-mm", type=float, default=160.0, help="support arm B_a [mm] (default 160)"
     )
-    trial.add_argument(
-        "--criterion",
-        choices=[c.value for c in Criterion],
-        default="poly3",
-        help="static optimisation's cost: poly3 sum of activations cubed (default, as AnyBody's "
-        "AMMR), poly2 squared (OpenSim's), minmax the largest activation",
-    )
+    _criterion_argument(trial)
     trial.add_argument(
         "--support-mode",
         choices=[m.value for m in SupportMode],
@@ -262,15 +263,7 @@ def _trial_command(commands: Commands) -> None:
         default=None,
         help="T(θ) as gauss5.json (ideal mode; default: the device model's fit at the setting)",
     )
-    trial.add_argument(
-        "--window-s",
-        type=float,
-        nargs=2,
-        metavar=("START", "END"),
-        default=None,
-        help="summarise only these frames [s] (default: each arm's task phase, its elevation "
-        "inside the device's 20°–200°)",
-    )
+    _window_argument(trial)
     trial.add_argument(
         "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
     )
@@ -342,19 +335,7 @@ def _batch_command(commands: Commands) -> None:
         "batch", help="every (trial, device setting) of a TOML config, in parallel; reruns resume"
     )
     batch.add_argument("config", type=Path, help="the batch's TOML file")
-    batch.add_argument(
-        "--executor",
-        choices=("local", "dask"),
-        default="local",
-        help="local: a process pool (default); dask: a Dask cluster",
-    )
-    batch.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
-    )
-    batch.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
+    _executor_arguments(batch)
     batch.add_argument(
         "--out", type=Path, default=None, help="output folder (default results/batch/<name>)"
     )
@@ -362,6 +343,85 @@ def _batch_command(commands: Commands) -> None:
         "--quiet",
         action="store_true",
         help="a log line per finished task instead of the bar (so too off a terminal)",
+    )
+
+
+def _executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where a batch's tasks run: --executor, --scheduler, --workers."""
+    parser.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local: a process pool (default); dask: a Dask cluster",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
+    )
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
+
+
+def _design_command(commands: Commands) -> None:
+    """`exosim design` and its subcommands setting and device."""
+    design = commands.add_parser(
+        "design",
+        help="design the device: the setting for a task (setting), the parameters for a "
+        "wanted support (device)",
+    )
+    design_commands = design.add_subparsers(dest="design_command", required=True)
+    _design_setting_command(design_commands)
+    _design_device_command(design_commands)
+
+
+def _design_setting_command(design_commands: Commands) -> None:
+    """`exosim design setting`: the device setting that minimises an objective."""
+    setting = design_commands.add_parser(
+        "setting",
+        help="Free against Exo at every device setting of a grid, over trials, and the best",
+    )
+    setting.add_argument(
+        "trials", type=Path, nargs="*", help="trial files (C3D, TRC, MCAP, .mot or .sto)"
+    )
+    setting.add_argument(
+        "--bc-mm",
+        default=None,
+        help="cable arm B_c values [mm], comma-separated (default: the device's four levels)",
+    )
+    setting.add_argument(
+        "--ba-mm", default="160,200", help="support arm B_a values [mm] (default 160,200)"
+    )
+    setting.add_argument(
+        "--support-mode",
+        choices=[m.value for m in SupportMode],
+        default=SupportMode.PROFILE.value,
+        help="how the device acts in Exo (default profile, the study's)",
+    )
+    setting.add_argument(
+        "--objective",
+        default="deltoid",
+        help="what is minimised: deltoid, gh_mean, gh_peak, effort, opposition, or a weighted "
+        "sum such as deltoid=1,opposition=20 (default deltoid)",
+    )
+    setting.add_argument(
+        "--refine",
+        action="store_true",
+        help="then search B_c as continuous (20-50 mm) around the best grid level, per B_a, "
+        "to 1 mm",
+    )
+    _criterion_argument(setting)
+    _window_argument(setting)
+    _subject_arguments(setting)
+    _executor_arguments(setting)
+    setting.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_DESIGN_SETTING_DIR,
+        help=f"output folder (default {DEFAULT_DESIGN_SETTING_DIR}); the batch in DIR/batch",
+    )
+    setting.add_argument(
+        "--quiet", action="store_true", help="a log line per finished task instead of the bar"
     )
 
 
@@ -410,13 +470,6 @@ def _ik_command(commands: Commands) -> None:
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
     )
     _workers_argument(ik)
-
-
-def _design_command(commands: Commands) -> None:
-    """`exosim design` and its subcommand device."""
-    design = commands.add_parser("design", help="design the device for a wanted support")
-    design_commands = design.add_subparsers(dest="design_command", required=True)
-    _design_device_command(design_commands)
 
 
 def _bound(text: str) -> tuple[str, float, float]:
@@ -533,6 +586,28 @@ def _workers_argument(parser: argparse.ArgumentParser, *, runs: bool = False) ->
         type=int,
         default=None,
         help=f"processes for {what}, in chunks of frames (default: every core)",
+    )
+
+
+def _criterion_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--criterion",
+        choices=[c.value for c in Criterion],
+        default="poly3",
+        help="static optimisation's cost: poly3 sum of activations cubed (default, as AnyBody's "
+        "AMMR), poly2 squared (OpenSim's), minmax the largest activation",
+    )
+
+
+def _window_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--window-s",
+        type=float,
+        nargs=2,
+        metavar=("START", "END"),
+        default=None,
+        help="summarise only these frames [s] (default: each arm's task phase, its elevation "
+        "inside the device's 20°–200°)",
     )
 
 
