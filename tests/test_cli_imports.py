@@ -68,6 +68,7 @@ def imported_by(*args: str) -> set[str]:
         ["profile", "--help"],
         ["ik", "--help"],
         ["batch", "--help"],
+        ["design", "setting", "--help"],
         ["device", "check", "--help"],
         ["design", "device", "--help"],
         ["model", "report", "--help"],

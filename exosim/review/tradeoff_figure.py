@@ -68,7 +68,10 @@ def plot_tradeoff(points: Sequence[TradeoffPoint], path: Path, *, title: str) ->
     ax.set_ylabel("opposition: effort added against the task (lower is better)")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    if points:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    else:
+        ax.text(0.5, 0.5, "no setting with every task done", ha="center", transform=ax.transAxes)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
