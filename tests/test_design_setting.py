@@ -244,6 +244,8 @@ def test_with_every_setting_failed_the_command_reports_and_exits_1(folder, capsy
         (["--ba-mm", "250"], "B_a (--ba-mm) = 250 mm is outside the device's range 160–200 mm"),
         (["--bc-mm", "2O"], "--bc-mm '2O' is not a comma-separated list of numbers"),
         (["--window-s", "30", "40"], "The window 30–40 s holds no frame of the trial held.mot"),
+        (["--workers", "0"], "The number of workers must be at least 1, not 0."),
+        (["--scheduler", "tcp://127.0.0.1:1"], "A scheduler address needs the dask executor"),
     ],
 )
 def test_bad_input_is_one_sentence_and_writes_nothing(folder, tmp_path, capsys, extra, message):
