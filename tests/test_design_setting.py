@@ -270,3 +270,18 @@ def test_no_trial_a_missing_one_or_two_of_one_name_are_refused(folder, tmp_path,
         assert main(["design", "setting", *trials, "--out", str(tmp_path / "out")]) == 1
         assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_on_dask_the_design_equals_the_batch_s_tasks(folder, exhaustive):
+    held = (folder / "trials" / "held.mot",)
+    design = SettingDesign(held, bc_mm=(20.0, 50.0), ba_mm=(160.0,), support_mode=SupportMode.IDEAL)
+    result = run_design_setting(
+        design, out_dir=folder / "dask", executor="dask", workers=1, quiet=True
+    )
+    tasks = {
+        float(r["bc_mm"]): r for r in exhaustive if r["trial"] == "held" and r["ba_mm"] == "160"
+    }
+    assert [row.bc_mm for row in result.rows] == [20.0, 50.0]
+    for row in result.rows:
+        for name in OBJECTIVES:
+            assert row.objectives[name] == float(tasks[row.bc_mm][f"objectives_{name}"]), name
