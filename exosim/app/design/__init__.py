@@ -1,7 +1,7 @@
-"""The `exosim design` commands: device settings and support profiles judged by the
-design objectives (`exosim.comparison.objectives`) of Free-vs-Exo comparisons.
+"""`exosim design setting`: device settings judged by the design objectives
+(`exosim.comparison.objectives`) of Free-vs-Exo comparisons.
 
-`exosim design setting` (`setting_job`): the grid of device settings as a batch, each
-setting's objectives over the trials (`setting_table`), an optional 1-D refinement of
-B_c (`bracket_search`), and its files (`setting_files`).
+The grid of device settings runs as a batch (`setting_job`); each setting's objectives
+over the trials and the best (`setting_table`); an optional 1-D refinement of B_c
+(`bracket_search`); the files it writes (`setting_files`).
 """
