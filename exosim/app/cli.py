@@ -544,7 +544,7 @@ def _design(args: argparse.Namespace) -> int | None:
 
 
 def _design_device(args: argparse.Namespace) -> None:
-    from exosim.app.design_device_job import (
+    from exosim.app.design.device_job import (
         STARTS_DIR,
         evaluate_design,
         summary_lines,

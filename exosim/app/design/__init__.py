@@ -1,7 +1,8 @@
-"""`exosim design setting`: device settings judged by the design objectives
-(`exosim.comparison.objectives`) of Free-vs-Exo comparisons.
+"""`exosim design`: the device setting (`design setting`) judged by the design
+objectives (`exosim.comparison.objectives`) of Free-vs-Exo comparisons, and the device
+that delivers a support profile (`design device`, `device_job`).
 
-The grid of device settings runs as a batch (`setting_job`); each setting's objectives
-over the trials and the best (`setting_table`); an optional 1-D refinement of B_c
-(`bracket_search`); the files it writes (`setting_files`).
+For `design setting`, the grid of device settings runs as a batch (`setting_job`);
+each setting's objectives over the trials and the best (`setting_table`); an optional
+1-D refinement of B_c (`bracket_search`); the files it writes (`setting_files`).
 """
