@@ -370,6 +370,70 @@ def _device(args: argparse.Namespace) -> None:
     print("\n".join(lines))
 
 
+def _design_profile(args: argparse.Namespace) -> None:
+    import dataclasses
+
+    from exosim.app.design_profile_job import ProfileDesignJob, design_lines, run_profile_design
+    from exosim.app.preflight import check_trial_path
+    from exosim.app.progress import frame_bar
+    from exosim.app.provenance import provenance
+    from exosim.comparison.objectives import parse_objective
+    from exosim.comparison.pipeline import TrialSettings
+    from exosim.exo.profile_form import make_form
+
+    make_form(args.form, knots=args.knots)
+    for option, value in (
+        ("--peak-Nm", args.peak_Nm),
+        ("--max-slope-Nm-per-deg", args.max_slope_Nm_per_deg),
+    ):
+        if value is not None and not value > 0:
+            raise SettingError(
+                f"{option} must be positive, not {value:g}; a passive device's limit is above 0."
+            )
+    for option, value, least in (
+        ("--starts", args.starts, 0),
+        ("--iterations", args.iterations, 1),
+        ("--workers", args.workers, 1),
+    ):
+        if value < least:
+            raise SettingError(f"{option} must be at least {least}, not {value}.")
+    objective = parse_objective(args.objective)
+    load_parameters(calibration=args.calibration)
+    for path in (*args.trials, *args.holdout):
+        check_trial_path(path)
+    job = ProfileDesignJob(
+        trials=tuple(args.trials),
+        holdout=tuple(args.holdout),
+        objective=objective,
+        objective_text=args.objective,
+        form=args.form,
+        knots=args.knots,
+        peak_Nm=args.peak_Nm,
+        max_slope_Nm_per_deg=args.max_slope_Nm_per_deg,
+        starts=args.starts,
+        seed=args.seed,
+        iterations=args.iterations,
+        settings=TrialSettings(
+            support_mode=SupportMode.IDEAL,
+            criterion=Criterion(args.criterion),
+            stability=not args.no_stability,
+            calibration=args.calibration,
+        ),
+        workers=args.workers,
+    )
+    out = check_output_dir(args.out)
+    budget = (8 + args.starts) * (args.iterations + 1)  # an estimate: SLSQP may stop sooner
+    with output_folder(out, stale=STALE_PATTERNS):
+        made_by = provenance(args.command_line)
+        with frame_bar(budget, desc="design profile", quiet=args.quiet, unit="evaluation") as bar:
+            design, written = run_profile_design(
+                job, out, provenance=dataclasses.asdict(made_by), progress=bar
+            )
+    for line in design_lines(design):
+        print(line)
+    print(f"wrote {len(written)} files to {out}/")
+
+
 def _batch(args: argparse.Namespace) -> int:
     from exosim.app.batch import run_batch_command
 
@@ -539,7 +603,7 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def _design(args: argparse.Namespace) -> int | None:
-    commands = {"setting": _design_setting, "device": _design_device}
+    commands = {"setting": _design_setting, "device": _design_device, "profile": _design_profile}
     return commands[args.design_command](args)
 
 

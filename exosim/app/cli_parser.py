@@ -17,6 +17,7 @@ from exosim.mocap.up_axis import UpAxis
 
 __all__ = [
     "DEFAULT_DESIGN_DEVICE_DIR",
+    "DEFAULT_DESIGN_PROFILE_DIR",
     "DEFAULT_DESIGN_SETTING_DIR",
     "DEFAULT_IK_DIR",
     "DEFAULT_PROFILE_DIR",
@@ -27,6 +28,7 @@ DEFAULT_PROFILE_DIR = Path("results") / "profile"
 DEFAULT_IK_DIR = Path("results") / "ik"
 DEFAULT_DESIGN_DEVICE_DIR = Path("results") / "design" / "device"
 DEFAULT_DESIGN_SETTING_DIR = Path("results") / "design" / "setting"
+DEFAULT_DESIGN_PROFILE_DIR = Path("results") / "design" / "profile"
 
 Commands = argparse._SubParsersAction
 """What add_subparsers returns; each command adds its parser to it."""
@@ -237,6 +239,81 @@ def _device_command(commands: Commands) -> None:
     _calibration_argument(check)
 
 
+def _design_profile_command(design_commands: Commands) -> None:
+    """`exosim design profile`: the support profile that minimises an objective."""
+    profile = design_commands.add_parser(
+        "profile", help="the support profile T(θ) that minimises an objective over trials"
+    )
+    profile.add_argument(
+        "trials", type=Path, nargs="+", help="trials to optimise on (as exosim trial takes them)"
+    )
+    profile.add_argument(
+        "--holdout",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="TRIAL",
+        help="trials the optimum is reported on, not optimised on",
+    )
+    profile.add_argument(
+        "--objective",
+        default="deltoid",
+        help="deltoid (default), gh_mean, gh_peak, effort, opposition, or name=weight,...",
+    )
+    profile.add_argument(
+        "--form",
+        default="spline",
+        help="spline (default: a cubic B-spline over 20-200°) or gauss5 (the five-term Gaussian)",
+    )
+    profile.add_argument(
+        "--knots", type=int, default=10, help="the spline's coefficients (default 10)"
+    )
+    profile.add_argument(
+        "--peak-Nm",
+        type=float,
+        default=None,
+        help="largest support torque [N·m] (default: the largest peak of the device's settings)",
+    )
+    profile.add_argument(
+        "--max-slope-Nm-per-deg",
+        type=float,
+        default=None,
+        help="steepest |dT/dθ| [N·m/deg] (default: the steepest of the device's settings)",
+    )
+    profile.add_argument(
+        "--starts", type=int, default=2, help="seeded random starts beside the settings' (2)"
+    )
+    profile.add_argument("--seed", type=int, default=0, help="the random starts' seed (0)")
+    profile.add_argument(
+        "--iterations", type=int, default=20, help="SLSQP iterations per start (default 20)"
+    )
+    profile.add_argument(
+        "--criterion",
+        choices=[c.value for c in Criterion if c is not Criterion.MINMAX],
+        default="poly3",
+        help="static optimisation's cost (default poly3)",
+    )
+    profile.add_argument(
+        "--no-stability", action="store_true", help="drop the glenohumeral stability constraint"
+    )
+    _calibration_argument(profile)
+    profile.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_DESIGN_PROFILE_DIR,
+        help=f"output folder (default {DEFAULT_DESIGN_PROFILE_DIR}); a rerun resumes its log",
+    )
+    profile.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
+    )
+    profile.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes each evaluation's frames are split over (default 1)",
+    )
+
+
 def _trial_command(commands: Commands) -> None:
     """`exosim trial`: Free against Exo for a trial."""
     trial = commands.add_parser(
@@ -364,15 +441,16 @@ def _executor_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _design_command(commands: Commands) -> None:
-    """`exosim design` and its subcommands setting and device."""
+    """`exosim design` and its subcommands setting, device and profile."""
     design = commands.add_parser(
         "design",
         help="design the device: the setting for a task (setting), the parameters for a "
-        "wanted support (device)",
+        "wanted support (device), the support profile for a task (profile)",
     )
     design_commands = design.add_subparsers(dest="design_command", required=True)
     _design_setting_command(design_commands)
     _design_device_command(design_commands)
+    _design_profile_command(design_commands)
 
 
 def _design_setting_command(design_commands: Commands) -> None:

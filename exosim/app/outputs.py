@@ -16,6 +16,7 @@ import json
 import os
 import shutil
 import socket
+import tempfile
 from collections.abc import Iterator, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -29,6 +30,7 @@ __all__ = [
     "create_exclusive",
     "folder_lock",
     "output_folder",
+    "staging_folder",
 ]
 
 LOCK_NAME = ".exosim.lock"
@@ -183,3 +185,15 @@ def output_folder(
             with contextlib.suppress(OSError):
                 path.rmdir()
         raise
+
+
+@contextlib.contextmanager
+def staging_folder(out_dir: Path, *, prefix: str = ".trial-") -> Iterator[Path]:
+    """A hidden folder inside `out_dir` (created if needed) for the block's files,
+    removed at its end: the files are moved out of it only when all are written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=prefix, dir=out_dir))
+    try:
+        yield staging
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

@@ -22,7 +22,12 @@ DELAY_S = 1.0  # chosen: runs shorter than this finish before a bar would help
 
 @contextlib.contextmanager
 def frame_bar(
-    total: int, *, desc: str, quiet: bool = False, stream: TextIO | None = None
+    total: int,
+    *,
+    desc: str,
+    quiet: bool = False,
+    stream: TextIO | None = None,
+    unit: str = "frame",
 ) -> Iterator[Callable[[int], None] | None]:
     """A bar of `total` frames while the block runs: yields the function to call with
     the frames done (None when no bar is drawn).
@@ -32,12 +37,13 @@ def frame_bar(
         desc: the bar's label (the trial's name).
         quiet: draw no bar.
         stream: where to draw it (default stderr); no bar unless it is a terminal.
+        unit: what the bar counts.
     """
     stream = sys.stderr if stream is None else stream
     if quiet or not stream.isatty():
         yield None
         return
-    with _bar(total, desc, stream) as bar:
+    with _bar(total, desc, stream, unit) as bar:
         yield bar.update
 
 

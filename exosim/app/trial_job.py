@@ -26,7 +26,6 @@ written.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import functools
@@ -34,7 +33,6 @@ import io
 import json
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +41,7 @@ import mujoco
 import numpy as np
 
 from exosim.app.ik_job import IKJob, run_ik_job
+from exosim.app.outputs import staging_folder
 from exosim.comparison.pipeline import (
     ComparisonResult,
     TrialSettings,
@@ -352,18 +351,6 @@ def _frame_rows(
         yield row
 
 
-@contextlib.contextmanager
-def _staging(out_dir: Path) -> Iterator[Path]:
-    """A hidden folder inside `out_dir` (created if needed) for the block's files,
-    removed at its end: the files are moved out of it only when all are written."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".trial-", dir=out_dir))
-    try:
-        yield staging
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-
-
 def write_trial_outputs(
     outcome: TrialOutcome,
     out_dir: Path,
@@ -375,7 +362,7 @@ def write_trial_outputs(
     and with `opensim` the results in OpenSim's files (`exosim.review.opensim_results`);
     `provenance` (`exosim.app.provenance.provenance`) is what the report says made them."""
     human, result = outcome.human, outcome.comparison
-    with _staging(Path(out_dir)) as staging:
+    with staging_folder(Path(out_dir)) as staging:
         _write_frames_csv(staging / FRAMES_CSV["free"], human, result, result.free)
         _write_frames_csv(staging / FRAMES_CSV["exo"], human, result, result.exo)
         return _finish_outputs(outcome, staging, Path(out_dir), provenance, opensim=opensim)
@@ -405,7 +392,7 @@ def compare_and_write_in_runs(
     motion = prepared.motion
     ik = motion.ik if isinstance(motion, TrialKinematics) else None
     out_dir = Path(out_dir)
-    with _staging(out_dir) as staging:
+    with staging_folder(out_dir) as staging:
 
         def write_run(index: int, result: ComparisonResult) -> None:
             for key, condition in (("free", result.free), ("exo", result.exo)):

@@ -64,6 +64,7 @@ __all__ = [
     "analyse_condition",
     "analyse_condition_frame_by_frame",
     "analyse_conditions",
+    "condition_result",
 ]
 
 ARM_JOINTS = (
@@ -276,7 +277,7 @@ def analyse_conditions(
                     "fcm,fm->fc", arm_problems.gh_per_activation_N, solution.activations
                 )
     return tuple(
-        _result(
+        condition_result(
             model,
             arms,
             qpos,
@@ -293,9 +294,11 @@ def analyse_conditions(
     )
 
 
-def _result(
+def condition_result(
     model, arms, qpos, times_s, activations, reserves, status, residual, gh, exo_torque, relaxation
 ) -> ConditionResult:
+    """A condition's `ConditionResult` from its per-frame arrays (`FrameBuilder.arms` as
+    `arms`; shapes as the result's attributes): flags and shoulder effort derived."""
     solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
     flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
     names = [model.actuator(a).name for a in range(model.nu)]
@@ -370,7 +373,7 @@ def analyse_condition_frame_by_frame(
             gh[frame, i] = (
                 arm_frame.gh_base_N + arm_frame.gh_per_activation_N @ solution.activations
             )
-    return _result(
+    return condition_result(
         model,
         arms,
         qpos,

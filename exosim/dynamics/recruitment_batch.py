@@ -40,7 +40,14 @@ from exosim.dynamics.recruitment import (
     solve_frame,
 )
 
-__all__ = ["FrameRun", "NewtonBatch", "RunSolution", "solve_newton_batch", "solve_runs"]
+__all__ = [
+    "FrameRun",
+    "NewtonBatch",
+    "RunSolution",
+    "solve_frames_from",
+    "solve_newton_batch",
+    "solve_runs",
+]
 
 Warm = tuple[np.ndarray | None, tuple[int, ...]]
 
@@ -85,6 +92,9 @@ class RunSolution:
         iterations: (c,); residual_Nm: (c,); relaxation_N: (c,).
         warm: the last frame's multipliers and active facets that did not FAIL (the
             given warm start if all did), to start the next run.
+        dual: (c, k) each frame's multipliers of the equations (NaN when FAILED).
+        active: (c, n_c) the facets each frame held at its optimum (none with the
+            stability off).
     """
 
     activations: np.ndarray
@@ -94,6 +104,8 @@ class RunSolution:
     residual_Nm: np.ndarray
     relaxation_N: np.ndarray
     warm: Warm
+    dual: np.ndarray
+    active: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -154,6 +166,42 @@ def solve_runs(
     ]
 
 
+def solve_frames_from(
+    run: FrameRun,
+    settings: RecruitmentSettings,
+    *,
+    warm_dual: np.ndarray,
+    warm_active: np.ndarray,
+) -> RunSolution:
+    """Solve a run's frames in one batch, each from a warm start of its own.
+
+    Unlike `solve_runs`, no frame's start depends on another frame's solution (the
+    frames `solve_frame` finishes start from their own warm start too), so a frame's
+    solution is the same whichever frames it is solved with.
+
+    Args:
+        warm_dual: (c, k) each frame's starting multipliers (zeros where not finite).
+        warm_active: (c, n_c) the facets each frame holds first.
+    """
+    n_c = run.limits.shape[1] if settings.stability else 0
+    starts = [
+        (_warm_dual(dual, run.target.shape[1]), tuple(int(i) for i in np.flatnonzero(held)))
+        for dual, held in zip(warm_dual, warm_active[:, :n_c], strict=True)
+    ]
+    if settings.criterion is Criterion.MINMAX:
+        return _frame_by_frame(run, settings, (None, ()), starts=starts)
+    batch = solve_newton_batch(
+        run.gain,
+        run.target,
+        run.facets[:, :n_c],
+        run.limits[:, :n_c],
+        settings,
+        warm_dual=np.array([dual for dual, _ in starts]).reshape(run.target.shape),
+        warm_active=warm_active[:, :n_c].copy(),
+    )
+    return _complete(run, settings, batch, slice(0, run.gain.shape[0]), (None, ()), starts=starts)
+
+
 def _warm_dual(dual: np.ndarray | None, k: int) -> np.ndarray:
     """The warm start's multipliers, zeros when there are none or they are not finite."""
     if dual is None or not np.isfinite(dual).all():
@@ -162,10 +210,18 @@ def _warm_dual(dual: np.ndarray | None, k: int) -> np.ndarray:
 
 
 def _complete(
-    run: FrameRun, settings: RecruitmentSettings, batch: NewtonBatch, rows: slice, warm: Warm
+    run: FrameRun,
+    settings: RecruitmentSettings,
+    batch: NewtonBatch,
+    rows: slice,
+    warm: Warm,
+    *,
+    starts: list[Warm] | None = None,
 ) -> RunSolution:
-    """One run's results: the batch's, and `solve_frame`'s for the frames it left."""
+    """One run's results: the batch's, and `solve_frame`'s for the frames it left, each
+    warm-started from the frame before (from `starts[f]` when given)."""
     c = run.gain.shape[0]
+    n_c = run.limits.shape[1] if settings.stability else 0
     finished = batch.finished[rows]
     activations = batch.activations[rows].copy()
     reserves = batch.reserves_Nm[rows].copy()
@@ -173,12 +229,15 @@ def _complete(
     iterations = batch.iterations[rows].copy()
     residual = batch.residual_Nm[rows].copy()
     relaxation = np.zeros(c)
-    dual, active = batch.dual[rows], batch.active[rows]
+    dual = batch.dual[rows].copy()
+    active = np.zeros((c, n_c), dtype=bool)
+    active[:, : batch.active.shape[1]] = batch.active[rows]
     for f in range(c):
         if finished[f]:
             warm = (dual[f], tuple(int(i) for i in np.flatnonzero(active[f])))
             continue
-        solution = solve_frame(run.problem(f), settings, warm_dual=warm[0], warm_active=warm[1])
+        start = warm if starts is None else starts[f]
+        solution = solve_frame(run.problem(f), settings, warm_dual=start[0], warm_active=start[1])
         activations[f], reserves[f], status[f] = (
             solution.activations,
             solution.reserves_Nm,
@@ -186,13 +245,21 @@ def _complete(
         )
         iterations[f] += solution.iterations
         residual[f], relaxation[f] = solution.residual_Nm, solution.relaxation_N
+        dual[f] = solution.dual if solution.status is not SolveStatus.FAILED else np.nan
+        active[f] = False
+        active[f, [i for i in solution.active if i < n_c]] = True
         if solution.status is not SolveStatus.FAILED:
             warm = (solution.dual, solution.active)
-    return RunSolution(activations, reserves, status, iterations, residual, relaxation, warm)
+    return RunSolution(
+        activations, reserves, status, iterations, residual, relaxation, warm, dual, active
+    )
 
 
-def _frame_by_frame(run: FrameRun, settings: RecruitmentSettings, warm: Warm) -> RunSolution:
-    """A run solved by `solve_frame` alone, each frame warm-started from the last."""
+def _frame_by_frame(
+    run: FrameRun, settings: RecruitmentSettings, warm: Warm, *, starts: list[Warm] | None = None
+) -> RunSolution:
+    """A run solved by `solve_frame` alone, each frame warm-started from the last (from
+    `starts[f]` when given)."""
     c, k, m = run.gain.shape
     nothing = NewtonBatch(
         finished=np.zeros(c, dtype=bool),
@@ -203,7 +270,7 @@ def _frame_by_frame(run: FrameRun, settings: RecruitmentSettings, warm: Warm) ->
         iterations=np.zeros(c, dtype=int),
         residual_Nm=np.full(c, np.nan),
     )
-    return _complete(run, settings, nothing, slice(0, c), warm)
+    return _complete(run, settings, nothing, slice(0, c), warm, starts=starts)
 
 
 def solve_newton_batch(

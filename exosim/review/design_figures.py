@@ -1,4 +1,5 @@
-"""The figure of a device design: the target T(θ) beside the fitted device's, and the miss."""
+"""The figures of a design (matplotlib): a device design's target T(θ) beside the fitted
+device's, and the miss; a designed support profile beside the device's settings."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_profile_fit"]
+__all__ = ["plot_designed_profile", "plot_profile_fit"]
 
 
 def plot_profile_fit(
@@ -48,6 +49,40 @@ def plot_profile_fit(
     if unreached_deg:
         top.axvspan(np.nan, np.nan, color="tab:orange", alpha=0.2, label="unreached")
     top.legend(fontsize=8)
+    _save(figure, path)
+
+
+def plot_designed_profile(
+    angles_deg: np.ndarray,
+    designed_Nm: np.ndarray,
+    settings: Sequence[tuple[str, np.ndarray]],
+    path: Path,
+    *,
+    peak_Nm: float,
+) -> None:
+    """T(θ) of the design (bold) and of each device setting (thin), with the peak limit.
+
+    Args:
+        angles_deg: (n,) shoulder elevation [deg].
+        designed_Nm: (n,) the designed T [N·m].
+        settings: (label, (n,) T [N·m]) of each device setting.
+        path: the PNG to write.
+        peak_Nm: the peak torque the design was held under [N·m].
+    """
+    figure, ax = plt.subplots(figsize=(7, 4))
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, max(len(settings), 1)))
+    for (label, torque), colour in zip(settings, colours, strict=False):
+        ax.plot(angles_deg, torque, color=colour, linewidth=1.0, label=label)
+    ax.plot(angles_deg, designed_Nm, color="crimson", linewidth=2.5, label="designed")
+    ax.axhline(peak_Nm, color="grey", linestyle=":", linewidth=1.0, label="peak limit")
+    ax.set_xlabel("shoulder elevation [deg]")
+    ax.set_ylabel("support torque T [N·m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    _save(figure, path)
+
+
+def _save(figure: plt.Figure, path: Path) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

@@ -1,0 +1,296 @@
+"""`exosim design profile`: the support profile T(θ) that minimises an objective over trials.
+
+The trials are prepared as `exosim trial` prepares them; each gets a
+`ProfileEvaluator` (its Free condition and Exo's problems, once); the search
+(`exosim.comparison.profile_search`) runs SLSQP from every device setting's profile
+and from seeded random starts. The device's settings and the held-out trials are
+evaluated too, for the report. Every evaluation is logged in ``evaluations.jsonl`` in
+the output folder (kept there: a rerun replays it and goes on).
+
+In the output folder, written through a staging folder once all are done:
+- ``gauss5.json``: the optimum as a five-term Gaussian (`fit_gauss5` of a spline,
+  with the fit's errors), for ``exosim trial --support-mode ideal --support-profile``;
+- ``profile.csv``: ``shoulder_angle_deg, support_torque_Nm`` of the optimum, 1° steps;
+- ``profile.png``: the optimum beside every device setting's T(θ);
+- ``design.json``: the inputs, the limits and where they came from, the objective at
+  the optimum, at its gauss5 fit and at every device setting per trial (optimised
+  and held out), the starts, evaluations and time per evaluation;
+- ``summary_<trial>.json``: the comparison at the optimum (`exosim trial`'s
+  summary.json) of each trial.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from exosim.app.outputs import staging_folder
+from exosim.app.trial_job import TrialJob, prepare_trial
+from exosim.comparison.objectives import Objective, combined
+from exosim.comparison.pipeline import SupportMode, TrialSettings, summary
+from exosim.comparison.profile_design import ProfileEvaluator
+from exosim.comparison.profile_search import DesignProblem, EvaluationLog, search
+from exosim.exo.params import load_parameters
+from exosim.exo.profile import setting_gauss5
+from exosim.exo.profile_form import GRID_DEG, PassiveLimits, device_settings, make_form
+
+__all__ = ["LOG_NAME", "ProfileDesignJob", "design_lines", "inputs_hash", "run_profile_design"]
+
+LOG_NAME = "evaluations.jsonl"
+STAGING_PREFIX = ".design-"
+
+
+@dataclass(frozen=True)
+class ProfileDesignJob:
+    """What to design, on what, and how hard to search.
+
+    Attributes:
+        trials: the trials optimised on; holdout: those only reported.
+        objective: name -> weight (`parse_objective`); objective_text its spelling.
+        form: ``spline`` or ``gauss5``; knots: the spline's coefficients.
+        peak_Nm, max_slope_Nm_per_deg: the limits; None for the device's own.
+        starts: seeded random starts beside the device settings'; seed: their seed.
+        iterations: SLSQP's iterations per start.
+        settings: the comparison's settings (criterion, stability, calibration).
+        workers: processes for each evaluation's frames.
+    """
+
+    trials: tuple[Path, ...]
+    holdout: tuple[Path, ...] = ()
+    objective: Objective | None = None
+    objective_text: str = "deltoid"
+    form: str = "spline"
+    knots: int = 10
+    peak_Nm: float | None = None
+    max_slope_Nm_per_deg: float | None = None
+    starts: int = 2
+    seed: int = 0
+    iterations: int = 20
+    settings: TrialSettings = field(
+        default_factory=lambda: TrialSettings(support_mode=SupportMode.IDEAL)
+    )
+    workers: int = 1
+
+
+def _limits(job: ProfileDesignJob) -> tuple[PassiveLimits, dict]:
+    """The limits, and where each came from."""
+    device = PassiveLimits.of_device(load_parameters(calibration=job.settings.calibration))
+    peak = device.peak_Nm if job.peak_Nm is None else job.peak_Nm
+    slope = (
+        device.max_slope_Nm_per_deg
+        if job.max_slope_Nm_per_deg is None
+        else job.max_slope_Nm_per_deg
+    )
+    source = {
+        "peak_Nm": "--peak-Nm"
+        if job.peak_Nm is not None
+        else "largest peak of the device's settings",
+        "max_slope_Nm_per_deg": "--max-slope-Nm-per-deg"
+        if job.max_slope_Nm_per_deg is not None
+        else "steepest slope of the device's settings",
+    }
+    return PassiveLimits(peak, slope), source
+
+
+def inputs_hash(job: ProfileDesignJob, limits: PassiveLimits) -> str:
+    """SHA-256 of what an evaluation depends on: the trials' bytes and the options."""
+    digest = hashlib.sha256()
+    for path in (*job.trials, *job.holdout):
+        digest.update(Path(path).name.encode() + b"\0" + Path(path).read_bytes())
+    if job.settings.calibration is not None:
+        digest.update(Path(job.settings.calibration).read_bytes())
+    options = [
+        job.objective_text,
+        job.form,
+        job.knots,
+        limits.peak_Nm,
+        limits.max_slope_Nm_per_deg,
+        job.settings.criterion.value,
+        job.settings.stability,
+        job.settings.passive_forces,
+        job.settings.window_s,
+    ]
+    digest.update(json.dumps(options).encode())
+    return digest.hexdigest()
+
+
+def run_profile_design(
+    job: ProfileDesignJob,
+    out: Path,
+    *,
+    provenance: dict,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[dict, list[Path]]:
+    """Design the profile and write its files into `out` (created, locked by the
+    caller); `progress` hears of each evaluation. Returns design.json's contents and
+    the files written."""
+    objective = job.objective or {"deltoid": 1.0}
+    form = make_form(job.form, knots=job.knots)
+    limits, source = _limits(job)
+    params = load_parameters(calibration=job.settings.calibration)
+    start = time.perf_counter()
+    evaluators = [_evaluator(path, job.settings) for path in job.trials]
+    held_out = [_evaluator(path, job.settings) for path in job.holdout]
+    prepared_s = time.perf_counter() - start
+    out.mkdir(parents=True, exist_ok=True)
+    log = EvaluationLog(out / LOG_NAME, inputs_hash(job, limits))
+    problem = DesignProblem(evaluators, form, limits, objective, workers=job.workers)
+    rng = np.random.default_rng(job.seed)
+    settings = device_settings(params)
+    starts = [(_label(s), form.start(setting_gauss5(s, params), limits)) for s in settings] + [
+        (f"seed {job.seed} #{k + 1}", form.random_start(rng, limits)) for k in range(job.starts)
+    ]
+    found = search(
+        problem,
+        starts,
+        log,
+        iterations=job.iterations,
+        on_evaluation=(lambda: progress(1)) if progress else None,
+    )
+    searched = (log.new, log.seconds, found.evaluations)
+    fit = form.gauss5(found.p)
+    everyone = [*evaluators, *held_out]
+
+    def values_at(what: list, torque_of) -> dict:
+        def compute() -> dict:
+            return {
+                "values": {
+                    e.name: e.evaluate(torque_of(e.angles_deg), objective).values for e in everyone
+                }
+            }
+
+        return log.get(what, compute)["values"]
+
+    rows = []
+    for s in settings:
+        profile = setting_gauss5(s, params)
+        rows.append((_label(s), values_at(["setting", _label(s)], profile.torque_Nm)))
+    optimum = values_at(
+        ["optimum", [float(x) for x in found.p]], lambda a: form.torque_Nm(found.p, a)
+    )
+    at_fit = values_at(["fit", fit.terms()], fit.torque_Nm)
+    design = {
+        "provenance": provenance,
+        "trials": [e.name for e in evaluators],
+        "holdout": [e.name for e in held_out],
+        "objective": objective,
+        "form": form.name,
+        "knots": job.knots if form.name == "spline" else None,
+        "limits": {
+            "peak_Nm": limits.peak_Nm,
+            "max_slope_Nm_per_deg": limits.max_slope_Nm_per_deg,
+            "source": source,
+            "violation": form.violation(found.p, limits),
+        },
+        "parameters": [float(x) for x in found.p],
+        "reached_from": found.start,
+        "objective_optimised": found.objective,
+        "gauss5_fit": {"rms_error_Nm": fit.rms_error_Nm, "max_error_Nm": fit.max_error_Nm},
+        "per_trial": {
+            e.name: _trial_row(e.name, objective, optimum, at_fit, rows, held=e in held_out)
+            for e in everyone
+        },
+        "starts": found.starts,
+        "evaluations": {
+            "search": searched[2],
+            "computed": searched[0],
+            "replayed": searched[2] - searched[0],
+            "seconds_per_evaluation": searched[1] / searched[0] if searched[0] else None,
+            "frames_per_evaluation": sum(e.frames for e in evaluators),
+            "preparation_s": prepared_s,
+            "total_s": time.perf_counter() - start,
+        },
+    }
+    written = _write(out, design, form, found.p, fit, params, limits, everyone, objective)
+    return design, written
+
+
+def _evaluator(path: Path, settings: TrialSettings) -> ProfileEvaluator:
+    prepared = prepare_trial(TrialJob(trial_path=Path(path), settings=settings))
+    return ProfileEvaluator(
+        prepared.human, prepared.kinematics, prepared.name, settings, sides=prepared.sides
+    )
+
+
+def _label(setting) -> str:
+    return f"B_c {setting.bc_m * 1000:g} / B_a {setting.ba_m * 1000:g} mm"
+
+
+def _trial_row(name, objective, optimum, at_fit, rows, *, held: bool) -> dict:
+    settings = {label: combined(values[name], objective) for label, values in rows}
+    best = min(settings, key=settings.get)
+    return {
+        "held_out": held,
+        "optimum": combined(optimum[name], objective),
+        "optimum_values": optimum[name],
+        "gauss5_fit": combined(at_fit[name], objective),
+        "settings": settings,
+        "best_setting": best,
+        "below_every_setting": combined(optimum[name], objective) < settings[best],
+    }
+
+
+def _write(out, design, form, p, fit, params, limits, evaluators, objective) -> list[Path]:
+    """The files, staged and then moved into `out`."""
+    from exosim.review.design_figures import plot_designed_profile  # matplotlib, only here
+
+    with staging_folder(out, prefix=STAGING_PREFIX) as staging:
+        torque = form.torque_Nm(p, GRID_DEG)
+        entry = {
+            "form": form.name,
+            "rms_error_Nm": fit.rms_error_Nm,
+            "max_error_Nm": fit.max_error_Nm,
+            "terms": fit.terms(),
+        }
+        (staging / "gauss5.json").write_text(json.dumps(entry, indent=2) + "\n")
+        lines = ["shoulder_angle_deg,support_torque_Nm"]
+        lines += [f"{a:g},{t:.6f}" for a, t in zip(GRID_DEG, torque, strict=True)]
+        (staging / "profile.csv").write_text("\n".join(lines) + "\n")
+        curves = [
+            (_label(s), setting_gauss5(s, params).torque_Nm(GRID_DEG))
+            for s in device_settings(params)
+        ]
+        plot_designed_profile(
+            GRID_DEG, torque, curves, staging / "profile.png", peak_Nm=limits.peak_Nm
+        )
+        (staging / "design.json").write_text(json.dumps(design, indent=2) + "\n")
+        names = ["gauss5.json", "profile.csv", "profile.png", "design.json"]
+        for evaluator in evaluators:
+            result = evaluator.evaluate(form.torque_Nm(p, evaluator.angles_deg), objective)
+            name = f"summary_{evaluator.name}.json"
+            (staging / name).write_text(json.dumps(summary(result.comparison), indent=2) + "\n")
+            names.append(name)
+        for name in names:
+            os.replace(staging / name, out / name)
+    return [out / name for name in names]
+
+
+def design_lines(design: dict) -> list[str]:
+    """The printed summary: per trial the optimum against the best device setting."""
+    counts = design["evaluations"]
+    per = counts["seconds_per_evaluation"]
+    lines = [
+        f"objective {design['objective']}, form {design['form']}, "
+        f"reached from {design['reached_from']}",
+        f"evaluations: {counts['search']} in the search ({counts['computed']} computed, "
+        f"{counts['replayed']} replayed)"
+        + (f", {per:.2f} s each" if per is not None else "")
+        + f"; {counts['total_s']:.1f} s in all",
+        f"gauss5 fit of the optimum: rms {design['gauss5_fit']['rms_error_Nm']:.3g} N·m, "
+        f"max {design['gauss5_fit']['max_error_Nm']:.3g} N·m",
+    ]
+    for name, row in design["per_trial"].items():
+        kind = "held out" if row["held_out"] else "optimised"
+        best = row["settings"][row["best_setting"]]
+        lines.append(
+            f"{name} ({kind}): optimum {row['optimum']:.5g} (gauss5 fit {row['gauss5_fit']:.5g}), "
+            f"best setting {row['best_setting']} {best:.5g}"
+        )
+    return lines

@@ -1,0 +1,427 @@
+"""A trial's design objectives as a function of the ideal support torque, evaluated fast.
+
+`compare` in the ideal mode (`exosim.comparison.pipeline`) runs, for every T(θ), the
+whole chain: MuJoCo's pass over the frames, the inverse dynamics, the problems'
+assembly (moment arms, Hill forces, path pulls, the reaction's affine form), Free's
+static optimisation and Exo's. Only Exo's optimisation depends on T: T enters one
+number per frame and arm, the target of the shoulder elevation's equation. So
+`ProfileEvaluator` does the rest once per trial (the Free condition, and Exo's
+problems without the support) and an evaluation of T subtracts T from those targets
+and solves Exo's problems alone.
+
+Each frame's Exo problem starts from the Free condition's optimum at that frame
+(`solve_frames_from`), not from its neighbour's, so its solution depends on nothing
+but its own problem and T: the frames can be split into pieces over processes and
+the result is the same on any number of them. It equals `compare`'s to the solver's
+tolerance (the equations to 1e-6 N·m), not bit for bit: `compare` starts each run
+from the previous run's last solution.
+
+Gradients: at an optimum the active facets hold as equalities, so the optimum is a
+smooth function of the targets. Differentiating the dual's stationarity
+g(z) = rhs − R a(z) − r x(z) = 0 gives H dz = d rhs, with H the dual's curvature
+(`StackedDual.curvature`, the matrix Newton's method solves with), and
+da = slope(a) ⊙ Rᵀ dz. T lowers the elevation's target, so da/dT = −slope ⊙ Rᵀ H⁻¹ e,
+e the elevation row. From da/dT follow the activations', the shoulder effort's and the
+glenohumeral force's derivatives, and each objective's (`design_objectives`), exactly
+where the active set does not change. (The multiplier of the elevation's equation is
+itself the derivative of the whole recruitment cost in its target, the envelope
+theorem; the objectives are parts of that cost or other quantities, hence the
+sensitivity instead.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from exosim.comparison.objectives import Objective, design_objectives, opposing_frames
+from exosim.comparison.pipeline import (
+    DEVICE_RANGE_DEG,
+    ComparisonResult,
+    TrialSettings,
+    selected_frames,
+    trial_window,
+)
+from exosim.dynamics.analysis import (
+    SHOULDER_MUSCLES,
+    ConditionResult,
+    FrameBuilder,
+    condition_result,
+)
+from exosim.dynamics.dual_batch import StackedDual
+from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
+from exosim.dynamics.inverse import dynamics_model
+from exosim.dynamics.recruitment import (
+    Criterion,
+    RecruitmentSettings,
+    activation_slope,
+)
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from, solve_runs
+from exosim.errors import SettingError
+from exosim.mocap.kinematics import TrialKinematics
+from exosim.model import HumanModel
+from exosim.processes import forked_map
+
+__all__ = ["PIECE_FRAMES", "ProfileEvaluator", "TrialEvaluation"]
+
+PIECE_FRAMES = 500
+"""Frames solved in one batch, and one process's share (chosen: the batch's numpy calls
+cost the same for 64 frames or 500, measured; fixed, so the pieces do not depend on
+the number of processes)."""
+_ELEVATION = 1  # the shoulder elevation's row in an arm's equations (ARM_JOINTS)
+
+
+@dataclass(frozen=True)
+class TrialEvaluation:
+    """One trial's design objectives at one T(θ).
+
+    Attributes:
+        values: every objective of `OBJECTIVES` [their units].
+        objective: the combined objective asked for.
+        gradient_Nm: (n, 2) d objective / d T at each frame and arm [per N·m] (None
+            when not asked for; zeros on arms the trial does not move).
+        comparison: Free against Exo at this T.
+    """
+
+    values: dict[str, float]
+    objective: float
+    gradient_Nm: np.ndarray | None
+    comparison: ComparisonResult
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """Exo's problems of a piece of frames, both arms stacked (arm 0's frames first),
+    before the support, with each problem's start (Free's optimum)."""
+
+    frames: np.ndarray
+    run: FrameRun
+    gh_base_N: np.ndarray  # (2c, 3)
+    gh_per_activation_N: np.ndarray  # (2c, 3, m)
+    warm_dual: np.ndarray  # (2c, k)
+    warm_active: np.ndarray  # (2c, n_c)
+
+
+class ProfileEvaluator:
+    """A trial's Free condition and Exo's problems, ready for any ideal support T(θ).
+
+    Args:
+        human, kinematics, name, sides: the trial, as `compare` takes it.
+        settings: the comparison's settings (the recruitment, the window); the support
+            mode and the setting are not read.
+        progress: called with the frames done while the problems are assembled.
+
+    Raises:
+        SettingError: the min/max criterion (a linear programme: no smooth optimum).
+        TrialError: the window holds no frame.
+    """
+
+    def __init__(
+        self,
+        human: HumanModel,
+        kinematics: TrialKinematics,
+        name: str,
+        settings: TrialSettings,
+        *,
+        sides: tuple[str, ...] = ("r", "l"),
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
+        if settings.criterion is Criterion.MINMAX:
+            raise SettingError(
+                "A support profile is designed with the poly3 or poly2 criterion; min/max "
+                "has no smooth optimum to follow."
+            )
+        self.name, self.settings, self.sides, self.kinematics = name, settings, sides, kinematics
+        self.recruitment = RecruitmentSettings(
+            criterion=settings.criterion,
+            stability=settings.stability,
+            passive_forces=settings.passive_forces,
+        )
+        self.model = dynamics_model(human)
+        self.builder = FrameBuilder(human, self.model, passive_forces=settings.passive_forces)
+        self.arms = self.builder.arms
+        self.window = trial_window(kinematics.times_s, settings.window_s)
+        self.pieces, self.free = self._assemble(progress)
+        both = ComparisonResult(
+            name, settings, kinematics, self.free, self.free, self.window, sides
+        )
+        self.selected = selected_frames(both)
+        self.opposing = opposing_frames(both) & self.window[:, None]
+        low, high = DEVICE_RANGE_DEG
+        self.angles_deg = np.clip(self.free.shoulder_elevation_deg, low, high)  # (n, 2)
+        names = self.free.muscles
+        self._deltoid = [  # DELT1's place among each arm's muscles
+            list(arm.muscles).index(names.index("DELT1" + ("_l" if arm.side == "l" else "")))
+            for arm in self.arms
+        ]
+        self._shoulder = [
+            np.array([names[a].removesuffix("_l") in SHOULDER_MUSCLES for a in arm.muscles])
+            for arm in self.arms
+        ]
+
+    @property
+    def frames(self) -> int:
+        """The trial's frame count."""
+        return self.kinematics.times_s.size
+
+    def _assemble(self, progress) -> tuple[list[_Piece], ConditionResult]:
+        """One pass over the frames: every run's problems, and Free solved as `compare`
+        solves it (runs of `CHUNK_FRAMES`, each from the last run's solution)."""
+        q = self.kinematics
+        n, nu, arms = self.frames, self.model.nu, self.arms
+        parts: list[list] = [[] for _ in arms]
+        solutions: list[list] = [[] for _ in arms]
+        warm = [(None, ()) for _ in arms]
+        for start in range(0, n, CHUNK_FRAMES):
+            frames = np.arange(start, min(n, start + CHUNK_FRAMES))
+            batch = evaluate_frames(self.builder, q.qpos, q.qvel, q.qacc, frames, ((),))
+            problems = [arm_batch(batch, arm, i, batch.inverse_N, 0) for i, arm in enumerate(arms)]
+            runs = [FrameRun(p.gain, p.target, p.facets, p.limits) for p in problems]
+            solved = solve_runs(runs, self.recruitment, warm=warm)
+            warm = [solution.warm for solution in solved]
+            for i in range(len(arms)):
+                parts[i].append(problems[i])
+                solutions[i].append(solved[i])
+            if progress is not None:
+                progress(frames.size)
+
+        def joined(items, field):
+            return np.concatenate([getattr(item, field) for item in items])
+
+        activations = np.zeros((n, nu))
+        columns = {}
+        for i, arm in enumerate(arms):
+            activations[:, arm.muscles] = joined(solutions[i], "activations")
+            for field in ("gain", "target", "facets", "limits", "gh_base_N", "gh_per_activation_N"):
+                columns[i, field] = joined(parts[i], field)
+            for field in ("dual", "active"):
+                columns[i, field] = joined(solutions[i], field)
+        per_arm = [
+            {
+                name: joined(solutions[i], name)
+                for name in ("reserves_Nm", "status", "residual_Nm", "relaxation_N")
+            }
+            for i in range(len(arms))
+        ]
+        gh = np.stack(
+            [
+                columns[i, "gh_base_N"]
+                + np.einsum(
+                    "fcm,fm->fc", columns[i, "gh_per_activation_N"], activations[:, arm.muscles]
+                )
+                for i, arm in enumerate(arms)
+            ],
+            axis=1,
+        )
+        free = condition_result(
+            self.model,
+            arms,
+            q.qpos,
+            q.times_s,
+            activations,
+            *(
+                np.stack([arm[name] for arm in per_arm], axis=1)
+                for name in ("reserves_Nm", "status", "residual_Nm")
+            ),
+            gh,
+            np.zeros((n, 2)),
+            np.stack([arm["relaxation_N"] for arm in per_arm], axis=1),
+        )
+        pieces = []
+        for start in range(0, n, PIECE_FRAMES):
+            rows = slice(start, min(n, start + PIECE_FRAMES))
+
+            def stacked(field, rows=rows):
+                return np.concatenate([columns[i, field][rows] for i in range(len(arms))])
+
+            pieces.append(
+                _Piece(
+                    frames=np.arange(n)[rows],
+                    run=FrameRun(*(stacked(f) for f in ("gain", "target", "facets", "limits"))),
+                    gh_base_N=stacked("gh_base_N"),
+                    gh_per_activation_N=stacked("gh_per_activation_N"),
+                    warm_dual=stacked("dual"),
+                    warm_active=stacked("active"),
+                )
+            )
+        return pieces, free
+
+    def evaluate(
+        self,
+        torque_Nm: np.ndarray,
+        objective: Objective,
+        *,
+        gradient: bool = False,
+        workers: int = 1,
+    ) -> TrialEvaluation:
+        """The objectives with T about each shoulder's elevation.
+
+        Args:
+            torque_Nm: (n, 2) the support at each frame and arm [N·m], T at
+                `angles_deg` (the elevations held inside 20°–200°).
+            objective: the combination to return (`parse_objective`'s).
+            gradient: also d objective / d T at each frame and arm.
+            workers: processes the pieces of frames are solved on.
+        """
+        torque = np.asarray(torque_Nm, dtype=float)
+        if workers > 1 and len(self.pieces) > 1:
+            solved = list(
+                forked_map(
+                    lambda index, report: self._solve(index, torque, gradient),
+                    range(len(self.pieces)),
+                    workers=workers,
+                    total=0,
+                )
+            )
+        else:
+            solved = [self._solve(index, torque, gradient) for index in range(len(self.pieces))]
+        part = {key: np.concatenate([s[key] for s in solved]) for key in solved[0]}
+        n, arms = self.frames, self.arms
+        activations = np.zeros((n, self.model.nu))
+        for i, arm in enumerate(arms):
+            activations[:, arm.muscles] = part["activations"][:, i]
+        exo = condition_result(
+            self.model,
+            arms,
+            self.kinematics.qpos,
+            self.kinematics.times_s,
+            activations,
+            part["reserves_Nm"],
+            part["status"],
+            part["residual_Nm"],
+            part["gh_N"],
+            torque,
+            part["relaxation_N"],
+        )
+        comparison = ComparisonResult(
+            self.name,
+            self.settings,
+            self.kinematics,
+            self.free,
+            exo,
+            self.window,
+            self.sides,
+        )
+        values = design_objectives(comparison, self.selected)
+        total = float(sum(weight * values[name] for name, weight in objective.items()))
+        derivative = None
+        if gradient:
+            derivative = self._gradient(exo, part, objective)
+        return TrialEvaluation(values, total, derivative, comparison)
+
+    def _solve(self, index: int, torque: np.ndarray, gradient: bool) -> dict[str, np.ndarray]:
+        """Piece `index`'s Exo optimum under `torque`, (c, 2, ...) arrays; with
+        `gradient`, ``activation_per_Nm`` (c, 2, m) da/dT."""
+        piece = self.pieces[index]
+        c, arms = piece.frames.size, len(self.arms)
+        target = piece.run.target.copy()
+        target[:, _ELEVATION] -= torque[piece.frames].T.reshape(-1)  # arm 0's frames first
+        run = dataclasses.replace(piece.run, target=target)
+        solution = solve_frames_from(
+            run, self.recruitment, warm_dual=piece.warm_dual, warm_active=piece.warm_active
+        )
+        a = solution.activations
+        gh = piece.gh_base_N + np.einsum("pcm,pm->pc", piece.gh_per_activation_N, a)
+
+        def per_arm(values: np.ndarray) -> np.ndarray:
+            return values.reshape(arms, c, *values.shape[1:]).swapaxes(0, 1)
+
+        out = {
+            "activations": per_arm(a),
+            "reserves_Nm": per_arm(solution.reserves_Nm),
+            "status": per_arm(solution.status),
+            "residual_Nm": per_arm(solution.residual_Nm),
+            "relaxation_N": per_arm(solution.relaxation_N),
+            "gh_N": per_arm(gh),
+        }
+        if gradient:
+            slope = _sensitivity(run, solution.active, a, self.recruitment)
+            out["activation_per_Nm"] = per_arm(slope)
+            out["gh_per_Nm"] = per_arm(np.einsum("pcm,pm->pc", piece.gh_per_activation_N, slope))
+        return out
+
+    def _gradient(self, exo: ConditionResult, part: dict, objective: Objective) -> np.ndarray:
+        """(n, 2) d objective / d T, each objective as `design_objectives` takes it."""
+        used = np.zeros((self.frames, 2), dtype=bool)
+        used[:, [("r", "l").index(side) for side in self.sides]] = True
+        da = np.nan_to_num(part["activation_per_Nm"])  # (n, 2, m)
+        a = np.stack([exo.activations[:, arm.muscles] for arm in self.arms], axis=1)
+        effort_rate = np.stack(
+            [
+                (3 * a[:, i] ** 2 * da[:, i])[:, mask].sum(axis=1)
+                for i, mask in enumerate(self._shoulder)
+            ],
+            axis=1,
+        )
+        gh = exo.gh_N
+        magnitude = exo.gh_magnitude_N
+        gh_rate = (gh * np.nan_to_num(part["gh_per_Nm"])).sum(axis=2) / np.where(
+            magnitude > 0, magnitude, np.inf
+        )
+        selected = self.selected & used
+        deltoid = np.stack(
+            [
+                exo.activations[:, arm.muscles[d]]
+                for arm, d in zip(self.arms, self._deltoid, strict=True)
+            ],
+            axis=1,
+        )
+        deltoid_rate = np.stack([da[:, i, d] for i, d in enumerate(self._deltoid)], axis=1)
+        rates = {
+            "deltoid": _mean_rate(deltoid, deltoid_rate, selected),
+            "gh_mean": _mean_rate(magnitude, gh_rate, selected),
+            "effort": _mean_rate(exo.shoulder_effort, effort_rate, selected),
+        }
+        peak = np.where(selected & np.isfinite(magnitude), magnitude, -np.inf)
+        rates["gh_peak"] = np.zeros_like(peak)
+        if np.isfinite(peak.max()):
+            at = np.unravel_index(np.argmax(peak), peak.shape)
+            rates["gh_peak"][at] = gh_rate[at]
+        added = exo.shoulder_effort - self.free.shoulder_effort
+        counted = np.zeros_like(used)
+        counted[self.window] = used[self.window]
+        opposed = np.where(self.opposing & used, np.maximum(added, 0.0), 0.0)
+        finite = counted & np.isfinite(opposed)
+        rates["opposition"] = np.where(
+            finite & self.opposing & (added > 0), effort_rate, 0.0
+        ) / max(int(finite.sum()), 1)
+        return sum(weight * rates[name] for name, weight in objective.items())
+
+
+def _mean_rate(values: np.ndarray, rates: np.ndarray, selected: np.ndarray) -> np.ndarray:
+    """(n, 2) d mean(values[selected], finite ones) / d T."""
+    counted = selected & np.isfinite(values)
+    return np.where(counted, rates, 0.0) / max(int(counted.sum()), 1)
+
+
+def _sensitivity(
+    run: FrameRun, active: np.ndarray, activations: np.ndarray, settings: RecruitmentSettings
+) -> np.ndarray:
+    """(P, m) da/dT of each optimum: −slope ⊙ Rᵀ H⁻¹ e (the module's docstring), R the
+    equations and the held facets, padded to the stack's largest set."""
+    P, k = run.target.shape
+    power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
+    finite = np.isfinite(activations).all(axis=1)
+    a = np.where(finite[:, None], activations, 0.0)
+    count = active.sum(axis=1)
+    order = np.argsort(~active, axis=1, kind="stable")[:, : count.max(initial=0)]
+    padded = np.arange(order.shape[1]) >= count[:, None]
+    held = np.take_along_axis(run.facets[:, : active.shape[1]], order[:, :, None], axis=1)
+    held[padded] = 0.0
+    rows = np.concatenate([run.gain, -held], axis=1)
+    dual = StackedDual(
+        rows=rows,
+        rhs=np.zeros(rows.shape[:2]),
+        padding=np.concatenate([np.zeros((P, k)), padded], axis=1),
+        k=k,
+        power=power,
+        settings=settings,
+    )
+    unit = np.zeros(rows.shape[:2])
+    unit[:, _ELEVATION] = 1.0
+    dz = np.linalg.solve(dual.curvature(a), unit[:, :, None])[:, :, 0]
+    rate = -activation_slope(a, power) * (dz[:, None, :] @ rows)[:, 0]
+    return np.where(finite[:, None], rate, np.nan)

@@ -1,0 +1,206 @@
+"""The support profile that minimises a design objective over trials: SLSQP, multi-start.
+
+The objective is the mean over the trials of the combined objective
+(`ProfileEvaluator.evaluate`) with T(θ) of a form's parameters (`exosim.exo.profile_form`),
+its gradient by the chain rule, d f/d p = Σ over frames and arms of
+(d f/d T)·(d T/d p) at the frame's elevation. SciPy's SLSQP takes the gradient and the
+form's limits as constraints (linear for the spline): a quasi-Newton method that stays
+on the limits it meets, where a peak torque or a slope is what the optimum presses
+against. Each start (the device settings' profiles, then seeded random ones) runs
+its own SLSQP; the result is the evaluated point with the lowest objective among
+those that hold the limits (to `FEASIBLE_TOLERANCE`).
+
+Every evaluation goes through an `EvaluationLog`, a JSON-lines file keyed by the
+inputs' hash and the parameters, so that a rerun replays what was done without
+computing it and goes on from there (the search is deterministic: it asks for the
+same points in the same order).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from exosim.comparison.objectives import Objective
+from exosim.comparison.profile_design import ProfileEvaluator
+from exosim.errors import SolverError
+from exosim.exo.profile_form import PassiveLimits, ProfileForm
+
+__all__ = ["FEASIBLE_TOLERANCE", "DesignProblem", "EvaluationLog", "SearchResult", "search"]
+
+FEASIBLE_TOLERANCE = 1e-6
+"""How far T may break the limits at a point kept as the optimum [N·m, N·m/deg]."""
+
+
+class EvaluationLog:
+    """Evaluations stored as JSON lines in `path`, each keyed by `inputs` and its own key.
+
+    A line cut short (a run killed while writing it) is ignored.
+    """
+
+    def __init__(self, path: Path | None, inputs: str) -> None:
+        self.path, self.inputs = path, inputs
+        self.records: dict[str, dict] = {}
+        self.new = self.replayed = 0
+        self.seconds = 0.0  # spent on the new evaluations
+        if path is not None and path.exists():
+            for line in path.read_text(encoding="utf-8").splitlines():
+                try:
+                    record = json.loads(line)
+                except ValueError:
+                    continue
+                if isinstance(record, dict) and "key" in record:
+                    self.records[record["key"]] = record
+
+    def get(self, what: list, compute: Callable[[], dict]) -> dict:
+        """The record of `what` (JSON-able): stored, or computed now and stored."""
+        key = json.dumps([self.inputs, what])
+        if key in self.records:
+            self.replayed += 1
+            return self.records[key]
+        start = time.perf_counter()
+        record = {"key": key, **compute()}
+        self.seconds += time.perf_counter() - start
+        self.new += 1
+        self.records[key] = record
+        if self.path is not None:
+            with self.path.open("a", encoding="utf-8") as stream:
+                stream.write(json.dumps(record) + "\n")
+                stream.flush()
+                os.fsync(stream.fileno())
+        return record
+
+
+@dataclass(frozen=True)
+class DesignProblem:
+    """What to minimise: the objective over `evaluators`' trials, T of `form`'s
+    parameters within `limits`; each evaluation on `workers` processes."""
+
+    evaluators: Sequence[ProfileEvaluator]
+    form: ProfileForm
+    limits: PassiveLimits
+    objective: Objective
+    workers: int = 1
+
+    def evaluate(self, p: np.ndarray) -> dict:
+        """The mean objective, its gradient in p and each trial's values at p."""
+        values, total, gradient = [], 0.0, np.zeros(self.form.size)
+        for evaluator in self.evaluators:
+            angles = evaluator.angles_deg
+            torque = self.form.torque_Nm(p, angles)
+            result = evaluator.evaluate(torque, self.objective, gradient=True, workers=self.workers)
+            values.append(result.values)
+            total += result.objective
+            gradient += result.gradient_Nm.reshape(-1) @ self.form.jacobian(p, angles)
+        count = len(self.evaluators)
+        return {
+            "p": [float(x) for x in p],
+            "objective": total / count,
+            "gradient": [float(g) for g in gradient / count],
+            "values": values,
+        }
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """The search's outcome.
+
+    Attributes:
+        p: the best parameters holding the limits.
+        objective: the mean objective there.
+        values: each trial's objectives there.
+        start: the label of the start it was reached from.
+        starts: per start, its label, objective at the start and at its end, and the
+            SLSQP message.
+        evaluations: the points evaluated (replayed ones included).
+    """
+
+    p: np.ndarray
+    objective: float
+    values: list[dict]
+    start: str
+    starts: list[dict]
+    evaluations: int
+
+
+def search(
+    problem: DesignProblem,
+    starts: Sequence[tuple[str, np.ndarray]],
+    log: EvaluationLog,
+    *,
+    iterations: int,
+    on_evaluation: Callable[[], None] | None = None,
+) -> SearchResult:
+    """SLSQP from each start, at most `iterations` iterations each; `on_evaluation` is
+    called after every evaluation."""
+    from scipy.optimize import minimize  # SciPy's optimisers for the search only
+
+    best: dict | None = None
+    best_start = ""
+    evaluations = 0
+    scale: list[float] = []  # the first start's |objective|, so SLSQP sees values near 1
+    summaries = []
+
+    def record(p: np.ndarray) -> dict:
+        nonlocal evaluations
+        evaluations += 1
+        result = log.get(["p", [float(x) for x in p]], lambda: problem.evaluate(p))
+        if on_evaluation is not None:
+            on_evaluation()
+        return result
+
+    for label, p0 in starts:
+        first = record(np.asarray(p0, dtype=float))
+        if not scale:
+            scale.append(max(abs(first["objective"]), 1e-12))
+        seen: list[dict] = [first]
+
+        def fun(p: np.ndarray, seen=seen) -> tuple[float, np.ndarray]:
+            result = record(p)
+            seen.append(result)
+            return result["objective"] / scale[0], np.array(result["gradient"]) / scale[0]
+
+        outcome = minimize(
+            fun,
+            np.asarray(p0, dtype=float),
+            jac=True,
+            method="SLSQP",
+            bounds=problem.form.bounds(problem.limits),
+            constraints=problem.form.constraints(problem.limits),
+            options={"maxiter": iterations, "ftol": 1e-7},
+        )
+        feasible = [
+            r
+            for r in seen
+            if problem.form.violation(np.array(r["p"]), problem.limits) <= FEASIBLE_TOLERANCE
+        ]
+        end = min(feasible, key=lambda r: r["objective"]) if feasible else None
+        summaries.append(
+            {
+                "start": label,
+                "objective_start": first["objective"],
+                "objective_end": end["objective"] if end else None,
+                "message": str(outcome.message),
+            }
+        )
+        if end is not None and (best is None or end["objective"] < best["objective"]):
+            best, best_start = end, label
+    if best is None:
+        raise SolverError(
+            "No start reached a support profile within the limits; raise --peak-Nm or "
+            "--max-slope-Nm-per-deg, or give more --starts."
+        )
+    return SearchResult(
+        p=np.array(best["p"]),
+        objective=best["objective"],
+        values=best["values"],
+        start=best_start,
+        starts=summaries,
+        evaluations=evaluations,
+    )
