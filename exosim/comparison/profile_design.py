@@ -16,17 +16,8 @@ the result is the same on any number of them. It equals `compare`'s to the solve
 tolerance (the equations to 1e-6 N·m), not bit for bit: `compare` starts each run
 from the previous run's last solution.
 
-Gradients: at an optimum the active facets hold as equalities, so the optimum is a
-smooth function of the targets. Differentiating the dual's stationarity
-g(z) = rhs − R a(z) − r x(z) = 0 gives H dz = d rhs, with H the dual's curvature
-(`StackedDual.curvature`, the matrix Newton's method solves with), and
-da = slope(a) ⊙ Rᵀ dz. T lowers the elevation's target, so da/dT = −slope ⊙ Rᵀ H⁻¹ e,
-e the elevation row. From da/dT follow the activations', the shoulder effort's and the
-glenohumeral force's derivatives, and each objective's (`design_objectives`), exactly
-where the active set does not change. (The multiplier of the elevation's equation is
-itself the derivative of the whole recruitment cost in its target, the envelope
-theorem; the objectives are parts of that cost or other quantities, hence the
-sensitivity instead.)
+With the gradient asked for, each optimum also gives its activations' derivatives in
+T (`exosim.comparison.profile_gradient`), and from them each objective's.
 """
 
 from __future__ import annotations
@@ -37,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exosim.comparison.objectives import Objective, design_objectives, opposing_frames
+from exosim.comparison.objectives import Objective, design_objectives
 from exosim.comparison.pipeline import (
     DEVICE_RANGE_DEG,
     ComparisonResult,
@@ -45,20 +36,15 @@ from exosim.comparison.pipeline import (
     selected_frames,
     trial_window,
 )
-from exosim.dynamics.analysis import (
-    SHOULDER_MUSCLES,
-    ConditionResult,
-    FrameBuilder,
-    condition_result,
+from exosim.comparison.profile_gradient import (
+    ObjectiveFrames,
+    activation_sensitivity,
+    objective_gradient,
 )
-from exosim.dynamics.dual_batch import StackedDual
+from exosim.dynamics.analysis import ConditionResult, FrameBuilder, condition_result
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model
-from exosim.dynamics.recruitment import (
-    Criterion,
-    RecruitmentSettings,
-    activation_slope,
-)
+from exosim.dynamics.recruitment import Criterion, RecruitmentSettings
 from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from, solve_runs
 from exosim.errors import SettingError
 from exosim.mocap.kinematics import TrialKinematics
@@ -149,18 +135,9 @@ class ProfileEvaluator:
             name, settings, kinematics, self.free, self.free, self.window, sides
         )
         self.selected = selected_frames(both)
-        self.opposing = opposing_frames(both) & self.window[:, None]
         low, high = DEVICE_RANGE_DEG
         self.angles_deg = np.clip(self.free.shoulder_elevation_deg, low, high)  # (n, 2)
-        names = self.free.muscles
-        self._deltoid = [  # DELT1's place among each arm's muscles
-            list(arm.muscles).index(names.index("DELT1" + ("_l" if arm.side == "l" else "")))
-            for arm in self.arms
-        ]
-        self._shoulder = [
-            np.array([names[a].removesuffix("_l") in SHOULDER_MUSCLES for a in arm.muscles])
-            for arm in self.arms
-        ]
+        self.objective_frames = ObjectiveFrames.of(both, self.selected, self.arms)
 
     @property
     def frames(self) -> int:
@@ -309,7 +286,16 @@ class ProfileEvaluator:
         total = float(sum(weight * values[name] for name, weight in objective.items()))
         derivative = None
         if gradient:
-            derivative = self._gradient(exo, part, objective)
+            activations = np.stack([exo.activations[:, arm.muscles] for arm in arms], axis=1)
+            derivative = objective_gradient(
+                self.objective_frames,
+                objective,
+                activations=activations,
+                gh_N=exo.gh_N,
+                effort=exo.shoulder_effort,
+                activation_rate=part["activation_per_Nm"],
+                gh_rate=part["gh_per_Nm"],
+            )
         return TrialEvaluation(values, total, derivative, comparison)
 
     def _solve(self, index: int, torque: np.ndarray, gradient: bool) -> dict[str, np.ndarray]:
@@ -338,90 +324,9 @@ class ProfileEvaluator:
             "gh_N": per_arm(gh),
         }
         if gradient:
-            slope = _sensitivity(run, solution.active, a, self.recruitment)
+            slope = activation_sensitivity(
+                run, solution.active, a, self.recruitment, row=_ELEVATION
+            )
             out["activation_per_Nm"] = per_arm(slope)
             out["gh_per_Nm"] = per_arm(np.einsum("pcm,pm->pc", piece.gh_per_activation_N, slope))
         return out
-
-    def _gradient(self, exo: ConditionResult, part: dict, objective: Objective) -> np.ndarray:
-        """(n, 2) d objective / d T, each objective as `design_objectives` takes it."""
-        used = np.zeros((self.frames, 2), dtype=bool)
-        used[:, [("r", "l").index(side) for side in self.sides]] = True
-        da = np.nan_to_num(part["activation_per_Nm"])  # (n, 2, m)
-        a = np.stack([exo.activations[:, arm.muscles] for arm in self.arms], axis=1)
-        effort_rate = np.stack(
-            [
-                (3 * a[:, i] ** 2 * da[:, i])[:, mask].sum(axis=1)
-                for i, mask in enumerate(self._shoulder)
-            ],
-            axis=1,
-        )
-        gh = exo.gh_N
-        magnitude = exo.gh_magnitude_N
-        gh_rate = (gh * np.nan_to_num(part["gh_per_Nm"])).sum(axis=2) / np.where(
-            magnitude > 0, magnitude, np.inf
-        )
-        selected = self.selected & used
-        deltoid = np.stack(
-            [
-                exo.activations[:, arm.muscles[d]]
-                for arm, d in zip(self.arms, self._deltoid, strict=True)
-            ],
-            axis=1,
-        )
-        deltoid_rate = np.stack([da[:, i, d] for i, d in enumerate(self._deltoid)], axis=1)
-        rates = {
-            "deltoid": _mean_rate(deltoid, deltoid_rate, selected),
-            "gh_mean": _mean_rate(magnitude, gh_rate, selected),
-            "effort": _mean_rate(exo.shoulder_effort, effort_rate, selected),
-        }
-        peak = np.where(selected & np.isfinite(magnitude), magnitude, -np.inf)
-        rates["gh_peak"] = np.zeros_like(peak)
-        if np.isfinite(peak.max()):
-            at = np.unravel_index(np.argmax(peak), peak.shape)
-            rates["gh_peak"][at] = gh_rate[at]
-        added = exo.shoulder_effort - self.free.shoulder_effort
-        counted = np.zeros_like(used)
-        counted[self.window] = used[self.window]
-        opposed = np.where(self.opposing & used, np.maximum(added, 0.0), 0.0)
-        finite = counted & np.isfinite(opposed)
-        rates["opposition"] = np.where(
-            finite & self.opposing & (added > 0), effort_rate, 0.0
-        ) / max(int(finite.sum()), 1)
-        return sum(weight * rates[name] for name, weight in objective.items())
-
-
-def _mean_rate(values: np.ndarray, rates: np.ndarray, selected: np.ndarray) -> np.ndarray:
-    """(n, 2) d mean(values[selected], finite ones) / d T."""
-    counted = selected & np.isfinite(values)
-    return np.where(counted, rates, 0.0) / max(int(counted.sum()), 1)
-
-
-def _sensitivity(
-    run: FrameRun, active: np.ndarray, activations: np.ndarray, settings: RecruitmentSettings
-) -> np.ndarray:
-    """(P, m) da/dT of each optimum: −slope ⊙ Rᵀ H⁻¹ e (the module's docstring), R the
-    equations and the held facets, padded to the stack's largest set."""
-    P, k = run.target.shape
-    power = 3.0 if settings.criterion is Criterion.POLY3 else 2.0
-    finite = np.isfinite(activations).all(axis=1)
-    a = np.where(finite[:, None], activations, 0.0)
-    count = active.sum(axis=1)
-    order = np.argsort(~active, axis=1, kind="stable")[:, : count.max(initial=0)]
-    padded = np.arange(order.shape[1]) >= count[:, None]
-    held = np.take_along_axis(run.facets[:, : active.shape[1]], order[:, :, None], axis=1)
-    held[padded] = 0.0
-    rows = np.concatenate([run.gain, -held], axis=1)
-    dual = StackedDual(
-        rows=rows,
-        rhs=np.zeros(rows.shape[:2]),
-        padding=np.concatenate([np.zeros((P, k)), padded], axis=1),
-        k=k,
-        power=power,
-        settings=settings,
-    )
-    unit = np.zeros(rows.shape[:2])
-    unit[:, _ELEVATION] = 1.0
-    dz = np.linalg.solve(dual.curvature(a), unit[:, :, None])[:, :, 0]
-    rate = -activation_slope(a, power) * (dz[:, None, :] @ rows)[:, 0]
-    return np.where(finite[:, None], rate, np.nan)
