@@ -184,10 +184,7 @@ def solve_frames_from(
         warm_active: (c, n_c) the facets each frame holds first.
     """
     n_c = run.limits.shape[1] if settings.stability else 0
-    starts = [
-        (_warm_dual(dual, run.target.shape[1]), tuple(int(i) for i in np.flatnonzero(held)))
-        for dual, held in zip(warm_dual, warm_active[:, :n_c], strict=True)
-    ]
+    starts = (np.where(np.isfinite(warm_dual), warm_dual, 0.0), warm_active[:, :n_c])
     if settings.criterion is Criterion.MINMAX:
         return _frame_by_frame(run, settings, (None, ()), starts=starts)
     batch = solve_newton_batch(
@@ -196,8 +193,8 @@ def solve_frames_from(
         run.facets[:, :n_c],
         run.limits[:, :n_c],
         settings,
-        warm_dual=np.array([dual for dual, _ in starts]).reshape(run.target.shape),
-        warm_active=warm_active[:, :n_c].copy(),
+        warm_dual=starts[0],
+        warm_active=starts[1].copy(),
     )
     return _complete(run, settings, batch, slice(0, run.gain.shape[0]), (None, ()), starts=starts)
 
@@ -216,10 +213,11 @@ def _complete(
     rows: slice,
     warm: Warm,
     *,
-    starts: list[Warm] | None = None,
+    starts: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RunSolution:
     """One run's results: the batch's, and `solve_frame`'s for the frames it left, each
-    warm-started from the frame before (from `starts[f]` when given)."""
+    warm-started from the last frame before it that did not FAIL (from its own start,
+    `starts`' multipliers and held facets at that frame, when given)."""
     c = run.gain.shape[0]
     n_c = run.limits.shape[1] if settings.stability else 0
     finished = batch.finished[rows]
@@ -232,11 +230,22 @@ def _complete(
     dual = batch.dual[rows].copy()
     active = np.zeros((c, n_c), dtype=bool)
     active[:, : batch.active.shape[1]] = batch.active[rows]
-    for f in range(c):
-        if finished[f]:
-            warm = (dual[f], tuple(int(i) for i in np.flatnonzero(active[f])))
-            continue
-        start = warm if starts is None else starts[f]
+    finished_at = np.flatnonzero(finished)
+    solved_at = -1  # the last frame `solve_frame` solved without FAILING (`warm` its optimum)
+
+    def warm_before(f: int) -> Warm:
+        """The optimum of the last frame before f that did not FAIL (or the given start)."""
+        batch_frames = finished_at[finished_at < f]
+        if batch_frames.size and batch_frames[-1] > solved_at:
+            last = batch_frames[-1]
+            return dual[last], tuple(int(i) for i in np.flatnonzero(active[last]))
+        return warm
+
+    for f in np.flatnonzero(~finished):
+        if starts is None:
+            start = warm_before(f)
+        else:
+            start = starts[0][f], tuple(int(i) for i in np.flatnonzero(starts[1][f]))
         solution = solve_frame(run.problem(f), settings, warm_dual=start[0], warm_active=start[1])
         activations[f], reserves[f], status[f] = (
             solution.activations,
@@ -249,14 +258,26 @@ def _complete(
         active[f] = False
         active[f, [i for i in solution.active if i < n_c]] = True
         if solution.status is not SolveStatus.FAILED:
-            warm = (solution.dual, solution.active)
+            warm, solved_at = (solution.dual, solution.active), int(f)
     return RunSolution(
-        activations, reserves, status, iterations, residual, relaxation, warm, dual, active
+        activations,
+        reserves,
+        status,
+        iterations,
+        residual,
+        relaxation,
+        warm_before(c),
+        dual,
+        active,
     )
 
 
 def _frame_by_frame(
-    run: FrameRun, settings: RecruitmentSettings, warm: Warm, *, starts: list[Warm] | None = None
+    run: FrameRun,
+    settings: RecruitmentSettings,
+    warm: Warm,
+    *,
+    starts: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RunSolution:
     """A run solved by `solve_frame` alone, each frame warm-started from the last (from
     `starts[f]` when given)."""
