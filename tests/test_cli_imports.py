@@ -71,6 +71,7 @@ def imported_by(*args: str) -> set[str]:
         ["design", "setting", "--help"],
         ["device", "check", "--help"],
         ["design", "device", "--help"],
+        ["design", "profile", "--help"],
         ["model", "report", "--help"],
     ],
     ids=" ".join,
