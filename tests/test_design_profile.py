@@ -151,7 +151,9 @@ def test_exosim_trial_with_the_gauss5_file_reproduces_the_fit(designed, raising_
     summary = json.loads((trial_out / "summary.json").read_text())
     row = design["per_trial"][raising_mot.stem]
     assert summary["objectives"]["effort"] == pytest.approx(row["gauss5_fit"], rel=1e-4)
-    # the fit's error moves the objective by little against what the design gained
+    # the fit's error moves the objective within its first-order bound, and by little
+    # against what the design gained
+    assert abs(row["gauss5_fit"] - row["optimum"]) <= row["gauss5_fit_bound"]
     gained = min(row["settings"].values()) - row["optimum"]
     assert abs(row["gauss5_fit"] - row["optimum"]) < 0.1 * gained
 

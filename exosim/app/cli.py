@@ -379,7 +379,7 @@ def _design_profile(args: argparse.Namespace) -> None:
     from exosim.app.provenance import provenance
     from exosim.comparison.objectives import parse_objective
     from exosim.comparison.pipeline import TrialSettings
-    from exosim.exo.profile_form import make_form
+    from exosim.exo.profile_form import device_settings, make_form
 
     make_form(args.form, knots=args.knots)
     for option, value in (
@@ -398,7 +398,7 @@ def _design_profile(args: argparse.Namespace) -> None:
         if value < least:
             raise SettingError(f"{option} must be at least {least}, not {value}.")
     objective = parse_objective(args.objective)
-    load_parameters(calibration=args.calibration)
+    settings = device_settings(load_parameters(calibration=args.calibration))
     for path in (*args.trials, *args.holdout):
         check_trial_path(path)
     job = ProfileDesignJob(
@@ -422,7 +422,7 @@ def _design_profile(args: argparse.Namespace) -> None:
         workers=args.workers,
     )
     out = check_output_dir(args.out)
-    budget = (8 + args.starts) * (args.iterations + 1)  # an estimate: SLSQP may stop sooner
+    budget = (len(settings) + args.starts) * (args.iterations + 1)  # SLSQP may stop sooner
     with output_folder(out, stale=STALE_PATTERNS):
         made_by = provenance(args.command_line)
         with frame_bar(budget, desc="design profile", quiet=args.quiet, unit="evaluation") as bar:

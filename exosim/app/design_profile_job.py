@@ -158,22 +158,31 @@ def run_profile_design(
     fit = form.gauss5(found.p)
     everyone = [*evaluators, *held_out]
 
-    def values_at(what: list, torque_of) -> dict:
-        def compute() -> dict:
-            return {
-                "values": {
-                    e.name: e.evaluate(torque_of(e.angles_deg), objective).values for e in everyone
-                }
-            }
+    def values_at(what: list, torque_of, *, bound: bool = False) -> dict:
+        """Each trial's objectives with T = torque_of(angles); with `bound`, the first-
+        order bound on what the gauss5 fit's error moves its objective there,
+        Σ |d f/d T|·(the fit's largest error)."""
 
-        return log.get(what, compute)["values"]
+        def compute() -> dict:
+            out = {}
+            for e in everyone:
+                result = e.evaluate(torque_of(e.angles_deg), objective, gradient=bound)
+                out[e.name] = {"values": result.values}
+                if bound:
+                    change = np.abs(result.gradient_Nm).sum() * fit.max_error_Nm
+                    out[e.name]["fit_bound"] = float(change)
+            return {"trials": out}
+
+        return log.get(what, compute)["trials"]
 
     rows = []
     for s in settings:
         profile = setting_gauss5(s, params)
         rows.append((_label(s), values_at(["setting", _label(s)], profile.torque_Nm)))
     optimum = values_at(
-        ["optimum", [float(x) for x in found.p]], lambda a: form.torque_Nm(found.p, a)
+        ["optimum", [float(x) for x in found.p]],
+        lambda a: form.torque_Nm(found.p, a),
+        bound=True,
     )
     at_fit = values_at(["fit", fit.terms()], fit.torque_Nm)
     design = {
@@ -224,16 +233,18 @@ def _label(setting) -> str:
 
 
 def _trial_row(name, objective, optimum, at_fit, rows, *, held: bool) -> dict:
-    settings = {label: combined(values[name], objective) for label, values in rows}
+    settings = {label: combined(trials[name]["values"], objective) for label, trials in rows}
     best = min(settings, key=settings.get)
+    value = combined(optimum[name]["values"], objective)
     return {
         "held_out": held,
-        "optimum": combined(optimum[name], objective),
-        "optimum_values": optimum[name],
-        "gauss5_fit": combined(at_fit[name], objective),
+        "optimum": value,
+        "optimum_values": optimum[name]["values"],
+        "gauss5_fit": combined(at_fit[name]["values"], objective),
+        "gauss5_fit_bound": optimum[name]["fit_bound"],
         "settings": settings,
         "best_setting": best,
-        "below_every_setting": combined(optimum[name], objective) < settings[best],
+        "below_every_setting": value < settings[best],
     }
 
 
@@ -290,7 +301,8 @@ def design_lines(design: dict) -> list[str]:
         kind = "held out" if row["held_out"] else "optimised"
         best = row["settings"][row["best_setting"]]
         lines.append(
-            f"{name} ({kind}): optimum {row['optimum']:.5g} (gauss5 fit {row['gauss5_fit']:.5g}), "
+            f"{name} ({kind}): optimum {row['optimum']:.5g} (gauss5 fit {row['gauss5_fit']:.5g}, "
+            f"bound ±{row['gauss5_fit_bound']:.2g}), "
             f"best setting {row['best_setting']} {best:.5g}"
         )
     return lines
