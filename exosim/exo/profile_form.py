@@ -65,7 +65,10 @@ class PassiveLimits:
     max_slope_Nm_per_deg: float
 
     def __post_init__(self) -> None:
-        for name, option in (("peak_Nm", "--peak-Nm"), ("max_slope_Nm_per_deg", "--max-slope-Nm-per-deg")):
+        for name, option in (
+            ("peak_Nm", "--peak-Nm"),
+            ("max_slope_Nm_per_deg", "--max-slope-Nm-per-deg"),
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise SettingError(f"{option} must be positive, not {value:g}.")
