@@ -44,6 +44,7 @@ from exosim.exo.profile_form import GRID_DEG, PassiveLimits, device_settings, ma
 __all__ = ["LOG_NAME", "ProfileDesignJob", "design_lines", "inputs_hash", "run_profile_design"]
 
 LOG_NAME = "evaluations.jsonl"
+SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the checkout holding exosim/ and models/
 STAGING_PREFIX = ".design-"
 
 
@@ -100,9 +101,14 @@ def _limits(job: ProfileDesignJob) -> tuple[PassiveLimits, dict]:
 
 
 def inputs_hash(job: ProfileDesignJob, limits: PassiveLimits) -> str:
-    """SHA-256 of what an evaluation depends on: the trials' bytes and the options."""
+    """SHA-256 of what an evaluation depends on: the trials' bytes, the options, and
+    exosim's sources and model files (a log made by other code or models is not
+    replayed)."""
     digest = hashlib.sha256()
-    for path in (*job.trials, *job.holdout):
+    sources = sorted(SOURCE_ROOT.glob("exosim/**/*.py")) + sorted(SOURCE_ROOT.glob("models/**/*"))
+    for path in (*sources, *job.trials, *job.holdout):
+        if not Path(path).is_file():
+            continue
         digest.update(Path(path).name.encode() + b"\0" + Path(path).read_bytes())
     if job.settings.calibration is not None:
         digest.update(Path(job.settings.calibration).read_bytes())
