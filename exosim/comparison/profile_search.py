@@ -9,10 +9,10 @@ on the limits it meets, where a peak torque or a slope is what the optimum press
 against. SLSQP sees the objective in a unit set by the first start's gradient, so
 that its first step (along the gradient, its Hessian estimate still the identity)
 spans half the peak torque rather than a sliver of it: on a 300-frame slice of the
-bundled trial this halved the iterations to the optimum. Each start (the device
-settings' profiles, then seeded random ones) runs its own SLSQP; the result is the
-evaluated point with the lowest objective among those that hold the limits (to
-`FEASIBLE_TOLERANCE`).
+bundled trial two starts converged in 18 evaluations instead of 33 (deltoid). Each
+start (the device settings' profiles, then seeded random ones) runs its own SLSQP;
+the result is the evaluated point with the lowest objective among those that hold the
+limits (to `FEASIBLE_TOLERANCE`).
 
 Every evaluation goes through an `EvaluationLog`, a JSON-lines file keyed by the
 inputs' hash and the parameters, so that a rerun replays what was done without
