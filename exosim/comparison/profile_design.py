@@ -56,8 +56,8 @@ __all__ = ["PIECE_FRAMES", "ProfileEvaluator", "TrialEvaluation"]
 PIECE_FRAMES = 500
 """Frames solved in one batch, and one process's share (chosen; fixed, so that the
 pieces do not depend on the number of processes). An evaluation with its gradient on
-the bundled trial took 0.27 s in pieces of 500, 0.30 s in pieces of 250 to 2000, and
-0.38 s in `CHUNK_FRAMES`' 64 (`benchmarks/bench_design.py`, best of 3)."""
+the bundled trial took 0.22 s in pieces of 500, 0.24 s in pieces of 250 to 2000, and
+0.29 s in `CHUNK_FRAMES`' 64 (`benchmarks/bench_design.py`, best of 3, machine quiet)."""
 _ELEVATION = 1  # the shoulder elevation's row in an arm's equations (ARM_JOINTS)
 
 
