@@ -373,7 +373,7 @@ def _device(args: argparse.Namespace) -> None:
 def _design_profile(args: argparse.Namespace) -> None:
     import dataclasses
 
-    from exosim.app.design_profile_job import ProfileDesignJob, design_lines, run_profile_design
+    from exosim.app.design.profile_job import ProfileDesignJob, design_lines, run_profile_design
     from exosim.app.preflight import check_trial_path
     from exosim.app.progress import frame_bar
     from exosim.app.provenance import provenance

@@ -1,6 +1,7 @@
 """`exosim design`: the device setting (`design setting`) judged by the design
-objectives (`exosim.comparison.objectives`) of Free-vs-Exo comparisons, and the device
-that delivers a support profile (`design device`, `device_job`).
+objectives (`exosim.comparison.objectives`) of Free-vs-Exo comparisons, the device
+that delivers a support profile (`design device`, `device_job`), and the support
+profile that minimises an objective over trials (`design profile`, `profile_job`).
 
 For `design setting`, the grid of device settings runs as a batch (`setting_job`);
 each setting's objectives over the trials and the best (`setting_table`); an optional
