@@ -56,6 +56,7 @@ from exosim.model.reference import CROSSED
 
 __all__ = [
     "ARM_JOINTS",
+    "SHOULDER_MUSCLES",
     "ArmFrame",
     "ConditionLoads",
     "ConditionResult",
@@ -301,14 +302,14 @@ def condition_result(
     `arms`; shapes as the result's attributes): flags and shoulder effort derived."""
     solved = (status == SolveStatus.CONVERGED) | (status == SolveStatus.FALLBACK)
     flagged = ~solved.all(axis=1) | (np.abs(reserves).max(axis=(1, 2)) > FLAG_RESERVE_NM)
-    names = [model.actuator(a).name for a in range(model.nu)]
+    names = tuple(model.actuator(a).name for a in range(model.nu))
     shoulder = [
         [a for a in arm.muscles if names[a].removesuffix("_l") in SHOULDER_MUSCLES] for arm in arms
     ]
     effort = np.stack([(activations[:, m] ** 3).sum(axis=1) for m in shoulder], axis=1)
     return ConditionResult(
         times_s=times_s,
-        muscles=tuple(model.actuator(a).name for a in range(model.nu)),
+        muscles=names,
         activations=activations,
         reserves_Nm=reserves,
         status=status,
