@@ -125,6 +125,20 @@ def test_the_optimum_is_below_every_setting_on_its_trial(designed):
     assert held["held_out"] and len(held["settings"]) == 8
 
 
+def test_each_trials_summary_is_the_optimums(designed):
+    _, out = designed
+    design = json.loads((out / "design.json").read_text())
+    summaries = sorted(out.glob("summary_*.json"))
+    assert len(summaries) == len(design["per_trial"]) == 2
+    optima = sorted(row["optimum"] for row in design["per_trial"].values())
+    data = [json.loads(path.read_text()) for path in summaries]
+    assert all(
+        d["setting"] == {"support_mode": "ideal", "support_profile": "profile.csv"} for d in data
+    )
+    effort = sorted(d["objectives"]["effort"] for d in data)
+    np.testing.assert_allclose(effort, optima, rtol=1e-9)
+
+
 def test_the_optimum_holds_the_limits_on_a_dense_grid(designed):
     _, out = designed
     design = json.loads((out / "design.json").read_text())

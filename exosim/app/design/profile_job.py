@@ -16,7 +16,8 @@ In the output folder, written through a staging folder once all are done:
   the optimum, at its gauss5 fit and at every device setting per trial (optimised
   and held out), the starts, evaluations and time per evaluation;
 - ``summary_<trial>.json``: the comparison at the optimum (`exosim trial`'s
-  summary.json) of each trial.
+  summary.json) of each trial, its ``setting`` naming the designed profile
+  (profile.csv) instead of a B_c and B_a.
 """
 
 from __future__ import annotations
@@ -282,7 +283,9 @@ def _write(out, design, form, p, fit, params, limits, evaluators, objective) -> 
         for evaluator in evaluators:
             result = evaluator.evaluate(form.torque_Nm(p, evaluator.angles_deg), objective)
             name = f"summary_{evaluator.name}.json"
-            (staging / name).write_text(json.dumps(summary(result.comparison), indent=2) + "\n")
+            data = summary(result.comparison)
+            data["setting"] = {"support_mode": "ideal", "support_profile": "profile.csv"}
+            (staging / name).write_text(json.dumps(data, indent=2) + "\n")
             names.append(name)
         for name in names:
             os.replace(staging / name, out / name)
