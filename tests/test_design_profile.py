@@ -139,6 +139,16 @@ def test_each_trials_summary_is_the_optimums(designed):
     np.testing.assert_allclose(effort, optima, rtol=1e-9)
 
 
+def test_the_covered_angles_are_the_optimised_trials(designed, raising_mot):
+    _, out = designed
+    design = json.loads((out / "design.json").read_text())
+    motion = read_mot(raising_mot)
+    raw = np.degrees([motion.coordinate(c) for c in ("shoulder_elv_r", "shoulder_elv_l")])
+    low, high = design["covered_deg"]
+    # the trial's own angles, low-passed by the kinematics (6 Hz): within a degree
+    assert abs(low - max(raw.min(), 20.0)) < 1.0 and abs(high - min(raw.max(), 200.0)) < 1.0
+
+
 def test_the_optimum_holds_the_limits_on_a_dense_grid(designed):
     _, out = designed
     design = json.loads((out / "design.json").read_text())

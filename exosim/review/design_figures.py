@@ -59,8 +59,10 @@ def plot_designed_profile(
     path: Path,
     *,
     peak_Nm: float,
+    covered_deg: Sequence[float],
 ) -> None:
-    """T(θ) of the design (bold) and of each device setting (thin), with the peak limit.
+    """T(θ) of the design (bold) and of each device setting (thin), with the peak limit
+    and, shaded, the angles no optimised trial's frame reaches.
 
     Args:
         angles_deg: (n,) shoulder elevation [deg].
@@ -68,6 +70,7 @@ def plot_designed_profile(
         settings: (label, (n,) T [N·m]) of each device setting.
         path: the PNG to write.
         peak_Nm: the peak torque the design was held under [N·m].
+        covered_deg: (lowest, highest) elevation of the optimised trials [deg].
     """
     figure, ax = plt.subplots(figsize=(7, 4))
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, max(len(settings), 1)))
@@ -75,6 +78,11 @@ def plot_designed_profile(
         ax.plot(angles_deg, torque, color=colour, linewidth=1.0, label=label)
     ax.plot(angles_deg, designed_Nm, color="crimson", linewidth=2.5, label="designed")
     ax.axhline(peak_Nm, color="grey", linestyle=":", linewidth=1.0, label="peak limit")
+    low, high = covered_deg
+    spans = [(a, b) for a, b in ((angles_deg[0], low), (high, angles_deg[-1])) if b > a]
+    for k, (start, end) in enumerate(spans):
+        label = "no trial's frames" if k == 0 else None
+        ax.axvspan(start, end, color="grey", alpha=0.15, linewidth=0, label=label)
     ax.set_xlabel("shoulder elevation [deg]")
     ax.set_ylabel("support torque T [N·m]")
     ax.grid(alpha=0.3)

@@ -206,6 +206,7 @@ def run_profile_design(
             "violation": form.violation(found.p, limits),
         },
         "parameters": [float(x) for x in found.p],
+        "covered_deg": _covered_deg(evaluators),
         "reached_from": found.start,
         "objective_optimised": found.objective,
         "gauss5_fit": {"rms_error_Nm": fit.rms_error_Nm, "max_error_Nm": fit.max_error_Nm},
@@ -233,6 +234,16 @@ def _evaluator(path: Path, settings: TrialSettings) -> ProfileEvaluator:
     return ProfileEvaluator(
         prepared.human, prepared.kinematics, prepared.name, settings, sides=prepared.sides
     )
+
+
+def _covered_deg(evaluators: list[ProfileEvaluator]) -> list[float]:
+    """[lowest, highest] elevation [deg] (held inside 20°–200°) of the optimised trials'
+    arms: outside it no frame constrains the profile."""
+    sides = {"r": 0, "l": 1}
+    angles = np.concatenate(
+        [e.angles_deg[:, [sides[s] for s in e.sides]].ravel() for e in evaluators]
+    )
+    return [float(angles.min()), float(angles.max())]
 
 
 def _label(setting) -> str:
@@ -276,7 +287,12 @@ def _write(out, design, form, p, fit, params, limits, evaluators, objective) -> 
             for s in device_settings(params)
         ]
         plot_designed_profile(
-            GRID_DEG, torque, curves, staging / "profile.png", peak_Nm=limits.peak_Nm
+            GRID_DEG,
+            torque,
+            curves,
+            staging / "profile.png",
+            peak_Nm=limits.peak_Nm,
+            covered_deg=design["covered_deg"],
         )
         (staging / "design.json").write_text(json.dumps(design, indent=2) + "\n")
         names = ["gauss5.json", "profile.csv", "profile.png", "design.json"]
@@ -305,6 +321,8 @@ def design_lines(design: dict) -> list[str]:
         + f"; {counts['total_s']:.1f} s in all",
         f"gauss5 fit of the optimum: rms {design['gauss5_fit']['rms_error_Nm']:.3g} N·m, "
         f"max {design['gauss5_fit']['max_error_Nm']:.3g} N·m",
+        "the optimised trials' elevations span {:.0f}°–{:.0f}°; outside, no frame "
+        "constrains the profile".format(*design["covered_deg"]),
     ]
     for name, row in design["per_trial"].items():
         kind = "held out" if row["held_out"] else "optimised"
