@@ -122,6 +122,23 @@ def test_a_rerun_reuses_the_stored_starts(designed, tmp_path, capsys):
     )
 
 
+def test_a_dask_run_equals_the_local_one(designed, tmp_path):
+    target, out, _ = designed
+    args = design_args(target, tmp_path / "dask")
+    args[args.index("--workers") + 1] = "2"  # a LocalCluster of two workers
+    assert cli.main([*args, "--executor", "dask"]) == 0
+
+    def fitted(folder):
+        fit = json.loads((folder / "fit.json").read_text())
+        starts = [{k: v for k, v in s.items() if k != "seconds"} for s in fit["starts"]]
+        return fit["best"], starts
+
+    assert fitted(tmp_path / "dask") == fitted(out)
+    assert sorted(p.name for p in (tmp_path / "dask" / "starts").iterdir()) == sorted(
+        p.name for p in (out / "starts").iterdir()
+    )
+
+
 @pytest.fixture(scope="module")
 def two_profiles(tmp_path_factory):
     return gauss5_file(tmp_path_factory.mktemp("two") / "two.json", (20, 160), (50, 200))
@@ -138,6 +155,7 @@ def two_profiles(tmp_path_factory):
         ({"--bc-mm": "60"}, "B_c (--bc-mm) = 60 mm is outside"),
         ({"--starts": "-1"}, "--starts must be at least 0"),
         ({"--workers": "0"}, "--workers must be at least 1"),
+        ({"--scheduler": "tcp://127.0.0.1:1"}, "needs the dask executor"),
     ],
     ids=lambda v: next(iter(v)) if isinstance(v, dict) else None,
 )

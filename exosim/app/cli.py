@@ -11,6 +11,7 @@ command exits with status 1 (2 for a malformed command line, as argparse does).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Sequence
@@ -624,6 +625,13 @@ def _design_device(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if value is not None and value < least:
             raise SettingError(f"--{name} must be at least {least}, got {value}.")
+    if args.scheduler is not None and args.executor != "dask":
+        raise SettingError("A scheduler address needs the dask executor (--executor dask).")
+    if args.scheduler is not None and args.workers is not None:
+        raise SettingError(
+            "--workers sizes a cluster started for the run; the cluster at --scheduler has its "
+            "own workers, so drop one of the two."
+        )
     narrowed = {}
     for key, low, high in args.bound:
         if key in narrowed:
@@ -642,15 +650,27 @@ def _design_device(args: argparse.Namespace) -> None:
     )
     out = check_output_dir(args.out)
     command = " ".join(args.command_line)
-    with output_folder(out, stale=STALE_PATTERNS):
+    workers = args.workers or available_cores()
+    with output_folder(out, stale=STALE_PATTERNS), contextlib.ExitStack() as stack:
+        runner = None
+        if args.executor == "dask":
+            from exosim.app.batch.dask_executor import dask_client, map_completed
+            from exosim.exo.design_starts import fit_start
+
+            client = stack.enter_context(dask_client(args.scheduler, workers))
+
+            def runner(problem, seed, indices):
+                return map_completed(client, fit_start, [(problem, seed, i) for i in indices])
+
         with counted_bar(desc="design starts", quiet=args.quiet, unit="start") as progress:
             result = design_device(
                 problem,
                 starts=args.starts,
                 seed=args.seed,
-                workers=args.workers or available_cores(),
+                workers=workers,
                 store_dir=out / STARTS_DIR,
                 progress=progress,
+                runner=runner,
             )
         outcome = evaluate_design(result)
         write_design(outcome, out, command=command)

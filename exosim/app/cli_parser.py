@@ -425,11 +425,17 @@ def _batch_command(commands: Commands) -> None:
 
 def _executor_arguments(parser: argparse.ArgumentParser) -> None:
     """Where a batch's tasks run: --executor, --scheduler, --workers."""
+    _cluster_arguments(parser, local="a process pool")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
+
+
+def _cluster_arguments(parser: argparse.ArgumentParser, *, local: str) -> None:
+    """--executor (`local` says what the local one is) and --scheduler."""
     parser.add_argument(
         "--executor",
         choices=("local", "dask"),
         default="local",
-        help="local: a process pool (default); dask: a Dask cluster",
+        help=f"local: {local} (default); dask: a Dask cluster",
     )
     parser.add_argument(
         "--scheduler",
@@ -437,7 +443,6 @@ def _executor_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ADDRESS",
         help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
     )
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (one per core)")
 
 
 def _design_command(commands: Commands) -> None:
@@ -643,8 +648,10 @@ def _design_device_command(design_commands: Commands) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="processes for the starts (default: every core)",
+        help="processes for the starts, or the size of a LocalCluster started for them "
+        "(default: every core)",
     )
+    _cluster_arguments(device, local="forked processes")
     _calibration_argument(device)
     device.add_argument(
         "--out",

@@ -6,8 +6,9 @@ starts, and a start's point does not depend on K). For a quasi-random start the 
 length is not drawn directly but as the angle, 150°–200°, at which the start's cable
 goes slack with the frame unloaded (as reach.py samples it), so that its cable is taut
 over most of the sweep; its E·I is then scaled to the target's size (T is
-proportional to E·I, reach.py). Each start runs in a forked process and is stored as
-JSON under a key hashing everything it depends on, so that a rerun skips it.
+proportional to E·I, reach.py). Each start runs in a forked process, or wherever a
+`StartRunner` sends it (a Dask cluster), and is stored as JSON under a key hashing
+everything it depends on, so that a rerun skips it.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,7 @@ from exosim.exo.skelex import SkelexChain
 from exosim.files import atomic_path
 from exosim.processes import forked_map
 
-__all__ = ["DesignResult", "StartResult", "design_device", "start_key"]
+__all__ = ["DesignResult", "StartResult", "StartRunner", "design_device", "fit_start", "start_key"]
 
 SLACK_ANGLES_DEG = (150.0, 200.0)  # where a quasi-random start's cable goes slack
 STORE_FORMAT = 1  # bumped when a stored start's meaning changes
@@ -116,7 +117,8 @@ def _start_point(objective: DesignObjective, seed: int, index: int) -> np.ndarra
     return u
 
 
-def _fit_start(problem: DesignProblem, seed: int, index: int) -> StartResult:
+def fit_start(problem: DesignProblem, seed: int, index: int) -> StartResult:
+    """Fit start `index` of the seeded multi-start of `problem`."""
     began = time.perf_counter()
     objective = DesignObjective(problem)
     u0 = _start_point(objective, seed, index)
@@ -189,6 +191,11 @@ def _save(result: StartResult, store_dir: Path) -> None:
         temporary.write_text(json.dumps(dataclasses.asdict(result), indent=1), encoding="utf-8")
 
 
+StartRunner = Callable[[DesignProblem, int, list[int]], Iterable[StartResult]]
+"""``runner(problem, seed, indices)``: `fit_start` of each index, run elsewhere, each
+result yielded as it finishes (in any order)."""
+
+
 def design_device(
     problem: DesignProblem,
     *,
@@ -197,10 +204,11 @@ def design_device(
     workers: int,
     store_dir: Path,
     progress: Callable[[int, int], None] | None = None,
+    runner: StartRunner | None = None,
 ) -> DesignResult:
     """Fit start 0 (the calibrated device) and `starts` quasi-random starts, on
-    `workers` processes; starts stored in `store_dir` with the same key are reused.
-    `progress(n, total)` counts n of the `total` starts to fit done.
+    `workers` forked processes or by `runner`; starts stored in `store_dir` with the
+    same key are reused. `progress(n, total)` counts n of the `total` starts to fit done.
 
     Raises:
         SolverError: no start's chain closes.
@@ -211,14 +219,22 @@ def design_device(
     todo = [i for i, stored in done.items() if stored is None]
 
     def work(index: int, report: Callable[[int], None]) -> StartResult:
-        result = _fit_start(problem, seed, index)
+        result = fit_start(problem, seed, index)
         _save(result, store_dir)
         report(1)
         return result
 
     if todo:
         report = None if progress is None else lambda n: progress(n, len(todo))
-        for result in forked_map(work, todo, workers=workers, total=len(todo), progress=report):
+        if runner is None:
+            results = forked_map(work, todo, workers=workers, total=len(todo), progress=report)
+        else:
+            results = runner(problem, seed, todo)
+        for result in results:
+            if runner is not None:
+                _save(result, store_dir)
+                if report is not None:
+                    report(1)
             done[result.index] = result
     ordered = tuple(done[i] for i in range(starts + 1))
     closed = [r for r in ordered if r.closed]

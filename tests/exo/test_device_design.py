@@ -190,7 +190,7 @@ def test_a_rerun_reuses_every_start_and_two_workers_give_what_one_does(tmp_path,
     def no_fit(*args):
         raise AssertionError("a stored start was fitted again")
 
-    monkeypatch.setattr(design_starts, "_fit_start", no_fit)
+    monkeypatch.setattr(design_starts, "fit_start", no_fit)
     again = fit(
         problem, tmp_path, starts=2, workers=2, store="one", progress=lambda *r: reports.append(r)
     )

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import secrets
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from exosim.app.batch.plan import Plan
 from exosim.app.batch.tasks import (
@@ -17,7 +18,14 @@ from exosim.app.batch.tasks import (
 )
 from exosim.errors import SettingError
 
-__all__ = ["CONNECT_TIMEOUT_S", "connect", "local_cluster", "run_dask"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "connect",
+    "dask_client",
+    "local_cluster",
+    "map_completed",
+    "run_dask",
+]
 
 CONNECT_TIMEOUT_S = 5.0  # to a Dask scheduler
 
@@ -51,6 +59,42 @@ def local_cluster(workers: int):
         scheduler_kwargs={"allowed_failures": MAX_STARTS - 1},
     )
     return cluster, Client(cluster, set_as_default=False)
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int):
+    """A client of the cluster at `scheduler`, or of a LocalCluster of `workers` started
+    (and closed) for the block."""
+    if scheduler is not None:
+        client = connect(scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster, client = local_cluster(workers)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def map_completed(client, function: Callable, calls: list[tuple]) -> Iterator:
+    """``function(*call)`` of every call on the cluster, each result yielded as it
+    finishes; a call's exception is raised here."""
+    from distributed import as_completed
+
+    token = secrets.token_hex(4)  # keys unique on a shared scheduler
+    name = getattr(function, "__name__", "call")
+    futures = [
+        client.submit(function, *call, key=f"{name}-{k}-{token}", pure=False)
+        for k, call in enumerate(calls)
+    ]
+    for future in as_completed(futures, loop=client.loop):
+        result = future.result()
+        future.release()
+        yield result
 
 
 def run_dask(client, plans: list[Plan], on_record: Callable[[TaskRecord], None]) -> None:
