@@ -18,7 +18,7 @@ from exosim.comparison.pipeline import (
     support_torque,
 )
 from exosim.comparison.profile_design import ProfileEvaluator
-from exosim.comparison.profile_search import DesignProblem
+from exosim.comparison.profile_search import DesignProblem, EvaluationLog, search
 from exosim.exo.profile import read_gauss5
 from exosim.exo.profile_form import PassiveLimits, SplineForm
 from exosim.mocap.kinematics import kinematics_from_angles
@@ -99,6 +99,25 @@ def test_two_processes_give_the_result_of_one(human, kinematics, monkeypatch):
     two = evaluator.evaluate(torque, {"effort": 1.0}, gradient=True, workers=2)
     np.testing.assert_array_equal(one.comparison.exo.activations, two.comparison.exo.activations)
     np.testing.assert_array_equal(one.gradient_Nm, two.gradient_Nm)
+
+
+def test_starts_on_two_processes_search_as_on_one(evaluator, tmp_path):
+    form = SplineForm(5)
+    problem = DesignProblem([evaluator], form, LIMITS, {"deltoid": 1.0})
+    starts = [
+        (f"start {k}", np.clip(np.array(p), 0.0, LIMITS.peak_Nm))
+        for k, p in enumerate(([1.0, 2.0, 3.0, 2.0, 1.0], [4.0, 4.0, 4.0, 4.0, 4.0]))
+    ]
+    logs = {w: EvaluationLog(tmp_path / f"log{w}.jsonl", "inputs") for w in (1, 2)}
+    found = {w: search(problem, starts, logs[w], iterations=3, workers=w) for w in (1, 2)}
+    np.testing.assert_array_equal(found[1].p, found[2].p)
+    assert found[1].starts == found[2].starts and found[1].evaluations == found[2].evaluations
+    # both logs hold the same evaluations, the two processes' appended whole
+    lines = {w: (tmp_path / f"log{w}.jsonl").read_text().splitlines() for w in (1, 2)}
+    assert sorted(lines[1]) == sorted(lines[2])
+    assert (
+        logs[2].new == len(lines[2]) and logs[2].new + logs[2].replayed == found[2].evaluations + 1
+    )
 
 
 @pytest.fixture(scope="module")

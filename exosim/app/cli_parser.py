@@ -310,7 +310,7 @@ def _design_profile_command(design_commands: Commands) -> None:
         "--workers",
         type=int,
         default=1,
-        help="processes each evaluation's frames are split over (default 1)",
+        help="processes the starts run on at once, each evaluation on one (default 1)",
     )
 
 

@@ -22,11 +22,12 @@ same points in the same order).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from exosim.comparison.objectives import Objective
 from exosim.comparison.profile_design import ProfileEvaluator
 from exosim.errors import SolverError
 from exosim.exo.profile_form import PassiveLimits, ProfileForm
+from exosim.processes import forked_map
 
 __all__ = ["FEASIBLE_TOLERANCE", "DesignProblem", "EvaluationLog", "SearchResult", "search"]
 
@@ -73,11 +75,15 @@ class EvaluationLog:
         self.seconds += time.perf_counter() - start
         self.new += 1
         self.records[key] = record
-        if self.path is not None:
-            with self.path.open("a", encoding="utf-8") as stream:
-                stream.write(json.dumps(record) + "\n")
-                stream.flush()
-                os.fsync(stream.fileno())
+        if self.path is not None:  # one write of the whole line: starts on other
+            # processes append to the same file
+            line = (json.dumps(record) + "\n").encode("utf-8")
+            descriptor = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(descriptor, line)
+                os.fsync(descriptor)
+            finally:
+                os.close(descriptor)
         return record
 
 
@@ -140,74 +146,118 @@ def search(
     *,
     iterations: int,
     on_evaluation: Callable[[], None] | None = None,
+    workers: int = 1,
 ) -> SearchResult:
     """SLSQP from each start, at most `iterations` iterations each; `on_evaluation` is
-    called after every evaluation."""
-    from scipy.optimize import minimize  # SciPy's optimisers for the search only
-
-    best: dict | None = None
-    best_start = ""
-    evaluations = 0
+    called after every evaluation. With `workers` > 1 the starts run at once on forked
+    processes (each evaluation then on one), their outcomes taken in the starts' order:
+    the same points are evaluated, and the result is the one-process search's."""
     # the objective's unit for SLSQP, from the first start's gradient: its first step,
     # along the gradient with a unit Hessian, then spans half the peak torque
-    scale: list[float] = []
-    summaries = []
+    p0 = np.asarray(starts[0][1], dtype=float)
+    first = log.get(["p", [float(x) for x in p0]], lambda: problem.evaluate(p0))
+    scale = max(np.abs(first["gradient"]).max() / (0.5 * problem.limits.peak_Nm), 1e-12)
+    if workers > 1 and len(starts) > 1:
+        alone = dataclasses.replace(problem, workers=1)
 
-    def record(p: np.ndarray) -> dict:
-        nonlocal evaluations
-        evaluations += 1
-        result = log.get(["p", [float(x) for x in p]], lambda: problem.evaluate(p))
-        if on_evaluation is not None:
-            on_evaluation()
-        return result
+        def work(k: int, report: Callable[[int], None]) -> _StartOutcome:
+            known, new, seconds = set(log.records), log.new, log.seconds
+            outcome = _run_start(alone, starts[k], log, scale, iterations)
+            outcome.records = {key: r for key, r in log.records.items() if key not in known}
+            outcome.new, outcome.seconds = log.new - new, log.seconds - seconds
+            return outcome
 
-    for label, p0 in starts:
-        first = record(np.asarray(p0, dtype=float))
-        if not scale:
-            step = np.abs(first["gradient"]).max() / (0.5 * problem.limits.peak_Nm)
-            scale.append(max(step, 1e-12))
-        seen: list[dict] = [first]
-
-        def fun(p: np.ndarray, seen=seen) -> tuple[float, np.ndarray]:
-            result = record(p)
-            seen.append(result)
-            return result["objective"] / scale[0], np.array(result["gradient"]) / scale[0]
-
-        outcome = minimize(
-            fun,
-            np.asarray(p0, dtype=float),
-            jac=True,
-            method="SLSQP",
-            bounds=problem.form.bounds(problem.limits),
-            constraints=problem.form.constraints(problem.limits),
-            options={"maxiter": iterations, "ftol": 1e-7},
-        )
-        feasible = [
-            r
-            for r in seen
-            if problem.form.violation(np.array(r["p"]), problem.limits) <= FEASIBLE_TOLERANCE
+        outcomes = []
+        for outcome in forked_map(work, range(len(starts)), workers=workers, total=0):
+            log.records.update(outcome.records)
+            log.new += outcome.new
+            log.replayed += outcome.evaluations - outcome.new
+            log.seconds += outcome.seconds
+            outcomes.append(outcome)
+            for _ in range(outcome.evaluations if on_evaluation is not None else 0):
+                on_evaluation()
+    else:
+        outcomes = [
+            _run_start(problem, start, log, scale, iterations, on_evaluation) for start in starts
         ]
-        end = min(feasible, key=lambda r: r["objective"]) if feasible else None
-        summaries.append(
-            {
-                "start": label,
-                "objective_start": first["objective"],
-                "objective_end": end["objective"] if end else None,
-                "message": str(outcome.message),
-            }
-        )
-        if end is not None and (best is None or end["objective"] < best["objective"]):
-            best, best_start = end, label
+    best = None
+    for outcome in outcomes:
+        end = outcome.end
+        if end is not None and (best is None or end["objective"] < best[0]["objective"]):
+            best = (end, outcome.summary["start"])
     if best is None:
         raise SolverError(
             "No start reached a support profile within the limits; raise --peak-Nm or "
             "--max-slope-Nm-per-deg, or give more --starts."
         )
     return SearchResult(
-        p=np.array(best["p"]),
-        objective=best["objective"],
-        values=best["values"],
-        start=best_start,
-        starts=summaries,
-        evaluations=evaluations,
+        p=np.array(best[0]["p"]),
+        objective=best[0]["objective"],
+        values=best[0]["values"],
+        start=best[1],
+        starts=[o.summary for o in outcomes],
+        evaluations=sum(o.evaluations for o in outcomes),
     )
+
+
+@dataclass
+class _StartOutcome:
+    """One start's SLSQP: its summary, its best point within the limits (None if it
+    found none), its evaluations, and from a forked process what it added to the log."""
+
+    summary: dict
+    end: dict | None
+    evaluations: int
+    records: dict = field(default_factory=dict)
+    new: int = 0
+    seconds: float = 0.0
+
+
+def _run_start(
+    problem: DesignProblem,
+    start: tuple[str, np.ndarray],
+    log: EvaluationLog,
+    scale: float,
+    iterations: int,
+    on_evaluation: Callable[[], None] | None = None,
+) -> _StartOutcome:
+    from scipy.optimize import minimize  # SciPy's optimisers for the search only
+
+    label, p0 = start
+    seen: list[dict] = []
+
+    def record(p: np.ndarray) -> dict:
+        result = log.get(["p", [float(x) for x in p]], lambda: problem.evaluate(p))
+        seen.append(result)
+        if on_evaluation is not None:
+            on_evaluation()
+        return result
+
+    first = record(np.asarray(p0, dtype=float))
+
+    def fun(p: np.ndarray) -> tuple[float, np.ndarray]:
+        result = record(p)
+        return result["objective"] / scale, np.array(result["gradient"]) / scale
+
+    outcome = minimize(
+        fun,
+        np.asarray(p0, dtype=float),
+        jac=True,
+        method="SLSQP",
+        bounds=problem.form.bounds(problem.limits),
+        constraints=problem.form.constraints(problem.limits),
+        options={"maxiter": iterations, "ftol": 1e-7},
+    )
+    feasible = [
+        r
+        for r in seen
+        if problem.form.violation(np.array(r["p"]), problem.limits) <= FEASIBLE_TOLERANCE
+    ]
+    end = min(feasible, key=lambda r: r["objective"]) if feasible else None
+    summary = {
+        "start": label,
+        "objective_start": first["objective"],
+        "objective_end": end["objective"] if end else None,
+        "message": str(outcome.message),
+    }
+    return _StartOutcome(summary, end, len(seen))

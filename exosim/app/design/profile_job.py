@@ -61,7 +61,7 @@ class ProfileDesignJob:
         starts: seeded random starts beside the device settings'; seed: their seed.
         iterations: SLSQP's iterations per start.
         settings: the comparison's settings (criterion, stability, calibration).
-        workers: processes for each evaluation's frames.
+        workers: processes: the starts run at once on them, each evaluation on one.
     """
 
     trials: tuple[Path, ...]
@@ -148,7 +148,7 @@ def run_profile_design(
     prepared_s = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     log = EvaluationLog(out / LOG_NAME, inputs_hash(job, limits))
-    problem = DesignProblem(evaluators, form, limits, objective, workers=job.workers)
+    problem = DesignProblem(evaluators, form, limits, objective)
     rng = np.random.default_rng(job.seed)
     settings = device_settings(params)
     starts = [(_label(s), form.start(setting_gauss5(s, params), limits)) for s in settings] + [
@@ -160,6 +160,7 @@ def run_profile_design(
         log,
         iterations=job.iterations,
         on_evaluation=(lambda: progress(1)) if progress else None,
+        workers=job.workers,
     )
     searched = (log.new, log.seconds, found.evaluations)
     fit = form.gauss5(found.p)
