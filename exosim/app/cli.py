@@ -381,6 +381,7 @@ def _design_profile(args: argparse.Namespace) -> None:
     from exosim.comparison.objectives import parse_objective
     from exosim.comparison.pipeline import TrialSettings
     from exosim.exo.profile_form import device_settings, make_form
+    from exosim.processes import available_cores
 
     make_form(args.form, knots=args.knots)
     for option, value in (
@@ -391,10 +392,11 @@ def _design_profile(args: argparse.Namespace) -> None:
             raise SettingError(
                 f"{option} must be positive, not {value:g}; a passive device's limit is above 0."
             )
+    workers = args.workers if args.workers is not None else available_cores()
     for option, value, least in (
         ("--starts", args.starts, 0),
         ("--iterations", args.iterations, 1),
-        ("--workers", args.workers, 1),
+        ("--workers", workers, 1),
     ):
         if value < least:
             raise SettingError(f"{option} must be at least {least}, not {value}.")
@@ -420,7 +422,7 @@ def _design_profile(args: argparse.Namespace) -> None:
             stability=not args.no_stability,
             calibration=args.calibration,
         ),
-        workers=args.workers,
+        workers=workers,
     )
     out = check_output_dir(args.out)
     budget = (len(settings) + args.starts) * (args.iterations + 1)  # SLSQP may stop sooner

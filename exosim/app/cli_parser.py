@@ -309,8 +309,8 @@ def _design_profile_command(design_commands: Commands) -> None:
     profile.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help="processes the starts run on at once, each evaluation on one (default 1)",
+        default=None,
+        help="processes the starts run on at once, each evaluation on one (default: every core)",
     )
 
 
