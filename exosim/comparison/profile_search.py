@@ -174,8 +174,9 @@ def search(
             log.replayed += outcome.evaluations - outcome.new
             log.seconds += outcome.seconds
             outcomes.append(outcome)
-            for _ in range(outcome.evaluations if on_evaluation is not None else 0):
-                on_evaluation()
+            if on_evaluation is not None:
+                for _ in range(outcome.evaluations):
+                    on_evaluation()
     else:
         outcomes = [
             _run_start(problem, start, log, scale, iterations, on_evaluation) for start in starts

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import mujoco
 
+import exosim.exo
 from exosim.model.human import HumanModel, HumanOptions, build_human_spec, human_from_model
 from exosim.model.markerset import marker_set_path
 from exosim.model.myoarm import quiet_mujoco
@@ -108,3 +109,11 @@ def _read_cached(path: Path) -> mujoco.MjModel | None:
         return None
     finally:
         mujoco.set_mju_user_warning(None)
+
+
+def exo_source_digests() -> list[str]:
+    """SHA-256 of each source file of `exosim.exo`, by name: what the device's models
+    and profiles are made by (part of the composed models' and T(θ)'s cache keys)."""
+
+    sources = sorted(Path(exosim.exo.__file__).parent.glob("*.py"))
+    return [hashlib.sha256(path.read_bytes()).hexdigest() for path in sources]

@@ -29,11 +29,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-import exosim.exo
 from exosim.exo.params import SkelexParameters, load_parameters
 from exosim.exo.skelex import DeviceSetting
 from exosim.files import atomic_path
-from exosim.model.cache import cache_dir, cache_key, human_spec
+from exosim.model.cache import cache_dir, cache_key, exo_source_digests, human_spec
 from exosim.model.compose import ComposedModel, ComposeOptions, build_composed
 
 __all__ = ["composed_key", "load_composed"]
@@ -49,13 +48,12 @@ _memory: dict[str, ComposedModel] = {}  # the last used last
 
 def composed_key(setting: DeviceSetting, options: ComposeOptions, params: SkelexParameters) -> str:
     """Hex digest identifying the composed model these inputs build."""
-    exo_sources = sorted(Path(exosim.exo.__file__).parent.glob("*.py"))
     payload = {
         "human": cache_key(options.human),
         "setting": dataclasses.asdict(setting),
         "options": dataclasses.asdict(options),
         "params": dataclasses.asdict(params),
-        "exo": [hashlib.sha256(path.read_bytes()).hexdigest() for path in exo_sources],
+        "exo": exo_source_digests(),
         "numpy": version("numpy"),
     }
     text = json.dumps(payload, sort_keys=True, default=str)

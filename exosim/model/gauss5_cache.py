@@ -20,24 +20,22 @@ import json
 from importlib.metadata import version
 from pathlib import Path
 
-import exosim.exo
 from exosim.errors import SettingError
 from exosim.exo.params import SkelexParameters
 from exosim.exo.profile import Gauss5, setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.files import atomic_path
-from exosim.model.cache import cache_dir
+from exosim.model.cache import cache_dir, exo_source_digests
 
 __all__ = ["cached_setting_gauss5", "gauss5_key"]
 
 
 def gauss5_key(setting: DeviceSetting, params: SkelexParameters) -> str:
     """Hex digest identifying the T(θ) these inputs give."""
-    exo_sources = sorted(Path(exosim.exo.__file__).parent.glob("*.py"))
     payload = {
         "setting": dataclasses.asdict(setting),
         "params": dataclasses.asdict(params),
-        "exo": [hashlib.sha256(path.read_bytes()).hexdigest() for path in exo_sources],
+        "exo": exo_source_digests(),
         "numpy": version("numpy"),
         "scipy": version("scipy"),
     }
