@@ -43,7 +43,7 @@ from exosim.dynamics.analysis import (
     analyse_condition,
     analyse_conditions,
 )
-from exosim.dynamics.inverse import BodyWrench
+from exosim.dynamics.inverse import BodyWrench, dynamics_model
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings, SolveStatus
 from exosim.errors import SettingError, TrialError
 from exosim.exo.params import SkelexParameters, load_parameters
@@ -348,8 +348,10 @@ def _worn_model(human: HumanModel, settings: TrialSettings) -> ComposedModel:
 
 
 def prepare_support(human: HumanModel, settings: TrialSettings) -> None:
-    """Make, once, what every comparison at `settings` reads, into its caches: the ideal
-    mode's T(θ), or the worn device's model. Processes forked after it inherit them."""
+    """Make, once, what every comparison at `settings` reads, into its caches: the
+    dynamics model, and the ideal mode's T(θ) or the worn device's model. Processes
+    forked after it inherit them."""
+    dynamics_model(human)
     if settings.support_mode is SupportMode.IDEAL:
         support_torque(settings)
     else:

@@ -62,10 +62,26 @@ class BodyWrench:
 # They get the inertia of their own mass at PHANTOM_RADIUS_M (1 cm) instead.
 
 
+_MODELS_KEPT = 2  # chosen: a copy holds the model's meshes (about 76 MB)
+_models: dict[int, tuple[HumanModel, mujoco.MjModel]] = {}  # id(human) → it, its copy
+
+
 def dynamics_model(human: HumanModel) -> mujoco.MjModel:
     """A copy of the human model for inverse dynamics (couplings off, no damping, phantom
-    bodies without their numerical inertia)."""
-    model = copy.copy(human.model)
+    bodies without their numerical inertia), made once per human model and process
+    (copying costs 50–100 ms) and shared: read it, do not change it. A process forked
+    after the first call inherits it."""
+    kept = _models.pop(id(human), None)
+    if kept is None or kept[0] is not human:
+        kept = (human, _inverse_copy(human.model))
+    _models[id(human)] = kept  # the last used last
+    while len(_models) > _MODELS_KEPT:
+        del _models[next(iter(_models))]
+    return kept[1]
+
+
+def _inverse_copy(source: mujoco.MjModel) -> mujoco.MjModel:
+    model = copy.copy(source)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
     model.dof_damping[:] = 0.0
     model.dof_armature[:] = 0.0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -20,6 +21,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg import lapack
 
 from exosim.errors import SettingError
 from exosim.exo.skelex import SkelexChain
@@ -31,6 +33,7 @@ from exosim.model.worn_statics import WornStatics
 __all__ = ["FrameEquilibrium", "FrameStatus", "Trajectory", "solve_frames"]
 
 _PREDICTED_MAX_STEP = 0.02  # chosen [rad or m]: a 100 Hz trial's frames move less
+_PREDICTED_FROM = 3  # converged frames a start is extrapolated from (a quadratic)
 
 
 class FrameStatus(enum.Enum):
@@ -210,25 +213,31 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
-def _extrapolated(
-    composed: ComposedModel, pose: np.ndarray, before: FrameEquilibrium, last: FrameEquilibrium
-):
-    """The start one frame on from two converged ones: the device's coordinates moved
-    on from the last by the step between them (in the dofs' tangent space, so that the
-    cuff balls stay unit quaternions), the multipliers likewise where both frames had
-    the closure active (else the last's), the last's active set. None when the step
-    moved a coordinate more than `_PREDICTED_MAX_STEP` (poses further apart than a
-    trial's frames: the last equilibrium is the safer start)."""
+def _extrapolated(composed: ComposedModel, pose: np.ndarray, recent: list[FrameEquilibrium]):
+    """The start one frame on from the last two or three converged frames (`recent`,
+    oldest first): the device's coordinates moved on from the last along the
+    quadratic through them (the linear with two; in the dofs' tangent space, so that
+    the cuff balls stay unit quaternions), the multipliers likewise where the closure
+    was active in all of them (else the last's), the last's active set. None when the
+    predicted step moves a coordinate more than `_PREDICTED_MAX_STEP` (poses further
+    apart than a trial's frames: the last equilibrium is the safer start)."""
     model = composed.model
-    q_before = np.concatenate([pose, before.device_qpos])
-    q = np.concatenate([pose, last.device_qpos])
-    step = np.zeros(model.nv)
-    mujoco.mj_differentiatePos(model, step, 1.0, q_before, q)
+    configurations = [np.concatenate([pose, frame.device_qpos]) for frame in recent]
+    steps = []
+    for before, after in itertools.pairwise(configurations):
+        step = np.zeros(model.nv)
+        mujoco.mj_differentiatePos(model, step, 1.0, before, after)
+        steps.append(step)
+    step = steps[-1] if len(steps) == 1 else 2.0 * steps[-1] - steps[-2]
     if float(np.abs(step).max()) > _PREDICTED_MAX_STEP:
         return None
+    q = configurations[-1]
     mujoco.mj_integratePos(model, q, step, 1.0)
-    both = last.active & before.active
-    multipliers = np.where(both, 2.0 * last.multipliers - before.multipliers, last.multipliers)
+    last = recent[-1]
+    lam = [frame.multipliers for frame in recent]
+    predicted = 2.0 * lam[-1] - lam[-2] if len(lam) == 2 else 3.0 * (lam[-1] - lam[-2]) + lam[-3]
+    every = np.logical_and.reduce([frame.active for frame in recent])
+    multipliers = np.where(every, predicted, last.multipliers)
     return q, multipliers, last.active
 
 
@@ -247,19 +256,21 @@ def _frame(
     taut = [bool(problem.mechanism and active[12 + k]) for k in range(2)]
     wrench = -lam[:12].reshape(2, 6)  # the device's on each humerus: force, moment
     force, torque = wrench[:, :3], wrench[:, 3:]
-    point = data.site_xpos[[side.cuff for side in sides]]
-    glenoid = data.site_xpos[[side.glenoid for side in sides]]
-    centre = data.xpos[[side.shoulder for side in sides]]
-    about_gh = _cross(point - glenoid, force) + torque
-    elevation_axis = data.xaxis[[side.elevation_joint for side in sides]]
-    hinge_axis = np.array([side.hinge_axis(data) for side in sides])
-    about_hinge = _cross(point - centre, force) + torque
+    point = data.site_xpos[problem.cuff_sites]
+    glenoid = data.site_xpos[problem.glenoid_sites]
+    centre = data.xpos[problem.shoulder_bodies]
+    # the moments about the glenohumeral centres, then about the shoulder elements' hinges
+    moments = _cross(np.concatenate([point - glenoid, point - centre]), np.tile(force, (2, 1)))
+    about_gh, about_hinge = moments[:2] + torque, moments[2:] + torque
+    elevation_axis = data.xaxis[problem.elevation_joints]
+    hinge_axis = problem.hinge_axes(data)
     # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
-    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacBody(model, data, jacp, jacr, problem.belt)
-    columns = composed.device_dofs[problem.belt_columns]
-    J_belt = np.vstack([jacp[:, columns], jacr[:, columns]])
-    on_belt = np.linalg.solve(J_belt.T, problem.springs(q)[problem.belt_columns])
+    belt_jacobian = np.zeros((6, model.nv))
+    mujoco.mj_jacBody(model, data, belt_jacobian[:3], belt_jacobian[3:], problem.belt)
+    J_belt_T = belt_jacobian[:, composed.device_dofs[problem.belt_columns]].T
+    _, _, on_belt, info = lapack.dgesv(J_belt_T, problem.springs(q)[problem.belt_columns])
+    if info != 0:  # the belt's joints at a singular pose: the least-squares wrench
+        on_belt = np.linalg.lstsq(J_belt_T, problem.springs(q)[problem.belt_columns])[0]
     flag, message = FrameStatus.CONVERGED, ""
     travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
     if not solution.status.converged:
@@ -328,8 +339,9 @@ def solve_frames(
             frame's stiffness, secant-updated (`solve_statics`), instead of finite
             differences at every step: the same tolerances, about a tenth of the
             model evaluations.
-        predict: a frame after two converged ones starts from their equilibria
-            extrapolated (`_extrapolated`), then from the last alone if that fails.
+        predict: a frame after two or three converged ones starts from their
+            equilibria extrapolated (`_extrapolated`), then from the last alone if
+            that fails.
         progress: called with 1 after each frame, when given.
 
     Raises:
@@ -355,8 +367,13 @@ def solve_frames(
         starts = []
         if warm_start and frames and frames[-1].converged:
             last = frames[-1]
-            if predict and len(frames) > 1 and frames[-2].converged:
-                predicted = _extrapolated(composed, pose, frames[-2], last)
+            recent = [last]
+            while len(recent) < _PREDICTED_FROM and len(frames) > len(recent):
+                if not frames[-1 - len(recent)].converged:
+                    break
+                recent.insert(0, frames[-1 - len(recent)])
+            if predict and len(recent) > 1:
+                predicted = _extrapolated(composed, pose, recent)
                 starts += [] if predicted is None else [predicted]
             starts.append((np.concatenate([pose, last.device_qpos]), last.multipliers, last.active))
         starts.append(None)

@@ -117,12 +117,19 @@ class StaticsSolution:
     stiffness: np.ndarray | None = None
 
 
-def _moved(model: mujoco.MjModel, qpos: np.ndarray, dofs: np.ndarray, step: np.ndarray):
-    velocity = np.zeros(model.nv)
-    velocity[dofs] = step
-    out = qpos.copy()
-    mujoco.mj_integratePos(model, out, velocity, 1.0)
-    return out
+class _Mover:
+    """A configuration moved by a step (n,) along the solved dofs (`mj_integratePos`),
+    through a reused velocity whose entries outside `dofs` stay zero."""
+
+    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray) -> None:
+        self.model, self.dofs = model, dofs
+        self.velocity = np.zeros(model.nv)
+
+    def __call__(self, qpos: np.ndarray, step: np.ndarray) -> np.ndarray:
+        self.velocity[self.dofs] = step
+        out = qpos.copy()
+        mujoco.mj_integratePos(self.model, out, self.velocity, 1.0)
+        return out
 
 
 def solve_statics(
@@ -200,12 +207,12 @@ def solve_statics(
 
 def _stiffness(problem, q, r1, residual, n) -> np.ndarray:
     """(n, n) ∂r1/∂q by forward differences, the multipliers held."""
-    model, dofs = problem.model, np.asarray(problem.dofs)
+    moved = _Mover(problem.model, np.asarray(problem.dofs))
     stiffness = np.empty((n, n))
     for j in range(n):
         step = np.zeros(n)
         step[j] = _FD_STEP
-        stiffness[:, j] = (residual(problem.evaluate(_moved(model, q, dofs, step))) - r1) / _FD_STEP
+        stiffness[:, j] = (residual(problem.evaluate(moved(q, step))) - r1) / _FD_STEP
     return stiffness
 
 
@@ -214,8 +221,10 @@ def _newton(
 ):
     """Newton's method (stiffness None: recomputed every step) or the secant-updated one
     from a given stiffness; returns the stiffness last used."""
-    model, dofs = problem.model, np.asarray(problem.dofs)
+    moved = _Mover(problem.model, np.asarray(problem.dofs))
     secant = stiffness is not None
+    if secant:
+        stiffness = stiffness.copy()  # updated in place below; the caller's stays
     fresh, refresh = False, not secant
     rows_on = np.flatnonzero(active)
     every_row = rows_on.size == active.size
@@ -228,9 +237,8 @@ def _newton(
     def residual(rows: ConstraintRows, lam_on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return rows.force + lam_on @ on(rows.force_jacobian), on(rows.value)
 
-    def merit(r1, r2) -> float:
-        with np.errstate(over="ignore"):  # an overflowing trial point is refused
-            return float(r1 @ r1 + length_weight * (r2 @ r2))
+    def merit(r1, r2) -> float:  # Python's floats overflow to inf quietly: refused
+        return float(r1 @ r1) + length_weight * float(r2 @ r2)
 
     def largest(v: np.ndarray) -> float:
         return float(np.abs(v).max(initial=0.0))
@@ -239,6 +247,7 @@ def _newton(
     rows = problem.evaluate(q)
     r1, r2 = residual(rows, lam_on)
     kkt = np.zeros((n + m, n + m))
+    rhs = np.empty(n + m)
     for iteration in range(max_iterations + 1):
         res, viol = largest(r1), largest(r2)
         if not (math.isfinite(res) and math.isfinite(viol)):
@@ -257,7 +266,8 @@ def _newton(
         kkt[:n, :n] = stiffness
         kkt[:n, n:] = on(rows.force_jacobian).T
         kkt[n:, :n] = on(rows.gradient)
-        rhs = -np.concatenate([r1, r2])
+        np.negative(r1, out=rhs[:n])
+        np.negative(r2, out=rhs[n:])
         _, _, delta, info = lapack.dgesv(kkt, rhs)
         if info != 0:
             delta = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
@@ -269,7 +279,7 @@ def _newton(
         alpha = min(1.0, max_step / max(longest, 1e-300))
         current = merit(r1, r2)
         for _ in range(30 if fresh else 2):  # a stale stiffness is refreshed, not searched
-            q_try = _moved(model, q, dofs, alpha * dq)
+            q_try = moved(q, alpha * dq)
             rows_try = problem.evaluate(q_try)
             r1_try, r2_try = residual(rows_try, lam_on + alpha * dlam)
             if merit(r1_try, r2_try) < current * (1 - 1e-4 * alpha):
@@ -284,7 +294,7 @@ def _newton(
             lam_try = lam_on + alpha * dlam
             step = alpha * dq
             change = r1_try - (rows.force + lam_try @ on(rows.force_jacobian))
-            stiffness = stiffness + np.outer(change - stiffness @ step, step / (step @ step))
+            stiffness += np.multiply.outer(change - stiffness @ step, step / (step @ step))
             fresh = False
             refresh = merit(r1_try, r2_try) > _STALE_MERIT_RATIO * current
         q, lam_on, rows, r1, r2 = q_try, lam_on + alpha * dlam, rows_try, r1_try, r2_try

@@ -142,6 +142,9 @@ class WornStatics:
         dofs: (n,) the device's dofs, indices into qvel.
         one_sided: (m,) the cables' rows (mechanism mode).
         sides: (right, left) the sides' indices.
+        cuff_sites, glenoid_sites, shoulder_bodies, elevation_joints: (2,) both
+            sides' cuff and glenohumeral sites, shoulder element bodies and shoulder
+            elevation joints, ids.
     """
 
     def __init__(self, composed: ComposedModel) -> None:
@@ -168,10 +171,14 @@ class WornStatics:
         self.gauss5 = composed.gauss5
         self.cable_length = composed.params.cable_length_m
         # both sides at once: (2,) body and site ids, (2, ...) their constant parts
+        self.cuff_sites = np.array([s.cuff for s in self.sides])
+        self.glenoid_sites = np.array([s.glenoid for s in self.sides])
+        self.elevation_joints = np.array([s.elevation_joint for s in self.sides])
+        self._hinge_in_base = np.array([s.from_element(np.eye(3)[2]) for s in self.sides])
         self._bases = [s.base for s in self.sides]
         self._shoulders = [s.shoulder for s in self.sides]
+        self.shoulder_bodies = np.array(self._shoulders)
         self._humeri = np.array([s.humerus for s in self.sides])
-        self._cuffs = np.array([s.cuff for s in self.sides])
         self._rel_pos = np.array([s.rel_pos for s in self.sides])[..., None]
         self._rel_R = np.array([s.rel_R for s in self.sides])
         self._element_xy = [s.from_element(np.eye(3))[:, :2].T.tolist() for s in self.sides]
@@ -185,7 +192,7 @@ class WornStatics:
         )
         self._cuff_jac = np.zeros((2, 2, 3, model.nv))  # side, (translation, rotation)
         self._jacp, self._anchor_jacp = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-        self._last: tuple[np.ndarray, ConstraintRows] | None = None
+        self._last: tuple[bytes, ConstraintRows] | None = None
 
     def angles_rad(self, data) -> list[float]:
         """(2,) the shoulder elements' angles θ, as WornSide.angle_rad [rad], in floats
@@ -202,16 +209,27 @@ class WornStatics:
             angles.append(angle + 2 * math.pi if angle <= -math.pi / 2 else angle)
         return angles
 
+    def hinge_axes(self, data) -> np.ndarray:
+        """(2, 3) the shoulder elements' hinge axes, world (as WornSide.hinge_axis)."""
+        R_base = data.xmat[self._bases].reshape(2, 3, 3)
+        return (R_base @ self._hinge_in_base[..., None])[..., 0]
+
     def support_torques_Nm(self, angles_rad: list[float]) -> list[float]:
         """T(θ) at each angle [N·m], as Gauss5.torque_Nm, in floats."""
-        return [
-            sum(a * math.exp(-(((math.degrees(t) - b) / c) ** 2)) for a, b, c in self._gauss5)
-            for t in angles_rad
-        ]
+        torques = []
+        for angle in angles_rad:
+            degrees, torque = math.degrees(angle), 0.0
+            for a, b, c in self._gauss5:
+                z = (degrees - b) / c
+                torque += a * math.exp(-z * z)
+            torques.append(torque)
+        return torques
 
     def evaluate(self, qpos: np.ndarray) -> ConstraintRows:
         """The forces and closures at configuration qpos (nq,); self.data left there."""
-        if self._last is not None and np.array_equal(qpos, self._last[0]):
+        qpos = np.asarray(qpos, dtype=float)
+        key = qpos.tobytes()  # the same configuration, bit for bit
+        if self._last is not None and key == self._last[0]:
             return self._last[1]
         model, data = self.model, self.data
         data.qpos[:] = qpos
@@ -225,10 +243,10 @@ class WornStatics:
         R_humerus = data.xmat[self._humeri].reshape(2, 3, 3)
         point = data.xpos[self._humeri] + (R_humerus @ self._rel_pos)[..., 0]
         R_target = R_humerus @ self._rel_R
-        R_cuff = data.site_xmat[self._cuffs].reshape(2, 3, 3)
+        R_cuff = data.site_xmat[self.cuff_sites].reshape(2, 3, 3)
         turn = np.array([rotation_vector(R) for R in R_target.transpose(0, 2, 1) @ R_cuff])
         closure = value[:12].reshape(2, 2, 3)  # side, (translation, rotation), xyz
-        closure[:, 0] = data.site_xpos[self._cuffs] - point
+        closure[:, 0] = data.site_xpos[self.cuff_sites] - point
         closure[:, 1] = (R_target @ turn[..., None])[..., 0]
         for k, side in enumerate(self.sides):
             mujoco.mj_jacSite(model, data, self._cuff_jac[k, 0], self._cuff_jac[k, 1], side.cuff)
@@ -246,7 +264,7 @@ class WornStatics:
             force_jacobian = gradient.copy()
             force_jacobian[12:14] *= -1.0  # a tension pulls against the cable's lengthening
         rows = ConstraintRows(force, value, gradient, force_jacobian)
-        self._last = (np.array(qpos, dtype=float), rows)
+        self._last = (key, rows)
         return rows
 
     def _cable(self, side: WornSide) -> tuple[float, np.ndarray]:
