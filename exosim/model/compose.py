@@ -51,7 +51,9 @@ The device's equilibrium per frame: `exosim.model.frame_equilibrium`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -80,6 +82,7 @@ from exosim.model.standalone_device import build_device, solve_device
 
 __all__ = [
     "REFERENCE_SETTING",
+    "STAND_INS",
     "BeltStiffness",
     "ComposeOptions",
     "ComposedModel",
@@ -104,6 +107,10 @@ BELT_JOINTS = ("x", "y", "z", "yaw", "roll", "pitch")
 CUFF_SOLREF = (0.005, 1.0)
 """Cuff weld time constant and damping ratio for forward simulation (chosen: the
 stiffest MuJoCo allows at its 2 ms step, 2.5 steps); the statics weld rigidly."""
+
+STAND_INS = ("sacrum", "humerus_r", "humerus_l")
+"""The human's bodies the device attaches to: in the device alone
+(`ComposedModel.device_model`), mocap bodies posed as the human's each frame."""
 
 _REQUIRED_BODIES = ("sacrum", "humerus_r", "humerus_l", "ulna_r", "ulna_l")
 _REQUIRED_SITES = ("glenoid_r", "glenoid_l")
@@ -204,7 +211,11 @@ class ComposedModel:
     human_nq entries of the composed model's.
 
     Attributes:
-        model: the compiled composed model.
+        device_model: the device alone, what its statics solve: the same bodies,
+            joints, sites, tendons and welds, under mocap bodies that stand in for the
+            human's sacrum and humeri (`STAND_INS`); its qpos is the composed model's
+            after the human's.
+        human_model: the human alone, compiled from the spec the device was added to.
         spec: the spec it was compiled from; None from the model cache
             (`exosim.model.composed_cache.load_composed`).
         setting: B_c and B_a.
@@ -219,9 +230,11 @@ class ComposedModel:
         coupling: the human's coupled coordinates.
         base_in_sacrum_m: (2,) the frame bases in the sacrum frame (x, y) [m].
         arm_lateral_m: side → the swing centre's lateral offset from its frame [m].
+        load_model: makes the compiled composed model (`model`), when first asked.
     """
 
-    model: mujoco.MjModel
+    device_model: mujoco.MjModel
+    human_model: mujoco.MjModel
     spec: mujoco.MjSpec | None
     setting: DeviceSetting
     options: ComposeOptions
@@ -235,6 +248,13 @@ class ComposedModel:
     coupling: CoupledCoordinates
     base_in_sacrum_m: np.ndarray
     arm_lateral_m: dict[str, float]
+    load_model: Callable[[], mujoco.MjModel] = dataclasses.field(repr=False)
+
+    @functools.cached_property
+    def model(self) -> mujoco.MjModel:
+        """The compiled composed model: the human wearing the device (76 MB with the
+        human's meshes; from the disk cache, read when first asked)."""
+        return self.load_model()
 
     @property
     def mode(self) -> SupportMode:
@@ -413,36 +433,18 @@ def build_composed(
         base = np.asarray(options.base_in_sacrum_m, dtype=float)
     chain, _ = fitted_frame(params, options.device.n_links)
     gauss5 = setting_gauss5(setting, params)
-    belt = _add_belt(spec, base, options.belt)
-    names = {}
-    for side, sign in zip(SIDES, (1.0, -1.0), strict=True):
-        names[side] = add_device_side(
-            spec,
-            belt,
-            prefix=f"skelex_{side}_",
-            setting=setting,
-            params=side_parameters(params, side),
-            chain=chain,
-            mode=options.device.support_mode,
-            pos=(0.0, 0.0, sign * options.frame_lateral_m),
-            arm_lateral_m=lateral[side],
-        )
-        cuff = _cuff_in_humerus(human, side, setting.ba_m)
-        spec.add_equality(
-            name=f"skelex_{side}_cuff",
-            type=mujoco.mjtEq.mjEQ_WELD,
-            objtype=mujoco.mjtObj.mjOBJ_BODY,
-            name1=side_name("humerus_r", side),
-            name2=names[side].cuff_body,
-            data=[0.0, 0.0, 0.0, *cuff, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-            solref=list(CUFF_SOLREF),
-        )
-    add_gauss5_numeric(spec, "skelex_support_gauss5", gauss5)
+    device = _DeviceParts(setting, options, params, chain, gauss5, base, lateral)
+    names = device.add_to(spec, human)
+    alone = _stand_in_spec(spec)
+    device.add_to(alone, human)
     with quiet_mujoco():
         model = spec.compile()
+        device_model = alone.compile()
     _check_layout(human, model)
+    _check_device_layout(human, model, device_model)
     return ComposedModel(
-        model=model,
+        device_model=device_model,
+        human_model=human,
         spec=spec,
         setting=setting,
         options=options,
@@ -456,7 +458,80 @@ def build_composed(
         coupling=CoupledCoordinates.from_model(human),
         base_in_sacrum_m=base,
         arm_lateral_m=lateral,
+        load_model=lambda: model,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class _DeviceParts:
+    """What the device is made of at a setting, to add to a spec (the human's, or the
+    stand-ins' of `_stand_in_spec`)."""
+
+    setting: DeviceSetting
+    options: ComposeOptions
+    params: SkelexParameters
+    chain: HingeChain
+    gauss5: Gauss5
+    base: np.ndarray
+    lateral: dict[str, float]
+
+    def add_to(self, spec: mujoco.MjSpec, human: mujoco.MjModel) -> dict[str, SideNames]:
+        """The belt on ``sacrum``, both sides, the cuff welds to the humeri and T(θ)."""
+        belt = _add_belt(spec, self.base, self.options.belt)
+        names = {}
+        for side, sign in zip(SIDES, (1.0, -1.0), strict=True):
+            names[side] = add_device_side(
+                spec,
+                belt,
+                prefix=f"skelex_{side}_",
+                setting=self.setting,
+                params=side_parameters(self.params, side),
+                chain=self.chain,
+                mode=self.options.device.support_mode,
+                pos=(0.0, 0.0, sign * self.options.frame_lateral_m),
+                arm_lateral_m=self.lateral[side],
+            )
+            cuff = _cuff_in_humerus(human, side, self.setting.ba_m)
+            spec.add_equality(
+                name=f"skelex_{side}_cuff",
+                type=mujoco.mjtEq.mjEQ_WELD,
+                objtype=mujoco.mjtObj.mjOBJ_BODY,
+                name1=side_name("humerus_r", side),
+                name2=names[side].cuff_body,
+                data=[0.0, 0.0, 0.0, *cuff, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                solref=list(CUFF_SOLREF),
+            )
+        add_gauss5_numeric(spec, "skelex_support_gauss5", self.gauss5)
+        return names
+
+
+def _stand_in_spec(human_spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """An empty spec with the human's compiler settings and, for the bodies the device
+    attaches to (`STAND_INS`), mocap bodies of the same names."""
+    spec = mujoco.MjSpec()
+    for setting in ("degree", "autolimits", "eulerseq"):
+        setattr(spec.compiler, setting, getattr(human_spec.compiler, setting))
+    for name in STAND_INS:
+        spec.worldbody.add_body(name=name, mocap=True)
+    return spec
+
+
+def _check_device_layout(
+    human: mujoco.MjModel, model: mujoco.MjModel, device_model: mujoco.MjModel
+) -> None:
+    """Raise ModelError unless the device alone has the worn device's coordinates, in
+    the same order (its qpos is the composed model's after the human's)."""
+    same = (
+        device_model.nq == model.nq - human.nq
+        and device_model.nv == model.nv - human.nv
+        and np.array_equal(device_model.qpos0, model.qpos0[human.nq :])
+        and np.array_equal(device_model.jnt_stiffness, model.jnt_stiffness[human.njnt :])
+    )
+    if not same:
+        raise ModelError(
+            "the device alone does not have the worn device's coordinates; the device "
+            "must attach only to the human's sacrum and humeri."
+        )
 
 
 def _check_layout(human: mujoco.MjModel, model: mujoco.MjModel) -> None:

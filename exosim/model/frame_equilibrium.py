@@ -150,17 +150,19 @@ class Trajectory:
         return self.column("belt_wrench")
 
 
-def _guess(composed: ComposedModel, problem: WornStatics, human_qpos: np.ndarray, data):
-    """A closed configuration to start from: each frame bent as the analytic device bends
-    it at the shoulder angle the arm gives, the arm link pointed at the cuff's place.
-    data: an MjData of the composed model to work in (not the problem's, which keeps
-    its last evaluation)."""
-    model, params = composed.model, composed.params
+def _guess(composed: ComposedModel, problem: WornStatics, data):
+    """A closed configuration to start from, the device's coordinates (device nq,): each
+    frame bent as the analytic device bends it at the shoulder angle the arm gives, the
+    arm link pointed at the cuff's place. data: an MjData of the device alone to work in
+    (not the problem's, which keeps its last evaluation); the human's stand-ins are put
+    where the problem's are."""
+    model, params = composed.device_model, composed.params
     analytic = SkelexChain(params)
     lo, hi = params.angle_range_rad
     offset = params.shoulder_centre_in_top_frame_m
     n = params.n_elements
-    q = np.concatenate([human_qpos, model.qpos0[composed.human_nq :]])
+    q = model.qpos0.copy()
+    data.mocap_pos[:], data.mocap_quat[:] = problem.data.mocap_pos, problem.data.mocap_quat
     multipliers = np.zeros(problem.one_sided.size)
     active = np.ones(problem.one_sided.size, dtype=bool)
     for _ in range(2):  # bending the frame moves the swing centre: close twice
@@ -213,7 +215,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
-def _extrapolated(composed: ComposedModel, pose: np.ndarray, recent: list[FrameEquilibrium]):
+def _extrapolated(composed: ComposedModel, recent: list[FrameEquilibrium]):
     """The start one frame on from the last two or three converged frames (`recent`,
     oldest first): the device's coordinates moved on from the last along the
     quadratic through them (the linear with two; in the dofs' tangent space, so that
@@ -221,8 +223,8 @@ def _extrapolated(composed: ComposedModel, pose: np.ndarray, recent: list[FrameE
     was active in all of them (else the last's), the last's active set. None when the
     predicted step moves a coordinate more than `_PREDICTED_MAX_STEP` (poses further
     apart than a trial's frames: the last equilibrium is the safer start)."""
-    model = composed.model
-    configurations = [np.concatenate([pose, frame.device_qpos]) for frame in recent]
+    model = composed.device_model
+    configurations = [frame.device_qpos.copy() for frame in recent]
     steps = []
     for before, after in itertools.pairwise(configurations):
         step = np.zeros(model.nv)
@@ -244,7 +246,7 @@ def _extrapolated(composed: ComposedModel, pose: np.ndarray, recent: list[FrameE
 def _frame(
     composed: ComposedModel, problem: WornStatics, solution, seconds: float
 ) -> FrameEquilibrium:
-    model, data, params = composed.model, problem.data, composed.params
+    model, data, params = composed.device_model, problem.data, composed.params
     q = solution.qpos
     problem.evaluate(q)  # leaves problem.data at the solution
     lam, active = solution.multipliers, solution.active
@@ -257,17 +259,17 @@ def _frame(
     wrench = -lam[:12].reshape(2, 6)  # the device's on each humerus: force, moment
     force, torque = wrench[:, :3], wrench[:, 3:]
     point = data.site_xpos[problem.cuff_sites]
-    glenoid = data.site_xpos[problem.glenoid_sites]
+    glenoid = problem.glenoid_m
     centre = data.xpos[problem.shoulder_bodies]
     # the moments about the glenohumeral centres, then about the shoulder elements' hinges
     moments = _cross(np.concatenate([point - glenoid, point - centre]), np.tile(force, (2, 1)))
     about_gh, about_hinge = moments[:2] + torque, moments[2:] + torque
-    elevation_axis = data.xaxis[problem.elevation_joints]
+    elevation_axis = problem.elevation_axis
     hinge_axis = problem.hinge_axes(data)
     # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
     belt_jacobian = np.zeros((6, model.nv))
     mujoco.mj_jacBody(model, data, belt_jacobian[:3], belt_jacobian[3:], problem.belt)
-    J_belt_T = belt_jacobian[:, composed.device_dofs[problem.belt_columns]].T
+    J_belt_T = belt_jacobian[:, problem.belt_columns].T
     _, _, on_belt, info = lapack.dgesv(J_belt_T, problem.springs(q)[problem.belt_columns])
     if info != 0:  # the belt's joints at a singular pose: the least-squares wrench
         on_belt = np.linalg.lstsq(J_belt_T, problem.springs(q)[problem.belt_columns])[0]
@@ -289,7 +291,7 @@ def _frame(
         flag=flag,
         message=message,
         status=solution.status,
-        device_qpos=q[composed.human_nq :].copy(),
+        device_qpos=q.copy(),
         shoulder_angle_deg=np.degrees(theta),
         in_device_range=np.array([lo - 1e-9 <= t <= hi + 1e-9 for t in theta]),
         swing_deg=np.degrees(swing),
@@ -359,11 +361,12 @@ def solve_frames(
         raise SettingError("a human pose is not finite; fill or drop the frame first.")
     poses = composed.coupling.apply(poses)
     problem = WornStatics(composed)
-    guess_data = mujoco.MjData(composed.model)
+    guess_data = mujoco.MjData(composed.device_model)
     frames: list[FrameEquilibrium] = []
     stiffness = None  # the last frame's, to start the next from
     for pose in poses:
         started = time.perf_counter()
+        problem.place(pose)
         starts = []
         if warm_start and frames and frames[-1].converged:
             last = frames[-1]
@@ -373,13 +376,13 @@ def solve_frames(
                     break
                 recent.insert(0, frames[-1 - len(recent)])
             if predict and len(recent) > 1:
-                predicted = _extrapolated(composed, pose, recent)
+                predicted = _extrapolated(composed, recent)
                 starts += [] if predicted is None else [predicted]
-            starts.append((np.concatenate([pose, last.device_qpos]), last.multipliers, last.active))
+            starts.append((last.device_qpos.copy(), last.multipliers, last.active))
         starts.append(None)
         for start in starts:
             q, multipliers, active = (
-                start if start is not None else _guess(composed, problem, pose, guess_data)
+                start if start is not None else _guess(composed, problem, guess_data)
             )
             warm = stiffness if start is not None and reuse_stiffness else None
             solution = solve_statics(problem, q, multipliers, active, stiffness=warm)

@@ -4,20 +4,26 @@ What `exosim.model.statics.solve_statics` evaluates at each trial configuration 
 frame (exosim.model.frame_equilibrium): the joint springs, in profile mode the support
 torque T(θ) on each shoulder element, the cuff welds (3 translations, 3 rotations each),
 in mechanism mode the cables, and with the inclined axis the carriers' equalities (last).
-The indices are looked up once and the rows written into arrays of their final shape, so
-that an evaluation costs one `mj_kinematics` and `mj_comPos` of the composed model and a
-few dozen small array operations; the last evaluation is kept, so that asking again at the
+
+It works on the device alone (`ComposedModel.device_model`): the human's pose enters
+once per frame (`WornStatics.place`), as the poses of the sacrum and the humeri that the
+human model gives, on the mocap bodies that stand in for them; the device's bodies,
+joints and sites are the composed model's, so its kinematics are the same. The indices
+are looked up once and the rows written into arrays of their final shape, so that an
+evaluation costs one `mj_kinematics` and `mj_comPos` of the device's few bodies and a few
+dozen small array operations; the last evaluation is kept, so that asking again at the
 same configuration (the active-set check, the frame's report) costs nothing.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from exosim.model.compose import BELT, BELT_JOINTS, ComposedModel, side_parameters
+from exosim.model.compose import BELT, BELT_JOINTS, STAND_INS, ComposedModel, side_parameters
 from exosim.model.device import SupportMode, axis_in_trunk, shoulder_angle_rad
 from exosim.model.myoarm import SIDES, side_name
 from exosim.model.statics import ConstraintRows, joint_springs
@@ -45,14 +51,14 @@ def _dot(a, b) -> float:
 
 
 class WornSide:
-    """Indices of one side in the compiled composed model."""
+    """Indices of one side in the device alone (`ComposedModel.device_model`: its dofs
+    are the solved coordinates), and of the human's joint and site in the human model."""
 
     def __init__(self, composed: ComposedModel, side: str) -> None:
-        model, names = composed.model, composed.names[side]
-        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
+        model, names = composed.device_model, composed.names[side]
 
         def dof(joint: str) -> int:
-            return column[int(model.jnt_dofadr[model.joint(joint).id])]
+            return int(model.jnt_dofadr[model.joint(joint).id])
 
         def qadr(joint: str) -> int:
             return int(model.jnt_qposadr[model.joint(joint).id])
@@ -76,8 +82,9 @@ class WornSide:
         rel = np.zeros(9)
         mujoco.mju_quat2Mat(rel, model.eq_data[weld][6:10])
         self.rel_R = rel.reshape(3, 3)
-        self.glenoid = model.site(f"glenoid_{side}").id
-        self.elevation_joint = model.joint(side_name("shoulder_elv_r", side)).id
+        human = composed.human_model
+        self.glenoid = human.site(f"glenoid_{side}").id
+        self.elevation_joint = human.joint(side_name("shoulder_elv_r", side)).id
         inclined = names.axis is not None
         self.axis_frame = (
             axis_in_trunk(side_parameters(composed.params, side)) if inclined else None
@@ -113,9 +120,8 @@ class _FixedTendon:
     gradient (n,) on the device's dofs."""
 
     def __init__(self, composed: ComposedModel, name: str) -> None:
-        model = composed.model
+        model = composed.device_model
         tendon = model.tendon(name).id
-        column = {int(dof): i for i, dof in enumerate(composed.device_dofs)}
         wraps = range(
             int(model.tendon_adr[tendon]), int(model.tendon_adr[tendon] + model.tendon_num[tendon])
         )
@@ -123,13 +129,46 @@ class _FixedTendon:
         self.coef = np.array([float(model.wrap_prm[w]) for w in wraps])
         self.qadr = np.array([int(model.jnt_qposadr[j]) for j in joints])
         self.rest = model.qpos0[self.qadr].copy()
-        self.gradient = np.zeros(composed.device_dofs.size)
+        self.gradient = np.zeros(model.nv)
         for joint, coef in zip(joints, self.coef, strict=True):
-            self.gradient[column[int(model.jnt_dofadr[joint])]] += coef
+            self.gradient[int(model.jnt_dofadr[joint])] += coef
 
     def turn(self, qpos: np.ndarray) -> float:
         """Σ coef·(q − q0) at qpos (nq,) [rad or m]."""
         return float(self.coef @ (qpos[self.qadr] - self.rest))
+
+
+class _Pose(NamedTuple):
+    """The human's bodies the device attaches to (`STAND_INS`: xpos (3, 3), xquat
+    (3, 4)), and both sides' glenohumeral centres and elevation axes (2, 3), world."""
+
+    xpos: np.ndarray
+    xquat: np.ndarray
+    glenoid_m: np.ndarray
+    elevation_axis: np.ndarray
+
+
+class _HumanPose:
+    """Where the human model puts the bodies the device attaches to, and the glenohumeral
+    centres and elevation axes the device's report reads, at a pose."""
+
+    def __init__(self, composed: ComposedModel, sides: list[WornSide]) -> None:
+        self.model = composed.human_model
+        self.data = mujoco.MjData(self.model)
+        self.bodies = [self.model.body(name).id for name in STAND_INS]
+        self.glenoid_sites = [side.glenoid for side in sides]
+        self.elevation_joints = [side.elevation_joint for side in sides]
+
+    def place(self, human_qpos: np.ndarray) -> _Pose:
+        """Where they are at human_qpos (human_nq,)."""
+        self.data.qpos[:] = human_qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        return _Pose(
+            xpos=self.data.xpos[self.bodies].copy(),
+            xquat=self.data.xquat[self.bodies].copy(),
+            glenoid_m=self.data.site_xpos[self.glenoid_sites].copy(),
+            elevation_axis=self.data.xaxis[self.elevation_joints].copy(),
+        )
 
 
 class WornStatics:
@@ -137,21 +176,23 @@ class WornStatics:
     StaticsProblem): springs, profile torques, cuff welds, cables, carriers' equalities.
 
     Attributes:
-        model, data: the composed model and the data every evaluation leaves at its
-            configuration (nothing else may move it: the last evaluation is kept).
-        dofs: (n,) the device's dofs, indices into qvel.
+        model, data: the device alone (`ComposedModel.device_model`) and the data
+            every evaluation leaves at its configuration (nothing else may move it: the
+            last evaluation is kept), its human stand-ins where `place` put them.
+        dofs: (n,) the device's dofs: every dof of `model`.
         one_sided: (m,) the cables' rows (mechanism mode).
         sides: (right, left) the sides' indices.
-        cuff_sites, glenoid_sites, shoulder_bodies, elevation_joints: (2,) both
-            sides' cuff and glenohumeral sites, shoulder element bodies and shoulder
-            elevation joints, ids.
+        cuff_sites, shoulder_bodies: (2,) both sides' cuff sites and shoulder element
+            bodies, ids in `model`.
+        glenoid_m, elevation_axis: (2, 3) both sides' glenohumeral centres and shoulder
+            elevation axes, world, at the pose `place` put the human in [m].
     """
 
     def __init__(self, composed: ComposedModel) -> None:
-        model = composed.model
+        model = composed.device_model
         self.model = model
         self.data = mujoco.MjData(model)
-        self.dofs = composed.device_dofs
+        self.dofs = np.arange(model.nv)
         self.mechanism = composed.mode is SupportMode.MECHANISM
         self.sides = [WornSide(composed, side) for side in SIDES]
         self.inclined = self.sides[0].axis_turn is not None
@@ -159,10 +200,9 @@ class WornStatics:
             [False] * 12 + [True] * (2 * self.mechanism) + [False] * (2 * self.inclined)
         )
         self.springs = joint_springs(model, self.dofs)
-        column = {int(dof): i for i, dof in enumerate(self.dofs)}
         belt_joints = [model.joint(f"{BELT}_{j}").id for j in BELT_JOINTS]
         self.belt = model.body(BELT).id
-        self.belt_columns = np.array([column[int(model.jnt_dofadr[j])] for j in belt_joints])
+        self.belt_columns = np.array([int(model.jnt_dofadr[j]) for j in belt_joints])
         self.belt_q = np.array([int(model.jnt_qposadr[j]) for j in belt_joints])
         sprung = belt_joints + [model.joint(h).id for s in self.sides for h in s.names.hinges]
         self.sprung_q = np.array([int(model.jnt_qposadr[j]) for j in sprung])
@@ -172,8 +212,8 @@ class WornStatics:
         self.cable_length = composed.params.cable_length_m
         # both sides at once: (2,) body and site ids, (2, ...) their constant parts
         self.cuff_sites = np.array([s.cuff for s in self.sides])
-        self.glenoid_sites = np.array([s.glenoid for s in self.sides])
-        self.elevation_joints = np.array([s.elevation_joint for s in self.sides])
+        self._human = _HumanPose(composed, self.sides)
+        self._stand_ins = [model.body(name).mocapid[0] for name in STAND_INS]
         self._hinge_in_base = np.array([s.from_element(np.eye(3)[2]) for s in self.sides])
         self._bases = [s.base for s in self.sides]
         self._shoulders = [s.shoulder for s in self.sides]
@@ -186,13 +226,18 @@ class WornStatics:
         self._gauss5 = list(
             zip(g5.a_Nm.tolist(), g5.b_deg.tolist(), g5.c_deg.tolist(), strict=True)
         )
-        contiguous = np.array_equal(self.dofs, np.arange(self.dofs[0], self.dofs[-1] + 1))
-        self._columns = (
-            slice(int(self.dofs[0]), int(self.dofs[-1]) + 1) if contiguous else self.dofs
-        )
         self._cuff_jac = np.zeros((2, 2, 3, model.nv))  # side, (translation, rotation)
         self._jacp, self._anchor_jacp = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._last: tuple[bytes, ConstraintRows] | None = None
+
+    def place(self, human_qpos: np.ndarray) -> None:
+        """Pose the human's stand-ins (sacrum, humeri) as the human model puts them at
+        human_qpos (human_nq,), couplings applied; the next evaluation starts afresh."""
+        pose = self._human.place(human_qpos)
+        self.data.mocap_pos[self._stand_ins] = pose.xpos
+        self.data.mocap_quat[self._stand_ins] = pose.xquat
+        self.glenoid_m, self.elevation_axis = pose.glenoid_m, pose.elevation_axis
+        self._last = None
 
     def angles_rad(self, data) -> list[float]:
         """(2,) the shoulder elements' angles θ, as WornSide.angle_rad [rad], in floats
@@ -250,7 +295,7 @@ class WornStatics:
         closure[:, 1] = (R_target @ turn[..., None])[..., 0]
         for k, side in enumerate(self.sides):
             mujoco.mj_jacSite(model, data, self._cuff_jac[k, 0], self._cuff_jac[k, 1], side.cuff)
-        gradient[:12] = self._cuff_jac.reshape(12, model.nv)[:, self._columns]
+        gradient[:12] = self._cuff_jac.reshape(12, model.nv)
         if self.inclined:
             for k, side in enumerate(self.sides):
                 value[m - 2 + k] = side.axis_turn.turn(qpos)
@@ -269,12 +314,12 @@ class WornStatics:
 
     def _cable(self, side: WornSide) -> tuple[float, np.ndarray]:
         """Length [m] of the straight cable between its two sites and its gradient (n,)."""
-        model, data, columns = self.model, self.data, self._columns
+        model, data = self.model, self.data
         mujoco.mj_jacSite(model, data, self._jacp, None, side.point)
         mujoco.mj_jacSite(model, data, self._anchor_jacp, None, side.anchor)
         span = data.site_xpos[side.point] - data.site_xpos[side.anchor]
         length = float(np.linalg.norm(span))
-        return length, (span / length) @ (self._jacp[:, columns] - self._anchor_jacp[:, columns])
+        return length, (span / length) @ (self._jacp - self._anchor_jacp)
 
     def elastic_energy_J(self, qpos: np.ndarray) -> float:
         """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J]."""

@@ -106,7 +106,9 @@ def test_statics_closure_is_mujocos_weld(mechanism):
         0.0, 1e-3, composed.device_dofs.size
     )
     mujoco.mj_integratePos(model, q, step, 1.0)
-    mine = WornStatics(composed).evaluate(q).value
+    problem = WornStatics(composed)
+    problem.place(q[: composed.human_nq])
+    mine = problem.evaluate(q[composed.human_nq :]).value
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_forward(model, data)

@@ -54,24 +54,31 @@ def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
     }
 
 
-def test_the_cached_model_is_the_fresh_build_array_for_array(entry):
-    fresh, cached, _ = entry
-    arrays = _model_arrays(fresh.model)
-    expected = {"body_pos", "jnt_axis", "wrap_type", "wrap_objid", "wrap_prm", "tendon_adr"}
-    assert expected | {"actuator_gainprm", "actuator_biasprm", "eq_data"} <= set(arrays)
-    assert set(_model_arrays(cached.model)) == set(arrays)
+def _assert_same_model(ours: mujoco.MjModel, theirs: mujoco.MjModel) -> None:
+    arrays = _model_arrays(theirs)
+    assert {"body_pos", "jnt_axis", "eq_data", "site_pos"} <= set(arrays)
+    assert set(_model_arrays(ours)) == set(arrays)
     for name, value in arrays.items():
-        np.testing.assert_array_equal(getattr(cached.model, name), value, err_msg=name)
-    sizes = ("nq", "nv", "nu", "nbody", "njnt", "ntendon", "nwrap", "neq", "nmesh")
-    assert [getattr(cached.model, n) for n in sizes] == [getattr(fresh.model, n) for n in sizes]
+        np.testing.assert_array_equal(getattr(ours, name), value, err_msg=name)
+    sizes = ("nq", "nv", "nu", "nbody", "njnt", "ntendon", "nwrap", "neq", "nmesh", "nmocap")
+    assert [getattr(ours, n) for n in sizes] == [getattr(theirs, n) for n in sizes]
+
+
+@pytest.mark.parametrize("which", ["model", "device_model", "human_model"])
+def test_the_cached_models_are_the_fresh_builds_array_for_array(entry, which):
+    # The composed model (read when first asked for), the device alone and the human.
+    fresh, cached, _ = entry
+    _assert_same_model(getattr(cached, which), getattr(fresh, which))
     assert cached.model.nq > cached.human_nq > 0
+    assert cached.device_model.nq == cached.model.nq - cached.human_nq
+    assert {"wrap_type", "actuator_gainprm"} <= set(_model_arrays(cached.model))
 
 
 def test_the_cached_layout_is_the_fresh_builds(entry):
     fresh, cached, _ = entry
     assert cached.spec is None
     for field in dataclasses.fields(fresh):
-        if field.name in ("model", "spec"):
+        if field.name in ("device_model", "human_model", "spec", "load_model"):
             continue
         ours, theirs = getattr(cached, field.name), getattr(fresh, field.name)
         if isinstance(theirs, np.ndarray):
@@ -108,6 +115,23 @@ def _no_build(*args, **kwargs):
     raise AssertionError("the composed model was built, not taken from the cache")
 
 
+def test_a_worn_trial_reads_the_small_file_only(entry, tmp_path, monkeypatch):
+    # The composed model's file is read when the composed model is asked for, not before.
+    _, _, original = entry
+    folder = tmp_path / "models"
+    folder.mkdir()
+    shutil.copyfile(original, folder / original.name)
+    full = original.with_suffix(".full.bin")
+    assert full.stat().st_size > 50 * original.stat().st_size
+    monkeypatch.setenv("EXOSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cache_module, "_memory", {})
+    monkeypatch.setattr(cache_module, "_build", _no_build)
+    composed = load_composed(SETTING, OPTIONS)
+    assert composed.device_model.nbody < 60
+    shutil.copyfile(full, folder / full.name)
+    assert composed.model.nbody > composed.device_model.nbody
+
+
 def _flip_model_byte(path: Path) -> None:
     data = bytearray(path.read_bytes())
     data[-1000] ^= 0x01
@@ -127,12 +151,15 @@ def _header_only(path: Path) -> None:
 
 
 @pytest.mark.parametrize("damage", [_flip_model_byte, _truncate, _empty, _header_only])
-def test_a_damaged_entry_is_rebuilt_and_replaced(entry, tmp_path, monkeypatch, damage):
+@pytest.mark.parametrize("damaged", ["entry", "composed model"])
+def test_a_damaged_entry_is_rebuilt_and_replaced(entry, tmp_path, monkeypatch, damage, damaged):
     fresh, _, original = entry
     path = tmp_path / "models" / original.name
+    full = path.with_suffix(".full.bin")
     path.parent.mkdir()
     shutil.copyfile(original, path)
-    damage(path)
+    shutil.copyfile(original.with_suffix(".full.bin"), full)
+    damage(path if damaged == "entry" else full)
     builds = []
 
     def build(setting, options, params):
@@ -145,8 +172,11 @@ def test_a_damaged_entry_is_rebuilt_and_replaced(entry, tmp_path, monkeypatch, d
     assert load_composed(SETTING, OPTIONS).model is fresh.model
     assert builds == [SETTING]
     key = original.stem.removeprefix("composed-")
-    assert cache_module._read_entry(path, key) is not None  # replaced by a whole entry
-    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary left
+    cached = cache_module._read_entry(path, key)
+    assert cached is not None  # replaced by a whole entry
+    monkeypatch.setattr(cache_module, "_build", _no_build)
+    _assert_same_model(cached.model, fresh.model)
+    assert sorted(p.name for p in path.parent.iterdir()) == [path.name, full.name]  # no temporary
 
 
 def test_an_entry_for_another_key_is_not_used(entry, tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ from exosim.exo.skelex import DeviceSetting
 from exosim.model import worn_statics
 from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
-from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.device import DeviceOptions, SupportMode, shoulder_angle_rad
 from exosim.model.frame_equilibrium import solve_frames
 from exosim.model.worn_statics import WornStatics, rotation_vector
 
@@ -20,8 +20,9 @@ SETTING = DeviceSetting.from_mm(35, 160)
 
 @pytest.fixture(scope="module", params=["profile", "mechanism", "inclined"])
 def worn(request, human):
-    """A composed model, a configuration near its equilibrium at 100° flexion but off
-    it (every closure violated), and the problem."""
+    """A composed model, the human's pose (couplings applied), the device's
+    configuration near its equilibrium at 100° flexion but off it (every closure
+    violated), and the problem, its human placed at the pose."""
     mode = SupportMode.PROFILE if request.param == "profile" else SupportMode.MECHANISM
     params = load_parameters()
     if request.param == "inclined":
@@ -31,13 +32,19 @@ def worn(request, human):
     pose = flexion_pose(composed.model, 100.0)[: composed.human_nq]
     frame = solve_frames(composed, pose).frames[0]
     assert frame.converged
-    q = np.concatenate([composed.coupling.apply(pose[None])[0], frame.device_qpos])
-    step = np.zeros(composed.model.nv)
-    step[composed.device_dofs] = np.random.default_rng(1).normal(
-        0.0, 1e-3, composed.device_dofs.size
-    )
-    mujoco.mj_integratePos(composed.model, q, step, 1.0)
-    return composed, q, WornStatics(composed)
+    pose = composed.coupling.apply(pose[None])[0]
+    q = frame.device_qpos.copy()
+    model = composed.device_model
+    step = np.random.default_rng(1).normal(0.0, 1e-3, model.nv)
+    mujoco.mj_integratePos(model, q, step, 1.0)
+    problem = WornStatics(composed)
+    problem.place(pose)
+    return composed, pose, q, problem
+
+
+def _worn_qpos(composed, pose, q):
+    """The composed model's configuration: the human's pose, then the device's."""
+    return np.concatenate([pose, q])
 
 
 def _moved(model, q, dofs, j, h):
@@ -67,7 +74,7 @@ def test_the_closures_gradient_is_their_finite_difference(worn):
     # Off the closure: the translations, the cables and the carriers' turns exactly; the
     # cuffs' rotation rows are the angular velocity's Jacobian, the rotation vector's
     # only where the rotation error vanishes, so within its size here.
-    _, q, problem = worn
+    _, _, q, problem = worn
     rows = problem.evaluate(q)
     numeric = _numeric_gradient(problem, q)
     rotation = np.zeros(problem.one_sided.size, dtype=bool)
@@ -79,16 +86,15 @@ def test_the_closures_gradient_is_their_finite_difference(worn):
 
 
 def test_at_the_closure_the_rotation_rows_are_exact(worn):
-    composed, q, problem = worn
-    pose = q[: composed.human_nq]
-    closed = np.concatenate([pose, solve_frames(composed, pose).frames[0].device_qpos])
+    composed, pose, _, problem = worn
+    closed = solve_frames(composed, pose).frames[0].device_qpos
     rows = problem.evaluate(closed)
     assert np.abs(rows.value).max() < 1e-10
     np.testing.assert_allclose(rows.gradient, _numeric_gradient(problem, closed), atol=1e-7)
 
 
 def test_a_multiplier_acts_along_its_closure_and_a_tension_against_it(worn):
-    composed, q, problem = worn
+    composed, _, q, problem = worn
     rows = problem.evaluate(q)
     sign = np.where(problem.one_sided, -1.0, 1.0)  # the cables' tensions pull
     np.testing.assert_array_equal(rows.force_jacobian, sign[:, None] * rows.gradient)
@@ -98,11 +104,11 @@ def test_a_multiplier_acts_along_its_closure_and_a_tension_against_it(worn):
 def test_the_closures_are_mujocos_tendons(worn):
     # Cable rows: MuJoCo's tendon length less L_c; the inclined axis's carrier rows:
     # MuJoCo's fixed tendon length less its rest length.
-    composed, q, problem = worn
+    composed, pose, q, problem = worn
     model = composed.model
     rows = problem.evaluate(q)
     data = mujoco.MjData(model)
-    data.qpos[:] = q
+    data.qpos[:] = _worn_qpos(composed, pose, q)
     mujoco.mj_fwdPosition(model, data)
     rest = mujoco.MjData(model)
     mujoco.mj_fwdPosition(model, rest)
@@ -121,29 +127,56 @@ def test_the_closures_are_mujocos_tendons(worn):
 
 
 def test_the_force_is_mujocos_springs_and_the_profile_torque(worn):
-    composed, q, problem = worn
+    composed, pose, q, problem = worn
     model, dofs = composed.model, composed.device_dofs
     data = mujoco.MjData(model)
-    data.qpos[:] = q
+    data.qpos[:] = _worn_qpos(composed, pose, q)
     mujoco.mj_forward(model, data)
     expected = data.qfrc_spring[dofs].copy()
     if not problem.mechanism:
         for side in problem.sides:
-            theta_deg = math.degrees(side.angle_rad(data))
-            expected[side.shoulder_dof] += float(composed.gauss5.torque_Nm(theta_deg))
+            base, shoulder = (
+                model.body(b).id for b in (side.names.frame_base, side.names.shoulder)
+            )
+            theta = shoulder_angle_rad(data, base, shoulder, side.axis_frame)
+            expected[side.shoulder_dof] += float(composed.gauss5.torque_Nm(math.degrees(theta)))
     np.testing.assert_allclose(problem.evaluate(q).force, expected, rtol=1e-12, atol=1e-12)
 
 
+def test_the_device_alone_moves_as_the_worn_device(worn):
+    # Every body and site of the device alone, its stand-ins placed at the human's pose,
+    # is where the composed model puts it.
+    composed, pose, q, problem = worn
+    problem.evaluate(q)
+    model = composed.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = _worn_qpos(composed, pose, q)
+    mujoco.mj_kinematics(model, data)
+    alone, placed = problem.model, problem.data
+    assert alone.nbody > 20 and alone.nsite >= 8
+    for body in range(1, alone.nbody):
+        worn_body = model.body(alone.body(body).name).id
+        np.testing.assert_allclose(placed.xpos[body], data.xpos[worn_body], atol=1e-12)
+        np.testing.assert_allclose(placed.xmat[body], data.xmat[worn_body], atol=1e-12)
+    for site in range(alone.nsite):
+        worn_site = model.site(alone.site(site).name).id
+        np.testing.assert_allclose(placed.site_xpos[site], data.site_xpos[worn_site], atol=1e-12)
+    glenoid = data.site_xpos[[model.site(f"glenoid_{side}").id for side in "rl"]]
+    np.testing.assert_allclose(problem.glenoid_m, glenoid, atol=1e-12)
+
+
 def test_asking_again_after_another_point_evaluates_again(worn):
-    composed, q, problem = worn
+    _, pose, q, problem = worn
     first = problem.evaluate(q)
     assert problem.evaluate(q.copy()) is first  # the same point: kept
-    other = _moved(composed.model, q, composed.device_dofs, 0, 1e-3)
+    other = _moved(problem.model, q, problem.dofs, 0, 1e-3)
     assert not np.array_equal(problem.evaluate(other).value, first.value)
     again = problem.evaluate(q)
     assert again is not first
     np.testing.assert_array_equal(again.value, first.value)
     np.testing.assert_array_equal(problem.data.qpos, q)
+    problem.place(pose)  # the human placed anew: the stand-ins may have moved
+    assert problem.evaluate(q) is not again
 
 
 @pytest.mark.parametrize("angle_deg", [0.0, 1e-7, 30.0, 179.0, 180.0])
@@ -158,7 +191,7 @@ def test_rotation_vector_round_trips(angle_deg):
 
 
 def test_both_angles_at_once_are_each_side_s(worn):
-    _, q, problem = worn
+    _, _, q, problem = worn
     problem.evaluate(q)
     each = [side.angle_rad(problem.data) for side in problem.sides]
     np.testing.assert_allclose(problem.angles_rad(problem.data), each, rtol=0.0, atol=1e-14)
