@@ -18,8 +18,9 @@ the worn (profile) mode, their ratio, and the rate per condition-frame against O
 4.6's StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine), on one core and,
 in wall time, on every core (`--workers`: IK chunks and runs of frames). The worn mode
 runs twice: as the first trial of a fresh process (the composed model in the disk cache,
-no model in memory) and warm. The composed models go to a temporary cache folder, so
-that the first build is cold.
+no model in memory) and warm. The comparisons leave out the device's geometry for the
+review files, as `exosim trial` does (its runs of frames). The composed models go to a
+temporary cache folder, so that the first build is cold.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_trial.py [--cpu]: CPU time of
 the process instead of wall time)
@@ -200,7 +201,7 @@ def measure(human, cache_folder: str) -> None:
                 f"T(θ) of the setting: sweep and fit {sweep_s:.2f} s, "
                 f"from the disk cache {fit_s:.3f} s"
             )
-        _, frames_s = timed(compare, human, kinematics, "bench", settings)
+        _, frames_s = timed(compare, human, kinematics, "bench", settings, device_geometry=False)
         row(f"Free + Exo after IK, {label}", frames_s)
         whole[label] = fit_s + frames_s
         print(f"whole comparison with IK, {label:13s} {whole[label] + ik_s:8.2f} s")

@@ -227,7 +227,9 @@ def _frame_by_frame(
 
 def _at_com(data: mujoco.MjData, body: int, wrench: BodyWrench, frame: int) -> np.ndarray:
     """The wrench as MuJoCo's xfrc_applied wants it: force, and torque about the body's COM."""
-    arm = wrench.point_m[frame] - data.xipos[body]
-    return np.concatenate(
-        [wrench.force_N[frame], wrench.torque_Nm[frame] + np.cross(arm, wrench.force_N[frame])]
+    a0, a1, a2 = (wrench.point_m[frame] - data.xipos[body]).tolist()
+    f0, f1, f2 = wrench.force_N[frame].tolist()
+    t0, t1, t2 = wrench.torque_Nm[frame].tolist()  # arm × force in floats: np.cross costs 20 µs
+    return np.array(
+        [f0, f1, f2, t0 + a1 * f2 - a2 * f1, t1 + a2 * f0 - a0 * f2, t2 + a0 * f1 - a1 * f0]
     )

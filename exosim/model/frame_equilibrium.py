@@ -209,10 +209,13 @@ def _guess(composed: ComposedModel, problem: WornStatics, data):
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b row by row of two (k, 3) arrays (np.cross costs tens of µs on so few)."""
-    a0, a1, a2 = a.T
-    b0, b1, b2 = b.T
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+    """a × b row by row of two (2, 3) arrays, in floats (np.cross costs tens of µs on so
+    few)."""
+    rows = [
+        (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+        for (a0, a1, a2), (b0, b1, b2) in zip(a.tolist(), b.tolist(), strict=True)
+    ]
+    return np.array(rows)
 
 
 def _extrapolated(composed: ComposedModel, recent: list[FrameEquilibrium]):
@@ -261,9 +264,8 @@ def _frame(
     point = data.site_xpos[problem.cuff_sites]
     glenoid = problem.glenoid_m
     centre = data.xpos[problem.shoulder_bodies]
-    # the moments about the glenohumeral centres, then about the shoulder elements' hinges
-    moments = _cross(np.concatenate([point - glenoid, point - centre]), np.tile(force, (2, 1)))
-    about_gh, about_hinge = moments[:2] + torque, moments[2:] + torque
+    about_gh = _cross(point - glenoid, force) + torque
+    about_hinge = _cross(point - centre, force) + torque
     elevation_axis = problem.elevation_axis
     hinge_axis = problem.hinge_axes(data)
     # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs

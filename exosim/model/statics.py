@@ -201,7 +201,9 @@ def solve_statics(
         status = dataclasses.replace(
             status, converged=False, message="the cable kept switching between taut and slack"
         )
-    status = dataclasses.replace(status, iterations=total)
+    status = StaticsStatus(  # not dataclasses.replace: 10 µs a frame
+        status.converged, total, status.residual, status.violation, status.message
+    )
     return StaticsSolution(q, lam, active, status, stiffness)
 
 

@@ -207,6 +207,7 @@ class WornStatics:
         sprung = belt_joints + [model.joint(h).id for s in self.sides for h in s.names.hinges]
         self.sprung_q = np.array([int(model.jnt_qposadr[j]) for j in sprung])
         self.sprung_stiffness = np.array([float(model.jnt_stiffness[j]) for j in sprung])
+        self._sprung_rest = model.qpos_spring[self.sprung_q].copy()
         self.shoulder_dofs = np.array([s.shoulder_dof for s in self.sides])
         self.gauss5 = composed.gauss5
         self.cable_length = composed.params.cable_length_m
@@ -323,5 +324,5 @@ class WornStatics:
 
     def elastic_energy_J(self, qpos: np.ndarray) -> float:
         """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J]."""
-        strain = qpos[self.sprung_q] - self.model.qpos_spring[self.sprung_q]
-        return float(0.5 * np.sum(self.sprung_stiffness * strain**2))
+        strain = qpos[self.sprung_q] - self._sprung_rest
+        return 0.5 * float(self.sprung_stiffness @ (strain * strain))
