@@ -96,10 +96,11 @@ def short_mot(tmp_path_factory):
 
 
 def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
-    modules = imported_by(
-        "trial", str(short_mot), "--support-mode", "ideal", "--out", str(tmp_path), "--quiet"
-    )
-    assert {"mujoco", "scipy", "matplotlib"} <= modules  # the comparison and its figures
+    args = ("trial", str(short_mot), "--support-mode", "ideal", "--quiet", "--out")
+    first = imported_by(*args, str(tmp_path / "first"))  # fills the caches: T(θ)'s fit
+    assert {"mujoco", "matplotlib"} <= first  # the comparison and its figures
+    assert not first & {*REVIEW_ONLY, "scipy.signal", "scipy.stats"}
+    modules = imported_by(*args, str(tmp_path / "second"))
     assert not modules & set(REVIEW_ONLY)
-    assert not modules & {"scipy.signal", "scipy.stats"}  # 0.5 s; the filter needs neither
-    assert (tmp_path / "report.html").is_file()
+    assert "scipy" not in modules  # 0.2-0.3 s: joint angles in the ideal mode need none
+    assert (tmp_path / "second" / "report.html").is_file()

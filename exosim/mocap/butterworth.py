@@ -10,16 +10,19 @@ usually done: the signal extended at both ends by its odd reflection, each pass
 started from the steady state of a constant input equal to its first sample.
 
 Each section's recursion y[n] + a1·y[n−1] + a2·y[n−2] = b0·x[n] + b1·x[n−1] + b2·x[n−2]
-is a lower-triangular banded system in y, solved for every column at once by LAPACK's
-`dtbtrs` (forward substitution: the recursion itself), so no Python loop runs over
-samples and `scipy.signal` (1.3 s to import, with the `scipy.stats` it imports) is not
-needed.
+is run a block of `BLOCK` samples at a time, for every signal at once: within a block
+the outputs are the inputs through the section's impulse response (a lower-triangular
+Toeplitz matrix) plus the response to the two outputs before the block, two matrix
+products; the recursion carries only from block to block. So no Python loop runs over
+samples, and neither `scipy.signal` (1.3 s to import, with the `scipy.stats` it
+imports) nor SciPy at all (0.2–0.3 s) is imported for it.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
+
+BLOCK = 48  # samples per block (chosen: the products' work grows with it, the calls' fall)
 
 __all__ = ["butter_lowpass_sections", "forward_backward"]
 
@@ -72,7 +75,6 @@ def _cascade(sections: np.ndarray, signals: np.ndarray) -> np.ndarray:
 def _section(b0, b1, b2, a1, a2, x: np.ndarray) -> np.ndarray:
     """One second-order section on (m, n) signals, its past inputs and outputs those of
     x[:, 0]'s steady state (the output g·x[:, 0], g = (b0 + b1 + b2)/(1 + a1 + a2))."""
-    n = x.shape[1]
     first = x[:, 0]
     rhs = b0 * x
     rhs[:, 1:] += b1 * x[:, :-1]
@@ -80,9 +82,29 @@ def _section(b0, b1, b2, a1, a2, x: np.ndarray) -> np.ndarray:
     gain = (b0 + b1 + b2) / (1 + a1 + a2)
     rhs[:, 0] += (b1 + b2 - (a1 + a2) * gain) * first
     rhs[:, 1] += (b2 - a2 * gain) * first
-    band = np.empty((3, n))
-    band[0], band[1], band[2] = 1.0, a1, a2
-    y, info = lapack.dtbtrs(band, rhs.T, uplo="L", diag="U", overwrite_b=1)
-    if info != 0:
-        raise ValueError(f"dtbtrs failed (info {info})")
-    return y.T
+    return _recursion(a1, a2, rhs)
+
+
+def _recursion(a1: float, a2: float, rhs: np.ndarray) -> np.ndarray:
+    """y (m, n) with y[:, i] + a1·y[:, i−1] + a2·y[:, i−2] = rhs[:, i], zero before 0."""
+    response = np.zeros(BLOCK + 2)  # the impulse response, after two zeros
+    response[2] = 1.0
+    for k in range(3, BLOCK + 2):
+        response[k] = -a1 * response[k - 1] - a2 * response[k - 2]
+    lags = np.arange(BLOCK)[:, None] - np.arange(BLOCK)[None, :]
+    impulse = np.where(lags >= 0, response[np.clip(lags, 0, None) + 2], 0.0)  # (out, in)
+    # the outputs from y[−1] = 1 and from y[−2] = 1, with no input
+    from_last = -a1 * response[2 : BLOCK + 2] - a2 * response[1 : BLOCK + 1]
+    from_before = -a2 * response[2 : BLOCK + 2]
+    start = np.column_stack([from_last, from_before])  # (BLOCK, 2)
+    m, n = rhs.shape
+    y = np.empty((m, n))
+    previous = np.zeros((m, 2))  # y[:, first − 1], y[:, first − 2]
+    for first in range(0, n, BLOCK):
+        size = min(BLOCK, n - first)
+        block = rhs[:, first : first + size] @ impulse[:size, :size].T
+        block += previous @ start[:size].T
+        y[:, first : first + size] = block
+        before_last = block[:, -2] if size > 1 else previous[:, 0]
+        previous = np.column_stack([block[:, -1], before_last])
+    return y

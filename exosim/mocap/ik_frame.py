@@ -17,7 +17,6 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from scipy.linalg import lapack
 
 from exosim.errors import TrialError
 from exosim.mocap.marker_kinematics import MarkerKinematics
@@ -277,5 +276,7 @@ class FrameSolver:
 def _solve_positive(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """`matrix`⁻¹ `rhs` for a symmetric positive definite `matrix` (Cholesky, LAPACK's
     dposv, a third of `np.linalg.solve`'s call overhead); LU if it is not positive."""
+    from scipy.linalg import lapack  # here: a trial of joint angles imports no SciPy
+
     _, solution, info = lapack.dposv(matrix, rhs)
     return solution if info == 0 else np.linalg.solve(matrix, rhs)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from exosim.errors import TrialError
 from exosim.model.coupling import CoupledCoordinates
@@ -32,7 +31,47 @@ __all__ = [
 PELVIS_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 PELVIS_ROTATIONS = ("pelvis_rotation", "pelvis_tilt", "pelvis_list")  # Z, Y, X order
-_R_STANDING = Rotation.from_quat(STANDING_QUAT, scalar_first=True)
+_STANDING = np.array(STANDING_QUAT)
+
+
+def _quat_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """p ⊗ q of unit quaternions (n, 4) or (4,), scalar first."""
+    w1, x1, y1, z1 = np.moveaxis(p, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def _quat_from_zyx(angles: np.ndarray) -> np.ndarray:
+    """(n, 4) unit quaternions of Rz(a)·Ry(b)·Rx(c) for angles (n, 3) = (a, b, c) [rad]."""
+    cos, sin = np.cos(angles / 2.0), np.sin(angles / 2.0)
+    zero = np.zeros(angles.shape[0])
+    about_z = np.stack([cos[:, 0], zero, zero, sin[:, 0]], axis=-1)
+    about_y = np.stack([cos[:, 1], zero, sin[:, 1], zero], axis=-1)
+    about_x = np.stack([cos[:, 2], sin[:, 2], zero, zero], axis=-1)
+    return _quat_product(_quat_product(about_z, about_y), about_x)
+
+
+def _zyx_from_quat(quat: np.ndarray) -> np.ndarray:
+    """(n, 3) angles (a, b, c) [rad] with Rz(a)·Ry(b)·Rx(c) the rotation of unit
+    quaternions (n, 4), b in [−π/2, π/2]; at b = ±π/2 (a and c then turn about one
+    axis) c is 0."""
+    w, x, y, z = quat.T
+    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    tilt = np.arcsin(np.clip(-r20, -1.0, 1.0))
+    locked = np.abs(r20) > 1.0 - 1e-12
+    r01, r11 = 2 * (x * y - w * z), 1 - 2 * (x * x + z * z)
+    turn = np.where(locked, np.arctan2(-r01, r11), np.arctan2(r10, r00))
+    roll = np.where(locked, 0.0, np.arctan2(r21, r22))
+    return np.column_stack([turn, tilt, roll])
 
 
 def _coordinate_joints(model: mujoco.MjModel) -> list[int]:
@@ -59,8 +98,10 @@ def coordinates_from_qpos(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray
     """(n_frames, n_coordinates) in `coordinate_names` order [m, rad] from (n_frames, nq)."""
     qpos = np.atleast_2d(qpos)
     adr = _free_adr(model)
-    rotation = Rotation.from_quat(qpos[:, adr + 3 : adr + 7], scalar_first=True)
-    relative = (rotation * _R_STANDING.inv()).as_euler("ZYX")
+    quat = qpos[:, adr + 3 : adr + 7]
+    quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    standing_inverse = _STANDING * np.array([1.0, -1.0, -1.0, -1.0])
+    relative = _zyx_from_quat(_quat_product(quat, standing_inverse))
     joints = [model.jnt_qposadr[j] for j in _coordinate_joints(model)]
     return np.hstack([qpos[:, adr : adr + 3], relative, qpos[:, joints]])
 
@@ -101,8 +142,7 @@ def qpos_from_coordinates(
         for axis, name in enumerate(PELVIS_ROTATIONS):
             if name in column:
                 angles[:, axis] = values[:, column[name]]
-        rotation = Rotation.from_euler("ZYX", angles) * _R_STANDING
-        qpos[:, adr + 3 : adr + 7] = rotation.as_quat(scalar_first=True)
+        qpos[:, adr + 3 : adr + 7] = _quat_product(_quat_from_zyx(angles), _STANDING)
     for name, i in column.items():
         if name in PELVIS_TRANSLATIONS or name in PELVIS_ROTATIONS:
             continue

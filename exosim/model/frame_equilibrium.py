@@ -21,7 +21,6 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import lapack
 
 from exosim.errors import SettingError
 from exosim.exo.skelex import SkelexChain
@@ -250,6 +249,8 @@ def _frame(
     composed: ComposedModel, problem: WornStatics, solution, seconds: float
 ) -> FrameEquilibrium:
     model, data, params = composed.device_model, problem.data, composed.params
+    from scipy.linalg import lapack  # here: a trial without the worn device imports no SciPy
+
     q = solution.qpos
     problem.evaluate(q)  # leaves problem.data at the solution
     lam, active = solution.multipliers, solution.active

@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import solve_banded
 
 from exosim.errors import ModelError
 
@@ -99,7 +98,8 @@ class SimmSpline:
         rhs[0] = 6.0 * h[0] * _third_divided_difference(x[:4], y[:4])
         bands[1, -1], bands[2, -2] = 1.0, -1.0
         rhs[-1] = 6.0 * h[-1] * _third_divided_difference(x[-4:], y[-4:])
-        s = solve_banded((1, 1), bands, rhs)
+        tridiagonal = np.diag(bands[1]) + np.diag(bands[0, 1:], 1) + np.diag(bands[2, :-1], -1)
+        s = np.linalg.solve(tridiagonal, rhs)  # a few dozen knots: dense is as quick
         b = np.append(slope - h * (2.0 * s[:-1] + s[1:]) / 6.0, 0.0)
         b[-1] = slope[-1] + h[-1] * (s[-2] + 2.0 * s[-1]) / 6.0
         c = np.append(s[:-1] / 2.0, 0.0)

@@ -25,7 +25,6 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
-from scipy.linalg import lapack
 
 from exosim.errors import ModelError
 
@@ -224,6 +223,8 @@ def _newton(
     """Newton's method (stiffness None: recomputed every step) or the secant-updated one
     from a given stiffness; returns the stiffness last used."""
     moved = _Mover(problem.model, np.asarray(problem.dofs))
+    from scipy.linalg import lapack  # here: a trial without the worn device imports no SciPy
+
     secant = stiffness is not None
     if secant:
         stiffness = stiffness.copy()  # updated in place below; the caller's stays
