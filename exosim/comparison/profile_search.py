@@ -17,7 +17,10 @@ limits (to `FEASIBLE_TOLERANCE`).
 Every evaluation goes through an `EvaluationLog`, a JSON-lines file keyed by the
 inputs' hash and the parameters, so that a rerun replays what was done without
 computing it and goes on from there (the search is deterministic: it asks for the
-same points in the same order).
+same points in the same order). SLSQP runs with BLAS on one thread: SciPy's SLSQP
+steps differ in their last bits with OpenBLAS on one thread or two (the evaluations do
+not), so a start asks for the same points wherever it runs, forked here or on a Dask
+worker (which runs BLAS on one thread).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +41,16 @@ from exosim.errors import SolverError
 from exosim.exo.profile_form import PassiveLimits, ProfileForm
 from exosim.processes import forked_map
 
-__all__ = ["FEASIBLE_TOLERANCE", "DesignProblem", "EvaluationLog", "SearchResult", "search"]
+__all__ = [
+    "FEASIBLE_TOLERANCE",
+    "DesignProblem",
+    "EvaluationLog",
+    "SearchResult",
+    "StartOutcome",
+    "StartRunner",
+    "run_start",
+    "search",
+]
 
 FEASIBLE_TOLERANCE = 1e-6
 """How far T may break the limits at a point kept as the optimum [N·m, N·m/deg]."""
@@ -75,16 +87,31 @@ class EvaluationLog:
         self.seconds += time.perf_counter() - start
         self.new += 1
         self.records[key] = record
-        if self.path is not None:  # one write of the whole line: starts on other
-            # processes append to the same file
-            line = (json.dumps(record) + "\n").encode("utf-8")
-            descriptor = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-            try:
-                os.write(descriptor, line)
-                os.fsync(descriptor)
-            finally:
-                os.close(descriptor)
+        self._append(record)
         return record
+
+    def take(self, outcome: StartOutcome, *, write: bool) -> None:
+        """What a start run elsewhere added: its records, counted, and with `write`
+        appended to the file here (the start's own log had none)."""
+        for key, record in outcome.records.items():
+            if write and key not in self.records:
+                self._append(record)
+            self.records[key] = record
+        self.new += outcome.new
+        self.replayed += outcome.evaluations - outcome.new
+        self.seconds += outcome.seconds
+
+    def _append(self, record: dict) -> None:
+        """One write of the whole line: starts on forked processes append to the same file."""
+        if self.path is None:
+            return
+        line = (json.dumps(record) + "\n").encode("utf-8")
+        descriptor = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(descriptor, line)
+            os.fsync(descriptor)
+        finally:
+            os.close(descriptor)
 
 
 @dataclass(frozen=True)
@@ -129,6 +156,8 @@ class SearchResult:
         starts: per start, its label, objective at the start and at its end, and the
             SLSQP message.
         evaluations: the points evaluated (replayed ones included).
+        preparation_s: the seconds the starts run elsewhere spent building their
+            problem [s].
     """
 
     p: np.ndarray
@@ -137,6 +166,16 @@ class SearchResult:
     start: str
     starts: list[dict]
     evaluations: int
+    preparation_s: float = 0.0
+
+
+StartRunner = Callable[
+    [Sequence[tuple[str, np.ndarray]], float, int, dict], Iterable[tuple[int, "StartOutcome"]]
+]
+"""``runner(starts, scale, iterations, records)``: `run_start` of every start, run
+elsewhere, each on a log holding `records` that writes nothing, with the objective's
+unit `scale` and at most `iterations`; each (index, outcome) yielded as it finishes, in
+any order."""
 
 
 def search(
@@ -147,39 +186,51 @@ def search(
     iterations: int,
     on_evaluation: Callable[[], None] | None = None,
     workers: int = 1,
+    runner: StartRunner | None = None,
 ) -> SearchResult:
     """SLSQP from each start, at most `iterations` iterations each; `on_evaluation` is
     called after every evaluation. With `workers` > 1 the starts run at once on forked
-    processes (each evaluation then on one), their outcomes taken in the starts' order:
-    the same points are evaluated, and the result is the one-process search's."""
+    processes (each evaluation then on one), or with `runner` wherever it runs them
+    (this process then the log's one writer); their outcomes are taken in the starts'
+    order: the same points are evaluated, and the result is the one-process search's."""
     # the objective's unit for SLSQP, from the first start's gradient: its first step,
     # along the gradient with a unit Hessian, then spans half the peak torque
     p0 = np.asarray(starts[0][1], dtype=float)
     first = log.get(["p", [float(x) for x in p0]], lambda: problem.evaluate(p0))
     scale = max(np.abs(first["gradient"]).max() / (0.5 * problem.limits.peak_Nm), 1e-12)
-    if workers > 1 and len(starts) > 1:
+
+    def take(outcome: StartOutcome, *, write: bool) -> StartOutcome:
+        log.take(outcome, write=write)
+        if on_evaluation is not None:
+            for _ in range(outcome.evaluations):
+                on_evaluation()
+        return outcome
+
+    if runner is not None:
+        finished = {
+            index: take(outcome, write=True)
+            for index, outcome in runner(starts, scale, iterations, dict(log.records))
+        }
+        outcomes = [finished[k] for k in range(len(starts))]
+    elif workers > 1 and len(starts) > 1:
         alone = dataclasses.replace(problem, workers=1)
 
-        def work(k: int, report: Callable[[int], None]) -> _StartOutcome:
-            known, new, seconds = set(log.records), log.new, log.seconds
-            outcome = _run_start(alone, starts[k], log, scale, iterations)
-            outcome.records = {key: r for key, r in log.records.items() if key not in known}
-            outcome.new, outcome.seconds = log.new - new, log.seconds - seconds
-            return outcome
+        def work(k: int, report: Callable[[int], None]) -> StartOutcome:
+            return run_start(alone, starts[k], log, scale=scale, iterations=iterations)
 
-        outcomes = []
-        for outcome in forked_map(work, range(len(starts)), workers=workers, total=0):
-            log.records.update(outcome.records)
-            log.new += outcome.new
-            log.replayed += outcome.evaluations - outcome.new
-            log.seconds += outcome.seconds
-            outcomes.append(outcome)
-            if on_evaluation is not None:
-                for _ in range(outcome.evaluations):
-                    on_evaluation()
+        pieces = forked_map(work, range(len(starts)), workers=workers, total=0)
+        outcomes = [take(outcome, write=False) for outcome in pieces]
     else:
         outcomes = [
-            _run_start(problem, start, log, scale, iterations, on_evaluation) for start in starts
+            run_start(
+                problem,
+                start,
+                log,
+                scale=scale,
+                iterations=iterations,
+                on_evaluation=on_evaluation,
+            )
+            for start in starts
         ]
     best = None
     for outcome in outcomes:
@@ -198,13 +249,16 @@ def search(
         start=best[1],
         starts=[o.summary for o in outcomes],
         evaluations=sum(o.evaluations for o in outcomes),
+        preparation_s=sum(o.preparation_s for o in outcomes),
     )
 
 
 @dataclass
-class _StartOutcome:
+class StartOutcome:
     """One start's SLSQP: its summary, its best point within the limits (None if it
-    found none), its evaluations, and from a forked process what it added to the log."""
+    found none), its evaluations, what it added to its log (the records, how many were
+    computed and in how many seconds), and the seconds spent elsewhere building its
+    problem, apart from the evaluations'."""
 
     summary: dict
     end: dict | None
@@ -212,20 +266,26 @@ class _StartOutcome:
     records: dict = field(default_factory=dict)
     new: int = 0
     seconds: float = 0.0
+    preparation_s: float = 0.0
 
 
-def _run_start(
+def run_start(
     problem: DesignProblem,
     start: tuple[str, np.ndarray],
     log: EvaluationLog,
+    *,
     scale: float,
     iterations: int,
     on_evaluation: Callable[[], None] | None = None,
-) -> _StartOutcome:
+) -> StartOutcome:
+    """SLSQP from `start` (its label and parameters), the objective divided by `scale`,
+    at most `iterations` iterations, every evaluation through `log`."""
     from scipy.optimize import minimize  # SciPy's optimisers for the search only
+    from threadpoolctl import threadpool_limits
 
     label, p0 = start
     seen: list[dict] = []
+    known, new, seconds = set(log.records), log.new, log.seconds
 
     def record(p: np.ndarray) -> dict:
         result = log.get(["p", [float(x) for x in p]], lambda: problem.evaluate(p))
@@ -240,15 +300,16 @@ def _run_start(
         result = record(p)
         return result["objective"] / scale, np.array(result["gradient"]) / scale
 
-    outcome = minimize(
-        fun,
-        np.asarray(p0, dtype=float),
-        jac=True,
-        method="SLSQP",
-        bounds=problem.form.bounds(problem.limits),
-        constraints=problem.form.constraints(problem.limits),
-        options={"maxiter": iterations, "ftol": 1e-7},
-    )
+    with threadpool_limits(limits=1, user_api="blas"):  # SLSQP's steps, bit for bit
+        outcome = minimize(
+            fun,
+            np.asarray(p0, dtype=float),
+            jac=True,
+            method="SLSQP",
+            bounds=problem.form.bounds(problem.limits),
+            constraints=problem.form.constraints(problem.limits),
+            options={"maxiter": iterations, "ftol": 1e-7},
+        )
     feasible = [
         r
         for r in seen
@@ -261,4 +322,5 @@ def _run_start(
         "objective_end": end["objective"] if end else None,
         "message": str(outcome.message),
     }
-    return _StartOutcome(summary, end, len(seen))
+    added = {key: r for key, r in log.records.items() if key not in known}
+    return StartOutcome(summary, end, len(seen), added, log.new - new, log.seconds - seconds)
