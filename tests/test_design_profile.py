@@ -19,6 +19,7 @@ from exosim.comparison.pipeline import (
 )
 from exosim.comparison.profile_design import ProfileEvaluator
 from exosim.comparison.profile_search import DesignProblem, EvaluationLog, search
+from exosim.errors import SolverError
 from exosim.exo.profile import read_gauss5
 from exosim.exo.profile_form import PassiveLimits, SplineForm
 from exosim.mocap.kinematics import kinematics_from_angles
@@ -211,6 +212,61 @@ def test_a_rerun_replays_every_evaluation(designed, capsys):
     assert after["parameters"] == before["parameters"]
 
 
+def test_a_dask_design_equals_the_local_one_and_replays_its_log(designed, tmp_path):
+    """Each start one task on a cluster given by address, the points and optimum the
+    local run's bit for bit (the log's lines the same); a rerun on a LocalCluster of
+    the command's own computes nothing."""
+    import logging
+
+    from distributed import LocalCluster
+
+    argv, out = designed
+    dask_out = tmp_path / "dask"
+    dask_argv = [*argv[: argv.index("--out")], "--out", str(dask_out), "--executor", "dask"]
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        assert main([*dask_argv, "--scheduler", cluster.scheduler_address]) == 0
+        ran = cluster.scheduler.task_prefixes["start_task"].state_counts["memory"]
+    local, remote = (json.loads((d / "design.json").read_text()) for d in (out, dask_out))
+    assert ran == len(local["starts"]) == 9  # the eight settings' starts and a seeded one
+    for key in ("parameters", "reached_from", "objective_optimised", "starts", "per_trial"):
+        assert remote[key] == local[key], key
+    assert remote["evaluations"]["search"] == local["evaluations"]["search"]
+    assert remote["evaluations"]["worker_preparation_s"] > 0  # the workers built their own
+    lines = {d: (d / "evaluations.jsonl").read_text().splitlines() for d in (out, dask_out)}
+    assert sorted(lines[dask_out]) == sorted(lines[out])
+    keys = [json.loads(line)["key"] for line in lines[dask_out]]
+    assert len(keys) == len(set(keys))  # one writer: no evaluation written twice
+    assert main([*dask_argv, "--workers", "2"]) == 0
+    again = json.loads((dask_out / "design.json").read_text())
+    assert again["evaluations"]["computed"] == 0
+    assert again["evaluations"]["replayed"] == local["evaluations"]["search"]
+    assert again["parameters"] == local["parameters"]
+    assert (dask_out / "evaluations.jsonl").read_text().splitlines() == lines[dask_out]
+
+
+def test_a_worker_killed_is_one_sentence(raising_mot, monkeypatch):
+    from distributed import KilledWorker
+
+    from exosim.app.batch import dask_executor
+    from exosim.app.design.profile_job import ProfileDesignJob
+    from exosim.app.design.profile_tasks import ProblemSource, dask_runner
+
+    def killed(client, function, calls):
+        raise KilledWorker("start_task-0", "tcp://127.0.0.1:1", allowed_failures=3)
+
+    monkeypatch.setattr(dask_executor, "map_completed", killed)
+    source = ProblemSource.of(ProfileDesignJob(trials=(raising_mot,)), LIMITS, "inputs")
+    runner = dask_runner(None, source)
+    with pytest.raises(SolverError, match=r"^A Dask worker died .* rerun to go on from them\.$"):
+        list(runner([("start", np.ones(5))], 1.0, 3, {}))
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [
@@ -220,9 +276,21 @@ def test_a_rerun_replays_every_evaluation(designed, capsys):
         (["--knots", "2"], "--knots must be at least 4"),
         (["--starts", "-1"], "--starts must be at least 0"),
         (["--objective", "comfort"], "Unknown objective 'comfort'"),
+        (["--scheduler", "tcp://127.0.0.1:9"], "A scheduler address needs the dask executor"),
+        (
+            ["--executor", "dask", "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"],
+            "--workers sizes a cluster started for the run",
+        ),
+        (
+            ["--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"],
+            "Cannot reach the Dask scheduler at 'tcp://127.0.0.1:9' within 1 s",
+        ),
     ],
 )
-def test_bad_input_is_one_sentence(options, message, raising_mot, tmp_path, capsys):
+def test_bad_input_is_one_sentence(options, message, raising_mot, tmp_path, capsys, monkeypatch):
+    from exosim.app.batch import dask_executor
+
+    monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT_S", 1.0)
     out = tmp_path / "never"
     assert main(["design", "profile", str(raising_mot), "--out", str(out), *options]) == 1
     err = capsys.readouterr().err

@@ -392,6 +392,7 @@ def _design_profile(args: argparse.Namespace) -> None:
             raise SettingError(
                 f"{option} must be positive, not {value:g}; a passive device's limit is above 0."
             )
+    _check_cluster_options(args)
     workers = args.workers if args.workers is not None else available_cores()
     for option, value, least in (
         ("--starts", args.starts, 0),
@@ -426,11 +427,16 @@ def _design_profile(args: argparse.Namespace) -> None:
     )
     out = check_output_dir(args.out)
     budget = (len(settings) + args.starts) * (args.iterations + 1)  # SLSQP may stop sooner
-    with output_folder(out, stale=STALE_PATTERNS):
+    with output_folder(out, stale=STALE_PATTERNS), contextlib.ExitStack() as stack:
+        client = None
+        if args.executor == "dask":
+            from exosim.app.batch.dask_executor import dask_client
+
+            client = stack.enter_context(dask_client(args.scheduler, workers))
         made_by = provenance(args.command_line)
         with frame_bar(budget, desc="design profile", quiet=args.quiet, unit="evaluation") as bar:
             design, written = run_profile_design(
-                job, out, provenance=dataclasses.asdict(made_by), progress=bar
+                job, out, provenance=dataclasses.asdict(made_by), progress=bar, client=client
             )
     for line in design_lines(design):
         print(line)
@@ -610,6 +616,18 @@ def _design(args: argparse.Namespace) -> int | None:
     return commands[args.design_command](args)
 
 
+def _check_cluster_options(args: argparse.Namespace) -> None:
+    """--scheduler only with --executor dask, and without --workers (its cluster has its
+    own)."""
+    if args.scheduler is not None and args.executor != "dask":
+        raise SettingError("A scheduler address needs the dask executor (--executor dask).")
+    if args.scheduler is not None and args.workers is not None:
+        raise SettingError(
+            "--workers sizes a cluster started for the run; the cluster at --scheduler has its "
+            "own workers, so drop one of the two."
+        )
+
+
 def _design_device(args: argparse.Namespace) -> None:
     from exosim.app.design.device_job import (
         STARTS_DIR,
@@ -627,13 +645,7 @@ def _design_device(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if value is not None and value < least:
             raise SettingError(f"--{name} must be at least {least}, got {value}.")
-    if args.scheduler is not None and args.executor != "dask":
-        raise SettingError("A scheduler address needs the dask executor (--executor dask).")
-    if args.scheduler is not None and args.workers is not None:
-        raise SettingError(
-            "--workers sizes a cluster started for the run; the cluster at --scheduler has its "
-            "own workers, so drop one of the two."
-        )
+    _check_cluster_options(args)
     narrowed = {}
     for key, low, high in args.bound:
         if key in narrowed:

@@ -306,12 +306,7 @@ def _design_profile_command(design_commands: Commands) -> None:
     profile.add_argument(
         "--quiet", action="store_true", help="no progress bar (none off a terminal either)"
     )
-    profile.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="processes the starts run on at once, each evaluation on one (default: every core)",
-    )
+    _starts_executor_arguments(profile)
 
 
 def _trial_command(commands: Commands) -> None:
@@ -443,6 +438,19 @@ def _cluster_arguments(parser: argparse.ArgumentParser, *, local: str) -> None:
         metavar="ADDRESS",
         help="a Dask scheduler (tcp://host:8786); without it --executor dask starts a LocalCluster",
     )
+
+
+def _starts_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where a design's starts run: --workers, --executor, --scheduler."""
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes the starts run on at once, or the size of a LocalCluster started for "
+        "them (default: every core)",
+    )
+    _cluster_arguments(parser, local="forked processes")
 
 
 def _design_command(commands: Commands) -> None:
@@ -643,15 +651,7 @@ def _design_device_command(design_commands: Commands) -> None:
         metavar="N",
         help="least-squares steps (function evaluations) per start (default 60)",
     )
-    device.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        metavar="N",
-        help="processes for the starts, or the size of a LocalCluster started for them "
-        "(default: every core)",
-    )
-    _cluster_arguments(device, local="forked processes")
+    _starts_executor_arguments(device)
     _calibration_argument(device)
     device.add_argument(
         "--out",

@@ -42,7 +42,14 @@ from exosim.exo.params import load_parameters
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.profile_form import GRID_DEG, PassiveLimits, device_settings, make_form
 
-__all__ = ["LOG_NAME", "ProfileDesignJob", "design_lines", "inputs_hash", "run_profile_design"]
+__all__ = [
+    "LOG_NAME",
+    "ProfileDesignJob",
+    "design_lines",
+    "inputs_hash",
+    "run_profile_design",
+    "trial_evaluator",
+]
 
 LOG_NAME = "evaluations.jsonl"
 SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the checkout holding exosim/ and models/
@@ -134,26 +141,34 @@ def run_profile_design(
     *,
     provenance: dict,
     progress: Callable[[int], None] | None = None,
+    client=None,
 ) -> tuple[dict, list[Path]]:
     """Design the profile and write its files into `out` (created, locked by the
-    caller); `progress` hears of each evaluation. Returns design.json's contents and
-    the files written."""
+    caller); `progress` hears of each evaluation; with a Dask `client` the starts run
+    on its cluster (`profile_tasks`), otherwise on `job.workers` forked processes.
+    Returns design.json's contents and the files written."""
     objective = job.objective or {"deltoid": 1.0}
     form = make_form(job.form, knots=job.knots)
     limits, source = _limits(job)
     params = load_parameters(calibration=job.settings.calibration)
     start = time.perf_counter()
-    evaluators = [_evaluator(path, job.settings) for path in job.trials]
-    held_out = [_evaluator(path, job.settings) for path in job.holdout]
+    evaluators = [trial_evaluator(path, job.settings) for path in job.trials]
+    held_out = [trial_evaluator(path, job.settings) for path in job.holdout]
     prepared_s = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
-    log = EvaluationLog(out / LOG_NAME, inputs_hash(job, limits))
+    inputs = inputs_hash(job, limits)
+    log = EvaluationLog(out / LOG_NAME, inputs)
     problem = DesignProblem(evaluators, form, limits, objective)
     rng = np.random.default_rng(job.seed)
     settings = device_settings(params)
     starts = [(_label(s), form.start(setting_gauss5(s, params), limits)) for s in settings] + [
         (f"seed {job.seed} #{k + 1}", form.random_start(rng, limits)) for k in range(job.starts)
     ]
+    runner = None
+    if client is not None:
+        from exosim.app.design.profile_tasks import ProblemSource, dask_runner
+
+        runner = dask_runner(client, ProblemSource.of(job, limits, inputs))
     found = search(
         problem,
         starts,
@@ -161,6 +176,7 @@ def run_profile_design(
         iterations=job.iterations,
         on_evaluation=(lambda: progress(1)) if progress else None,
         workers=job.workers,
+        runner=runner,
     )
     searched = (log.new, log.seconds, found.evaluations)
     fit = form.gauss5(found.p)
@@ -223,6 +239,7 @@ def run_profile_design(
             "seconds_per_evaluation": searched[1] / searched[0] if searched[0] else None,
             "frames_per_evaluation": sum(e.frames for e in evaluators),
             "preparation_s": prepared_s,
+            "worker_preparation_s": found.preparation_s,
             "total_s": time.perf_counter() - start,
         },
     }
@@ -230,7 +247,8 @@ def run_profile_design(
     return design, written
 
 
-def _evaluator(path: Path, settings: TrialSettings) -> ProfileEvaluator:
+def trial_evaluator(path: Path, settings: TrialSettings) -> ProfileEvaluator:
+    """The trial at `path` prepared as `exosim trial` prepares it, and its evaluator."""
     prepared = prepare_trial(TrialJob(trial_path=Path(path), settings=settings))
     return ProfileEvaluator(
         prepared.human, prepared.kinematics, prepared.name, settings, sides=prepared.sides
