@@ -432,7 +432,8 @@ def _design_profile(args: argparse.Namespace) -> None:
         if args.executor == "dask":
             from exosim.app.batch.dask_executor import dask_client
 
-            client = stack.enter_context(dask_client(args.scheduler, workers))
+            # the evaluations' many arrays are slow when every free is trimmed
+            client = stack.enter_context(dask_client(args.scheduler, workers, trim_memory=False))
         made_by = provenance(args.command_line)
         with frame_bar(budget, desc="design profile", quiet=args.quiet, unit="evaluation") as bar:
             design, written = run_profile_design(

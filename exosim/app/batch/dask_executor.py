@@ -16,7 +16,7 @@ from exosim.app.batch.tasks import (
     failed_record,
     prepare_task,
 )
-from exosim.errors import SettingError
+from exosim.errors import ExosimError, SettingError
 
 __all__ = [
     "CONNECT_TIMEOUT_S",
@@ -44,27 +44,47 @@ def connect(scheduler: str):
         ) from None
 
 
-def local_cluster(workers: int):
-    """A LocalCluster of `workers` processes, one thread each, retrying a killed task once."""
+def local_cluster(workers: int, *, trim_memory: bool = True):
+    """A LocalCluster of `workers` processes, one thread each, retrying a killed task once.
+
+    With `trim_memory` False the workers do not get Dask's MALLOC_TRIM_THRESHOLD_
+    (65536: freed memory handed back to the system at once), which made a design
+    profile evaluation take 0.49–0.53 s on a worker instead of 0.28–0.31 s (the
+    screwing trial, one worker).
+
+    Raises:
+        ExosimError: the cluster did not start.
+    """
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-        scheduler_kwargs={"allowed_failures": MAX_STARTS - 1},
+    environ = (
+        {} if trim_memory else {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
     )
+    try:
+        with dask.config.set(environ):
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                scheduler_kwargs={"allowed_failures": MAX_STARTS - 1},
+            )
+    except RuntimeError as exc:
+        raise ExosimError(
+            f"Could not start a local Dask cluster of {workers} workers ({exc}); give a "
+            "running one with --scheduler, or use --executor local."
+        ) from None
     return cluster, Client(cluster, set_as_default=False)
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None, workers: int):
+def dask_client(scheduler: str | None, workers: int, *, trim_memory: bool = True):
     """A client of the cluster at `scheduler`, or of a LocalCluster of `workers` started
-    (and closed) for the block."""
+    (and closed) for the block (`trim_memory` as `local_cluster` takes it)."""
     if scheduler is not None:
         client = connect(scheduler)
         try:
@@ -72,7 +92,7 @@ def dask_client(scheduler: str | None, workers: int):
         finally:
             client.close()
         return
-    cluster, client = local_cluster(workers)
+    cluster, client = local_cluster(workers, trim_memory=trim_memory)
     try:
         yield client
     finally:
