@@ -1,14 +1,15 @@
 """`exosim design profile`'s starts on a Dask cluster, one task per start.
 
 A worker cannot inherit the trials' evaluators by fork, and shipping them is dear:
-the bundled screwing trial's (2000 frames) pickles to 277 MB, mostly MuJoCo's model
-and data in its frame builder, in 0.7 s, and unpickles in 1.1 s before any transfer,
-while rebuilding it from the trial file takes 1.2 s (the compiled models cached). So a
-task is given what the local run builds them from: the trials' paths (made absolute),
-the comparison's settings, the form, the limits and the objective. It rebuilds them
-when it first computes an evaluation, once per worker process (kept there for the next
-start of the same inputs); a start whose every point is in the log builds nothing.
-The workers must read the trial files at those paths and run the same exosim.
+the bundled screwing trial's (2000 frames) pickles to 277 MB, mostly the models it
+holds (43 MB are its problems), in 0.7 s, and unpickles in 0.9–1.1 s, besides moving
+the 277 MB to every worker, while rebuilding it from the trial file takes 0.9–1.2 s
+(the compiled models cached). So a task is given what the local run builds them
+from: the trials' paths (made absolute), the comparison's settings, the form, the
+limits and the objective. It rebuilds them when it first computes an evaluation, once
+per worker process (kept there for the next start of the same inputs); a start whose
+every point is in the log builds nothing. The workers must read the trial files at
+those paths and run the same exosim.
 
 A task gets the log's records as they stood when the starts began and writes no file:
 it returns what it added, and the client appends it to the log as each start finishes.
