@@ -7,6 +7,7 @@ MuJoCo, and a trial the libraries of the outputs it was asked for only.
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -104,3 +105,14 @@ def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
     assert not modules & set(REVIEW_ONLY)
     assert "scipy" not in modules  # 0.2-0.3 s: joint angles in the ideal mode need none
     assert (tmp_path / "second" / "report.html").is_file()
+
+
+def test_a_marker_trial_imports_no_interpolation_library(tmp_path, human):
+    trial = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"  # has gaps
+    args = ("trial", str(trial), "--support-mode", "ideal", "--quiet", "--out", str(tmp_path))
+    modules = imported_by(*args)
+    assert "ezc3d" not in modules  # reading a C3D needs none
+    # the gap filling's spline and the filter are exosim's (SciPy's optimisers may come
+    # with the first fit of a setting's T(θ), before it is in the cache)
+    assert not modules & {"scipy.interpolate", "scipy.signal", "scipy.stats"}
+    assert (tmp_path / "report.html").is_file()

@@ -4,10 +4,10 @@ Both work on arrays with time first, (n_frames, n_markers, 3) for a trial's
 `markers_m`, one coordinate at a time, and leave NaN (occluded) samples alone
 except where a gap is filled.
 
-`scipy.interpolate` is imported where it is used, by the gap filling (it imports
-SciPy's optimisers too, 0.2–0.6 s). The filter (`exosim.mocap.butterworth`) needs no
-`scipy.signal`, whose import (with the `scipy.stats` it imports) took 0.5 s of every
-command that filters.
+Neither imports SciPy: the gap filling's spline is solved here (`scipy.interpolate`,
+with the optimisers it imports, took 0.2–0.6 s of every marker trial), and the filter
+(`exosim.mocap.butterworth`) needs no `scipy.signal`, whose import (with the
+`scipy.stats` it imports) took 0.5 s of every command that filters.
 """
 
 from __future__ import annotations
@@ -20,11 +20,24 @@ import numpy.typing as npt
 from exosim.errors import TrialError
 from exosim.mocap.butterworth import butter_lowpass_sections, forward_backward
 
-__all__ = ["DEFAULT_MAX_GAP_S", "fill_gaps", "lowpass", "lowpass_gain", "lowpass_settling_frames"]
+__all__ = [
+    "DEFAULT_MAX_GAP_S",
+    "SPLINE_REACH",
+    "fill_gaps",
+    "lowpass",
+    "lowpass_gain",
+    "lowpass_settling_frames",
+    "not_a_knot_spline",
+]
 
 DEFAULT_MAX_GAP_S = 0.1
 """Longest gap `fill_gaps` fills [s]: about half a period at 6 Hz, the usual cut-off
 of human marker motion; over longer gaps a cubic no longer follows the movement."""
+SPLINE_REACH = 40
+"""Visible samples on either side of a gap that its spline is solved through. A
+sample's pull on an interpolating cubic spline fades by 2 − √3 ≈ 0.27 a knot (the
+decay of the inverse of its tridiagonal system), so 40 knots away it is 1e-23 of the
+sample: the spline through these samples is the spline through all of them."""
 
 
 def fill_gaps(
@@ -32,10 +45,12 @@ def fill_gaps(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fill short interior gaps by a cubic spline through the visible samples.
 
-    For each coordinate of each marker, a not-a-knot cubic spline (scipy's
-    `CubicSpline`) through all its visible samples gives the missing ones, in gaps of
-    at most `max_gap_s`, as Vicon Nexus' spline fill does. Longer gaps, and gaps at
-    the start or end of the trial, stay NaN: nothing is extrapolated.
+    For each coordinate of each marker, a not-a-knot cubic spline through all its
+    visible samples gives the missing ones, in gaps of at most `max_gap_s`, as Vicon
+    Nexus' spline fill does (the spline SciPy's `CubicSpline` makes by default; each
+    gap's is solved through `SPLINE_REACH` visible samples on either side, which is the
+    whole spline to rounding). Longer gaps, and gaps at the start or end of the trial,
+    stay NaN: nothing is extrapolated.
 
     Args:
         markers_m: (n_frames, n_markers, 3) positions [m] (any shape with time first),
@@ -49,8 +64,6 @@ def fill_gaps(
     Raises:
         TrialError: rate_hz not > 0 or max_gap_s < 0.
     """
-    from scipy.interpolate import CubicSpline
-
     data = _time_first(markers_m)
     if not rate_hz > 0.0:
         raise TrialError(f"fill_gaps: rate_hz must be > 0, got {rate_hz}.")
@@ -58,17 +71,60 @@ def fill_gaps(
         raise TrialError(f"fill_gaps: max_gap_s must be >= 0, got {max_gap_s}.")
     max_gap_frames = math.floor(max_gap_s * rate_hz + 1e-9)
     columns = data.reshape(data.shape[0], -1)
-    frames = np.arange(data.shape[0], dtype=np.float64)
     for column in columns.T:
         missing = ~np.isfinite(column)
-        fill = np.zeros_like(missing)
+        visible = np.flatnonzero(~missing)
         for start, stop in _runs(missing):
             if start > 0 and stop < missing.size and stop - start <= max_gap_frames:
-                fill[start:stop] = True
-        if fill.any():
-            spline = CubicSpline(frames[~missing], column[~missing])
-            column[fill] = spline(frames[fill])
+                after = np.searchsorted(visible, stop)  # the first visible sample after
+                knots = visible[max(0, after - SPLINE_REACH) : after + SPLINE_REACH]
+                gap = np.arange(start, stop)
+                column[gap] = not_a_knot_spline(knots, column[knots], gap)
     return data, ~np.isfinite(data)
+
+
+def not_a_knot_spline(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The not-a-knot cubic spline through (x, y), x increasing, at `at` (inside x's
+    span): its third derivative continuous at the second and the last but one knot.
+    Two knots give the line, three the parabola through them (as SciPy's
+    `CubicSpline`). The knots' slopes solve the tridiagonal system of C. de Boor, A
+    Practical Guide to Splines, Springer, 2001, ch. IV (a few dozen knots: solved
+    dense)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    h = np.diff(x)
+    secant = np.diff(y) / h
+    n = x.size
+    if n == 2:
+        slopes = np.array([secant[0], secant[0]])
+    elif n == 3:  # the parabola's slopes at the knots
+        curvature = (secant[1] - secant[0]) / (x[2] - x[0])
+        middle = secant[0] + curvature * h[0]
+        slopes = np.array([secant[0] - curvature * h[0], middle, secant[1] + curvature * h[1]])
+    else:
+        system = np.zeros((n, n))
+        rhs = np.empty(n)
+        rows = np.arange(1, n - 1)
+        system[rows, rows - 1] = h[1:]
+        system[rows, rows] = 2.0 * (h[:-1] + h[1:])
+        system[rows, rows + 1] = h[:-1]
+        rhs[1:-1] = 3.0 * (h[1:] * secant[:-1] + h[:-1] * secant[1:])
+        span = x[2] - x[0]
+        system[0, :2] = h[1], span
+        rhs[0] = ((h[0] + 2.0 * span) * h[1] * secant[0] + h[0] ** 2 * secant[1]) / span
+        span = x[-1] - x[-3]
+        system[-1, -2:] = span, h[-2]
+        rhs[-1] = (h[-1] ** 2 * secant[-2] + (2.0 * span + h[-1]) * h[-2] * secant[-1]) / span
+        slopes = np.linalg.solve(system, rhs)
+    piece = np.clip(np.searchsorted(x, at, side="right") - 1, 0, n - 2)
+    width = h[piece]
+    t = (at - x[piece]) / width
+    # the cubic Hermite form of each piece, from its ends' values and slopes
+    return (
+        y[piece] * (1 - t) ** 2 * (1 + 2 * t)
+        + y[piece + 1] * t**2 * (3 - 2 * t)
+        + (slopes[piece] * (1 - t) ** 2 * t - slopes[piece + 1] * t**2 * (1 - t)) * width
+    )
 
 
 def lowpass(

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.interpolate import CubicSpline
 
 from exosim.errors import TrialError
 from exosim.mocap.io import read_trial
@@ -11,6 +12,7 @@ from exosim.mocap.markers import (
     lowpass,
     lowpass_gain,
     lowpass_settling_frames,
+    not_a_knot_spline,
 )
 
 RATE_HZ = 100.0
@@ -33,6 +35,39 @@ def test_short_gap_is_restored():
     assert np.max(np.abs(filled - truth)) < 1e-3  # measured 0.65 mm
     np.testing.assert_array_equal(filled[:100], truth[:100])  # visible samples untouched
     assert np.isnan(gappy[100:105]).all()  # the input is not modified
+
+
+@pytest.mark.parametrize("n_knots", [2, 3, 4, 5, 60])
+def test_the_spline_is_scipys_not_a_knot_spline(n_knots):
+    rng = np.random.default_rng(n_knots)
+    x = np.cumsum(rng.uniform(0.2, 2.0, n_knots))  # uneven spacing
+    y = rng.normal(size=n_knots)
+    at = np.linspace(x[0], x[-1], 97)
+    np.testing.assert_allclose(
+        not_a_knot_spline(x, y, at), CubicSpline(x, y)(at), rtol=0, atol=1e-12
+    )
+
+
+def test_the_fill_is_the_spline_through_every_visible_sample():
+    """Each gap's spline is solved through its neighbourhood only: the spline through
+    the whole column, which SciPy solves, gives the same samples."""
+    rng = np.random.default_rng(4)
+    gappy = _smooth(1000) + rng.normal(scale=1e-3, size=(1000, 1, 3))  # noisy: every knot pulls
+    for start, length in ((5, 3), (200, 10), (230, 40), (262, 1), (700, 7), (996, 2)):
+        gappy[start : start + length, 0, start % 3] = np.nan
+    filled, missing = fill_gaps(gappy, rate_hz=RATE_HZ)
+    for axis in range(3):
+        column = gappy[:, 0, axis]
+        visible = np.isfinite(column)
+        spline = CubicSpline(np.flatnonzero(visible), column[visible])
+        filled_here = visible != ~missing[:, 0, axis]
+        assert filled_here.any()
+        np.testing.assert_allclose(
+            filled[filled_here, 0, axis],
+            spline(np.flatnonzero(filled_here)),
+            rtol=0,
+            atol=1e-15,
+        )
 
 
 def test_long_and_edge_gaps_stay_missing():
