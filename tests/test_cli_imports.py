@@ -107,12 +107,13 @@ def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
     assert (tmp_path / "second" / "report.html").is_file()
 
 
-def test_a_marker_trial_imports_no_interpolation_library(tmp_path, human):
+def test_a_marker_trial_imports_no_scipy(tmp_path, human):
     trial = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"  # has gaps
-    args = ("trial", str(trial), "--support-mode", "ideal", "--quiet", "--out", str(tmp_path))
-    modules = imported_by(*args)
-    assert "ezc3d" not in modules  # reading a C3D needs none
-    # the gap filling's spline and the filter are exosim's (SciPy's optimisers may come
-    # with the first fit of a setting's T(θ), before it is in the cache)
-    assert not modules & {"scipy.interpolate", "scipy.signal", "scipy.stats"}
-    assert (tmp_path / "report.html").is_file()
+    args = ("trial", str(trial), "--support-mode", "ideal", "--quiet", "--out")
+    first = imported_by(*args, str(tmp_path / "first"))  # fills the caches: the subject's model
+    assert not first & {"ezc3d", "scipy.interpolate", "scipy.signal", "scipy.stats"}
+    modules = imported_by(*args, str(tmp_path / "second"))
+    # the gap filling's spline, the filter and the inverse kinematics' Cholesky solve are
+    # exosim's and MuJoCo's; reading a C3D needs no ezc3d
+    assert not modules & {"scipy", "ezc3d", *REVIEW_ONLY}
+    assert (tmp_path / "second" / "report.html").is_file()

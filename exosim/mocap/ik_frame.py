@@ -274,9 +274,12 @@ class FrameSolver:
 
 
 def _solve_positive(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """`matrix`⁻¹ `rhs` for a symmetric positive definite `matrix` (Cholesky, LAPACK's
-    dposv, a third of `np.linalg.solve`'s call overhead); LU if it is not positive."""
-    from scipy.linalg import lapack  # here: a trial of joint angles imports no SciPy
-
-    _, solution, info = lapack.dposv(matrix, rhs)
-    return solution if info == 0 else np.linalg.solve(matrix, rhs)
+    """`matrix`⁻¹ `rhs` for a symmetric positive definite `matrix` (MuJoCo's Cholesky,
+    `mju_cholFactor` and `mju_cholSolve`: a third of `np.linalg.solve`'s call overhead,
+    and no SciPy to import); LU if a pivot is not positive."""
+    factor = np.array(matrix, dtype=np.float64, order="C")
+    if mujoco.mju_cholFactor(factor, mujoco.mjMINVAL) < factor.shape[0]:
+        return np.linalg.solve(matrix, rhs)
+    solution = np.empty(rhs.size)
+    mujoco.mju_cholSolve(solution, factor, np.ascontiguousarray(rhs, dtype=np.float64))
+    return solution
