@@ -11,7 +11,7 @@ from exosim.app.ik_job import IKJob, run_ik_job
 from exosim.app.progress import counted_bar, frame_bar
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, comparison_frames
 from exosim.dynamics.frame_batch import CHUNK_FRAMES
-from exosim.mocap.ik import PROGRESS_FRAMES
+from exosim.mocap.ik_chunks import BLOCK_FRAMES
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
 
@@ -90,4 +90,4 @@ def test_the_ik_job_reports_every_frame_it_solves_once():
     total = 2000 + 5 * 400 + 2000
     assert {report_total for _, report_total in reports} == {total}
     assert sum(frames for frames, _ in reports) == total
-    assert max(frames for frames, _ in reports) <= PROGRESS_FRAMES
+    assert max(frames for frames, _ in reports) <= BLOCK_FRAMES

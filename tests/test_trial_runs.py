@@ -1,6 +1,7 @@
 """A trial compared a run of frames at a time gives the whole trial's files."""
 
 import csv
+import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exosim.app.ik_job import choose_marker_set
 from exosim.app.provenance import provenance
 from exosim.app.trial_job import (
     TrialJob,
@@ -18,15 +20,29 @@ from exosim.app.trial_job import (
 )
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.comparison.runs import compare_in_runs, run_bounds
-from exosim.mocap.kinematics import angle_motion, kinematics_from_angles
+from exosim.mocap.calibration import fit_subject
+from exosim.mocap.ik import MarkerIK
+from exosim.mocap.io import read_trial, write_c3d
+from exosim.mocap.kinematics import (
+    MarkerMotion,
+    angle_motion,
+    clean_markers,
+    differentiate,
+    kinematics_from_angles,
+)
+from exosim.mocap.markers import lowpass
 from exosim.mocap.opensim_files import read_mot
-from tests.test_trial import _screwing_truth_mot
+from exosim.mocap.vertical import UpAxis, orient_trial
+from exosim.model import HumanOptions, load_human
+from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
+from tests.test_trial import MOCAP_DIR, _screwing_truth_mot
 
 # What the recruitment's tolerance leaves free between two solves of one frame from
 # inputs 1e-13 apart (tests/dynamics/test_recruitment_batch.py holds batch and frame to
 # the same): activations, reserves [N·m], forces [N], residuals [N·m].
 ATOL = {"activation": 1e-5, "reserve": 1e-4, "force": 5e-3, "residual": 5e-5}
 RTOL_SUMMARY = 1e-5
+RUNS = ((0, 120), (120, 377), (377, 500), (250, 251), (0, 1), (499, 500))  # of 500 frames
 
 
 @pytest.fixture(scope="module")
@@ -35,11 +51,27 @@ def lowering_mot(tmp_path_factory):
     return _screwing_truth_mot(tmp_path_factory.mktemp("mot"), "lowering", 5.0, 10.0)
 
 
+@pytest.fixture(scope="module")
+def lowering_c3d(tmp_path_factory):
+    """Five seconds of the bundled recording's markers (the arms rise and fall), as a C3D."""
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    path = tmp_path_factory.mktemp("c3d") / "lowering_markers.c3d"
+    write_c3d(path, dataclasses.replace(trial, markers_m=trial.markers_m[500:1000]))
+    return path
+
+
+@pytest.fixture(scope="module")
+def lowering_markers(lowering_c3d):
+    """The marker trial prepared as `exosim trial` prepares one compared in runs."""
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    return prepare_trial(TrialJob(trial_path=lowering_c3d, settings=settings), keep_markers=False)
+
+
 def test_a_run_of_the_motion_equals_the_same_frames_of_the_whole_motion(human, lowering_mot):
     angles = read_mot(lowering_mot)
     motion = angle_motion(human, angles)
     whole = kinematics_from_angles(human, angles)
-    for start, stop in ((0, 120), (120, 377), (377, 500), (250, 251)):
+    for start, stop in RUNS:
         run = motion.frames(start, stop)
         np.testing.assert_array_equal(run.times_s, whole.times_s[start:stop])
         for name in ("qpos", "qvel", "qacc"):
@@ -106,6 +138,22 @@ def _assert_same_summaries(expected: Path, found: Path) -> None:
             assert right[key] == pytest.approx(value, rel=RTOL_SUMMARY, abs=1e-9), key
         else:
             assert right[key] == value, key
+
+
+def test_a_marker_trial_in_runs_writes_the_files_of_its_whole_comparison(
+    lowering_markers, tmp_path
+):
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    made_by = provenance(["exosim", "trial"])
+    whole = compare_prepared(lowering_markers, settings)
+    write_trial_outputs(whole, tmp_path / "whole", provenance=made_by)
+    compare_and_write_in_runs(
+        lowering_markers, settings, tmp_path / "runs", provenance=made_by, run_frames=180
+    )
+    for name in ("frames_free.csv", "frames_exo.csv"):
+        _assert_same_tables(tmp_path / "whole" / name, tmp_path / "runs" / name)
+    _assert_same_summaries(tmp_path / "whole" / "summary.json", tmp_path / "runs" / "summary.json")
+    assert "inverse_kinematics" in json.loads((tmp_path / "runs" / "summary.json").read_text())
 
 
 @pytest.mark.parametrize(
@@ -193,3 +241,38 @@ def test_runs_cover_every_frame_once_and_give_each_process_one(n_frames, workers
     assert [stop - start for start, stop in bounds] == lengths
     assert bounds[0][0] == 0 and bounds[-1][1] == n_frames
     assert all(a[1] == b[0] for a, b in itertools.pairwise(bounds))
+
+
+def _whole_kinematics(human, qpos, rate_hz):
+    """q, q̇, q̈ of a whole trial's poses as the trial's motion was made before its runs:
+    every coordinate of every frame filtered at once, then differentiated."""
+    model = human.model
+    coordinates = coordinates_from_qpos(model, qpos)
+    coordinates[:, 3:6] = np.unwrap(coordinates[:, 3:6], axis=0)  # the pelvis angles
+    filtered = lowpass(coordinates, rate_hz=rate_hz, cutoff_hz=6.0)
+    names = coordinate_names(model)
+    smoothed = qpos_from_coordinates(model, human.coupling, names, filtered, default_qpos=qpos[0])
+    return (smoothed, *differentiate(model, smoothed, rate_hz))
+
+
+def test_a_run_of_a_marker_motion_is_the_whole_inverse_kinematics_motion_bit_for_bit(
+    lowering_c3d, lowering_markers
+):
+    # The steps as the job took them before it cleaned the markers once, let the
+    # recording's go and made the motion run by run: each on the whole trial.
+    trial = read_trial(lowering_c3d)
+    options = HumanOptions(marker_set=choose_marker_set(trial.marker_labels))
+    trial = orient_trial(trial, load_human(options), UpAxis.AUTO)
+    fit = fit_subject(options, clean_markers(trial), scale=False)
+    ik = MarkerIK(fit.human, trial.marker_labels).solve(clean_markers(trial).markers_m)
+    expected = _whole_kinematics(fit.human, ik.qpos, trial.rate_hz)
+    motion = lowering_markers.motion
+    assert isinstance(motion, MarkerMotion) and lowering_markers.trial.markers_m.size == 0
+    np.testing.assert_array_equal(motion.ik.qpos, ik.qpos)
+    np.testing.assert_array_equal(motion.ik.marker_error_m, ik.marker_error_m)
+    for start, stop in RUNS:
+        run = motion.frames(start, stop)
+        np.testing.assert_array_equal(run.times_s, trial.times_s[start:stop])
+        for name, whole in zip(("qpos", "qvel", "qacc"), expected, strict=True):
+            np.testing.assert_array_equal(getattr(run, name), whole[start:stop], err_msg=name)
+    assert lowering_markers.kinematics.ik is motion.ik

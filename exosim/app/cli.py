@@ -173,9 +173,9 @@ def _ik(args: argparse.Namespace) -> None:
     check_trial_path(args.trial, markers_only=True)
     with output_folder(out, stale=STALE_PATTERNS):
         with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
-            result = run_ik_job(job, progress=progress)
+            result = run_ik_job(job, progress=progress, keep_markers=False)
         written = write_ik_outputs(result, out)
-    ik = result.kinematics.ik
+    ik = result.motion.ik
     print(
         f"trial {result.trial.name}: {ik.rms_m.size} frames at {result.trial.rate_hz:g} Hz, "
         f"marker set {result.marker_set} ({len(ik.marker_labels)} markers used)"
@@ -274,12 +274,12 @@ def _trial(args: argparse.Namespace) -> None:
         up_axis=UpAxis(args.up_axis),
         processing=processing,
     )
+    whole = args.rerun is not None or args.mcap is not None or args.opensim
     with output_folder(out, stale=STALE_PATTERNS):
         with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
-            prepared = prepare_trial(job, progress=progress)
+            prepared = prepare_trial(job, progress=progress, keep_markers=whole)
         total = comparison_frames(prepared.motion.times_s.size, settings)
         made_by = provenance(args.command_line, trial_path=args.trial)
-        whole = args.rerun is not None or args.mcap is not None or args.opensim
         with frame_bar(total, desc=prepared.name, quiet=args.quiet) as progress:
             if whole:  # the review files need every frame's whole result
                 outcome = compare_prepared(

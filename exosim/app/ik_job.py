@@ -27,16 +27,11 @@ from exosim.errors import TrialError
 from exosim.files import atomic_path
 from exosim.mocap.calibration import SubjectFit, fit_subject, registration_frames
 from exosim.mocap.io import read_trial
-from exosim.mocap.kinematics import (
-    MotionProcessing,
-    TrialKinematics,
-    clean_markers,
-    kinematics_from_markers,
-)
+from exosim.mocap.kinematics import MarkerMotion, MotionProcessing, clean_markers, marker_motion
 from exosim.mocap.opensim_files import JointAngles, write_mot
 from exosim.mocap.trial import Trial
-from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial
-from exosim.model import HumanOptions, Subject, load_human
+from exosim.mocap.vertical import UpAxis, check_not_on_side, orient_trial, side_check_frames
+from exosim.model import HumanOptions, Subject, load_human, release_human
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos
 from exosim.model.markerset import MARKERSETS_DIR, marker_set_path
 
@@ -73,12 +68,13 @@ class IKJob:
 
 @dataclass(frozen=True)
 class IKJobResult:
-    """The job's outputs before they are written (`trial` turned z-up)."""
+    """The job's outputs before they are written (`trial` turned z-up; without its
+    markers unless they were asked to be kept)."""
 
     trial: Trial
     marker_set: str
     fit: SubjectFit
-    kinematics: TrialKinematics
+    motion: MarkerMotion
 
 
 def choose_marker_set(labels: tuple[str, ...]) -> str:
@@ -101,8 +97,19 @@ def choose_marker_set(labels: tuple[str, ...]) -> str:
     return best
 
 
-def run_ik_job(job: IKJob, *, progress: Callable[[int, int], None] | None = None) -> IKJobResult:
+def run_ik_job(
+    job: IKJob,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    keep_markers: bool = True,
+) -> IKJobResult:
     """Run inverse kinematics for `job` (nothing is written).
+
+    The markers are filled and filtered once, for the registration and the inverse
+    kinematics; without `keep_markers` in the recording's own array, which the result
+    then goes without, so that a long trial holds one copy of its markers while it is
+    solved and none after. A registration's models, standing and registered, are let
+    go from this process's cache (`release_human`): the fit keeps its own.
 
     `progress` is called with the frames solved since its last call and the frames the
     job solves in all (the registration's and the trial's).
@@ -113,6 +120,9 @@ def run_ik_job(job: IKJob, *, progress: Callable[[int, int], None] | None = None
     options = HumanOptions(subject=job.subject, marker_set=str(marker_set))
     standing = load_human(options)
     trial = orient_trial(trial, standing, job.up_axis)
+    cleaned = clean_markers(trial, job.processing, in_place=not keep_markers)
+    if not keep_markers:  # its markers are now the cleaned ones
+        trial = trial.without_markers()
     if job.static_path is not None:
         static = orient_trial(
             read_trial(job.static_path, subject=job.subject_name), standing, job.up_axis
@@ -124,17 +134,23 @@ def run_ik_job(job: IKJob, *, progress: Callable[[int, int], None] | None = None
         counted = _counter(progress, trial.n_frames, trial.n_frames, job.register)
         fit = fit_subject(
             options,
-            clean_markers(trial, job.processing),
+            cleaned,
             scale=False,
             register=job.register,
             settings=job.processing.ik,
             progress=counted,
         )
-    kinematics = kinematics_from_markers(
-        fit.human, trial, processing=job.processing, progress=counted
+    del standing  # from here on only the fit's model is used
+    if fit.registration is not None:  # the fit's model is the registration's own copy
+        release_human(options)
+        release_human(fit.human.options)
+    motion = marker_motion(
+        fit.human, cleaned, processing=job.processing, progress=counted, cleaned=True
     )
-    check_not_on_side(fit.human, kinematics.ik.qpos, trial.name)
-    return IKJobResult(trial=trial, marker_set=str(marker_set), fit=fit, kinematics=kinematics)
+    del cleaned  # the markers are fitted: let them go before the poses are looked at
+    frames = side_check_frames(trial.n_frames)
+    check_not_on_side(fit.human, motion.ik.qpos_at(frames), trial.name)
+    return IKJobResult(trial=trial, marker_set=str(marker_set), fit=fit, motion=motion)
 
 
 def _counter(
@@ -155,13 +171,13 @@ def write_ik_outputs(result: IKJobResult, out_dir: Path) -> list[Path]:
     """Write ``<trial>_ik.mot`` and ``<trial>_ik_residuals.csv`` into `out_dir`."""
     out_dir.mkdir(parents=True, exist_ok=True)
     name = result.trial.name
-    kinematics = result.kinematics
-    ik = kinematics.ik
+    motion = result.motion
+    ik = motion.ik
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(RESIDUAL_COLUMNS)
     for time_s, rms, worst, flagged in zip(
-        kinematics.times_s, ik.rms_m, ik.max_m, ik.flagged, strict=True
+        motion.times_s, ik.rms_m, ik.max_m, ik.flagged, strict=True
     ):
         writer.writerow([f"{time_s:.4f}", f"{rms * 1e3:.3f}", f"{worst * 1e3:.3f}", int(flagged)])
     mot = out_dir / f"{name}_ik.mot"
@@ -169,7 +185,7 @@ def write_ik_outputs(result: IKJobResult, out_dir: Path) -> list[Path]:
     model = result.fit.human.model
     angles = JointAngles(  # the inverse kinematics' own angles, not the smoothed ones
         names=coordinate_names(model),
-        times_s=kinematics.times_s,
+        times_s=motion.times_s,
         values=coordinates_from_qpos(model, ik.qpos),
     )
     write_mot(mot, angles, in_degrees=True)

@@ -54,7 +54,13 @@ from exosim.errors import TrialError
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import compare_to_activation, emg_envelope
 from exosim.mocap.io import read_trial
-from exosim.mocap.kinematics import AngleMotion, MotionProcessing, TrialKinematics, angle_motion
+from exosim.mocap.kinematics import (
+    AngleMotion,
+    MarkerMotion,
+    MotionProcessing,
+    TrialKinematics,
+    angle_motion,
+)
 from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
@@ -129,34 +135,39 @@ class PreparedTrial:
     Attributes:
         name: the trial's name (file stem).
         human: the model the motion was fitted on.
-        motion: the joint motion: the inverse kinematics' (whole), or a .mot's, made
-            a run of frames at a time.
+        motion: the joint motion, made a run of frames at a time: the inverse
+            kinematics' or a .mot's (or given whole).
         sides: the arms the trial moves.
-        trial: the recording (None for a .mot), for its EMG.
+        trial: the recording (None for a .mot), for its EMG (and its markers, when
+            kept, for the review files).
         warnings: sentences about the input that did not stop it (a .mot's dependent
             coordinates off their couplings).
     """
 
     name: str
     human: HumanModel
-    motion: TrialKinematics | AngleMotion
+    motion: TrialKinematics | AngleMotion | MarkerMotion
     sides: tuple[str, ...]
     trial: Trial | None
     warnings: tuple[str, ...] = ()
 
     @functools.cached_property
     def kinematics(self) -> TrialKinematics:
-        """The whole trial's joint motion (computed once)."""
+        """The whole trial's joint motion, with its inverse kinematics (computed once)."""
         if isinstance(self.motion, TrialKinematics):
             return self.motion
-        return self.motion.frames(0, self.motion.times_s.size)
+        whole = self.motion.frames(0, self.motion.times_s.size)
+        return dataclasses.replace(whole, ik=self.motion.ik)
 
 
 def prepare_trial(
-    job: TrialJob, *, progress: Callable[[int, int], None] | None = None
+    job: TrialJob,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    keep_markers: bool = True,
 ) -> PreparedTrial:
-    """Read the trial and find its motion: inverse kinematics (`progress` as
-    `exosim.app.ik_job.run_ik_job` calls it), or the .mot's angles."""
+    """Read the trial and find its motion: inverse kinematics (`progress` and
+    `keep_markers` as `exosim.app.ik_job.run_ik_job` takes them), or the .mot's angles."""
     path = Path(job.trial_path)
     if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
@@ -184,8 +195,9 @@ def prepare_trial(
                 up_axis=job.up_axis,
             ),
             progress=progress,
+            keep_markers=keep_markers,
         )
-        human, motion, trial = ik.fit.human, ik.kinematics, ik.trial
+        human, motion, trial = ik.fit.human, ik.motion, ik.trial
         warnings = trial.notes
         held = set(motion.ik.held_coordinates)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) not in held)
@@ -390,7 +402,6 @@ def compare_and_write_in_runs(
     """
     human = prepared.human
     motion = prepared.motion
-    ik = motion.ik if isinstance(motion, TrialKinematics) else None
     out_dir = Path(out_dir)
     with staging_folder(out_dir) as staging:
 
@@ -408,7 +419,7 @@ def compare_and_write_in_runs(
             prepared.name,
             settings,
             sides=prepared.sides,
-            ik=ik,
+            ik=motion.ik,
             muscles=kept_muscles(prepared.sides, [muscle for _, muscle in emg_map]),
             on_run=write_run,
             progress=progress,

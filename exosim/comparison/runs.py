@@ -9,7 +9,7 @@ and of the muscles asked for, and the device's flags, in arrays for the whole tr
 (about 0.53 kB a frame, against the 5 kB of a whole-trial comparison).
 
 Every run is the same comparison as the whole trial's: the kinematics of a run
-equal the whole trial's (`exosim.mocap.kinematics.AngleMotion`), frames are
+equal the whole trial's (`exosim.mocap.kinematics.AngleMotion`, `MarkerMotion`), frames are
 independent in the analysis, and the worn device's equilibrium, warm-started from
 the run's first frame, converges to the same static equilibrium.
 """
@@ -61,7 +61,7 @@ long one gains 1.8 times (`benchmarks/bench_scale.py`)."""
 
 class Motion(Protocol):
     """A trial's joint motion, given a run of frames at a time
-    (`TrialKinematics`, `exosim.mocap.kinematics.AngleMotion`)."""
+    (`TrialKinematics`, `exosim.mocap.kinematics.AngleMotion`, `MarkerMotion`)."""
 
     @property
     def times_s(self) -> np.ndarray: ...

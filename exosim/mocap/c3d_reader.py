@@ -140,6 +140,15 @@ class _Codec:
             return _decode_dec_float(raw)
         return np.frombuffer(raw, dtype=f"{self.byte_order}f4").astype(np.float64)
 
+    def data_words(self, raw: memoryview, *, is_float: bool) -> np.ndarray:
+        """The data section's words as they are stored (a view of `raw`, no copy): int16,
+        or float32 (DEC's decoded to float64)."""
+        if not is_float:
+            return np.frombuffer(raw, dtype=f"{self.byte_order}i2")
+        if self.processor is Processor.DEC:
+            return _decode_dec_float(raw)
+        return np.frombuffer(raw, dtype=f"{self.byte_order}f4")
+
 
 def _decode_dec_float(raw: bytes) -> np.ndarray:
     """DEC VAX F-floats to float64, exactly.
@@ -265,15 +274,19 @@ def _read_data(
             f"{name} is truncated: its header says {n_frames} frames but the file holds "
             f"only {min(complete, n_frames)} complete frames."
         )
-    raw = data[offset : offset + needed]
-    words = codec.float32(raw) if is_float else codec.int16(raw).astype(np.float64)
+    # The words are read in place and converted to float64 once, points and analogs
+    # apart, so that a long trial's file is not held in several copies.
+    words = codec.data_words(memoryview(data)[offset : offset + needed], is_float=is_float)
     words = words.reshape(n_frames, frame_words)
 
     point_words = words[:, : 4 * n_points].reshape(n_frames, n_points, 4)
-    points = point_words[:, :, :3] * (1.0 if is_float else scale)
+    points = point_words[:, :, :3].astype(np.float64)
+    if not is_float:
+        points *= scale
     points[point_words[:, :, 3] < 0.0] = np.nan
 
     analogs = words[:, 4 * n_points :].reshape(n_frames * samples_per_frame, n_channels)
+    analogs = analogs.astype(np.float64)
     if n_channels:
         analogs = _scale_analogs(name, analogs, parameters, is_float=is_float)
         analog_rate_hz = _number(parameters, "ANALOG:RATE", rate_hz * samples_per_frame)

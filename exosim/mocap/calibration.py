@@ -192,7 +192,7 @@ def register_markers(
     markers = trial.markers_m[frames]
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos[frames]
+    qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
     before = solver.solve(markers, qpos_start=qpos, progress=progress)
     result = before
     data = mujoco.MjData(model)
@@ -201,8 +201,9 @@ def register_markers(
     for _ in range(iterations):
         local = np.zeros((solver.sites.size, 3))
         count = np.zeros(solver.sites.size)
+        poses = result.qpos
         for frame in range(frames.size):
-            data.qpos[:] = result.qpos[frame]
+            data.qpos[:] = poses[frame]
             mujoco.mj_kinematics(model, data)
             visible = np.all(np.isfinite(targets[frame]), axis=1)
             bodies = solver.bodies[visible]
@@ -214,7 +215,7 @@ def register_markers(
         proposed = model.site_pos[solver.sites].copy()
         proposed[seen] = local[seen] / count[seen, None]
         model.site_pos[solver.sites] = _without_trunk_turn(original, proposed, segment_of)
-        result = solver.solve(markers, qpos_start=result.qpos, progress=progress)
+        result = solver.solve(markers, qpos_start=poses, progress=progress)
     moved = np.linalg.norm(model.site_pos[solver.sites] - original, axis=1)
     if moved.max() > MAX_MARKER_MOVE_M:
         worst = solver.labels[int(np.argmax(moved))]

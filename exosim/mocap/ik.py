@@ -16,16 +16,17 @@ whose call overhead bounds the speed.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
-from exosim.mocap.ik_chunks import fit_in_chunks
+from exosim.mocap.ik_chunks import TrialFits, fit_in_chunks
 from exosim.mocap.ik_frame import EXTRAPOLATION, FrameFit, FrameSolver, IKSettings
 from exosim.mocap.marker_kinematics import ancestor_dofs
+from exosim.model.coupling import CoupledCoordinates
 from exosim.model.human import LUMBAR_JOINTS, PELVIS_JOINT, HumanModel, marker_set_gaps
 from exosim.model.markerset import MarkerSet
 from exosim.model.segments import MARKERS_TO_FIX, body_segments
@@ -34,7 +35,7 @@ __all__ = ["IKResult", "IKSettings", "MarkerIK", "solve_ik"]
 
 ARM_STARTS_RAD = (0.3, 1.6, 2.6)  # shoulder elevation of the first-frame starts
 TRUNK_SEGMENTS = ("pelvis", "thorax")  # segment names of exosim.model.segments
-PROGRESS_FRAMES = 50  # frames between progress reports
+VISIBILITY_FRAMES = 10_000  # frames whose visibility is found at once (a bounded copy)
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,10 @@ class IKResult:
     """Inverse kinematics of a trial.
 
     Attributes:
-        qpos: (n_frames, nq) generalized positions, couplings satisfied.
+        independent_qpos: (n_frames, n) the generalized positions' entries no coupling
+            sets (`CoupledCoordinates.independent_qpos`); `qpos` and `qpos_at` expand
+            them.
+        coupling: the couplings that set the other entries.
         marker_labels: the markers used, in column order of `marker_error_m`.
         marker_error_m: (n_frames, n_markers) distance model–measured [m]; NaN where
             the marker was not visible.
@@ -54,7 +58,8 @@ class IKResult:
         held_coordinates: joints the markers cannot determine, held at their start.
     """
 
-    qpos: np.ndarray
+    independent_qpos: np.ndarray
+    coupling: CoupledCoordinates
     marker_labels: tuple[str, ...]
     marker_error_m: np.ndarray
     rms_m: np.ndarray
@@ -63,6 +68,15 @@ class IKResult:
     converged: np.ndarray
     flagged: np.ndarray
     held_coordinates: tuple[str, ...]
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(n_frames, nq) generalized positions, couplings satisfied (made at each call)."""
+        return self.coupling.expand(self.independent_qpos)
+
+    def qpos_at(self, frames: slice | np.ndarray) -> np.ndarray:
+        """(len(frames), nq) the generalized positions of `frames` (a slice or indices)."""
+        return self.coupling.expand(self.independent_qpos[frames])
 
 
 class MarkerIK(FrameSolver):
@@ -179,40 +193,43 @@ class MarkerIK(FrameSolver):
             TrialError: a marker of the set is missing from the whole trial and leaves a
                 segment unfixed, or a range of frames has no visible marker.
         """
-        targets = np.asarray(markers_m, dtype=float)[:, self.columns]
-        visible = np.all(np.isfinite(targets), axis=2)
+        markers_m = np.asarray(markers_m, dtype=float)
+        visible = _visible(markers_m, self.columns)
         self._check_markers_present(visible.any(axis=0))
         _check_visibility(visible, times_s, self.human.marker_set.name)
         self.kinematics.sync_sites()
         fits = fit_in_chunks(
             self,
-            targets,
+            markers_m,
             visible,
             workers=self.settings.workers,
             qpos_start=qpos_start,
             progress=progress,
         )
-        return self._result(targets, visible, fits)
+        return self._result(fits)
 
     def fit_frames(
         self,
-        targets_m: np.ndarray,
-        visible: np.ndarray,
+        frames: Iterable[tuple[np.ndarray, np.ndarray]],
         *,
         qpos_start: np.ndarray | None = None,
-        progress: Callable[[int], None] | None = None,
-    ) -> list[FrameFit]:
-        """Fit frame after frame (the markers' columns already chosen, checked, synced).
+    ) -> Iterator[FrameFit]:
+        """Fit frame after frame (the markers' columns already chosen, checked, synced),
+        each fit yielded as it is made.
+
+        Args:
+            frames: each frame's (k, 3) targets [m] and (k,) visibility, in order.
+            qpos_start: (n_frames, nq) a start for every frame.
 
         Without `qpos_start`, the first frame tries `first_frame_start`'s poses, and
         each later frame starts where the frames before it lead (`_extrapolated`), or
         from the last when that one fitted poorly, and is pulled towards the last; a
         frame whose error jumps tries the first frame's poses as well.
         """
-        fits: list[FrameFit] = []
+        recent: list[np.ndarray] = []  # the last frames' solutions, oldest first
         since_restart = 0  # frames fitted since the last one from distant starts
         previous_rms = np.inf
-        for frame, (target, seen) in enumerate(zip(targets_m, visible, strict=True)):
+        for frame, (target, seen) in enumerate(frames):
             if qpos_start is not None:
                 best = self.solve_frame(target, seen, qpos_start[frame], qpos_start[frame])
                 far_start = False
@@ -226,8 +243,8 @@ class MarkerIK(FrameSolver):
                 # minima; its frames are no trend to continue, so start from the last.
                 smooth = previous_rms <= self.settings.flag_rms_mm / 1000.0
                 depth = min(since_restart, len(EXTRAPOLATION)) if smooth else 1
-                recent = [fit.qpos for fit in fits[-depth:]]
-                best = self.solve_frame(target, seen, self._extrapolated(recent), recent[-1])
+                last = recent[-depth:]
+                best = self.solve_frame(target, seen, self._extrapolated(last), last[-1])
                 far_start = False
             rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
             if frame > 0 and rms > max(2.0 * previous_rms, self.settings.flag_rms_mm / 1000.0):
@@ -237,30 +254,23 @@ class MarkerIK(FrameSolver):
                 far_start = True
             if far_start:
                 best = self._polished(target, seen, best)
-            fits.append(best)
+            recent = [*recent[1 - len(EXTRAPOLATION) :], best.qpos]
             since_restart = 1 if far_start else since_restart + 1
             previous_rms = rms
-            if progress is not None and (frame + 1) % PROGRESS_FRAMES == 0:
-                progress(PROGRESS_FRAMES)
-        if progress is not None and len(fits) % PROGRESS_FRAMES:
-            progress(len(fits) % PROGRESS_FRAMES)
-        return fits
+            yield best
 
-    def _result(self, targets: np.ndarray, visible: np.ndarray, fits: list[FrameFit]) -> IKResult:
-        """The trial's result from its frames' fits, with the marker errors."""
-        markers = np.array([fit.markers_m for fit in fits])
-        errors = np.where(visible, np.linalg.norm(markers - targets, axis=2), np.nan)
-        converged = np.array([fit.converged for fit in fits], bool)
-        rms = np.sqrt(np.nanmean(errors**2, axis=1))
-        flagged = ~converged | (rms > self.settings.flag_rms_mm / 1000.0)
+    def _result(self, fits: TrialFits) -> IKResult:
+        """The trial's result from its frames' fits."""
+        flagged = ~fits.converged | (fits.rms_m > self.settings.flag_rms_mm / 1000.0)
         return IKResult(
-            qpos=np.array([fit.qpos for fit in fits]),
+            independent_qpos=fits.independent_qpos,
+            coupling=self.human.coupling,
             marker_labels=self.labels,
-            marker_error_m=errors,
-            rms_m=rms,
-            max_m=np.nanmax(errors, axis=1),
-            iterations=np.array([fit.iterations for fit in fits], int),
-            converged=converged,
+            marker_error_m=fits.marker_error_m,
+            rms_m=fits.rms_m,
+            max_m=fits.max_m,
+            iterations=fits.iterations,
+            converged=fits.converged,
             flagged=flagged,
             held_coordinates=self.held_coordinates,
         )
@@ -342,6 +352,16 @@ def rotation_about_origin(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(target.T @ source)
     sign = np.sign(np.linalg.det(u @ vt))
     return u @ np.diag([1.0, 1.0, sign]) @ vt
+
+
+def _visible(markers_m: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """(n_frames, k) whether each of the `columns`' markers has a position in a frame,
+    found `VISIBILITY_FRAMES` frames at a time."""
+    visible = np.empty((markers_m.shape[0], columns.size), bool)
+    for start in range(0, markers_m.shape[0], VISIBILITY_FRAMES):
+        rows = slice(start, start + VISIBILITY_FRAMES)
+        visible[rows] = np.isfinite(markers_m[rows, columns]).all(axis=2)
+    return visible
 
 
 def _check_visibility(visible: np.ndarray, times_s: np.ndarray | None, set_name: str) -> None:

@@ -23,6 +23,9 @@ __all__ = ["SUPPORTED_EXTENSIONS", "read_trial", "write_c3d"]
 
 SUPPORTED_EXTENSIONS = (".c3d", ".trc", ".mcap")
 """File types `read_trial` reads."""
+HEADER_FRAMES_MAX = 65535
+"""The most frames a C3D header counts (16 bits); longer trials count theirs in TRIAL's
+ACTUAL_START_FIELD and ACTUAL_END_FIELD (two 16-bit words each, low word first)."""
 
 
 def read_trial(path: str | os.PathLike[str], *, subject: str | None = None) -> Trial:
@@ -79,7 +82,8 @@ def _read_c3d_trial(file: Path, subject: str | None) -> Trial:
     contents = c3d_reader.read_c3d(file)
     if contents.points.shape[0] == 0:
         raise TrialError(f"{file} holds no frames; export the trial again with its frames.")
-    markers_m = contents.points * unit_to_m(contents.point_units, source=f"{file} (POINT:UNITS)")
+    markers_m = contents.points  # scaled in place: a long trial's markers are not copied
+    markers_m *= unit_to_m(contents.point_units, source=f"{file} (POINT:UNITS)")
     markers_m[np.all(markers_m == 0.0, axis=2)] = np.nan  # Vicon writes gaps as zeros
     parameters = contents.parameters
     prefixes: tuple[str, ...] = ()
@@ -113,7 +117,9 @@ def write_c3d(
     """Write a trial as an Intel float C3D file (through ezc3d), atomically.
 
     Occluded markers (NaN) are written as invalid points. With a subject, labels get
-    the prefix "<subject>:" and the SUBJECTS group is written, as Vicon Nexus does.
+    the prefix "<subject>:" and the SUBJECTS group is written, as Vicon Nexus does; a
+    trial of more than `HEADER_FRAMES_MAX` frames gets TRIAL:ACTUAL_START_FIELD and
+    ACTUAL_END_FIELD, as Vicon Nexus writes them, so that its frames are all read back.
 
     Args:
         path: the `.c3d` file to create or replace.
@@ -160,5 +166,14 @@ def write_c3d(
         c3d.add_parameter("SUBJECTS", "USED", 1)
         c3d.add_parameter("SUBJECTS", "NAMES", [trial.subject])
         c3d.add_parameter("SUBJECTS", "LABEL_PREFIXES", [prefix])
+    if trial.n_frames > HEADER_FRAMES_MAX:
+        c3d.add_parameter("TRIAL", "ACTUAL_START_FIELD", _field_words(1))
+        c3d.add_parameter("TRIAL", "ACTUAL_END_FIELD", _field_words(trial.n_frames))
     with atomic_path(path, suffix=".c3d") as temporary:
         c3d.write(str(temporary))
+
+
+def _field_words(frame: int) -> list[int]:
+    """A frame number as TRIAL:ACTUAL_*_FIELD's two words, low first, each a signed
+    16-bit value."""
+    return [word - 65536 if word > 32767 else word for word in (frame % 65536, frame // 65536)]

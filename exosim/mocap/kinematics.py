@@ -2,10 +2,12 @@
 
 Markers: short gaps filled by spline, a zero-lag low-pass, then inverse
 kinematics (`exosim.mocap.ik`); markers still missing after the fill take no part
-in that frame's fit. Joint angles: the named coordinates are low-pass filtered
-(the same zero-lag Butterworth), then differentiated by central differences
-(`mj_differentiatePos`, so that the pelvis's rotation is differentiated on the
-rotation group); the first and last frames use one-sided differences.
+in that frame's fit. Joint angles (a .mot's, or the inverse kinematics'): the named
+coordinates are low-pass filtered (the same zero-lag Butterworth), then differentiated
+by central differences (`mj_differentiatePos`, so that the pelvis's rotation is
+differentiated on the rotation group); the first and last frames use one-sided
+differences. Both motions are made a run of frames at a time (`AngleMotion`,
+`MarkerMotion`), so a long trial never holds its whole q̇ and q̈.
 """
 
 from __future__ import annotations
@@ -19,7 +21,12 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKResult, IKSettings, MarkerIK
-from exosim.mocap.markers import DEFAULT_MAX_GAP_S, fill_gaps, lowpass, lowpass_settling_frames
+from exosim.mocap.markers import (
+    DEFAULT_MAX_GAP_S,
+    fill_gaps,
+    lowpass_in_place,
+    lowpass_settling_frames,
+)
 from exosim.mocap.opensim_files import JointAngles
 from exosim.mocap.trial import Trial
 from exosim.model import HumanModel
@@ -27,6 +34,7 @@ from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qp
 
 __all__ = [
     "AngleMotion",
+    "MarkerMotion",
     "MotionProcessing",
     "TrialKinematics",
     "angle_motion",
@@ -34,7 +42,16 @@ __all__ = [
     "differentiate",
     "kinematics_from_angles",
     "kinematics_from_markers",
+    "marker_motion",
 ]
+
+DIFFERENCE_MARGIN = 2
+"""Frames of the trial taken on each side of a `MarkerMotion` run: its differences
+reach one (q̇ and q̈ of a frame are of the frames next to it), and with two even a
+one-frame run has the 3 frames differentiating needs."""
+COORDINATE_FRAMES = 10_000
+"""Frames whose coordinates are found from the inverse kinematics at once (a bounded
+(frames, nq) copy)."""
 
 
 @dataclass(frozen=True)
@@ -129,20 +146,34 @@ def _smoothed(human: HumanModel, qpos: np.ndarray, rate_hz: float, cutoff_hz: fl
     """`qpos` with every named coordinate low-pass filtered, couplings re-applied."""
     model = human.model
     coordinates = coordinates_from_qpos(model, qpos)
-    rotations = slice(3, 6)  # the pelvis angles: unwrap before filtering
-    coordinates[:, rotations] = np.unwrap(coordinates[:, rotations], axis=0)
-    filtered = lowpass(coordinates, rate_hz=rate_hz, cutoff_hz=cutoff_hz)
+    _filter_coordinates(coordinates, rate_hz, cutoff_hz)
     return qpos_from_coordinates(
-        model, human.coupling, coordinate_names(model), filtered, default_qpos=qpos[0]
+        model, human.coupling, coordinate_names(model), coordinates, default_qpos=qpos[0]
     )
 
 
-def clean_markers(trial: Trial, processing: MotionProcessing | None = None) -> Trial:
-    """`trial` with short gaps filled and markers low-pass filtered."""
+def _filter_coordinates(coordinates: np.ndarray, rate_hz: float, cutoff_hz: float) -> None:
+    """(n_frames, n) `coordinate_names`' values low-pass filtered in place, the pelvis
+    angles unwrapped first."""
+    rotations = slice(3, 6)
+    coordinates[:, rotations] = np.unwrap(coordinates[:, rotations], axis=0)
+    lowpass_in_place(coordinates, rate_hz=rate_hz, cutoff_hz=cutoff_hz)
+
+
+def clean_markers(
+    trial: Trial, processing: MotionProcessing | None = None, *, in_place: bool = False
+) -> Trial:
+    """`trial` with short gaps filled and markers low-pass filtered, in one copy of its
+    markers or, with `in_place`, in `trial`'s own (for a trial not needed as it was)."""
     processing = processing or MotionProcessing()
-    filled, _ = fill_gaps(trial.markers_m, rate_hz=trial.rate_hz, max_gap_s=processing.max_gap_s)
-    markers = lowpass(filled, rate_hz=trial.rate_hz, cutoff_hz=processing.marker_cutoff_hz)
-    return dataclasses.replace(trial, markers_m=markers)
+    filled, _ = fill_gaps(
+        trial.markers_m,
+        rate_hz=trial.rate_hz,
+        max_gap_s=processing.max_gap_s,
+        in_place=in_place,
+    )
+    lowpass_in_place(filled, rate_hz=trial.rate_hz, cutoff_hz=processing.marker_cutoff_hz)
+    return dataclasses.replace(trial, markers_m=filled)
 
 
 def _check_finite(angles: JointAngles) -> None:
@@ -197,15 +228,64 @@ class AngleMotion:
             default_qpos=self.human.default_qpos(),
         )
         qpos = _smoothed(self.human, qpos, self.rate_hz, self.processing.angle_cutoff_hz)
-        qvel, qacc = differentiate(self.human.model, qpos, self.rate_hz)
         rows = slice(start - low, stop - low)
-        return TrialKinematics(
-            times_s=self.times_s[start:stop],
-            qpos=qpos[rows],
-            qvel=qvel[rows],
-            qacc=qacc[rows],
-            ik=None,
+        return _differentiated(self.human.model, qpos, self.rate_hz, rows, self.times_s[start:stop])
+
+    @property
+    def ik(self) -> None:
+        """No inverse kinematics made this motion."""
+        return None
+
+
+@dataclass(frozen=True)
+class MarkerMotion:
+    """A marker trial's motion: its inverse kinematics' coordinates filtered once, for
+    the whole trial, and made into q, q̇, q̈ a run of frames at a time (a run's frames
+    equal the whole trial's kinematics bit for bit: after the filter all is frame by
+    frame but the differences, which the `DIFFERENCE_MARGIN` frames on each side cover).
+
+    Attributes:
+        ik: the inverse kinematics of the whole trial.
+        times_s: (n_frames,) the trial's frame times [s].
+        rate_hz: its frame rate [Hz].
+        names: the coordinates no coupling sets (of `coordinate_names`).
+        filtered: (n_frames, len(names)) their low-pass filtered values [m, rad].
+        default_qpos: (nq,) what no coordinate sets (the first frame's pose).
+    """
+
+    human: HumanModel
+    ik: IKResult
+    times_s: np.ndarray
+    rate_hz: float
+    names: tuple[str, ...]
+    filtered: np.ndarray
+    default_qpos: np.ndarray
+
+    def frames(self, start: int, stop: int) -> TrialKinematics:
+        """The kinematics of frames [start, stop) (without the inverse kinematics)."""
+        low = max(start - DIFFERENCE_MARGIN, 0)
+        high = min(stop + DIFFERENCE_MARGIN, self.times_s.size)
+        model = self.human.model
+        qpos = qpos_from_coordinates(
+            model,
+            self.human.coupling,
+            self.names,
+            self.filtered[low:high],
+            default_qpos=self.default_qpos,
         )
+        rows = slice(start - low, stop - low)
+        return _differentiated(model, qpos, self.rate_hz, rows, self.times_s[start:stop])
+
+
+def _differentiated(
+    model: mujoco.MjModel, qpos: np.ndarray, rate_hz: float, rows: slice, times_s: np.ndarray
+) -> TrialKinematics:
+    """The kinematics of a run at `times_s` from the poses `qpos` of the run with frames
+    on either side: all differentiated, then the run's `rows` kept."""
+    qvel, qacc = differentiate(model, qpos, rate_hz)
+    return TrialKinematics(
+        times_s=times_s, qpos=qpos[rows], qvel=qvel[rows], qacc=qacc[rows], ik=None
+    )
 
 
 def angle_motion(
@@ -251,6 +331,50 @@ def kinematics_from_angles(
     return motion.frames(0, motion.times_s.size)
 
 
+def marker_motion(
+    human: HumanModel,
+    trial: Trial,
+    *,
+    processing: MotionProcessing | None = None,
+    progress: Callable[[int], None] | None = None,
+    cleaned: bool = False,
+) -> MarkerMotion:
+    """Joint motion from a trial's markers: fill, filter, inverse kinematics; q, q̇, q̈ made
+    run by run (`progress` called with the frames solved since its last call).
+
+    Args:
+        cleaned: the trial's markers are already `clean_markers`' (with `processing`).
+
+    Raises:
+        TrialError: the trial and marker set share no label, a segment is left without
+            markers, frames have no visible marker, or the trial has under 3 frames.
+    """
+    processing = processing or MotionProcessing()
+    if trial.n_frames < 3:
+        raise TrialError(f"A trial needs at least 3 frames to differentiate, not {trial.n_frames}.")
+    solver = MarkerIK(human, trial.marker_labels, settings=processing.ik)
+    markers = trial if cleaned else clean_markers(trial, processing)
+    ik = solver.solve(markers.markers_m, trial.times_s, progress=progress)
+    model = human.model
+    names = coordinate_names(model)
+    coordinates = np.empty((trial.n_frames, len(names)))
+    for start in range(0, trial.n_frames, COORDINATE_FRAMES):
+        rows = slice(start, start + COORDINATE_FRAMES)
+        coordinates[rows] = coordinates_from_qpos(model, ik.qpos_at(rows))
+    _filter_coordinates(coordinates, trial.rate_hz, processing.angle_cutoff_hz)
+    dependent = set(human.coupling.dependent_joints)  # set from their drivers in each run
+    kept = [i for i, name in enumerate(names) if name not in dependent]
+    return MarkerMotion(
+        human,
+        ik,
+        trial.times_s,
+        trial.rate_hz,
+        names=tuple(names[i] for i in kept),
+        filtered=coordinates[:, kept],
+        default_qpos=ik.qpos_at(slice(0, 1))[0],
+    )
+
+
 def kinematics_from_markers(
     human: HumanModel,
     trial: Trial,
@@ -258,16 +382,11 @@ def kinematics_from_markers(
     processing: MotionProcessing | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> TrialKinematics:
-    """Joint motion from a trial's markers: fill, filter, inverse kinematics, derivatives
-    (`progress` called with the frames solved since its last call).
+    """The whole joint motion from a trial's markers (see `marker_motion`).
 
     Raises:
-        TrialError: the trial and marker set share no label, a segment is left without
-            markers, or frames have no visible marker.
+        TrialError: as `marker_motion`.
     """
-    processing = processing or MotionProcessing()
-    solver = MarkerIK(human, trial.marker_labels, settings=processing.ik)
-    ik = solver.solve(clean_markers(trial, processing).markers_m, trial.times_s, progress=progress)
-    qpos = _smoothed(human, ik.qpos, trial.rate_hz, processing.angle_cutoff_hz)
-    qvel, qacc = differentiate(human.model, qpos, trial.rate_hz)
-    return TrialKinematics(times_s=trial.times_s, qpos=qpos, qvel=qvel, qacc=qacc, ik=ik)
+    motion = marker_motion(human, trial, processing=processing, progress=progress)
+    whole = motion.frames(0, motion.times_s.size)
+    return dataclasses.replace(whole, ik=motion.ik)

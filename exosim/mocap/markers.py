@@ -26,6 +26,7 @@ __all__ = [
     "fill_gaps",
     "lowpass",
     "lowpass_gain",
+    "lowpass_in_place",
     "lowpass_settling_frames",
     "not_a_knot_spline",
 ]
@@ -38,10 +39,17 @@ SPLINE_REACH = 40
 sample's pull on an interpolating cubic spline fades by 2 − √3 ≈ 0.27 a knot (the
 decay of the inverse of its tridiagonal system), so 40 knots away it is 1e-23 of the
 sample: the spline through these samples is the spline through all of them."""
+FILTER_BYTES = 10_000_000
+"""Size of the columns `lowpass_in_place` filters at once [bytes] (chosen): a short
+trial's every column, as many as fit, 3 at 360,000 frames."""
 
 
 def fill_gaps(
-    markers_m: npt.ArrayLike, *, rate_hz: float, max_gap_s: float = DEFAULT_MAX_GAP_S
+    markers_m: npt.ArrayLike,
+    *,
+    rate_hz: float,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    in_place: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fill short interior gaps by a cubic spline through the visible samples.
 
@@ -57,14 +65,17 @@ def fill_gaps(
             NaN where missing.
         rate_hz: frame rate [Hz].
         max_gap_s: longest gap to fill [s]; a gap of k missing frames lasts k/rate_hz.
+        in_place: fill `markers_m` itself (a C-contiguous float64 array) instead of a
+            copy.
 
     Returns:
-        The filled copy, same shape, and the mask of samples still missing.
+        The filled copy (or `markers_m`), same shape, and the mask of samples still
+        missing.
 
     Raises:
         TrialError: rate_hz not > 0 or max_gap_s < 0.
     """
-    data = _time_first(markers_m)
+    data = _writable(markers_m) if in_place else _time_first(markers_m)
     if not rate_hz > 0.0:
         raise TrialError(f"fill_gaps: rate_hz must be > 0, got {rate_hz}.")
     if not max_gap_s >= 0.0:
@@ -161,18 +172,36 @@ def lowpass(
             positive even number.
     """
     data = _time_first(markers_m)
+    lowpass_in_place(data, rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
+    return data
+
+
+def lowpass_in_place(
+    data: np.ndarray, *, rate_hz: float, cutoff_hz: float = 6.0, order: int = 4
+) -> None:
+    """`lowpass` of a C-contiguous float64 array `data` (time first), into `data` itself.
+
+    The complete columns are filtered as many at a time as `FILTER_BYTES` holds, so
+    that the passes' working arrays stay that size whatever the trial's length and
+    width; a column's result differs with the columns filtered beside it only in its
+    last bits (the passes' matrix products).
+    """
+    _writable(data)
     sos = _design(rate_hz=rate_hz, cutoff_hz=cutoff_hz, order=order)
     padlen = 3 * (2 * sos.shape[0] + 1)
     columns = data.reshape(data.shape[0], -1)
     complete = np.all(np.isfinite(columns), axis=0)
-    if complete.any() and columns.shape[0] > padlen:
-        columns[:, complete] = forward_backward(sos, columns[:, complete], padlen)
+    if columns.shape[0] > padlen:
+        indices = np.flatnonzero(complete)
+        at_once = max(1, FILTER_BYTES // (8 * columns.shape[0]))
+        for start in range(0, indices.size, at_once):
+            chosen = indices[start : start + at_once]
+            columns[:, chosen] = forward_backward(sos, columns[:, chosen], padlen)
     for index in np.flatnonzero(~complete):
         column = columns[:, index]
         for start, stop in _runs(np.isfinite(column)):
             if stop - start > padlen:
                 column[start:stop] = forward_backward(sos, column[start:stop], padlen)
-    return data
 
 
 def lowpass_gain(
@@ -229,6 +258,13 @@ def _time_first(markers_m: npt.ArrayLike) -> np.ndarray:
     data = np.array(markers_m, dtype=np.float64, order="C")  # reshape below must be a view
     if data.ndim == 0 or data.shape[0] == 0:
         raise TrialError(f"marker data must have frames along its first axis, got {data.shape}.")
+    return data
+
+
+def _writable(data: np.ndarray) -> np.ndarray:
+    """`data` itself, refused unless its columns can be changed in place."""
+    if data.dtype != np.float64 or not data.flags.c_contiguous or not data.flags.writeable:
+        raise ValueError("Markers are changed in place only in a C-contiguous float64 array.")
     return data
 
 

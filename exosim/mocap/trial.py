@@ -94,6 +94,13 @@ class Trial:
         """(n_frames,) time of each frame from the first [s]."""
         return np.arange(self.n_frames) / self.rate_hz
 
+    def without_markers(self) -> Trial:
+        """The recording without its markers (no labels, (n_frames, 0, 3) positions): its
+        name, rate, analog channels and notes, for what needs no marker (EMG)."""
+        return dataclasses.replace(
+            self, marker_labels=(), markers_m=np.empty((self.n_frames, 0, 3))
+        )
+
     def marker(self, label: str) -> np.ndarray:
         """(n_frames, 3) trajectory of one marker [m].
 

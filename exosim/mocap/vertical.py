@@ -37,6 +37,7 @@ __all__ = [
     "check_not_on_side",
     "orient_trial",
     "rising_direction",
+    "side_check_frames",
 ]
 
 MAX_TILT_DEG = 60.0
@@ -134,12 +135,18 @@ def orient_trial(trial: Trial, human: HumanModel, up_axis: UpAxis = UpAxis.AUTO)
     )
 
 
+def side_check_frames(n_frames: int) -> np.ndarray:
+    """The frames `check_not_on_side` looks at: at most 50, evenly spread."""
+    return np.unique(np.linspace(0, n_frames - 1, min(50, n_frames)).astype(int))
+
+
 def check_not_on_side(human: HumanModel, qpos: np.ndarray, name: str) -> None:
     """Refuse a motion whose trunk lies on its side in most frames (a file read with the
     wrong vertical axis).
 
     Args:
-        qpos: (n_frames, nq) the motion.
+        qpos: (n_frames, nq) the motion, or its `side_check_frames` alone (the same
+            frames are then looked at).
 
     Raises:
         TrialError: the thorax's lateral axis leans more than MAX_LIST_DEG from the
@@ -148,7 +155,7 @@ def check_not_on_side(human: HumanModel, qpos: np.ndarray, name: str) -> None:
     model = human.model
     data = mujoco.MjData(model)
     torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-    frames = np.unique(np.linspace(0, qpos.shape[0] - 1, min(50, qpos.shape[0])).astype(int))
+    frames = side_check_frames(qpos.shape[0])
     lean = []
     for frame in frames:
         data.qpos[:] = qpos[frame]

@@ -1,6 +1,6 @@
 """Building the MuJoCo models: the human (MyoArm-based) model, its scaling and markers."""
 
-from exosim.model.cache import load_human
+from exosim.model.cache import load_human, release_human
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.glenoid import glenoid_components
 from exosim.model.human import HumanModel, HumanOptions, build_human
@@ -17,4 +17,5 @@ __all__ = [
     "build_human",
     "glenoid_components",
     "load_human",
+    "release_human",
 ]

@@ -78,6 +78,12 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
     return human
 
 
+def release_human(options: HumanOptions) -> None:
+    """Let this process's copy of the model for `options` go (76 MB, most of it meshes);
+    `load_human` reads it from the disk cache again (0.1 s) when it is next asked for."""
+    _memory.pop(cache_key(options), None)
+
+
 def human_spec(options: HumanOptions) -> mujoco.MjSpec:
     """A copy of the human's uncompiled spec for `options`: of the one this process built
     last if it is for `options`, else of a new build (about 6 s)."""

@@ -27,6 +27,8 @@ class CoupledCoordinates:
         independent_dofs: (n_independent,) indices into qvel of every degree of
             freedom that is not dependent (free-joint dofs included).
         nv: number of degrees of freedom of the model.
+        independent_qpos: indices into qpos of every entry that no coupling sets (the
+            free joint's seven included).
     """
 
     dependent_joints: tuple[str, ...]
@@ -38,6 +40,7 @@ class CoupledCoordinates:
     _driver_qpos: np.ndarray
     _dependent_dof: np.ndarray
     _driver_column: np.ndarray
+    independent_qpos: np.ndarray
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> "CoupledCoordinates":
@@ -66,27 +69,47 @@ class CoupledCoordinates:
         dependent_dof = np.array([model.jnt_dofadr[j] for j in dependent], dtype=int)
         independent = np.setdiff1d(np.arange(model.nv), dependent_dof)
         driver_dof = np.array([model.jnt_dofadr[j] for j in driver], dtype=int)
+        dependent_qpos = np.array([model.jnt_qposadr[j] for j in dependent], dtype=int)
         return cls(
             dependent_joints=tuple(model.joint(j).name for j in dependent),
             driver_joints=tuple(model.joint(j).name for j in driver),
             coefficients=np.array(coefs).reshape(-1, 5),
             independent_dofs=independent,
             nv=model.nv,
-            _dependent_qpos=np.array([model.jnt_qposadr[j] for j in dependent], dtype=int),
+            _dependent_qpos=dependent_qpos,
             _driver_qpos=np.array([model.jnt_qposadr[j] for j in driver], dtype=int),
             _dependent_dof=dependent_dof,
             _driver_column=np.searchsorted(independent, driver_dof),
+            independent_qpos=np.setdiff1d(np.arange(model.nq), dependent_qpos),
         )
 
     def apply(self, qpos: np.ndarray) -> np.ndarray:
         """`qpos` (..., nq) with every dependent joint set from its driver [rad]."""
         out = np.array(qpos, dtype=float, copy=True)
-        x = out[..., self._driver_qpos]
+        self._set_dependent(out)
+        return out
+
+    def _set_dependent(self, qpos: np.ndarray) -> None:
+        """Every dependent joint of `qpos` (..., nq) set from its driver, in place."""
+        x = qpos[..., self._driver_qpos]
         c = self.coefficients
-        out[..., self._dependent_qpos] = c[:, 0] + x * (
+        qpos[..., self._dependent_qpos] = c[:, 0] + x * (
             c[:, 1] + x * (c[:, 2] + x * (c[:, 3] + x * c[:, 4]))
         )
-        return out
+
+    def expand(self, independent: np.ndarray) -> np.ndarray:
+        """(..., nq) the positions whose `independent_qpos` entries are `independent`
+        (..., n), every dependent joint set from its driver: for positions that satisfy
+        the couplings, ``expand(qpos[..., independent_qpos])`` is `qpos` bit for bit."""
+        independent = np.asarray(independent, dtype=float)
+        qpos = np.empty((*independent.shape[:-1], self._nq))
+        qpos[..., self.independent_qpos] = independent
+        self._set_dependent(qpos)
+        return qpos
+
+    @property
+    def _nq(self) -> int:
+        return self.independent_qpos.size + self._dependent_qpos.size
 
     @property
     def dof_columns(self) -> np.ndarray:

@@ -287,3 +287,15 @@ def test_missing_file_and_unknown_extension(tmp_path):
     (tmp_path / "trial.csv").write_text("x\n")
     with pytest.raises(TrialError, match=r"unknown extension '.csv'; supported are .c3d, .trc"):
         read_trial(tmp_path / "trial.csv")
+
+
+def test_a_trial_longer_than_a_c3d_header_counts_is_written_and_read_whole(tmp_path):
+    """Regression: past 65,535 frames the header's count wrapped and the file read short."""
+    n_frames = 70_000
+    markers = np.random.default_rng(3).uniform(-1.0, 1.0, (n_frames, 1, 3))
+    markers[66_000] = np.nan
+    path = tmp_path / "long.c3d"
+    write_c3d(path, Trial("long", ("M",), markers, 100.0))
+    back = read_trial(path)
+    assert back.n_frames == n_frames
+    np.testing.assert_array_equal(back.markers_m, markers.astype(np.float32).astype(np.float64))

@@ -73,3 +73,14 @@ def test_atomic_path_replaces_only_on_success(tmp_path):
         temporary.write_text("new")
     assert target.read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_a_trial_without_its_markers_keeps_everything_else():
+    trial = _trial(
+        analog_labels=("EMG1",), analogs=np.ones((10, 1)), analog_rate_hz=100.0, notes=("n",)
+    )
+    bare = trial.without_markers()
+    assert bare.marker_labels == () and bare.markers_m.shape == (5, 0, 3)
+    assert (bare.name, bare.rate_hz, bare.n_frames, bare.notes) == ("t", 50.0, 5, ("n",))
+    np.testing.assert_array_equal(bare.analogs, trial.analogs)
+    np.testing.assert_array_equal(bare.times_s, trial.times_s)

@@ -5,12 +5,14 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from exosim.errors import TrialError
+from exosim.mocap import markers
 from exosim.mocap.io import read_trial
 from exosim.mocap.markers import (
     DEFAULT_MAX_GAP_S,
     fill_gaps,
     lowpass,
     lowpass_gain,
+    lowpass_in_place,
     lowpass_settling_frames,
     not_a_knot_spline,
 )
@@ -176,6 +178,48 @@ def test_lowpass_filters_a_non_contiguous_array():
     out = lowpass(shuffled, rate_hz=RATE_HZ)
     np.testing.assert_allclose(out, lowpass(np.ascontiguousarray(shuffled), rate_hz=RATE_HZ))
     assert np.std(out) < 0.5 * np.std(shuffled)
+
+
+def test_the_filter_takes_as_many_complete_columns_at_once_as_its_working_size_holds(
+    monkeypatch,
+):
+    signal = np.random.default_rng(8).normal(size=(300, 4, 3))  # 12 columns
+    signal[50:60, 2, 1] = np.nan  # filtered alone, a run at a time
+    shapes = []
+    passes = markers.forward_backward
+
+    def forward_backward(sections, x, padlen):
+        shapes.append(np.shape(x))
+        return passes(sections, x, padlen)
+
+    monkeypatch.setattr(markers, "forward_backward", forward_backward)
+    whole = signal.copy()
+    lowpass_in_place(whole, rate_hz=RATE_HZ)
+    assert shapes == [(300, 11), (50,), (240,)]  # every complete column at once
+    shapes.clear()
+    monkeypatch.setattr(markers, "FILTER_BYTES", 4 * 8 * 300)  # 4 columns of 300 frames
+    few = signal.copy()
+    lowpass_in_place(few, rate_hz=RATE_HZ)
+    assert shapes == [(300, 4), (300, 4), (300, 3), (50,), (240,)]
+    np.testing.assert_allclose(few, whole, rtol=0.0, atol=1e-14)  # the products' last bits
+    np.testing.assert_array_equal(np.isnan(few), np.isnan(signal))
+
+
+def test_in_place_filtering_refuses_an_array_it_would_copy():
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        lowpass_in_place(np.zeros((50, 3, 3))[:, ::2], rate_hz=RATE_HZ)
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        fill_gaps(np.zeros((50, 3, 3), np.float32), rate_hz=RATE_HZ, in_place=True)
+
+
+def test_gaps_filled_in_place_are_those_filled_in_a_copy():
+    signal = _smooth()
+    signal[100:104, 0, 1] = np.nan
+    copied, missing = fill_gaps(signal, rate_hz=RATE_HZ)
+    filled, missing_in_place = fill_gaps(signal, rate_hz=RATE_HZ, in_place=True)
+    assert filled is signal
+    np.testing.assert_array_equal(filled, copied)
+    np.testing.assert_array_equal(missing_in_place, missing)
 
 
 @pytest.mark.parametrize(

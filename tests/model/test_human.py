@@ -218,3 +218,14 @@ def test_unreadable_cache_file_is_rebuilt_not_raised(tmp_path):
     broken.write_bytes(b"half-written")
     assert cache._read_cached(broken) is None
     assert cache._read_cached(tmp_path / "absent.mjb") is None
+
+
+def test_a_released_model_is_read_again_from_the_disk_cache():
+    options = HumanOptions(marker_set="plugingait_upper")
+    first = cache.load_human(options)
+    assert cache.load_human(options) is first  # kept in memory
+    cache.release_human(options)
+    again = cache.load_human(options)
+    assert again is not first
+    np.testing.assert_array_equal(again.model.site_pos, first.model.site_pos)
+    cache.release_human(HumanOptions(subject=Subject(height_m=1.5)))  # not loaded: no error
