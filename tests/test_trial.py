@@ -1,6 +1,7 @@
 """`exosim trial`: Free against Exo, its files, and its refusals."""
 
 import csv
+import io
 import json
 from pathlib import Path
 
@@ -240,6 +241,44 @@ def test_a_failed_frame_is_nan_left_out_of_the_means_and_counted_a_relaxed_one_k
     assert line[header.index("status_l")] == "relaxed"
     assert line[header.index("relaxation_l_N")] == "3.5"
     assert line[header.index("relaxation_r_N")] == "0"
+    assert _frames_csv(human, failed, exo) == _table_a_value_at_a_time(human, failed, exo)
+
+
+def _table_a_value_at_a_time(human, result, condition) -> str:
+    """The per-frame table as `csv.writer` writes it from each value formatted on its
+    own (the formats of the table's documentation), the device's columns left out."""
+    from exosim.app.trial_job import _frame_columns, _joints
+
+    model = human.model
+    joints = [model.jnt_qposadr[model.joint(j).id] for j in _joints(human)]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(_frame_columns(human, result, condition))
+    for k in range(condition.times_s.size):
+        row = [f"{condition.times_s[k]:.4f}"]
+        row += [f"{v:.4f}" for v in np.degrees(result.kinematics.qpos[k, joints])]
+        row += [f"{v:.4f}" for v in condition.shoulder_elevation_deg[k]]
+        row += [f"{v:.6f}" for v in condition.activations[k]]
+        for i in range(2):
+            row += [f"{v:.3f}" for v in condition.gh_N[k, i]]
+            row.append(f"{np.linalg.norm(condition.gh_N[k, i]):.3f}")
+        row += [f"{v:.4f}" for v in condition.exo_torque_Nm[k]]
+        row += [f"{v:.5f}" for v in condition.reserves_Nm[k].ravel()]
+        row += [s.value for s in condition.status[k]]
+        row += [f"{v:.2e}" for v in condition.residual_Nm[k]]
+        row += [f"{v:.4g}" for v in condition.relaxation_N[k]]
+        row.append(str(int(condition.flagged[k])))
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("text", ["", "plain", "a, b", 'say "no"', "two\nlines", "cr\r", " lead"])
+def test_a_device_reason_is_quoted_as_csv_quotes_it(text):
+    from exosim.app.trial_job import _csv_field
+
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow(["0", text])
+    assert f"0,{_csv_field(text)}\n" == buffer.getvalue()
 
 
 @pytest.fixture(scope="module")

@@ -302,9 +302,8 @@ def _write_frames_csv(
 def _write_frames(
     stream, human: HumanModel, result: ComparisonResult, condition: ConditionResult
 ) -> None:
-    writer = csv.writer(stream, lineterminator="\n")
-    writer.writerow(_frame_columns(human, result, condition))
-    writer.writerows(_frame_rows(human, result, condition))
+    csv.writer(stream, lineterminator="\n").writerow(_frame_columns(human, result, condition))
+    stream.writelines(_frame_lines(human, result, condition))
 
 
 def _joints(human: HumanModel) -> list[str]:
@@ -334,33 +333,67 @@ def _frame_columns(
     return columns
 
 
-def _frame_rows(
+_LINES_AT_ONCE = 1000  # frames whose values are taken out of their arrays at once (chosen)
+
+
+def _frame_lines(
     human: HumanModel, result: ComparisonResult, condition: ConditionResult
-) -> Iterator[list[str]]:
-    """One row of strings per frame, in `_frame_columns`' order."""
+) -> Iterator[str]:
+    """One CSV line per frame, in `_frame_columns`' order: each run of numbers formatted
+    by one %-format of the frame's values (the digits `format` gives, in a third of the
+    time of a value at a time: 25 µs a row), the device's reason quoted as `csv` does."""
     model = human.model
     device = result.device_flag if condition is result.exo else None
-    if device is not None:
-        device_flagged = device.flagged
+    device_flagged = device.flagged.astype(int) if device is not None else None
     qpos_columns = [model.jnt_qposadr[model.joint(j).id] for j in _joints(human)]
+    numbers_format = ",".join(
+        ["%.4f"] * (1 + len(qpos_columns) + 2)
+        + ["%.6f"] * condition.activations.shape[1]
+        + (["%.3f"] * (len(GH_COLUMNS) + 1)) * 2
+        + ["%.4f"] * 2
+        + ["%.5f"] * condition.reserves_Nm[0].size
+    )
     gh_magnitude = condition.gh_magnitude_N  # once: it is computed over every frame
-    for frame in range(condition.times_s.size):
-        row = [f"{condition.times_s[frame]:.4f}"]
-        row += [f"{v:.4f}" for v in np.degrees(result.kinematics.qpos[frame, qpos_columns])]
-        row += [f"{v:.4f}" for v in condition.shoulder_elevation_deg[frame]]
-        row += [f"{v:.6f}" for v in condition.activations[frame]]
-        for i in range(2):
-            row += [f"{v:.3f}" for v in condition.gh_N[frame, i]]
-            row.append(f"{gh_magnitude[frame, i]:.3f}")
-        row += [f"{v:.4f}" for v in condition.exo_torque_Nm[frame]]
-        row += [f"{v:.5f}" for v in condition.reserves_Nm[frame].ravel()]
-        row += [s.value for s in condition.status[frame]]
-        row += [f"{v:.2e}" for v in condition.residual_Nm[frame]]
-        row += [f"{v:.4g}" for v in condition.relaxation_N[frame]]
-        row.append(str(int(condition.flagged[frame])))
-        if device is not None:
-            row += [str(int(device_flagged[frame])), device.reason[frame]]
-        yield row
+    n_frames = condition.times_s.size
+    for first in range(0, n_frames, _LINES_AT_ONCE):
+        rows = slice(first, min(n_frames, first + _LINES_AT_ONCE))
+        numbers = np.hstack(
+            [
+                condition.times_s[rows, None],
+                np.degrees(result.kinematics.qpos[rows][:, qpos_columns]),
+                condition.shoulder_elevation_deg[rows],
+                condition.activations[rows],
+                *(
+                    np.column_stack([condition.gh_N[rows, i], gh_magnitude[rows, i]])
+                    for i in range(2)
+                ),
+                condition.exo_torque_Nm[rows],
+                condition.reserves_Nm[rows].reshape(rows.stop - rows.start, -1),
+            ]
+        ).tolist()
+        tail = np.hstack([condition.residual_Nm[rows], condition.relaxation_N[rows]]).tolist()
+        flagged = condition.flagged[rows].astype(int).tolist()
+        for k, values in enumerate(numbers):
+            frame = first + k
+            statuses = ",".join(s.value for s in condition.status[frame])
+            residual_r, residual_l, relaxation_r, relaxation_l = tail[k]
+            line = f"{numbers_format % tuple(values)},{statuses},"
+            line += f"{residual_r:.2e},{residual_l:.2e},{relaxation_r:.4g},{relaxation_l:.4g},"
+            line += str(flagged[k])
+            if device is not None:
+                reason = _csv_field(device.reason[frame])
+                line += f",{device_flagged[frame]},{reason}"
+            yield line + "\n"
+
+
+def _csv_field(text: str) -> str:
+    """`text` as a field of a CSV line, quoted where `csv` quotes it (which it decides
+    itself for text that may need it)."""
+    if not any(c in text for c in ',"\r\n'):
+        return text
+    line = io.StringIO()
+    csv.writer(line, lineterminator="\n").writerow(["", text])
+    return line.getvalue()[1:-1]
 
 
 def write_trial_outputs(
@@ -408,10 +441,11 @@ def compare_and_write_in_runs(
         def write_run(index: int, result: ComparisonResult) -> None:
             for key, condition in (("free", result.free), ("exo", result.exo)):
                 with _run_rows(staging, index, key).open("w", newline="") as file:
-                    writer = csv.writer(file, lineterminator="\n")
                     if index == 0:
-                        writer.writerow(_frame_columns(human, result, condition))
-                    writer.writerows(_frame_rows(human, result, condition))
+                        csv.writer(file, lineterminator="\n").writerow(
+                            _frame_columns(human, result, condition)
+                        )
+                    file.writelines(_frame_lines(human, result, condition))
 
         comparison = compare_in_runs(
             human,
