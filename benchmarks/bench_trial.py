@@ -16,7 +16,8 @@ model's cost: built with nothing cached (the human's spec included), from the di
 cache, from memory; and the whole comparison (IK once, Free and Exo) in the ideal and
 the worn (profile) mode, their ratio, and the rate per condition-frame against OpenSim
 4.6's StaticOptimization on MoBL-ARMS (4.35 frames/s on this machine), on one core and,
-in wall time, on every core (`--workers`: IK chunks and runs of frames). The worn mode
+in wall time, on every core (`--workers`: IK chunks and runs of frames; measured before
+the worn device's models are loaded, as an ideal-mode command has none). The worn mode
 runs twice: as the first trial of a fresh process (the composed model in the disk cache,
 no model in memory) and warm. The comparisons leave out the device's geometry for the
 review files, as `exosim trial` does (its runs of frames). The composed models go to a
@@ -162,6 +163,7 @@ def measure(human, cache_folder: str) -> None:
             ]
             warm = [solved.warm for solved in solve_runs(runs, settings, warm=warm)]
         row(f"  batched, runs of {CHUNK_FRAMES} frames", clock() - start)
+    every_core(human, trial, n)  # before the worn device's models make this process larger
     poses = kinematics.qpos[:DEVICE_FRAMES]
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
     for mode in (DeviceMode.PROFILE, DeviceMode.MECHANISM):
@@ -212,7 +214,6 @@ def measure(human, cache_folder: str) -> None:
         f"per condition-frame, ideal, IK shared:        {per_condition_s * 1e3:.3f} ms, "
         f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
     )
-    every_core(human, trial, n)
 
 
 def every_core(human, trial, n: int) -> None:
@@ -220,6 +221,7 @@ def every_core(human, trial, n: int) -> None:
     worker processes): the per-condition-frame rate against OpenSim's."""
     cores = available_cores()
     settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    support_torque(settings)  # the setting's T(θ) into the disk cache, as a command finds it
     processing = MotionProcessing(ik=IKSettings(workers=cores))
     start = time.perf_counter()
     kinematics = kinematics_from_markers(human, trial, processing=processing)

@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 WARM_UP_FRAMES = 10  # chosen: the pull of a cold start fades within one frame (above)
-MIN_CHUNK_FRAMES = 2000  # measured: a shorter trial solves faster on one process
+MIN_CHUNK_FRAMES = 1000  # measured: 2000 frames take 0.21-0.23 s as two chunks, 0.33-0.38 s as one
 MAX_CHUNK_FRAMES = 20_000  # chosen: a chunk's arrays (0.4 kB a frame) cross as 8 MB
 CHUNKS_PER_WORKER = 4  # smaller chunks near the end keep every process busy
 BLOCK_FRAMES = 50  # frames between reductions to arrays and progress reports (chosen)
