@@ -36,6 +36,7 @@ bench: $(STAMP)  ## throughput benchmarks (not timed tests)
 	$(BIN)/python benchmarks/bench_trial.py
 	$(BIN)/python benchmarks/bench_startup.py
 	$(BIN)/python benchmarks/bench_review.py
+	$(BIN)/python benchmarks/bench_tables.py
 	$(BIN)/python benchmarks/bench_scale.py
 	$(BIN)/python benchmarks/bench_batch.py
 

@@ -2,7 +2,8 @@
 
 A cold build loads myo-sim's MJCF, edits, scales and compiles it twice and samples
 muscle length ranges; the cache stores the compiled model as .mjb. Per-frame costs
-are `mj_forward` and `mj_inverse` at random poses within the joint ranges (couplings
+are `mj_kinematics`, then with `mj_tendon` (the muscle paths' wrapping),
+`mj_fwdPosition`, `mj_forward` and `mj_inverse` at random poses within the joint ranges (couplings
 applied), with random velocities and accelerations, on one core.
 
 Run: make bench   (or .venv/bin/python benchmarks/bench_model.py [--frames N])
@@ -65,7 +66,14 @@ def main() -> None:
     print(f"load from the disk cache:    {disk_s * 1e3:8.1f} ms")
     print(f"load from the memory cache:  {memory_s * 1e6:8.1f} us")
     print(f"per frame, {args.frames} random poses, one core:")
+
+    def kinematics_and_tendons(model, data) -> None:
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_tendon(model, data)  # the paths' wrapping: most of mj_fwdPosition
+
     for name, function in (
+        ("mj_kinematics", mujoco.mj_kinematics),
+        ("  + mj_tendon", kinematics_and_tendons),
         ("mj_fwdPosition", mujoco.mj_fwdPosition),
         ("mj_forward", mujoco.mj_forward),
         ("mj_inverse", mujoco.mj_inverse),

@@ -341,7 +341,8 @@ def _frame_lines(
 ) -> Iterator[str]:
     """One CSV line per frame, in `_frame_columns`' order: each run of numbers formatted
     by one %-format of the frame's values (the digits `format` gives, in a third of the
-    time of a value at a time: 25 µs a row), the device's reason quoted as `csv` does."""
+    time of a value at a time, `benchmarks/bench_tables.py`), the device's reason quoted as
+    `csv` does."""
     model = human.model
     device = result.device_flag if condition is result.exo else None
     device_flagged = device.flagged.astype(int) if device is not None else None
