@@ -33,6 +33,7 @@ import numpy as np
 
 from exosim.errors import TrialError
 from exosim.mocap.ik import IKSettings, MarkerIK, rigid_fit, rotation_about_origin
+from exosim.mocap.ik_chunks import WARM_UP_FRAMES
 from exosim.mocap.trial import Trial
 from exosim.model import HumanModel, HumanOptions, load_human
 from exosim.model.scaling import SCALE_RANGE, applied_segment_factors
@@ -49,6 +50,9 @@ __all__ = [
 
 REGISTRATION_ITERATIONS = 4
 REGISTRATION_FRAMES = 400  # frames the registration passes use, spread over the trial
+APART_FROM = 4
+"""How many times longer than the spread frames' warm-ups a trial is before their starts
+are solved apart (`_starts_apart`; chosen: a cold start costs several warm frames)."""
 MAX_MARKER_MOVE_M = 0.1  # chosen: a broad trunk moves its markers 70 mm, a mislabel far more
 
 
@@ -192,7 +196,11 @@ def register_markers(
     markers = trial.markers_m[frames]
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
+    if _starts_apart(trial.n_frames, frames.size):
+        first = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress)
+        qpos = first.qpos
+    else:
+        qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
     before = solver.solve(markers, qpos_start=qpos, progress=progress)
     result = before
     data = mujoco.MjData(model)
@@ -232,10 +240,19 @@ def register_markers(
 
 
 def registration_frames(n_frames: int) -> int:
-    """Frames the inverse kinematics of `register_markers` solves on an `n_frames` trial:
-    the whole trial once, then its spread frames once per pass and once before."""
+    """Frames the inverse kinematics of `register_markers` solves on an `n_frames` trial
+    (warm-ups not counted): the whole trial once, or its spread frames apart
+    (`_starts_apart`), then the spread frames once per pass and once before."""
     spread = _registration_frames(n_frames, REGISTRATION_FRAMES).size
-    return n_frames + (REGISTRATION_ITERATIONS + 1) * spread
+    first = spread if _starts_apart(n_frames, spread) else n_frames
+    return first + (REGISTRATION_ITERATIONS + 1) * spread
+
+
+def _starts_apart(n_frames: int, spread: int) -> bool:
+    """Whether the passes' starts are the spread frames' fits each after a warm-up of its
+    own (`MarkerIK.solve_apart`) rather than those of the whole trial's sequence: when
+    the trial is `APART_FROM` times longer than the frames they solve."""
+    return n_frames > APART_FROM * spread * (WARM_UP_FRAMES + 1)
 
 
 def _registration_frames(n_frames: int, max_frames: int) -> np.ndarray:

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from exosim.errors import TrialError
-from exosim.mocap.ik_chunks import TrialFits, fit_in_chunks
+from exosim.mocap.ik_chunks import TrialFits, fit_frames_apart, fit_in_chunks
 from exosim.mocap.ik_frame import EXTRAPOLATION, FrameFit, FrameSolver, IKSettings
 from exosim.mocap.marker_kinematics import ancestor_dofs
 from exosim.model.coupling import CoupledCoordinates
@@ -194,10 +194,7 @@ class MarkerIK(FrameSolver):
                 segment unfixed, or a range of frames has no visible marker.
         """
         markers_m = np.asarray(markers_m, dtype=float)
-        visible = _visible(markers_m, self.columns)
-        self._check_markers_present(visible.any(axis=0))
-        _check_visibility(visible, times_s, self.human.marker_set.name)
-        self.kinematics.sync_sites()
+        visible = self._checked_visibility(markers_m, times_s)
         fits = fit_in_chunks(
             self,
             markers_m,
@@ -207,6 +204,35 @@ class MarkerIK(FrameSolver):
             progress=progress,
         )
         return self._result(fits)
+
+    def solve_apart(
+        self,
+        markers_m: np.ndarray,
+        frames: np.ndarray,
+        times_s: np.ndarray | None = None,
+        *,
+        progress: Callable[[int], None] | None = None,
+    ) -> IKResult:
+        """Inverse kinematics of the trial's `frames` alone (increasing indices), each
+        after a warm-up of its own (`exosim.mocap.ik_chunks.fit_frames_apart`): for frames
+        spread over a long trial, the fits `solve` gives them, to within the step
+        tolerance, without the frames between. Arguments and errors as `solve`'s;
+        `progress` counts the frames fitted."""
+        markers_m = np.asarray(markers_m, dtype=float)
+        visible = self._checked_visibility(markers_m, times_s)
+        fits = fit_frames_apart(
+            self, markers_m, visible, frames, workers=self.settings.workers, progress=progress
+        )
+        return self._result(fits)
+
+    def _checked_visibility(self, markers_m: np.ndarray, times_s: np.ndarray | None) -> np.ndarray:
+        """(n_frames, k) which markers each frame sees, the trial checked (`solve`'s
+        errors) and the model's sites synced."""
+        visible = _visible(markers_m, self.columns)
+        self._check_markers_present(visible.any(axis=0))
+        _check_visibility(visible, times_s, self.human.marker_set.name)
+        self.kinematics.sync_sites()
+        return visible
 
     def fit_frames(
         self,

@@ -41,6 +41,7 @@ __all__ = [
     "WARM_UP_FRAMES",
     "TrialFits",
     "chunk_bounds",
+    "fit_frames_apart",
     "fit_in_chunks",
 ]
 
@@ -141,8 +142,7 @@ def fit_in_chunks(
         visible: (n_frames, k) which of the solver's markers each frame sees.
     """
     n_frames = markers_m.shape[0]
-    n_independent = solver.human.coupling.independent_qpos.size
-    whole = TrialFits.empty(n_frames, n_independent, solver.columns.size)
+    whole = _empty_fits(solver, n_frames)
     bounds = chunk_bounds(n_frames, workers)
     if workers == 1 or len(bounds) == 1:
         _fit_range(solver, markers_m, visible, qpos_start, (0, n_frames), whole, progress)
@@ -150,7 +150,7 @@ def fit_in_chunks(
 
     def fit_chunk(chunk: tuple[int, int], report: Callable[[int], None]) -> TrialFits:
         first, end = chunk
-        fits = TrialFits.empty(end - first, n_independent, solver.columns.size)
+        fits = _empty_fits(solver, end - first)
         _fit_range(solver, markers_m, visible, qpos_start, chunk, fits, report)
         return fits
 
@@ -158,6 +158,57 @@ def fit_in_chunks(
     for (first, _), fits in zip(bounds, chunks, strict=True):
         fits.copy_into(whole, first)
     return whole
+
+
+def fit_frames_apart(
+    solver: MarkerIK,
+    markers_m: np.ndarray,
+    visible: np.ndarray,
+    frames: np.ndarray,
+    *,
+    workers: int,
+    progress: Callable[[int], None] | None = None,
+) -> TrialFits:
+    """The fits of the trial's `frames` alone (increasing indices), each solved as a
+    one-frame chunk: `WARM_UP_FRAMES` before it the fit starts cold (at the trial's
+    start, none); the frames shared among `workers` processes. Arguments as
+    `fit_in_chunks`'; `progress` counts the frames fitted."""
+    frames = np.asarray(frames, dtype=int)
+    groups = [group for group in np.array_split(frames, workers) if group.size]
+    if len(groups) == 1:
+        return _fit_apart(solver, markers_m, visible, frames, progress)
+
+    def fit_group(group: np.ndarray, report: Callable[[int], None]) -> TrialFits:
+        return _fit_apart(solver, markers_m, visible, group, report)
+
+    whole = _empty_fits(solver, frames.size)
+    parts = forked_map(fit_group, groups, workers=workers, total=frames.size, progress=progress)
+    first = 0
+    for group, part in zip(groups, parts, strict=True):
+        part.copy_into(whole, first)
+        first += group.size
+    return whole
+
+
+def _fit_apart(
+    solver: MarkerIK,
+    markers_m: np.ndarray,
+    visible: np.ndarray,
+    frames: np.ndarray,
+    report: Callable[[int], None] | None,
+) -> TrialFits:
+    """`fit_frames_apart` of `frames` in this process."""
+    fits, one = _empty_fits(solver, frames.size), _empty_fits(solver, 1)
+    for k, frame in enumerate(frames.tolist()):
+        _fit_range(solver, markers_m, visible, None, (frame, frame + 1), one, report)
+        one.copy_into(fits, k)
+    return fits
+
+
+def _empty_fits(solver: MarkerIK, n_frames: int) -> TrialFits:
+    """`TrialFits.empty` for `n_frames` of `solver`'s fits."""
+    n_independent = solver.human.coupling.independent_qpos.size
+    return TrialFits.empty(n_frames, n_independent, solver.columns.size)
 
 
 def _fit_range(

@@ -245,6 +245,7 @@ class MarkerMotion:
     frame but the differences, which the `DIFFERENCE_MARGIN` frames on each side cover).
 
     Attributes:
+        human: the model the inverse kinematics fitted.
         ik: the inverse kinematics of the whole trial.
         times_s: (n_frames,) the trial's frame times [s].
         rate_hz: its frame rate [Hz].

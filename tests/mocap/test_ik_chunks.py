@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exosim.mocap import calibration
 from exosim.mocap.ik import IKSettings, MarkerIK
 from exosim.mocap.ik_chunks import (
     BLOCK_FRAMES,
@@ -112,3 +113,37 @@ def test_a_solve_holds_at_most_a_block_of_frame_fits_at_once(human, screwing):
     )
     assert len(made) == 300 and len(alive) == 300 // BLOCK_FRAMES
     assert max(alive) <= BLOCK_FRAMES + 1  # the block reduced, and the generator's last
+
+
+def test_frames_solved_apart_are_the_sequence_s_fits_within_the_step_tolerance(human, screwing):
+    one = MarkerIK(human, screwing.marker_labels).solve(screwing.markers_m)
+    frames = np.array([0, 5, 1234, 2500, 3999])  # the first without a warm-up
+    settings = IKSettings(workers=2)
+    reports: list[int] = []
+    apart = MarkerIK(human, screwing.marker_labels, settings=settings).solve_apart(
+        screwing.markers_m, frames, progress=reports.append
+    )
+    assert sum(reports) == frames.size
+    model = human.model
+    difference = coordinates_from_qpos(model, apart.qpos) - coordinates_from_qpos(
+        model, one.qpos[frames]
+    )
+    assert np.abs(difference).max() < settings.step_tolerance
+    np.testing.assert_allclose(apart.rms_m, one.rms_m[frames], atol=1e-7)
+
+
+def test_a_registration_from_starts_solved_apart_is_the_sequence_s(human, monkeypatch):
+    """A long trial's registration starts its passes from its spread frames solved apart;
+    on the bundled trial, which is short enough to be solved whole, the two agree."""
+    trial = clean_markers(read_trial(TRIAL))
+    whole = calibration.register_markers(human, trial)
+    monkeypatch.setattr(calibration, "APART_FROM", 0)
+    reports: list[int] = []
+    apart = calibration.register_markers(
+        human, trial, settings=IKSettings(workers=2), progress=reports.append
+    )
+    assert sum(reports) == calibration.registration_frames(trial.n_frames) < trial.n_frames * 2
+    np.testing.assert_allclose(
+        apart.human.model.site_pos, whole.human.model.site_pos, rtol=0, atol=1e-8
+    )
+    assert apart.rms_after_mm == pytest.approx(whole.rms_after_mm, abs=1e-6)
