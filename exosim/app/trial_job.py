@@ -300,9 +300,16 @@ def _write_frames_csv(
 
 
 def _write_frames(
-    stream, human: HumanModel, result: ComparisonResult, condition: ConditionResult
+    stream,
+    human: HumanModel,
+    result: ComparisonResult,
+    condition: ConditionResult,
+    *,
+    header: bool = True,
 ) -> None:
-    csv.writer(stream, lineterminator="\n").writerow(_frame_columns(human, result, condition))
+    """The per-frame table's lines (after its header, with `header`) into `stream`."""
+    if header:
+        csv.writer(stream, lineterminator="\n").writerow(_frame_columns(human, result, condition))
     stream.writelines(_frame_lines(human, result, condition))
 
 
@@ -442,11 +449,7 @@ def compare_and_write_in_runs(
         def write_run(index: int, result: ComparisonResult) -> None:
             for key, condition in (("free", result.free), ("exo", result.exo)):
                 with _run_rows(staging, index, key).open("w", newline="") as file:
-                    if index == 0:
-                        csv.writer(file, lineterminator="\n").writerow(
-                            _frame_columns(human, result, condition)
-                        )
-                    file.writelines(_frame_lines(human, result, condition))
+                    _write_frames(file, human, result, condition, header=index == 0)
 
         comparison = compare_in_runs(
             human,

@@ -197,8 +197,7 @@ def register_markers(
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
     if _starts_apart(trial.n_frames, frames.size):
-        first = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress)
-        qpos = first.qpos
+        qpos = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress).qpos
     else:
         qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
     before = solver.solve(markers, qpos_start=qpos, progress=progress)

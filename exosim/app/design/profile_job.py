@@ -26,7 +26,7 @@ import hashlib
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,6 +86,14 @@ class ProfileDesignJob:
         default_factory=lambda: TrialSettings(support_mode=SupportMode.IDEAL)
     )
     workers: int = 1
+
+    def problem(
+        self, evaluators: Sequence[ProfileEvaluator], limits: PassiveLimits
+    ) -> DesignProblem:
+        """The design problem on `evaluators`' trials: this job's form, and its
+        objective (the anterior deltoid's when none is given)."""
+        form = make_form(self.form, knots=self.knots)
+        return DesignProblem(evaluators, form, limits, self.objective or {"deltoid": 1.0})
 
 
 def _limits(job: ProfileDesignJob) -> tuple[PassiveLimits, dict]:
@@ -147,8 +155,6 @@ def run_profile_design(
     caller); `progress` hears of each evaluation; with a Dask `client` the starts run
     on its cluster (`profile_tasks`), otherwise on `job.workers` forked processes.
     Returns design.json's contents and the files written."""
-    objective = job.objective or {"deltoid": 1.0}
-    form = make_form(job.form, knots=job.knots)
     limits, source = _limits(job)
     params = load_parameters(calibration=job.settings.calibration)
     start = time.perf_counter()
@@ -158,7 +164,8 @@ def run_profile_design(
     out.mkdir(parents=True, exist_ok=True)
     inputs = inputs_hash(job, limits)
     log = EvaluationLog(out / LOG_NAME, inputs)
-    problem = DesignProblem(evaluators, form, limits, objective)
+    problem = job.problem(evaluators, limits)
+    form, objective = problem.form, problem.objective
     rng = np.random.default_rng(job.seed)
     settings = device_settings(params)
     starts = [(_label(s), form.start(setting_gauss5(s, params), limits)) for s in settings] + [

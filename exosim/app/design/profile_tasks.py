@@ -93,9 +93,7 @@ def _problem(source: ProblemSource) -> DesignProblem:
         _prepared.clear()  # one problem held at a time: each trial's is hundreds of MB
         job = source.job
         evaluators = [trial_evaluator(path, job.settings) for path in job.trials]
-        form = make_form(job.form, knots=job.knots)
-        objective = job.objective or {"deltoid": 1.0}
-        _prepared[source.inputs] = DesignProblem(evaluators, form, source.limits, objective)
+        _prepared[source.inputs] = job.problem(evaluators, source.limits)
     return _prepared[source.inputs]
 
 
