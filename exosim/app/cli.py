@@ -113,7 +113,7 @@ def _model(args: argparse.Namespace) -> None:
         return
     from exosim.model import reference_report
     from exosim.model.mobl_inertia import mobl_size_options
-    from exosim.model.reference import load_reference_paths
+    from exosim.model.reference import load_held_out_reference, load_reference_paths
     from exosim.model.report import model_report, report_lines
 
     folder = reference_report.reference_folder(args.reference)
@@ -125,7 +125,7 @@ def _model(args: argparse.Namespace) -> None:
     notes = sys.stderr if args.json else sys.stdout
     report = model_report(load_human(options))
     lines = report_lines(report)
-    report["mobl_arms_paths"] = None
+    report["mobl_arms_paths"] = report["mobl_arms_paths_held_out"] = None
     if folder is None:
         print(reference_report.skipped_line(), file=notes)
     else:
@@ -144,6 +144,15 @@ def _model(args: argparse.Namespace) -> None:
         comparison = reference_report.compare_with_reference(mobl_human, reference)
         report["mobl_arms_paths"] = reference_report.comparison_dict(comparison)
         lines += ["", *reference_report.comparison_lines(report["mobl_arms_paths"])]
+        held_out = load_held_out_reference()
+        if args.max_plane_deg is not None:
+            held_out = reference_report.up_to_plane(held_out, args.max_plane_deg)
+        comparison = reference_report.compare_with_reference(mobl_human, held_out)
+        report["mobl_arms_paths_held_out"] = reference_report.comparison_dict(comparison)
+        lines += [
+            "",
+            *reference_report.comparison_lines(report["mobl_arms_paths_held_out"], held_out=True),
+        ]
     print(json.dumps(report, indent=2) if args.json else "\n".join(lines))
 
 

@@ -35,9 +35,9 @@ from exosim.model.coupling import CoupledCoordinates
 from exosim.model.myoarm import side_name
 
 DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared" / "reference" / "mobl-arms"
-ELBOW_REFERENCE_PATH = (
-    Path(__file__).resolve().parents[2] / "validation" / "opensim" / "elbow_moment_arms.csv"
-)
+VALIDATION_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
+ELBOW_REFERENCE_PATH = VALIDATION_DIR / "elbow_moment_arms.csv"
+HELD_OUT_REFERENCE_PATH = VALIDATION_DIR / "held_out_moment_arms.csv"
 COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
 REFERENCE_MUSCLES = (
     "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
@@ -148,6 +148,14 @@ def load_elbow_reference(path: Path = ELBOW_REFERENCE_PATH) -> ReferencePaths:
     computed by OpenSim as the main reference is (its README says how)."""
     rows = _read_rows(Path(path))
     return _reference_from_rows(rows, rows, set())
+
+
+def load_held_out_reference(path: Path = HELD_OUT_REFERENCE_PATH) -> ReferencePaths:
+    """Poses between the grid's (``validation/opensim/held_out_moment_arms.csv``): the
+    muscles crossing the shoulder at planes of elevation 15–105°, elevations 22.5–142.5°,
+    axial rotations −45 and −15°, elbow 0 and 45°, computed by OpenSim as the main
+    reference is (its README says how). The path fit never sees them."""
+    return load_elbow_reference(path)
 
 
 def _reference_from_rows(

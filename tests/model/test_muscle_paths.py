@@ -319,3 +319,38 @@ MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3".split()
 def test_the_exported_paths_meet_the_geometry_targets(exported_errors, muscle):
     main, elbow = exported_errors
     assert _misses(main, elbow, muscle) == []
+
+
+@pytest.fixture(scope="module")
+def held_out_errors():
+    """The paths' errors at the held-out poses, between the grid's, that the fit never sees."""
+    from exosim.model.reference import load_held_out_reference
+
+    grid = load_held_out_reference()
+    model = fitting_model(list(load_muscle_paths().values()))
+    paths = GridEvaluator(model, grid.poses_deg, grid.muscles).evaluate()
+    return {m: path_errors(grid, paths, m) for m in grid.muscles}
+
+
+# Muscles whose RMS targets fail between the grid's poses too (DELT1 about the plane and
+# axial rotation, PECM1-3 about the plane), for the reasons the path table gives.
+MISSING_HELD_OUT = "DELT1 PECM1 PECM2 PECM3".split()
+
+
+@pytest.mark.parametrize(
+    "muscle",
+    [
+        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="misses a target on the grid"))
+        if m in MISSING_HELD_OUT
+        else m
+        for m in "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 "
+        "CORB TRIlong BIClong BICshort".split()
+    ],
+)
+def test_the_paths_meet_the_rms_targets_between_the_grid_poses(held_out_errors, muscle):
+    """At 80 poses between the grid's (OpenSim 4.6 on MoBL-ARMS, not fitted), each path's
+    moment-arm RMS is within the target about every coordinate it crosses, and its length
+    RMS within the length target: the fit holds between the poses it was fitted on."""
+    e = held_out_errors[muscle]
+    misses = [c for c, rms in e.moment_arm_rms_mm.items() if rms > TARGET_RMS_MM]
+    assert misses == [] and e.length_rms_pct <= TARGET_LENGTH_PCT, e

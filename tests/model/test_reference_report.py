@@ -207,6 +207,25 @@ def test_cli_json_holds_the_table(comparison, capsys):
 
 
 @needs_reference
+def test_cli_json_holds_the_held_out_table(capsys):
+    """The second table is the model at the held-out poses, as an evaluator gives it."""
+    from exosim.model.reference import GridEvaluator, load_held_out_reference, path_errors
+
+    assert main(["model", "report", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)["mobl_arms_paths_held_out"]
+    held_out = load_held_out_reference()
+    assert table["poses"] == len(held_out.poses_deg) == 80
+    assert table["planes_deg"] == [15.0, 105.0]
+    paths = GridEvaluator(
+        load_human(mobl_size_options()).model, held_out.poses_deg, held_out.muscles
+    )
+    expected = path_errors(held_out, paths.evaluate(), "DELT1").moment_arm_rms_mm["shoulder_rot"]
+    assert table["muscles"]["DELT1"]["moment_arm_rms_mm"]["shoulder_rot"] == pytest.approx(
+        expected, abs=1e-3
+    )
+
+
+@needs_reference
 def test_cli_compares_up_to_a_plane_of_elevation(comparison, capsys):
     """--max-plane-deg 90 compares on the grid's planes 0–90°: the errors are those of the
     evaluator on that subset."""
@@ -256,6 +275,7 @@ def test_cli_skips_the_section_when_the_default_folder_is_absent(tmp_path, capsy
     assert main(["model", "report", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["mobl_arms_paths"] is None
+    assert json.loads(captured.out)["mobl_arms_paths_held_out"] is None
     assert "skipped" in captured.err
 
 

@@ -218,23 +218,22 @@ def check_against_reference(geometry: Geometry, check_csv: Path, lengths_csv: Pa
     return ok
 
 
-def write_grid(geometry: Geometry, out: Path) -> int:
+def write_rows(geometry: Geometry, poses_deg, muscles: tuple[str, ...], out: Path) -> int:
+    """Write `COLUMNS` for `muscles` at each of `poses_deg` (elv, shoulder_elv, rot, elbow)."""
     n = 0
     with out.open("w", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(COLUMNS)
-        for elv, shoulder_elv, rot in SHOULDER_POSES_DEG:
-            for elbow in ELBOW_DEG:
-                q_deg = (elv, shoulder_elv, rot, elbow)
-                rows = geometry.rows(q_deg)
-                for m in MUSCLES:
-                    row = rows[m]
-                    values = [f"{v:g}" for v in q_deg] + [m]
-                    for c in COLUMNS[5:]:
-                        v = row[c]
-                        values.append(str(v) if isinstance(v, int) else f"{v:.7f}")
-                    writer.writerow(values)
-                    n += 1
+        for q_deg in poses_deg:
+            rows = geometry.rows(q_deg)
+            for m in muscles:
+                row = rows[m]
+                values = [f"{v:g}" for v in q_deg] + [m]
+                for c in COLUMNS[5:]:
+                    v = row[c]
+                    values.append(str(v) if isinstance(v, int) else f"{v:.7f}")
+                writer.writerow(values)
+                n += 1
     return n
 
 
@@ -252,7 +251,8 @@ def main() -> None:
     geometry = Geometry(args.model)
     if not check_against_reference(geometry, args.check, args.lengths):
         sys.exit("the recomputed rows do not match the reference; nothing written")
-    n = write_grid(geometry, args.out)
+    poses = [(*shoulder, elbow) for shoulder in SHOULDER_POSES_DEG for elbow in ELBOW_DEG]
+    n = write_rows(geometry, poses, MUSCLES, args.out)
     print(f"wrote {n} rows to {args.out}")
     print(f"largest coordinate change by Model.assemble: {geometry.max_assemble_shift_rad:.1e} rad")
     print(f"elapsed {time.perf_counter() - t0:.1f} s")

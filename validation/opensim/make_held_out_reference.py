@@ -1,0 +1,57 @@
+"""OpenSim 4.6 lengths and moment arms of MoBL-ARMS's shoulder-crossing muscles at held-out poses.
+
+Run with a Python that has the `opensim` package (4.6), not exosim's:
+
+    python make_held_out_reference.py [--model MoBL_ARMS_model_for_mujoco.osim]
+                                      [--out held_out_moment_arms.csv]
+
+The muscle paths are fitted on the shared reference grid (plane of elevation 0-120 deg in
+30 deg steps, elevation 0-150 in 15, axial rotation -60/-30/0, elbow 0/90). This script
+computes the same columns, with the same methods (`make_elbow_reference.Geometry`), at
+poses between the grid's: plane of elevation 15, 45, 75, 105 deg; elevation 22.5, 52.5,
+82.5, 112.5, 142.5 deg; axial rotation -45, -15 deg; elbow flexion 0 and 45 deg;
+pro_sup = deviation = flexion = 0. The fit never sees them, so they test the fitted
+paths between the poses they were fitted on.
+
+This file imports no exosim code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+from pathlib import Path
+
+import opensim as osim
+from make_elbow_reference import DEFAULT_MODEL, HERE, Geometry, write_rows
+
+DEFAULT_OUT = HERE / "held_out_moment_arms.csv"
+MUSCLES = tuple(
+    "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
+    "TRIlong BIClong BICshort".split()
+)
+PLANE_DEG = (15.0, 45.0, 75.0, 105.0)
+ELEVATION_DEG = (22.5, 52.5, 82.5, 112.5, 142.5)
+ROTATION_DEG = (-45.0, -15.0)
+ELBOW_DEG = (0.0, 45.0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    osim.Logger.setLevelString("error")
+    print(osim.GetVersionAndDate(), flush=True)
+    geometry = Geometry(args.model, MUSCLES)
+    poses = itertools.product(PLANE_DEG, ELEVATION_DEG, ROTATION_DEG, ELBOW_DEG)
+    n = write_rows(geometry, poses, MUSCLES, args.out)
+    print(f"wrote {n} rows to {args.out}")
+    print(f"largest coordinate change by Model.assemble: {geometry.max_assemble_shift_rad:.1e} rad")
+    print(f"elapsed {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

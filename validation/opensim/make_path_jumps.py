@@ -1,0 +1,133 @@
+"""OpenSim 4.6: how far MoBL-ARMS's own muscle paths jump over fine sweeps of the reference grid.
+
+Run with a Python that has the `opensim` package (4.6), not exosim's:
+
+    python make_path_jumps.py [--model MoBL_ARMS_model_for_mujoco.osim] [--out path_jumps.csv]
+
+exosim checks its fitted paths for jumps (`exosim.model.path_continuity`): each sweep moves
+one coordinate the muscle crosses in 1 deg steps through the grid's range (plane of
+elevation 0-120, elevation 0-150, axial rotation -60-0, elbow flexion 0-90 deg), the others
+at every grid value (elbow at 0 for the muscles that do not cross it). This script makes
+the same sweeps on MoBL-ARMS with the couplers satisfied (`make_elbow_reference.Geometry`)
+and finds, per muscle, the largest length jump: between neighbouring samples i and i+1,
+|dL_i - (dL_(i-1) + dL_(i+1)) / 2|, the length change not explained by the steps on either
+side (microns on a smooth path; a wrap object switching on, or swallowing a path point,
+shows as millimetres; where OpenSim's wrap solution fails, hundreds of millimetres). It
+writes one row per muscle: how many of the sweeps' steps jump by more than 0.5 mm (the
+threshold exosim uses for its own paths) out of all steps, the largest jump [m], the
+coordinate swept and the pose at the start of that step [deg].
+
+This file imports no exosim code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import opensim as osim
+from make_elbow_reference import DEFAULT_MODEL, HERE, Geometry
+from make_reference import INDEPENDENT
+
+DEFAULT_OUT = HERE / "path_jumps.csv"
+COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
+GRID_VALUES_DEG = {
+    "elv_angle": (0.0, 30.0, 60.0, 90.0, 120.0),
+    "shoulder_elv": tuple(float(v) for v in range(0, 151, 15)),
+    "shoulder_rot": (-60.0, -30.0, 0.0),
+    "elbow_flexion": (0.0, 90.0),
+}
+SHOULDER = "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB"
+BIARTICULAR = "TRIlong BIClong BICshort"
+STEP_DEG = 1.0
+JUMP_M = 0.5e-3  # exosim.model.path_continuity.LENGTH_JUMP_M
+
+
+def sweeps(crossed: tuple[str, ...]) -> list[tuple[str, np.ndarray]]:
+    """(coordinate swept, (n, 4) poses [deg]) of every sweep over the `crossed` coordinates."""
+    out = []
+    for c in crossed:
+        k = COORDINATES.index(c)
+        values = GRID_VALUES_DEG[c]
+        line = np.arange(values[0], values[-1] + STEP_DEG / 2, STEP_DEG)
+        others = [
+            GRID_VALUES_DEG[o] if o in crossed else (GRID_VALUES_DEG[o][0],)
+            for o in COORDINATES
+            if o != c
+        ]
+        for combo in itertools.product(*others):
+            poses = np.empty((len(line), len(COORDINATES)))
+            poses[:, [i for i in range(len(COORDINATES)) if i != k]] = combo
+            poses[:, k] = line
+            out.append((c, poses))
+    return out
+
+
+def largest_jumps(geometry: Geometry, muscles: list[str], crossed: tuple[str, ...]) -> dict:
+    """muscle -> (steps jumping, steps, largest jump [m], coordinate, pose [deg]) over the
+    sweeps of `crossed`."""
+    worst = {m: (0, 0, 0.0, "", (0.0,) * 4) for m in muscles}
+    for c, poses in sweeps(crossed):
+        lengths = {m: [] for m in muscles}
+        for pose in poses:
+            q = {n: 0.0 for n in INDEPENDENT}
+            q.update({name: math.radians(v) for name, v in zip(COORDINATES, pose, strict=True)})
+            for m, value in geometry.lengths(q).items():
+                if m in lengths:
+                    lengths[m].append(value)
+        for m in muscles:
+            d = np.diff(lengths[m])
+            neighbours = np.empty_like(d)
+            neighbours[1:-1] = 0.5 * (d[:-2] + d[2:])
+            neighbours[0], neighbours[-1] = d[1], d[-2]
+            jump = np.abs(d - neighbours)
+            i = int(np.argmax(jump))
+            jumping, steps, largest, swept, where = worst[m]
+            jumping, steps = jumping + int((jump > JUMP_M).sum()), steps + len(jump)
+            if jump[i] > largest:
+                largest, swept, where = float(jump[i]), c, tuple(poses[i].tolist())
+            worst[m] = (jumping, steps, largest, swept, where)
+    return worst
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    osim.Logger.setLevelString("error")
+    print(osim.GetVersionAndDate(), flush=True)
+    shoulder, biarticular = SHOULDER.split(), BIARTICULAR.split()
+    geometry = Geometry(args.model, tuple(shoulder + biarticular))
+    worst = largest_jumps(geometry, shoulder, COORDINATES[:3])
+    worst.update(largest_jumps(geometry, biarticular, COORDINATES))
+    with args.out.open("w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(
+            [
+                "muscle",
+                "steps_jumping",
+                "steps",
+                "largest_jump_m",
+                "swept",
+                *(f"{c}_deg" for c in COORDINATES),
+            ]
+        )
+        for m in shoulder + biarticular:
+            jumping, steps, jump, c, pose = worst[m]
+            writer.writerow([m, jumping, steps, f"{jump:.7f}", c, *(f"{v:g}" for v in pose)])
+            print(
+                f"{m:9s} {jumping:5d} of {steps} steps jump; largest {jump * 1e3:8.2f} mm "
+                f"sweeping {c} at {pose}"
+            )
+    print(f"elapsed {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
