@@ -13,9 +13,9 @@ and finds, per muscle, the largest length jump: between neighbouring samples i a
 |dL_i - (dL_(i-1) + dL_(i+1)) / 2|, the length change not explained by the steps on either
 side (microns on a smooth path; a wrap object switching on, or swallowing a path point,
 shows as millimetres; where OpenSim's wrap solution fails, hundreds of millimetres). It
-writes one row per muscle: how many of the sweeps' steps jump by more than 0.5 mm (the
-threshold exosim uses for its own paths) out of all steps, the largest jump [m], the
-coordinate swept and the pose at the start of that step [deg].
+writes one row per jump (a step jumping by more than 0.5 mm, exosim's threshold for its
+own paths, and by more than its neighbours): the muscle, the coordinate swept, the pose
+at the start of the step [deg] and the jump [m].
 
 This file imports no exosim code.
 """
@@ -68,10 +68,12 @@ def sweeps(crossed: tuple[str, ...]) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def largest_jumps(geometry: Geometry, muscles: list[str], crossed: tuple[str, ...]) -> dict:
-    """muscle -> (steps jumping, steps, largest jump [m], coordinate, pose [deg]) over the
-    sweeps of `crossed`."""
-    worst = {m: (0, 0, 0.0, "", (0.0,) * 4) for m in muscles}
+def jumps(geometry: Geometry, muscles: list[str], crossed: tuple[str, ...]) -> tuple[list, int]:
+    """Every jump of `muscles` over the sweeps of `crossed`: (muscle, coordinate swept, pose
+    at the start of the step [deg], jump [m]) per step that jumps by more than `JUMP_M` and
+    more than the steps on either side (the steps next to a jump see half of it in their
+    neighbours' mean); and the number of steps per muscle."""
+    found, steps = [], 0
     for c, poses in sweeps(crossed):
         lengths = {m: [] for m in muscles}
         for pose in poses:
@@ -80,19 +82,17 @@ def largest_jumps(geometry: Geometry, muscles: list[str], crossed: tuple[str, ..
             for m, value in geometry.lengths(q).items():
                 if m in lengths:
                     lengths[m].append(value)
+        steps += len(poses) - 1
         for m in muscles:
             d = np.diff(lengths[m])
             neighbours = np.empty_like(d)
             neighbours[1:-1] = 0.5 * (d[:-2] + d[2:])
             neighbours[0], neighbours[-1] = d[1], d[-2]
             jump = np.abs(d - neighbours)
-            i = int(np.argmax(jump))
-            jumping, steps, largest, swept, where = worst[m]
-            jumping, steps = jumping + int((jump > JUMP_M).sum()), steps + len(jump)
-            if jump[i] > largest:
-                largest, swept, where = float(jump[i]), c, tuple(poses[i].tolist())
-            worst[m] = (jumping, steps, largest, swept, where)
-    return worst
+            padded = np.concatenate([[0.0], jump, [0.0]])
+            peak = (jump > JUMP_M) & (jump >= padded[:-2]) & (jump >= padded[2:])
+            found += [(m, c, tuple(poses[i].tolist()), float(jump[i])) for i in peak.nonzero()[0]]
+    return found, steps
 
 
 def main() -> None:
@@ -105,27 +105,22 @@ def main() -> None:
     print(osim.GetVersionAndDate(), flush=True)
     shoulder, biarticular = SHOULDER.split(), BIARTICULAR.split()
     geometry = Geometry(args.model, tuple(shoulder + biarticular))
-    worst = largest_jumps(geometry, shoulder, COORDINATES[:3])
-    worst.update(largest_jumps(geometry, biarticular, COORDINATES))
+    shoulder_jumps, shoulder_steps = jumps(geometry, shoulder, COORDINATES[:3])
+    biarticular_jumps, biarticular_steps = jumps(geometry, biarticular, COORDINATES)
+    every = shoulder_jumps + biarticular_jumps
     with args.out.open("w", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
-        writer.writerow(
-            [
-                "muscle",
-                "steps_jumping",
-                "steps",
-                "largest_jump_m",
-                "swept",
-                *(f"{c}_deg" for c in COORDINATES),
-            ]
+        writer.writerow(["muscle", "swept", *(f"{c}_deg" for c in COORDINATES), "length_jump_m"])
+        for m, c, pose, jump in every:
+            writer.writerow([m, c, *(f"{v:g}" for v in pose), f"{jump:.7f}"])
+    for m in shoulder + biarticular:
+        mine = [jump for muscle, _, _, jump in every if muscle == m]
+        steps = shoulder_steps if m in shoulder else biarticular_steps
+        print(
+            f"{m:9s} {len(mine):4d} jumps in {steps} steps, largest "
+            f"{max(mine, default=0.0) * 1e3:8.2f} mm"
         )
-        for m in shoulder + biarticular:
-            jumping, steps, jump, c, pose = worst[m]
-            writer.writerow([m, jumping, steps, f"{jump:.7f}", c, *(f"{v:g}" for v in pose)])
-            print(
-                f"{m:9s} {jumping:5d} of {steps} steps jump; largest {jump * 1e3:8.2f} mm "
-                f"sweeping {c} at {pose}"
-            )
+    print(f"wrote {len(every)} rows to {args.out}")
     print(f"elapsed {time.perf_counter() - t0:.1f} s")
 
 
