@@ -54,6 +54,8 @@ def _fit_paths(args: argparse.Namespace) -> None:
         )
     if args.jobs < 1:
         raise SettingError(f"--jobs must be at least 1, not {args.jobs}.")
+    if args.restarts < 0:
+        raise SettingError(f"--restarts must be 0 or more, not {args.restarts}.")
     reference = load_reference_paths(folder)
     elbow = load_elbow_reference()
     kept = load_muscle_paths() if DEFAULT_PATHS_PATH.exists() else {}
@@ -65,6 +67,8 @@ def _fit_paths(args: argparse.Namespace) -> None:
         current=kept,
         jobs=args.jobs,
         turned=args.turned_sides,
+        restarts=args.restarts,
+        seed=args.seed,
         progress=print,
     )
     paths = {

@@ -219,6 +219,15 @@ def _model_command(commands: Commands) -> None:
         help="also start from MoBL-ARMS's path with each wrap's side site turned to six sides "
         "(the table was fitted without)",
     )
+    fit_paths.add_argument(
+        "--restarts",
+        type=int,
+        default=0,
+        help="random restarts per muscle around its two best screened starts (about 5 s each)",
+    )
+    fit_paths.add_argument(
+        "--seed", type=int, default=0, help="the restarts' random seed (with the muscle's)"
+    )
 
 
 def _device_command(commands: Commands) -> None:

@@ -11,9 +11,12 @@ site's position (a moving site's whole curve shifts; its shape stays MoBL-ARMS's
 wrap object's centre and radius, and its side site's offset from the centre (which side
 MuJoCo wraps on) — is fitted by least squares to the reference's musculotendon lengths
 and −dL/dq moment arms about every coordinate the muscle crosses, on the reference's
-pose grid (`exosim.model.reference`); the best of them with no jump over fine sweeps of
-the grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if
-it stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
+pose grid (`exosim.model.reference`). On request (`restarts`), the two best screened fits
+are fitted again from random shifts of their geometry, seeded, bounded and pulled as
+their own fits are (the wrapping makes the cost rough, and a least-squares fit stops in
+the nearest of its many minima). The best of all with no jump over fine sweeps of the
+grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if it
+stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
 
 Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
 the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
@@ -56,6 +59,7 @@ from exosim.model.path_continuity import PathJumps, path_jumps
 from exosim.model.reference import (
     COORDINATES,
     CROSSED,
+    REFERENCE_MUSCLES,
     GridEvaluator,
     PathErrors,
     ReferencePaths,
@@ -76,6 +80,14 @@ CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap obj
 SCREEN_EVALUATIONS = 40
 MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
 REFINE_EVALUATIONS = 300
+# Restarts (`--restarts`): the best two screened fits, their geometry shifted at random
+# (each coordinate by a normal deviate of one of these sizes, in turn; chosen: a fifth to
+# two thirds of the via sites' bound) and their radii scaled by a log-normal factor
+# (spread chosen: 15 %), then screened for twice as long as a start.
+RESTART_BASES = 2
+RESTART_SCALES_M = (0.003, 0.006, 0.01)
+RESTART_RADIUS_SPREAD = 0.15
+RESTART_EVALUATIONS = 2 * SCREEN_EVALUATIONS
 _WRAP_TYPES = {
     int(mujoco.mjtWrap.mjWRAP_SPHERE): "sphere",
     int(mujoco.mjtWrap.mjWRAP_CYLINDER): "cylinder",
@@ -233,7 +245,8 @@ def _path_of(model: mujoco.MjModel, start: MusclePath) -> MusclePath:
 @dataclass(frozen=True)
 class MuscleFit:
     """One muscle's fit: the path, its errors before and after, the solver's function
-    evaluations and final cost, and which candidate start it came from."""
+    evaluations and final cost, which candidate start it came from and, if it came
+    from a restart around that start's screened fit, which restart."""
 
     path: MusclePath
     before: PathErrors
@@ -242,6 +255,7 @@ class MuscleFit:
     cost: float
     start: int = 0
     jumps: PathJumps | None = None
+    restart: int | None = None
 
 
 def _residual_function(
@@ -317,13 +331,18 @@ def fit_muscle(
     muscle: str,
     *,
     max_evaluations: int,
+    anchor: np.ndarray | None = None,
 ) -> MuscleFit:
-    """Fit `start`'s geometry in `model` (changed in place) to reference muscle `muscle`.
+    """Fit `start`'s geometry in `model` (changed in place) to reference muscle `muscle`,
+    from the geometry the model holds.
 
-    `start.muscle` names the tendon in `model`; the result carries `muscle`.
+    `start.muscle` names the tendon in `model`; the result carries `muscle`. The bounds
+    and the pull towards the start are about `anchor` (a parameter vector) when given,
+    else about the geometry the fit starts from.
     """
     where = _locate(model, start)
-    x0 = _vector_of(model, where)
+    x_first = _vector_of(model, where)
+    x0 = x_first if anchor is None else anchor
     tendon = model.tendon(f"{start.muscle}_tendon").id
 
     def errors() -> PathErrors:
@@ -333,7 +352,7 @@ def fit_muscle(
     residual = _residual_function(model, evaluator, reference, muscle, tendon, where, x0)
     solution = least_squares(
         residual,
-        x0,
+        x_first,
         bounds=_bounds(where, x0),
         x_scale=1e-3,
         diff_step=1e-4,
@@ -391,8 +410,30 @@ def start_paths(
     return out
 
 
-def fit_muscle_path(reference: ReferencePaths, muscle: str, starts: list[MusclePath]) -> MuscleFit:
-    """Fit `muscle`'s path from each of `starts`; keep the best continuous one (see above)."""
+def _perturbed(
+    where: _Parameters, x: np.ndarray, rng: np.random.Generator, scale_m: float
+) -> np.ndarray:
+    """`x` with every coordinate shifted by N(0, `scale_m`) and every wrap radius scaled by
+    a log-normal factor (`RESTART_RADIUS_SPREAD`), inside `_bounds` about `x`."""
+    lo, hi = _bounds(where, x)
+    shifted = x + rng.normal(0.0, scale_m, x.size)
+    radius = 3 * (len(where.sites) + len(where.bodies)) + 3 + 4 * np.arange(len(where.geoms))
+    shifted[radius] = x[radius] * np.exp(rng.normal(0.0, RESTART_RADIUS_SPREAD, radius.size))
+    margin = 1e-9
+    return np.clip(shifted, lo + margin, hi - margin)
+
+
+def fit_muscle_path(
+    reference: ReferencePaths,
+    muscle: str,
+    starts: list[MusclePath],
+    *,
+    restarts: int = 0,
+    seed: int = 0,
+) -> MuscleFit:
+    """Fit `muscle`'s path from each of `starts`, and from `restarts` random restarts
+    around the best two screened fits (seeded by `seed` and the muscle); keep the best
+    continuous one (see above)."""
     candidates = [MusclePath(f"{muscle}_start{k}", p.elements) for k, p in enumerate(starts)]
     model = fitting_model(candidates)
     sub = reference.subset(_poses_for(reference, muscle))
@@ -401,20 +442,63 @@ def fit_muscle_path(reference: ReferencePaths, muscle: str, starts: list[MuscleP
     def tendon(candidate: MusclePath) -> int:
         return model.tendon(f"{candidate.muscle}_tendon").id
 
-    trials = []
+    def rank(trial: MuscleFit) -> tuple[bool, float]:
+        return (not trial.jumps.continuous, trial.cost)
+
+    trials, screened = [], []
     for c in candidates:
-        screened = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
-        trials.append(replace(screened, jumps=path_jumps(model, tendon(c), muscle)))
-    # the cheapest continuous start (the cheapest of all if none is) is refined; if the
+        fit = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
+        trials.append(replace(fit, jumps=path_jumps(model, tendon(c), muscle)))
+        screened.append(_vector_of(model, _locate(model, c)))
+    bases = sorted(range(len(trials)), key=lambda k: rank(trials[k]))[:RESTART_BASES]
+    rng = np.random.default_rng([seed, REFERENCE_MUSCLES.index(muscle)])
+    geometry = {}  # restart -> its fitted parameters
+    for r in range(restarts):
+        k = bases[r % len(bases)]
+        where = _locate(model, candidates[k])
+        _write(model, where, _perturbed(where, screened[k], rng, RESTART_SCALES_M[r % 3]))
+        fit = fit_muscle(
+            model,
+            evaluator,
+            sub,
+            candidates[k],
+            muscle,
+            max_evaluations=RESTART_EVALUATIONS,
+            anchor=screened[k],
+        )
+        jumps = path_jumps(model, tendon(candidates[k]), muscle)
+        trials.append(replace(fit, before=trials[k].before, start=k, jumps=jumps, restart=r))
+        geometry[r] = _vector_of(model, where)
+    for k, c in enumerate(candidates):
+        _write(model, _locate(model, c), screened[k])
+    # the cheapest continuous trial (the cheapest of all if none is) is refined; if the
     # refinement brings a jump, the screened path stands
-    best = min(range(len(trials)), key=lambda k: (not trials[k].jumps.continuous, trials[k].cost))
+    chosen = min(trials, key=rank)
+    if chosen.restart is None:
+        chosen = replace(chosen, start=trials.index(chosen))
+    best = candidates[chosen.start]
+    where = _locate(model, best)
+    if chosen.restart is not None:
+        _write(model, where, geometry[chosen.restart])
     refined = fit_muscle(
-        model, evaluator, sub, candidates[best], muscle, max_evaluations=REFINE_EVALUATIONS
+        model,
+        evaluator,
+        sub,
+        best,
+        muscle,
+        max_evaluations=REFINE_EVALUATIONS,
+        anchor=screened[chosen.start],
     )
-    jumps = path_jumps(model, tendon(candidates[best]), muscle)
-    if trials[best].jumps.continuous and not jumps.continuous:
-        return replace(trials[best], start=best)
-    return replace(refined, before=trials[best].before, start=best, jumps=jumps)
+    jumps = path_jumps(model, tendon(best), muscle)
+    if chosen.jumps.continuous and not jumps.continuous:
+        return chosen
+    return replace(
+        refined,
+        before=trials[chosen.start].before,
+        start=chosen.start,
+        jumps=jumps,
+        restart=chosen.restart,
+    )
 
 
 def fit_paths(
@@ -426,14 +510,17 @@ def fit_paths(
     current: dict[str, MusclePath] | None = None,
     jobs: int = 1,
     turned: bool = False,
+    restarts: int = 0,
+    seed: int = 0,
     progress: Callable[[str], None] = lambda line: None,
 ) -> dict[str, MuscleFit]:
     """Fit the paths of `muscles` to `reference` (read from `folder` with its model file).
 
     Starts come from `reference`'s grid and `current` (the table's paths), with `turned`
     the turned side sites as well (`start_paths`); the fit also
-    uses `extra`'s poses (the denser elbow grid) when given. Muscles are fitted
-    independently, `jobs` at a time.
+    uses `extra`'s poses (the denser elbow grid) when given, and `restarts` seeded
+    restarts per muscle (`fit_muscle_path`). Muscles are fitted independently, `jobs` at
+    a time.
     """
     starts = start_paths(reference, folder, muscles, current, turned=turned)
     target = reference if extra is None else reference.joined(extra)
@@ -441,12 +528,17 @@ def fit_paths(
     with concurrent.futures.ProcessPoolExecutor(
         max_workers=jobs, mp_context=multiprocessing.get_context("spawn")
     ) as pool:
-        futures = {pool.submit(fit_muscle_path, target, m, starts[m]): m for m in muscles}
+        futures = {
+            pool.submit(fit_muscle_path, target, m, starts[m], restarts=restarts, seed=seed): m
+            for m in muscles
+        }
         for future in concurrent.futures.as_completed(futures):
             muscle = futures[future]
             fit = fits[muscle] = future.result()
             progress(
-                f"{muscle}: start {fit.start} of {len(starts[muscle])}, "
+                f"{muscle}: start {fit.start} of {len(starts[muscle])}"
+                + ("" if fit.restart is None else f" (restart {fit.restart})")
+                + ", "
                 + ", ".join(f"{c} {v:.1f} mm" for c, v in fit.after.moment_arm_rms_mm.items())
                 + f", length {fit.after.length_rms_pct:.1f} %, largest jump "
                 f"{fit.jumps.length_m * 1e3:.2f} mm"

@@ -1,0 +1,77 @@
+"""The path fit's restarts: where they start, what bounds them, and that a seed repeats them."""
+
+import numpy as np
+import pytest
+
+from exosim.model import path_fit
+from exosim.model.muscle_paths import load_muscle_paths
+from exosim.model.path_fit import (
+    SITE_BOUND_M,
+    _bounds,
+    _locate,
+    _perturbed,
+    _vector_of,
+    _write,
+    fit_muscle,
+    fitting_model,
+)
+from exosim.model.reference import GridEvaluator, load_held_out_reference
+
+MUSCLE = "SUBSC"  # a via site on each of two bodies and a wrap with a side site
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The held-out poses (in the repository): enough to fit against in a test."""
+    return load_held_out_reference()
+
+
+def _model_and_parameters():
+    path = load_muscle_paths()[MUSCLE]
+    model = fitting_model([path])
+    where = _locate(model, path)
+    return path, model, where, _vector_of(model, where)
+
+
+def test_a_restart_stays_inside_the_bounds_and_a_seed_repeats_it():
+    _, _, where, x = _model_and_parameters()
+    lo, hi = _bounds(where, x)
+    first = _perturbed(where, x, np.random.default_rng(7), 0.01)
+    again = _perturbed(where, x, np.random.default_rng(7), 0.01)
+    other = _perturbed(where, x, np.random.default_rng(8), 0.01)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+    assert np.all(first > lo) and np.all(first < hi)
+    assert np.abs(first - x).max() > 1e-3  # it moved
+
+
+def test_the_fit_is_bounded_about_its_anchor_not_where_it_starts(reference):
+    """A fit started 14 mm from its anchor keeps every via site within the 15 mm bound
+    of the anchor: the bounds do not travel with the start."""
+    path, model, where, anchor = _model_and_parameters()
+    start = anchor.copy()
+    start[:3] += 0.014  # the first via site, inside its bound about the anchor
+    _write(model, where, start)
+    evaluator = GridEvaluator(model, reference.poses_deg, ())
+    fit_muscle(model, evaluator, reference, path, MUSCLE, max_evaluations=30, anchor=anchor)
+    x = _vector_of(model, where)
+    lo, hi = _bounds(where, anchor)
+    assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+    assert np.abs(x[:3] - anchor[:3]).max() <= SITE_BOUND_M + 1e-12
+
+
+def test_restarts_repeat_with_their_seed(reference, monkeypatch):
+    """Two fits with the same seed end at the same path."""
+    for name, value in (
+        ("SCREEN_EVALUATIONS", 3),
+        ("RESTART_EVALUATIONS", 3),
+        ("REFINE_EVALUATIONS", 3),
+    ):
+        monkeypatch.setattr(path_fit, name, value)
+    monkeypatch.setattr(path_fit, "path_jumps", lambda *args: path_fit.PathJumps(0.0, 0.0, ()))
+    path = load_muscle_paths()[MUSCLE]
+    fits = [
+        path_fit.fit_muscle_path(reference, MUSCLE, [path], restarts=3, seed=5) for _ in range(2)
+    ]
+    assert fits[0].path == fits[1].path
+    assert fits[0].cost == fits[1].cost
