@@ -11,12 +11,13 @@ site's position (a moving site's whole curve shifts; its shape stays MoBL-ARMS's
 wrap object's centre and radius, and its side site's offset from the centre (which side
 MuJoCo wraps on) — is fitted by least squares to the reference's musculotendon lengths
 and −dL/dq moment arms about every coordinate the muscle crosses, on the reference's
-pose grid (`exosim.model.reference`). On request (`restarts`), the two best screened fits
-are fitted again from random shifts of their geometry, seeded, bounded and pulled as
-their own fits are (the wrapping makes the cost rough, and a least-squares fit stops in
-the nearest of its many minima). The best of all with no jump over fine sweeps of the
-grid's box (`exosim.model.path_continuity`) is refined further, and kept refined if it
-stays continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
+pose grid (`exosim.model.reference`). On request (`restarts`), two screened fits (the
+best continuous one and the cheapest of all) are fitted again from random shifts of
+their geometry, seeded, bounded and pulled as their own fits are (the wrapping makes
+the cost rough, and a least-squares fit stops in the nearest of its many minima). The
+best of all with no jump over fine sweeps of the grid's box
+(`exosim.model.path_continuity`) is refined further, and kept refined if it stays
+continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
 
 Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
 the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
@@ -80,7 +81,7 @@ CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap obj
 SCREEN_EVALUATIONS = 40
 MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
 REFINE_EVALUATIONS = 300
-# Restarts (`--restarts`): the best two screened fits, their geometry shifted at random
+# Restarts (`--restarts`): two screened fits, their geometry shifted at random
 # (each coordinate by a normal deviate of one of these sizes, in turn; chosen: a fifth to
 # two thirds of the via sites' bound) and their radii scaled by a log-normal factor
 # (spread chosen: 15 %), then screened for twice as long as a start.
@@ -432,8 +433,8 @@ def fit_muscle_path(
     seed: int = 0,
 ) -> MuscleFit:
     """Fit `muscle`'s path from each of `starts`, and from `restarts` random restarts
-    around the best two screened fits (seeded by `seed` and the muscle); keep the best
-    continuous one (see above)."""
+    around two screened fits (seeded by `seed` and the muscle); keep the best continuous
+    one (see above)."""
     candidates = [MusclePath(f"{muscle}_start{k}", p.elements) for k, p in enumerate(starts)]
     model = fitting_model(candidates)
     sub = reference.subset(_poses_for(reference, muscle))
@@ -446,11 +447,15 @@ def fit_muscle_path(
         return (not trial.jumps.continuous, trial.cost)
 
     trials, screened = [], []
-    for c in candidates:
+    for k, c in enumerate(candidates):
         fit = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
-        trials.append(replace(fit, jumps=path_jumps(model, tendon(c), muscle)))
+        trials.append(replace(fit, start=k, jumps=path_jumps(model, tendon(c), muscle)))
         screened.append(_vector_of(model, _locate(model, c)))
-    bases = sorted(range(len(trials)), key=lambda k: rank(trials[k]))[:RESTART_BASES]
+    # restarted: the best continuous screened fit and the cheapest of all (a jumping fit
+    # can have continuous neighbours), else the next best
+    by_rank = sorted(range(len(trials)), key=lambda k: rank(trials[k]))
+    cheapest = min(range(len(trials)), key=lambda k: trials[k].cost)
+    bases = list(dict.fromkeys([by_rank[0], cheapest, *by_rank]))[:RESTART_BASES]
     rng = np.random.default_rng([seed, REFERENCE_MUSCLES.index(muscle)])
     geometry = {}  # restart -> its fitted parameters
     for r in range(restarts):
@@ -474,8 +479,6 @@ def fit_muscle_path(
     # the cheapest continuous trial (the cheapest of all if none is) is refined; if the
     # refinement brings a jump, the screened path stands
     chosen = min(trials, key=rank)
-    if chosen.restart is None:
-        chosen = replace(chosen, start=trials.index(chosen))
     best = candidates[chosen.start]
     where = _locate(model, best)
     if chosen.restart is not None:
