@@ -12,8 +12,8 @@ wrap object's centre and radius, and its side site's offset from the centre (whi
 MuJoCo wraps on) — is fitted by least squares to the reference's musculotendon lengths
 and −dL/dq moment arms about every coordinate the muscle crosses, on the reference's
 pose grid (`exosim.model.reference`). On request (`restarts`), two screened fits (the
-best continuous one and the cheapest of all) are fitted again from random shifts of
-their geometry, seeded, bounded and pulled as their own fits are (the wrapping makes
+best continuous one and the cheapest of all) are refined, then fitted again from random
+shifts of their geometry, seeded, bounded and pulled as their own fits are (the wrapping makes
 the cost rough, and a least-squares fit stops in the nearest of its many minima). The
 best of all with no jump over fine sweeps of the grid's box
 (`exosim.model.path_continuity`) is refined further, and kept refined if it stays
@@ -81,7 +81,7 @@ CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap obj
 SCREEN_EVALUATIONS = 40
 MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
 REFINE_EVALUATIONS = 300
-# Restarts (`--restarts`): two screened fits, their geometry shifted at random
+# Restarts (`--restarts`): two screened fits, refined, their geometry shifted at random
 # (each coordinate by a normal deviate of one of these sizes, in turn; chosen: a fifth to
 # two thirds of the via sites' bound) and their radii scaled by a log-normal factor
 # (spread chosen: 15 %), then screened for twice as long as a start.
@@ -456,6 +456,20 @@ def fit_muscle_path(
     by_rank = sorted(range(len(trials)), key=lambda k: rank(trials[k]))
     cheapest = min(range(len(trials)), key=lambda k: trials[k].cost)
     bases = list(dict.fromkeys([by_rank[0], cheapest, *by_rank]))[:RESTART_BASES]
+    if restarts:  # each base refined first, so that its restarts shift a finished fit
+        for k in bases:
+            fit = fit_muscle(
+                model,
+                evaluator,
+                sub,
+                candidates[k],
+                muscle,
+                max_evaluations=REFINE_EVALUATIONS,
+                anchor=screened[k],
+            )
+            jumps = path_jumps(model, tendon(candidates[k]), muscle)
+            trials.append(replace(fit, before=trials[k].before, start=k, jumps=jumps))
+            screened[k] = _vector_of(model, _locate(model, candidates[k]))
     rng = np.random.default_rng([seed, REFERENCE_MUSCLES.index(muscle)])
     geometry = {}  # restart -> its fitted parameters
     for r in range(restarts):
