@@ -37,6 +37,7 @@ import csv
 import math
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import opensim as osim
@@ -218,7 +219,12 @@ def check_against_reference(geometry: Geometry, check_csv: Path, lengths_csv: Pa
     return ok
 
 
-def write_rows(geometry: Geometry, poses_deg, muscles: tuple[str, ...], out: Path) -> int:
+def write_rows(
+    geometry: Geometry,
+    poses_deg: Iterable[tuple[float, float, float, float]],
+    muscles: tuple[str, ...],
+    out: Path,
+) -> int:
     """Write `COLUMNS` for `muscles` at each of `poses_deg` (elv, shoulder_elv, rot, elbow)."""
     n = 0
     with out.open("w", newline="") as f:

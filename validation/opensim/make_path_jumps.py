@@ -9,9 +9,9 @@ one coordinate the muscle crosses in 1 deg steps through the grid's range (plane
 elevation 0-120, elevation 0-150, axial rotation -60-0, elbow flexion 0-90 deg), the others
 at every grid value (elbow at 0 for the muscles that do not cross it). This script makes
 the same sweeps on MoBL-ARMS with the couplers satisfied (`make_elbow_reference.Geometry`)
-and finds, per muscle, the largest length jump: between neighbouring samples i and i+1,
-|dL_i - (dL_(i-1) + dL_(i+1)) / 2|, the length change not explained by the steps on either
-side (microns on a smooth path; a wrap object switching on, or swallowing a path point,
+and finds every length jump, measuring each step between neighbouring samples i and i+1
+by |dL_i - (dL_(i-1) + dL_(i+1)) / 2|, the length change not explained by the steps on
+either side (microns on a smooth path; a wrap object switching on, or swallowing a path point,
 shows as millimetres; where OpenSim's wrap solution fails, hundreds of millimetres). It
 writes one row per jump (a step jumping by more than 0.5 mm, exosim's threshold for its
 own paths, and by more than its neighbours): the muscle, the coordinate swept, the pose
