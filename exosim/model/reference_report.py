@@ -154,16 +154,14 @@ def comparison_lines(data: dict, *, held_out: bool = False) -> list[str]:
     """`comparison_dict`'s table as text lines: per muscle and coordinate RMS / max;
     `held_out` titles it as the comparison at the poses between the grid's."""
     width = 15
-    where = (
-        "poses between the grid's, held out of the fit (validation/opensim/"
-        "held_out_moment_arms.csv)"
-        if held_out
-        else "poses"
-    )
+    where, source = ("poses", "")
+    if held_out:
+        where = "poses between the grid's, held out of the fit"
+        source = "validation/opensim/held_out_moment_arms.csv; "
     lines = [
         f"Muscle paths against MoBL-ARMS (OpenSim 4.6, −dL/dq with the girdle following), "
-        f"right arm at MoBL-ARMS's size, {data['poses']} {where} (planes of elevation "
-        f"{data['planes_deg'][0]:g}–{data['planes_deg'][1]:g}°)",
+        f"right arm at MoBL-ARMS's size, {data['poses']} {where} ({source}planes of "
+        f"elevation {data['planes_deg'][0]:g}–{data['planes_deg'][1]:g}°)",
         "  moment-arm error RMS / max [mm] about each crossed coordinate; length error "
         "RMS / max [%]; poses left out: those the reference marks as discontinuities or",
         "  not smooth, and those where its moment-arm solver and its −dL/dq differ by more "
