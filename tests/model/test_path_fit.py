@@ -75,3 +75,17 @@ def test_restarts_repeat_with_their_seed(reference, monkeypatch):
     ]
     assert fits[0].path == fits[1].path
     assert fits[0].cost == fits[1].cost
+
+
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [
+        (["--restarts", "-1"], "--restarts must be 0 or more, not -1."),
+        (["--jobs", "0"], "--jobs must be at least 1, not 0."),
+    ],
+)
+def test_fit_paths_refuses_a_count_below_its_minimum(option, message, capsys):
+    from exosim.app.cli import main
+
+    assert main(["model", "fit-paths", "--muscles", MUSCLE, *option]) == 1
+    assert capsys.readouterr().err == f"exosim: error: {message}\n"
