@@ -117,7 +117,11 @@ def _model(args: argparse.Namespace) -> None:
         return
     from exosim.model import reference_report
     from exosim.model.mobl_inertia import mobl_size_options
-    from exosim.model.reference import load_held_out_reference, load_reference_paths
+    from exosim.model.reference import (
+        COORDINATES,
+        load_held_out_reference,
+        load_reference_paths,
+    )
     from exosim.model.report import model_report, report_lines
 
     folder = reference_report.reference_folder(args.reference)
@@ -145,18 +149,18 @@ def _model(args: argparse.Namespace) -> None:
             ]
             for path in write_elevation_figures(curves, args.figures):
                 print(f"wrote {path}", file=notes)
-        comparison = reference_report.compare_with_reference(mobl_human, reference)
-        report["mobl_arms_paths"] = reference_report.comparison_dict(comparison)
-        lines += ["", *reference_report.comparison_lines(report["mobl_arms_paths"])]
         held_out = load_held_out_reference()
-        if args.max_plane_deg is not None:
-            held_out = reference_report.up_to_plane(held_out, args.max_plane_deg)
-        comparison = reference_report.compare_with_reference(mobl_human, held_out)
-        report["mobl_arms_paths_held_out"] = reference_report.comparison_dict(comparison)
-        lines += [
-            "",
-            *reference_report.comparison_lines(report["mobl_arms_paths_held_out"], held_out=True),
-        ]
+        if args.max_plane_deg is not None:  # no table when no held-out pose is left
+            planes = held_out.poses_deg[:, COORDINATES.index("elv_angle")]
+            held_out = held_out.subset(planes <= args.max_plane_deg)
+        for key, grid, between in (
+            ("mobl_arms_paths", reference, False),
+            ("mobl_arms_paths_held_out", held_out, True),
+        ):
+            if len(grid.poses_deg):
+                comparison = reference_report.compare_with_reference(mobl_human, grid)
+                report[key] = reference_report.comparison_dict(comparison)
+                lines += ["", *reference_report.comparison_lines(report[key], held_out=between)]
     print(json.dumps(report, indent=2) if args.json else "\n".join(lines))
 
 

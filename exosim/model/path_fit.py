@@ -451,6 +451,22 @@ def fit_muscle_path(
         fit = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
         trials.append(replace(fit, start=k, jumps=path_jumps(model, tendon(c), muscle)))
         screened.append(_vector_of(model, _locate(model, c)))
+
+    def fit_again(k: int, evaluations: int, restart: int | None = None) -> MuscleFit:
+        """Candidate `k` fitted on from the geometry the model holds, anchored at its
+        screened fit, with its jumps."""
+        fit = fit_muscle(
+            model,
+            evaluator,
+            sub,
+            candidates[k],
+            muscle,
+            max_evaluations=evaluations,
+            anchor=screened[k],
+        )
+        jumps = path_jumps(model, tendon(candidates[k]), muscle)
+        return replace(fit, before=trials[k].before, start=k, jumps=jumps, restart=restart)
+
     # restarted: the best continuous screened fit and the cheapest of all (a jumping fit
     # can have continuous neighbours), else the next best
     by_rank = sorted(range(len(trials)), key=lambda k: rank(trials[k]))
@@ -458,17 +474,7 @@ def fit_muscle_path(
     bases = list(dict.fromkeys([by_rank[0], cheapest, *by_rank]))[:RESTART_BASES]
     if restarts:  # each base refined first, so that its restarts shift a finished fit
         for k in bases:
-            fit = fit_muscle(
-                model,
-                evaluator,
-                sub,
-                candidates[k],
-                muscle,
-                max_evaluations=REFINE_EVALUATIONS,
-                anchor=screened[k],
-            )
-            jumps = path_jumps(model, tendon(candidates[k]), muscle)
-            trials.append(replace(fit, before=trials[k].before, start=k, jumps=jumps))
+            trials.append(fit_again(k, REFINE_EVALUATIONS))
             screened[k] = _vector_of(model, _locate(model, candidates[k]))
     rng = np.random.default_rng([seed, REFERENCE_MUSCLES.index(muscle)])
     geometry = {}  # restart -> its fitted parameters
@@ -476,46 +482,19 @@ def fit_muscle_path(
         k = bases[r % len(bases)]
         where = _locate(model, candidates[k])
         _write(model, where, _perturbed(where, screened[k], rng, RESTART_SCALES_M[r % 3]))
-        fit = fit_muscle(
-            model,
-            evaluator,
-            sub,
-            candidates[k],
-            muscle,
-            max_evaluations=RESTART_EVALUATIONS,
-            anchor=screened[k],
-        )
-        jumps = path_jumps(model, tendon(candidates[k]), muscle)
-        trials.append(replace(fit, before=trials[k].before, start=k, jumps=jumps, restart=r))
+        trials.append(fit_again(k, RESTART_EVALUATIONS, restart=r))
         geometry[r] = _vector_of(model, where)
     for k, c in enumerate(candidates):
         _write(model, _locate(model, c), screened[k])
     # the cheapest continuous trial (the cheapest of all if none is) is refined; if the
     # refinement brings a jump, the screened path stands
     chosen = min(trials, key=rank)
-    best = candidates[chosen.start]
-    where = _locate(model, best)
     if chosen.restart is not None:
-        _write(model, where, geometry[chosen.restart])
-    refined = fit_muscle(
-        model,
-        evaluator,
-        sub,
-        best,
-        muscle,
-        max_evaluations=REFINE_EVALUATIONS,
-        anchor=screened[chosen.start],
-    )
-    jumps = path_jumps(model, tendon(best), muscle)
-    if chosen.jumps.continuous and not jumps.continuous:
+        _write(model, _locate(model, candidates[chosen.start]), geometry[chosen.restart])
+    refined = fit_again(chosen.start, REFINE_EVALUATIONS, restart=chosen.restart)
+    if chosen.jumps.continuous and not refined.jumps.continuous:
         return chosen
-    return replace(
-        refined,
-        before=trials[chosen.start].before,
-        start=chosen.start,
-        jumps=jumps,
-        restart=chosen.restart,
-    )
+    return refined
 
 
 def fit_paths(

@@ -146,8 +146,7 @@ def load_elbow_reference(path: Path = ELBOW_REFERENCE_PATH) -> ReferencePaths:
     """The denser elbow grid (``validation/opensim/elbow_moment_arms.csv``): the muscles
     crossing the elbow at elbow flexion 0–130° in 10° steps, at three shoulder poses,
     computed by OpenSim as the main reference is (its README says how)."""
-    rows = _read_rows(Path(path))
-    return _reference_from_rows(rows, rows, set())
+    return _validation_table(Path(path))
 
 
 def load_held_out_reference(path: Path = HELD_OUT_REFERENCE_PATH) -> ReferencePaths:
@@ -155,7 +154,14 @@ def load_held_out_reference(path: Path = HELD_OUT_REFERENCE_PATH) -> ReferencePa
     muscles crossing the shoulder at planes of elevation 15–105°, elevations 22.5–142.5°,
     axial rotations −45 and −15°, elbow 0 and 45°, computed by OpenSim as the main
     reference is (its README says how). The path fit never sees them."""
-    return load_elbow_reference(path)
+    return _validation_table(Path(path))
+
+
+def _validation_table(path: Path) -> ReferencePaths:
+    """A table of ``validation/opensim`` (lengths, moment arms and their flags in one
+    file, no discontinuity list)."""
+    rows = _read_rows(path)
+    return _reference_from_rows(rows, rows, set())
 
 
 def _reference_from_rows(

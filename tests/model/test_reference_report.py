@@ -284,3 +284,13 @@ def test_cli_figures_need_the_reference(tmp_path, capsys, monkeypatch):
     assert main(["model", "report", "--figures", str(tmp_path / "figures")]) == 1
     assert "--figures draws the model beside the MoBL-ARMS reference" in capsys.readouterr().err
     assert not (tmp_path / "figures").exists()
+
+
+@needs_reference
+def test_cli_leaves_out_the_held_out_table_below_its_planes(capsys):
+    """--max-plane-deg 0 keeps the grid's plane 0 and no held-out pose (their planes start
+    at 15 deg): the main table alone, and no error."""
+    assert main(["model", "report", "--json", "--max-plane-deg", "0"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["mobl_arms_paths"]["planes_deg"] == [0.0, 0.0]
+    assert report["mobl_arms_paths_held_out"] is None
