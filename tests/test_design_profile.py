@@ -145,6 +145,40 @@ def test_the_optimum_is_below_every_setting_on_its_trial(designed):
     assert held["held_out"] and len(held["settings"]) == 8
 
 
+def test_outside_the_covered_angles_the_profile_is_the_best_settings(designed):
+    """The coefficients the optimised trial's angles barely reach stay at the fit of the
+    setting that does best on that trial."""
+    from exosim.exo.params import load_parameters
+    from exosim.exo.profile import setting_gauss5
+    from exosim.exo.profile_form import device_settings
+
+    _, out = designed
+    design = json.loads((out / "design.json").read_text())
+    uncovered = design["uncovered"]
+    row = design["per_trial"][Path(design["trials"][0]).name]
+    assert uncovered["policy"] == "best-setting"
+    assert uncovered["reference"] == row["best_setting"]
+    form = SplineForm(design["knots"])
+    held = [h["coefficient"] for h in uncovered["held"]]
+    assert held and held == form.uncovered(design["covered_deg"])
+    params = load_parameters()
+    label = {f"B_c {s.bc_m * 1e3:g} / B_a {s.ba_m * 1e3:g} mm": s for s in device_settings(params)}
+    fit = form.start(setting_gauss5(label[uncovered["reference"]], params), LIMITS)
+    for h in uncovered["held"]:
+        assert h["value_Nm"] == pytest.approx(fit[h["coefficient"]], abs=1e-12)
+        assert design["parameters"][h["coefficient"]] == h["value_Nm"]
+
+
+def test_with_uncovered_free_no_coefficient_is_held(designed, tmp_path):
+    argv, _ = designed
+    out = tmp_path / "free"
+    free = [*argv[: argv.index("--out")], "--out", str(out), "--uncovered", "free"]
+    free[free.index("--iterations") + 1] = "1"
+    assert main(free) == 0
+    design = json.loads((out / "design.json").read_text())
+    assert design["uncovered"] == {"policy": "free", "reference": None, "held": []}
+
+
 def test_each_trials_summary_is_the_optimums(designed):
     _, out = designed
     design = json.loads((out / "design.json").read_text())
@@ -274,6 +308,11 @@ def test_a_worker_killed_is_one_sentence(raising_mot, monkeypatch):
         (["--peak-Nm", "0"], "--peak-Nm must be positive"),
         (["--max-slope-Nm-per-deg", "-1"], "--max-slope-Nm-per-deg must be positive"),
         (["--knots", "2"], "--knots must be at least 4"),
+        (["--uncovered", "keep"], "Unknown --uncovered 'keep'; choose best-setting or free."),
+        (
+            ["--form", "gauss5", "--uncovered", "best-setting"],
+            "--uncovered best-setting needs the spline form",
+        ),
         (["--starts", "-1"], "--starts must be at least 0"),
         (["--objective", "comfort"], "Unknown objective 'comfort'"),
         (["--scheduler", "tcp://127.0.0.1:9"], "A scheduler address needs the dask executor"),

@@ -391,7 +391,12 @@ def _device(args: argparse.Namespace) -> None:
 def _design_profile(args: argparse.Namespace) -> None:
     import dataclasses
 
-    from exosim.app.design.profile_job import ProfileDesignJob, design_lines, run_profile_design
+    from exosim.app.design.profile_job import (
+        ProfileDesignJob,
+        check_uncovered,
+        design_lines,
+        run_profile_design,
+    )
     from exosim.app.preflight import check_trial_path
     from exosim.app.progress import frame_bar
     from exosim.app.provenance import provenance
@@ -401,6 +406,7 @@ def _design_profile(args: argparse.Namespace) -> None:
     from exosim.processes import available_cores
 
     make_form(args.form, knots=args.knots)
+    check_uncovered(args.form, args.uncovered)
     for option, value in (
         ("--peak-Nm", args.peak_Nm),
         ("--max-slope-Nm-per-deg", args.max_slope_Nm_per_deg),
@@ -429,6 +435,7 @@ def _design_profile(args: argparse.Namespace) -> None:
         objective_text=args.objective,
         form=args.form,
         knots=args.knots,
+        uncovered=args.uncovered,
         peak_Nm=args.peak_Nm,
         max_slope_Nm_per_deg=args.max_slope_Nm_per_deg,
         starts=args.starts,

@@ -278,6 +278,12 @@ def _design_profile_command(design_commands: Commands) -> None:
         "--knots", type=int, default=10, help="the spline's coefficients (default 10)"
     )
     profile.add_argument(
+        "--uncovered",
+        default=None,
+        help="outside the trials' elevations: best-setting (the spline's default: the "
+        "coefficients there held at the best device setting's) or free (gauss5's)",
+    )
+    profile.add_argument(
         "--peak-Nm",
         type=float,
         default=None,

@@ -14,7 +14,8 @@ for SciPy's SLSQP:
   |dT/dθ| ≤ slope at every angle, not only at the knots: linear constraints, exact
   (and slightly conservative) on the whole range. (A PCHIP through knot values has no
   overshoot either, but its slopes are not linear in the values, nor differentiable
-  where a slope changes sign.)
+  where a slope changes sign.) Some coefficients may be held at given values (bounds
+  equal to the value): `uncovered` names those the trials' angles barely reach.
 - `Gauss5Form`: the study's five-term Gaussian (a, b, c per term, `Gauss5`), its
   limits checked on a 1° grid (`GRID_DEG`) as nonlinear constraints.
 
@@ -49,6 +50,10 @@ RANGE_DEG = (20.0, 200.0)
 """The device's range: its stop at 20° (paper 3.1) to the 200° it is recorded to."""
 GRID_DEG = np.arange(20.0, 201.0, 1.0)
 """Where the gauss5 form's limits are checked, the profiles drawn and fitted."""
+UNCOVERED_BASIS = 1.0 / 6.0
+"""A spline coefficient whose basis function stays below this at every angle of a range
+is one the range barely reaches (chosen: a uniform cubic B-spline's value one knot
+interval inside its support, so the range reaches less than one interval into it)."""
 FORMS = ("spline", "gauss5")
 
 
@@ -145,15 +150,17 @@ class ProfileForm:
 
 
 class SplineForm(ProfileForm):
-    """A clamped cubic B-spline with `size` coefficients on uniform knots over 20°–200°."""
+    """A clamped cubic B-spline with `size` coefficients on uniform knots over 20°–200°,
+    the coefficients `held` (index -> value [N·m]) fixed."""
 
     name = "spline"
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, held: dict[int, float] | None = None) -> None:
         if size < 4:
             raise SettingError(f"--knots must be at least 4 (a cubic spline), not {size}.")
         low, high = RANGE_DEG
         self.size = size
+        self.held = dict(sorted((held or {}).items()))
         inner = np.linspace(low, high, size - 2)[1:-1]
         self.knots_deg = np.concatenate([[low] * 4, inner, [high] * 4])
         # dT/dθ's coefficients are (cⱼ₊₁ − cⱼ)/stepⱼ: D c, D (size − 1, size)
@@ -189,7 +196,25 @@ class SplineForm(ProfileForm):
         ]
 
     def bounds(self, limits: PassiveLimits) -> list[tuple[float, float]]:
-        return [(0.0, limits.peak_Nm)] * self.size
+        free = (0.0, limits.peak_Nm)
+        return [(self.held[j],) * 2 if j in self.held else free for j in range(self.size)]
+
+    def violation(self, p: np.ndarray, limits: PassiveLimits) -> float:
+        """`ProfileForm.violation`, or how far a held coefficient has moved, if more."""
+        moved = [abs(p[j] - value) for j, value in self.held.items()]
+        return max([super().violation(p, limits), *moved])
+
+    def uncovered(self, covered_deg: tuple[float, float]) -> list[int]:
+        """The coefficients whose basis functions stay below `UNCOVERED_BASIS` at every
+        angle of `covered_deg` (lowest, highest [deg]): what angles outside it decide."""
+        low, high = covered_deg
+        inside = GRID_DEG[(GRID_DEG > low) & (GRID_DEG < high)]
+        weight = self._basis(np.concatenate([[low], inside, [high]])).max(axis=0)
+        return [int(j) for j in np.flatnonzero(weight < UNCOVERED_BASIS)]
+
+    def holding(self, held: dict[int, float]) -> SplineForm:
+        """This form with the coefficients `held` (index -> value [N·m]) fixed."""
+        return SplineForm(self.size, held)
 
     def start(self, profile: Gauss5, limits: PassiveLimits) -> np.ndarray:
         basis = self._basis(GRID_DEG)
@@ -204,12 +229,26 @@ class SplineForm(ProfileForm):
         )
 
     def _feasible(self, p: np.ndarray, limits: PassiveLimits) -> np.ndarray:
-        """`p` clipped into the bounds and, coefficient by coefficient from the first,
-        its steps cut to the slope limit."""
+        """`p` clipped into the bounds, the held coefficients set, and coefficient by
+        coefficient from the first, each free one cut to within the slope limit's reach
+        of the one before it and of every held one. (Held values that meet the limits
+        leave every such cut non-empty: on a line, intervals that meet pairwise share a
+        point.)"""
         out = np.clip(p, 0.0, limits.peak_Nm)
-        for j in range(1, self.size):
-            reach = limits.max_slope_Nm_per_deg * self.step_deg[j - 1]
-            out[j] = np.clip(out[j], out[j - 1] - reach, out[j - 1] + reach)
+        out[list(self.held)] = list(self.held.values())
+        # reach from coefficient 0 to each: the largest change the slope limit allows
+        reach = np.concatenate([[0.0], np.cumsum(limits.max_slope_Nm_per_deg * self.step_deg)])
+        for j in range(self.size):
+            if j in self.held:
+                continue
+            low, high = 0.0, limits.peak_Nm
+            if j:
+                step = limits.max_slope_Nm_per_deg * self.step_deg[j - 1]
+                low, high = max(low, out[j - 1] - step), min(high, out[j - 1] + step)
+            for k, value in self.held.items():
+                distance = abs(reach[j] - reach[k])
+                low, high = max(low, value - distance), min(high, value + distance)
+            out[j] = np.clip(out[j], low, high)
         return out
 
 

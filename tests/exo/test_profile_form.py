@@ -50,6 +50,45 @@ def test_spline_constraints_are_the_slope_at_every_angle():
     )
 
 
+@pytest.mark.parametrize("covered", [(20.0, 126.0), (60.0, 126.0), (35.0, 200.0), (20.0, 200.0)])
+def test_the_uncovered_coefficients_move_t_by_under_a_sixth_on_the_covered_angles(covered):
+    """A coefficient is uncovered when a change in it moves T, anywhere in the covered
+    range, by less than a sixth of that change (T linear in it; a dense grid)."""
+    form = SplineForm(10)
+    dense = np.linspace(*covered, 5001)
+    p = np.full(form.size, 2.0)
+    moved = []
+    for j in range(form.size):
+        step = np.zeros(form.size)
+        step[j] = 1.0
+        moved.append(np.abs(form.torque_Nm(p + step, dense) - form.torque_Nm(p, dense)).max())
+    expected = [j for j, m in enumerate(moved) if m < 1.0 / 6.0]
+    assert form.uncovered(covered) == expected
+    if covered == (20.0, 200.0):
+        assert expected == []
+    if covered == (20.0, 126.0):
+        assert expected == [7, 8, 9]  # the knots above 122.9°
+
+
+def test_held_coefficients_stay_and_every_start_holds_the_limits():
+    params = load_parameters()
+    reference = SplineForm(10).start(setting_gauss5(device_settings(params)[7], params), LIMITS)
+    held = {j: float(reference[j]) for j in (0, 7, 8, 9)}  # the fit meets the limits
+    form = SplineForm(10).holding(held)
+    assert form.bounds(LIMITS)[8] == (held[8], held[8]) and form.bounds(LIMITS)[3] == (0, 6.0)
+    rng = np.random.default_rng(5)
+    starts = [form.random_start(rng, LIMITS) for _ in range(30)]
+    starts += [form.start(setting_gauss5(s, params), LIMITS) for s in device_settings(params)]
+    for p in starts:
+        assert [p[j] for j in held] == list(held.values())
+        assert np.abs(form.difference @ p).max() <= LIMITS.max_slope_Nm_per_deg + 1e-12
+        assert _dense_violation(form, p, LIMITS) <= 1e-6
+        assert form.violation(p, LIMITS) <= 1e-9
+    moved = starts[0].copy()
+    moved[8] += 0.01
+    assert form.violation(moved, LIMITS) == pytest.approx(0.01)
+
+
 @pytest.mark.parametrize("form", [SplineForm(6), Gauss5Form()])
 def test_jacobian_matches_finite_differences(form):
     params = load_parameters()

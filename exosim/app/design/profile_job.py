@@ -1,11 +1,15 @@
 """`exosim design profile`: the support profile T(θ) that minimises an objective over trials.
 
 The trials are prepared as `exosim trial` prepares them; each gets a
-`ProfileEvaluator` (its Free condition and Exo's problems, once); the search
-(`exosim.comparison.profile_search`) runs SLSQP from every device setting's profile
-and from seeded random starts. The device's settings and the held-out trials are
-evaluated too, for the report. Every evaluation is logged in ``evaluations.jsonl`` in
-the output folder (kept there: a rerun replays it and goes on).
+`ProfileEvaluator` (its Free condition and Exo's problems, once). Every device setting
+is evaluated on every trial first, for the report and for the reference: outside the
+elevations the optimised trials cover no frame constrains T, so by default
+(``uncovered="best-setting"``, spline form) the spline coefficients those angles decide
+(`SplineForm.uncovered`) are held at the fit of the setting with the lowest objective
+on the optimised trials. The search (`exosim.comparison.profile_search`) then runs
+SLSQP from every device setting's profile and from seeded random starts. Every
+evaluation is logged in ``evaluations.jsonl`` in the output folder (kept there: a
+rerun replays it and goes on).
 
 In the output folder, written through a staging folder once all are done:
 - ``gauss5.json``: the optimum as a five-term Gaussian (`fit_gauss5` of a spline,
@@ -27,7 +31,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,13 +42,22 @@ from exosim.comparison.objectives import Objective, combined
 from exosim.comparison.pipeline import SupportMode, TrialSettings, summary
 from exosim.comparison.profile_design import ProfileEvaluator
 from exosim.comparison.profile_search import DesignProblem, EvaluationLog, search
+from exosim.errors import SettingError
 from exosim.exo.params import load_parameters
-from exosim.exo.profile import setting_gauss5
-from exosim.exo.profile_form import GRID_DEG, PassiveLimits, device_settings, make_form
+from exosim.exo.profile import Gauss5, setting_gauss5
+from exosim.exo.profile_form import (
+    GRID_DEG,
+    PassiveLimits,
+    ProfileForm,
+    device_settings,
+    make_form,
+)
 
 __all__ = [
     "LOG_NAME",
+    "UNCOVERED",
     "ProfileDesignJob",
+    "check_uncovered",
     "design_lines",
     "inputs_hash",
     "run_profile_design",
@@ -52,6 +65,7 @@ __all__ = [
 ]
 
 LOG_NAME = "evaluations.jsonl"
+UNCOVERED = ("best-setting", "free")
 SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the checkout holding exosim/ and models/
 STAGING_PREFIX = ".design-"
 
@@ -69,6 +83,11 @@ class ProfileDesignJob:
         iterations: SLSQP's iterations per start.
         settings: the comparison's settings (criterion, stability, calibration).
         workers: processes: the starts run at once on them, each evaluation on one.
+        uncovered: ``best-setting`` (the spline's default: the coefficients the optimised
+            trials' angles barely reach held at the best setting's fit) or ``free``
+            (gauss5's only choice); None for the form's default.
+        held: the coefficients held, (index, value [N·m]) pairs, once the reference is
+            known.
     """
 
     trials: tuple[Path, ...]
@@ -86,14 +105,44 @@ class ProfileDesignJob:
         default_factory=lambda: TrialSettings(support_mode=SupportMode.IDEAL)
     )
     workers: int = 1
+    uncovered: str | None = None
+    held: tuple[tuple[int, float], ...] = ()
+
+    def holds(self) -> bool:
+        """Whether the coefficients outside the trials' angles are held."""
+        return self.form == "spline" and self.uncovered != "free"
+
+    def make_form(self) -> ProfileForm:
+        """This job's form, its `held` coefficients fixed."""
+        form = make_form(self.form, knots=self.knots)
+        return form.holding(dict(self.held)) if self.held else form
 
     def problem(
         self, evaluators: Sequence[ProfileEvaluator], limits: PassiveLimits
     ) -> DesignProblem:
         """The design problem on `evaluators`' trials: this job's form, and its
         objective (the anterior deltoid's when none is given)."""
-        form = make_form(self.form, knots=self.knots)
-        return DesignProblem(evaluators, form, limits, self.objective or {"deltoid": 1.0})
+        return DesignProblem(evaluators, self.make_form(), limits, self.chosen_objective())
+
+    def chosen_objective(self) -> Objective:
+        """The objective given, or the anterior deltoid's."""
+        return self.objective or {"deltoid": 1.0}
+
+
+def check_uncovered(form: str, uncovered: str | None) -> None:
+    """Refuse an `uncovered` policy the form cannot follow.
+
+    Raises:
+        SettingError: an unknown policy, or ``best-setting`` for the gauss5 form (its
+            terms reach every angle: none can be held).
+    """
+    if uncovered is not None and uncovered not in UNCOVERED:
+        raise SettingError(f"Unknown --uncovered {uncovered!r}; choose best-setting or free.")
+    if form == "gauss5" and uncovered == "best-setting":
+        raise SettingError(
+            "--uncovered best-setting needs the spline form: each of gauss5's terms reaches "
+            "every angle; give --uncovered free or --form spline."
+        )
 
 
 def _limits(job: ProfileDesignJob) -> tuple[PassiveLimits, dict]:
@@ -164,13 +213,42 @@ def run_profile_design(
     out.mkdir(parents=True, exist_ok=True)
     inputs = inputs_hash(job, limits)
     log = EvaluationLog(out / LOG_NAME, inputs)
-    problem = job.problem(evaluators, limits)
-    form, objective = problem.form, problem.objective
-    rng = np.random.default_rng(job.seed)
+    objective = job.chosen_objective()
+    everyone = [*evaluators, *held_out]
+    covered = _covered_deg(evaluators)
     settings = device_settings(params)
+
+    def values_at(what: list, torque_of, *, bound_by: float | None = None) -> dict:
+        """Each trial's objectives with T = torque_of(angles); with `bound_by` (a gauss5
+        fit's largest error [N·m]), the first-order bound on what that error moves its
+        objective there, Σ |d f/d T|·bound_by."""
+
+        def compute() -> dict:
+            trials, bound = {}, bound_by is not None
+            for e in everyone:
+                result = e.evaluate(torque_of(e.angles_deg), objective, gradient=bound)
+                trials[e.name] = {"values": result.values}
+                if bound:
+                    trials[e.name]["fit_bound"] = float(np.abs(result.gradient_Nm).sum() * bound_by)
+            return {"trials": trials}
+
+        return log.get(what, compute)["trials"]
+
+    rows = []
+    for s in settings:
+        profile = setting_gauss5(s, params)
+        rows.append((s, values_at(["setting", _label(s)], profile.torque_Nm)))
+    reference = None
+    if job.holds():
+        reference = min(rows, key=lambda row: _mean_on(row[1], evaluators, objective))[0]
+        job = _holding(job, setting_gauss5(reference, params), covered, limits)
+    problem = job.problem(evaluators, limits)
+    form = problem.form
+    rng = np.random.default_rng(job.seed)
     starts = [(_label(s), form.start(setting_gauss5(s, params), limits)) for s in settings] + [
         (f"seed {job.seed} #{k + 1}", form.random_start(rng, limits)) for k in range(job.starts)
     ]
+    before = (log.new, log.seconds)  # the settings' rows, computed or replayed
     runner = None
     if client is not None:
         from exosim.app.design.profile_tasks import ProblemSource, dask_runner
@@ -185,35 +263,12 @@ def run_profile_design(
         workers=job.workers,
         runner=runner,
     )
-    searched = (log.new, log.seconds, found.evaluations)
+    searched = (log.new - before[0], log.seconds - before[1], found.evaluations)
     fit = form.gauss5(found.p)
-    everyone = [*evaluators, *held_out]
-
-    def values_at(what: list, torque_of, *, bound: bool = False) -> dict:
-        """Each trial's objectives with T = torque_of(angles); with `bound`, the first-
-        order bound on what the gauss5 fit's error moves its objective there,
-        Σ |d f/d T|·(the fit's largest error)."""
-
-        def compute() -> dict:
-            out = {}
-            for e in everyone:
-                result = e.evaluate(torque_of(e.angles_deg), objective, gradient=bound)
-                out[e.name] = {"values": result.values}
-                if bound:
-                    change = np.abs(result.gradient_Nm).sum() * fit.max_error_Nm
-                    out[e.name]["fit_bound"] = float(change)
-            return {"trials": out}
-
-        return log.get(what, compute)["trials"]
-
-    rows = []
-    for s in settings:
-        profile = setting_gauss5(s, params)
-        rows.append((_label(s), values_at(["setting", _label(s)], profile.torque_Nm)))
     optimum = values_at(
         ["optimum", [float(x) for x in found.p]],
         lambda a: form.torque_Nm(found.p, a),
-        bound=True,
+        bound_by=fit.max_error_Nm,
     )
     at_fit = values_at(["fit", fit.terms()], fit.torque_Nm)
     design = {
@@ -230,12 +285,24 @@ def run_profile_design(
             "violation": form.violation(found.p, limits),
         },
         "parameters": [float(x) for x in found.p],
-        "covered_deg": _covered_deg(evaluators),
+        "covered_deg": covered,
+        "uncovered": {
+            "policy": "best-setting" if job.holds() else "free",
+            "reference": None if reference is None else _label(reference),
+            "held": [{"coefficient": j, "value_Nm": value} for j, value in job.held],
+        },
         "reached_from": found.start,
         "objective_optimised": found.objective,
         "gauss5_fit": {"rms_error_Nm": fit.rms_error_Nm, "max_error_Nm": fit.max_error_Nm},
         "per_trial": {
-            e.name: _trial_row(e.name, objective, optimum, at_fit, rows, held=e in held_out)
+            e.name: _trial_row(
+                e.name,
+                objective,
+                optimum,
+                at_fit,
+                [(_label(s), trials) for s, trials in rows],
+                held=e in held_out,
+            )
             for e in everyone
         },
         "starts": found.starts,
@@ -270,6 +337,21 @@ def _covered_deg(evaluators: list[ProfileEvaluator]) -> list[float]:
         [e.angles_deg[:, [sides[s] for s in e.sides]].ravel() for e in evaluators]
     )
     return [float(angles.min()), float(angles.max())]
+
+
+def _holding(
+    job: ProfileDesignJob, reference: Gauss5, covered: list[float], limits: PassiveLimits
+) -> ProfileDesignJob:
+    """`job` with the spline coefficients `covered` barely reaches held at those of the
+    fit of `reference` (a device setting's T)."""
+    free = make_form(job.form, knots=job.knots)
+    fit = free.start(reference, limits)
+    return replace(job, held=tuple((j, float(fit[j])) for j in free.uncovered(covered)))
+
+
+def _mean_on(trials: dict, evaluators: list[ProfileEvaluator], objective: Objective) -> float:
+    """The mean objective over `evaluators`' trials of one evaluation's `trials` values."""
+    return float(np.mean([combined(trials[e.name]["values"], objective) for e in evaluators]))
 
 
 def _label(setting) -> str:
@@ -347,8 +429,8 @@ def design_lines(design: dict) -> list[str]:
         + f"; {counts['total_s']:.1f} s in all",
         f"gauss5 fit of the optimum: rms {design['gauss5_fit']['rms_error_Nm']:.3g} N·m, "
         f"max {design['gauss5_fit']['max_error_Nm']:.3g} N·m",
-        "the optimised trials' elevations span {:.0f}°–{:.0f}°; outside, no frame "
-        "constrains the profile".format(*design["covered_deg"]),
+        "the optimised trials' elevations span {:.0f}°–{:.0f}°; ".format(*design["covered_deg"])
+        + _uncovered_text(design["uncovered"], design.get("knots")),
     ]
     for name, row in design["per_trial"].items():
         kind = "held out" if row["held_out"] else "optimised"
@@ -359,3 +441,14 @@ def design_lines(design: dict) -> list[str]:
             f"best setting {row['best_setting']} {best:.5g}"
         )
     return lines
+
+
+def _uncovered_text(uncovered: dict, knots: int | None) -> str:
+    """What the profile does outside the covered angles, in words."""
+    held = [row["coefficient"] + 1 for row in uncovered["held"]]
+    if uncovered["policy"] == "free" or not held:
+        return "outside, no frame constrains the profile"
+    return (
+        f"the spline coefficients they barely reach ({', '.join(map(str, held))} of {knots}) "
+        f"are held at those of {uncovered['reference']}, the best setting on them"
+    )

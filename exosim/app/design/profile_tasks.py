@@ -33,7 +33,7 @@ from exosim.comparison.profile_search import (
     run_start,
 )
 from exosim.errors import SolverError
-from exosim.exo.profile_form import PassiveLimits, make_form
+from exosim.exo.profile_form import PassiveLimits
 
 __all__ = ["ProblemSource", "dask_runner", "start_task"]
 
@@ -45,7 +45,8 @@ class ProblemSource:
     """What a worker rebuilds the design problem from.
 
     Attributes:
-        job: the design (only its trials, settings, form, knots and objective are read).
+        job: the design (only its trials, settings, form, knots, held coefficients and
+            objective are read).
         limits: the limits the client resolved.
         inputs: the evaluation log's inputs hash (`inputs_hash`).
     """
@@ -73,7 +74,7 @@ class _ProblemOnDemand:
 
     def __init__(self, source: ProblemSource) -> None:
         self.source = source
-        self.form = make_form(source.job.form, knots=source.job.knots)
+        self.form = source.job.make_form()
         self.limits = source.limits
         self.problem: DesignProblem | None = None
         self.preparation_s = 0.0  # getting the evaluators (building them, or not)
