@@ -226,9 +226,15 @@ def register_markers(
     moved = np.linalg.norm(model.site_pos[solver.sites] - original, axis=1)
     if moved.max() > MAX_MARKER_MOVE_M:
         worst = solver.labels[int(np.argmax(moved))]
+        held = (
+            " (the trunk, with fewer than three markers, is held upright: a trunk leaning far "
+            "in the trial, or a file whose vertical is not z, see --up-axis, moves them)"
+            if solver.trunk_held
+            else ""
+        )
         raise TrialError(
             f"Registration would move marker {worst} by {moved.max() * 1000:.0f} mm on its "
-            "segment; check its label in the trial, or register on a static trial."
+            f"segment; check its label in the trial, or register on a static trial{held}."
         )
     return Registration(
         human=registered,

@@ -10,6 +10,16 @@ put. The first frame starts from a rigid fit of the trunk and pelvis markers and
 tries the arms down, forward and overhead, keeping the best; so does a frame whose
 error jumps.
 
+A trunk (pelvis and thorax) with fewer than three markers has no orientation of its
+own in the data: the arms' angles and the trunk's tilt would trade against each other
+from frame to frame. It is then held upright, its tilt and list not fitted, so that
+the arms' angles are relative to an upright trunk; its position is fitted. Its turn
+about the vertical is fitted in the frames that see two or more markers on the trunk
+and shoulder girdles, and carried from the frame before in the others (a first
+frame starts from `trunk_heading`: those markers, or all if it sees fewer than two,
+laid on the model's in the horizontal plane). A trial in which fewer than half the
+frames see two such markers is refused.
+
 On the bundled trial a frame takes one iteration: about 40 numpy and MuJoCo calls,
 whose call overhead bounds the speed.
 """
@@ -29,12 +39,18 @@ from exosim.mocap.marker_kinematics import ancestor_dofs
 from exosim.model.coupling import CoupledCoordinates
 from exosim.model.human import LUMBAR_JOINTS, PELVIS_JOINT, HumanModel, marker_set_gaps
 from exosim.model.markerset import MarkerSet
-from exosim.model.segments import MARKERS_TO_FIX, body_segments
+from exosim.model.segments import MARKERS_TO_FIX, body_segments, segment_kind
 
 __all__ = ["IKResult", "IKSettings", "MarkerIK", "solve_ik"]
 
 ARM_STARTS_RAD = (0.3, 1.6, 2.6)  # shoulder elevation of the first-frame starts
 TRUNK_SEGMENTS = ("pelvis", "thorax")  # segment names of exosim.model.segments
+HEADING_SEGMENTS = ("pelvis", "thorax", "shoulder")  # segment kinds that show the heading
+TRUNK_MARKERS_TO_ORIENT = 3  # points that fix a rigid body's orientation
+HELD_TRUNK = "pelvis tilt and list"  # how held_coordinates names the upright trunk's hold
+MIN_HEADING_FRAMES = 0.5
+"""The share of frames that must show the upright trunk's heading (chosen: in the other
+frames it is carried from the frame before, so it must rest on most of them)."""
 VISIBILITY_FRAMES = 10_000  # frames whose visibility is found at once (a bounded copy)
 
 
@@ -117,6 +133,17 @@ class MarkerIK(FrameSolver):
         self.on_trunk = np.array(  # (k,) markers on the pelvis or thorax
             [segments.get(model.body(b).name, "") in TRUNK_SEGMENTS for b in self.bodies]
         )
+        self.shows_heading = np.array(  # (k,) markers on the trunk or a shoulder girdle
+            [
+                segment_kind(segments.get(model.body(b).name, "")) in HEADING_SEGMENTS
+                for b in self.bodies
+            ]
+        )
+        self.trunk_held = np.count_nonzero(self.on_trunk) < TRUNK_MARKERS_TO_ORIENT
+        rotation = model.jnt_dofadr[model.joint(PELVIS_JOINT).id] + np.arange(3, 6)
+        self._trunk_columns = [  # the pelvis's rotations about its x, y (up) and z
+            int(np.flatnonzero(self.independent == dof)[0]) for dof in rotation
+        ]
         self.held = self._held_columns(segments)
         super().__init__(human, self.sites, self.weights, self.held, self.settings)
 
@@ -125,7 +152,8 @@ class MarkerIK(FrameSolver):
 
         A coordinate no marker depends on (an arm without markers) is held, and so is
         the lumbar joint when the pelvis carries fewer than three markers: the trunk
-        then moves as one body on the pelvis's free joint.
+        then moves as one body on the pelvis's free joint. That body's rotation is held
+        upright when it carries fewer than three markers (`trunk_held`).
         """
         model = self.human.model
         jacobian = self.human.coupling.jacobian(self.human.default_qpos())
@@ -135,6 +163,8 @@ class MarkerIK(FrameSolver):
             for column, dof in enumerate(self.independent):
                 if model.joint(model.dof_jntid[dof]).name in LUMBAR_JOINTS:
                     held[column] = True
+        if self.trunk_held:  # its tilt and list (its heading, about its y: `_hold_heading`)
+            held[[self._trunk_columns[0], self._trunk_columns[2]]] = True
         return held
 
     @property
@@ -142,19 +172,35 @@ class MarkerIK(FrameSolver):
         """Names of the joints whose coordinates are held (see `_held_columns`)."""
         model = self.human.model
         names = [model.joint(model.dof_jntid[d]).name for d in self.independent[self.held]]
-        return tuple(dict.fromkeys(names))
+        return tuple(HELD_TRUNK if n == PELVIS_JOINT else n for n in dict.fromkeys(names))
 
     # -- a trial -----------------------------------------------------------------------
 
-    def first_frame_start(self, target_m: np.ndarray, visible: np.ndarray) -> list[np.ndarray]:
-        """Starts for the first frame: trunk aligned rigidly, arms down, forward, overhead."""
+    def first_frame_start(
+        self, target_m: np.ndarray, visible: np.ndarray, previous: np.ndarray | None = None
+    ) -> list[np.ndarray]:
+        """Starts for the first frame: trunk aligned rigidly (held upright: turned about
+        the vertical as `trunk_heading` finds, or as in the `previous` frame's qpos when
+        its heading is held, and placed), arms down, forward, overhead."""
         model = self.human.model
         base = self.human.default_qpos()
         on_trunk = self.on_trunk
         use = visible & on_trunk if np.count_nonzero(visible & on_trunk) >= 3 else visible
-        if np.count_nonzero(use) >= 3:
+        rotation = None
+        free = model.jnt_qposadr[model.joint(PELVIS_JOINT).id]
+        if self.trunk_held:
+            heading = visible & self.shows_heading
+            use = heading if np.count_nonzero(heading) >= 2 else visible
+            at_default = self.marker_positions(base)[use]
+            if previous is not None and np.count_nonzero(heading) < 2:
+                rotation = _turn_between(base[free + 3 : free + 7], previous[free + 3 : free + 7])
+            else:
+                turn = trunk_heading(at_default[:, :2], target_m[None, use, :2], use[None, use])
+                rotation = turned_about_vertical(turn)
+            translation = (target_m[use] - at_default @ rotation.T).mean(axis=0)
+        elif np.count_nonzero(use) >= 3:
             rotation, translation = rigid_fit(self.marker_positions(base)[use], target_m[use])
-            free = model.jnt_qposadr[model.joint(PELVIS_JOINT).id]
+        if rotation is not None:
             quat = np.empty(4)
             mujoco.mju_mat2Quat(quat, rotation.ravel())
             new_quat = np.empty(4)
@@ -225,14 +271,40 @@ class MarkerIK(FrameSolver):
         )
         return self._result(fits)
 
+    def _hold_heading(self, seen: np.ndarray) -> None:
+        """Hold the upright trunk's heading in a frame that sees (`seen`, (k,)) fewer than
+        two markers on the trunk and shoulder girdles; fit it in the others."""
+        if not self.trunk_held:
+            return
+        held = self.held.copy()
+        held[self._trunk_columns[1]] = np.count_nonzero(seen & self.shows_heading) < 2
+        self.hold(held)
+
     def _checked_visibility(self, markers_m: np.ndarray, times_s: np.ndarray | None) -> np.ndarray:
         """(n_frames, k) which markers each frame sees, the trial checked (`solve`'s
         errors) and the model's sites synced."""
         visible = _visible(markers_m, self.columns)
         self._check_markers_present(visible.any(axis=0))
         _check_visibility(visible, times_s, self.human.marker_set.name)
+        self._check_heading_seen(visible)
         self.kinematics.sync_sites()
         return visible
+
+    def _check_heading_seen(self, visible: np.ndarray) -> None:
+        """Refuse a trial whose upright trunk's heading rests on too few frames: under
+        `MIN_HEADING_FRAMES` of them see two markers on the trunk and shoulder girdles."""
+        if not self.trunk_held:
+            return
+        seen = float(np.mean(visible[:, self.shows_heading].sum(axis=1) >= 2))
+        if seen >= MIN_HEADING_FRAMES:
+            return
+        labels = ", ".join(np.array(self.labels)[self.shows_heading]) or "none"
+        raise TrialError(
+            f"The marker set {self.human.marker_set.name!r} puts fewer than three markers on "
+            f"the trunk, so the trunk is held upright and turned as its and the shoulder "
+            f"girdles' markers ({labels}) show, but only {seen:.0%} of the frames see two of "
+            "them; fill their gaps, or use a marker set with three markers on the trunk."
+        )
 
     def fit_frames(
         self,
@@ -256,6 +328,7 @@ class MarkerIK(FrameSolver):
         since_restart = 0  # frames fitted since the last one from distant starts
         previous_rms = np.inf
         for frame, (target, seen) in enumerate(frames):
+            self._hold_heading(seen)
             if qpos_start is not None:
                 best = self.solve_frame(target, seen, qpos_start[frame], qpos_start[frame])
                 far_start = False
@@ -274,7 +347,7 @@ class MarkerIK(FrameSolver):
                 far_start = False
             rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
             if frame > 0 and rms > max(2.0 * previous_rms, self.settings.flag_rms_mm / 1000.0):
-                restarts = self.first_frame_start(target, seen)
+                restarts = self.first_frame_start(target, seen, recent[-1])
                 best = min(best, self._best_of(target, seen, restarts), key=_cost)
                 rms = np.sqrt(best.cost / max(np.count_nonzero(seen), 1))
                 far_start = True
@@ -361,6 +434,48 @@ def solve_ik(
 
 def _cost(solution: FrameFit) -> float:
     return solution.cost
+
+
+def trunk_heading(model_xy: np.ndarray, trial_xy: np.ndarray, visible: np.ndarray) -> float:
+    """The turn about the vertical [rad] that best lays markers' horizontal positions in
+    the model (k, 2) [m] on the trial's (n_frames, k, 2) [m]: in each frame that sees
+    (`visible`, (n_frames, k)) two or more of them, the least-squares angle about their
+    centroids (2-D Kabsch: the argument of Σ conj(model)·trial, points as complex
+    numbers); the frames' angles averaged as unit vectors. 0 if no frame sees two."""
+    model = model_xy[:, 0] + 1j * model_xy[:, 1]
+    total = 0j
+    for start in range(0, visible.shape[0], VISIBILITY_FRAMES):
+        rows = slice(start, start + VISIBILITY_FRAMES)
+        seen = visible[rows] & (visible[rows].sum(axis=1, keepdims=True) >= 2)
+        trial = trial_xy[rows, :, 0] + 1j * trial_xy[rows, :, 1]
+        turns = (np.conj(_centred(model, seen)) * _centred(trial, seen)).sum(axis=1)
+        size = np.abs(turns)
+        total += (turns[size > 0] / size[size > 0]).sum()
+    return float(np.angle(total)) if total else 0.0
+
+
+def turned_about_vertical(angle: float) -> np.ndarray:
+    """(3, 3) the rotation by `angle` [rad] about world z."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _turn_between(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """(3, 3) the rotation taking orientation `start` to `end` (quaternions, w x y z)."""
+    rotations = []
+    for quat in (start, end):
+        matrix = np.empty(9)
+        mujoco.mju_quat2Mat(matrix, quat)
+        rotations.append(matrix.reshape(3, 3))
+    return rotations[1] @ rotations[0].T
+
+
+def _centred(points: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Complex points (k,) or (n, k) less the centroid of those `seen` (n, k) in each
+    frame; 0 where not seen."""
+    points = np.where(seen, np.broadcast_to(points, seen.shape), 0)
+    count = np.maximum(seen.sum(axis=1, keepdims=True), 1)
+    return np.where(seen, points - points.sum(axis=1, keepdims=True) / count, 0)
 
 
 def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -122,11 +122,15 @@ class FrameSolver:
         self._limit_column = np.array([column for column, _ in limited], int)
         self._limit_qpos = model.jnt_qposadr[joints]
         self._limit_low, self._limit_high = model.jnt_range[joints].T.copy()
-        self._free_columns = np.flatnonzero(~held)
+        self.hold(held)
         self._dof_columns = coupling.dof_columns
         self._diagonal = np.diag_indices(self.independent.size)
         self.kinematics = MarkerKinematics(human, sites)
         self._qvel = np.zeros(model.nv)
+
+    def hold(self, held: np.ndarray) -> None:
+        """Keep the coordinates `held` (n_independent,) where each frame starts."""
+        self._free_columns = np.flatnonzero(~held)
 
     def marker_positions(self, qpos: np.ndarray) -> np.ndarray:
         """(k, 3) world positions of the used marker sites at `qpos` [m]."""

@@ -11,8 +11,10 @@ below the others on the standing model. With ``auto`` the file is taken as z-up 
 that direction is within 60° of +z, else the file axis nearest to it is taken as the
 vertical. With either, a subject whose trunk markers rise more than 60° away from the
 vertical lies down, and the trial is refused. With fewer than three trunk markers
-(a set of arm landmarks) the file is taken as given, and `check_not_on_side` refuses
-the motion after inverse kinematics if the trunk lies on its side.
+(a set of arm landmarks) the file is taken as given: inverse kinematics then holds
+the trunk upright (`exosim.mocap.ik`). `check_not_on_side` refuses a motion whose
+trunk lies on its side after inverse kinematics (the trunk free: three markers or
+more, the vertical given).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ from exosim.mocap.calibration import fit_subject
 from exosim.mocap.ik import IKSettings, MarkerIK
 from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import clean_markers, differentiate, kinematics_from_markers
-from exosim.mocap.opensim_files import read_mot
+from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.model import HumanOptions
 from exosim.model.coordinates import coordinate_names, coordinates_from_qpos, qpos_from_coordinates
 
@@ -177,6 +177,66 @@ def test_coordinates_the_markers_cannot_see_are_held(human):
     assert "shoulder_elv_r" not in held and "lumbar_extension" not in held
     two_on_pelvis = tuple(label for label in no_left_arm if label not in ("LASI", "LPSI"))
     assert "lumbar_extension" in MarkerIK(human, two_on_pelvis).held_coordinates
+
+
+def test_trunk_heading_is_the_angle_that_lays_the_points_on_each_other():
+    """Points turned by a known angle and moved, some hidden: the angle comes back."""
+    from exosim.mocap.ik import trunk_heading
+
+    rng = np.random.default_rng(4)
+    model_xy = rng.normal(scale=0.2, size=(5, 2))
+    angle = 2.4
+    turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    trial_xy = model_xy @ turn.T + rng.normal(size=(30, 1, 2))
+    visible = rng.random((30, 5)) < 0.6
+    visible[:3] = [True, False, False, False, False]  # one marker: no angle
+    trial_xy[~visible] = np.nan
+    assert trunk_heading(model_xy, trial_xy, visible) == pytest.approx(angle, abs=1e-12)
+    assert trunk_heading(model_xy, trial_xy[:3], visible[:3]) == 0.0
+
+
+@pytest.fixture(scope="module")
+def sternum_and_right_arm(tmp_path_factory):
+    """The default human with Plug-in Gait's sternum and right-arm markers alone."""
+    from exosim.model import load_human
+
+    keep = ("STRN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN")
+    text = (MOCAP_DIR.parent / "models/human/markersets/plugingait_upper.toml").read_text()
+    head, *tables = text.split("\n[markers.")
+    kept = [t for t in tables if t.split("]")[0] in keep]
+    path = tmp_path_factory.mktemp("markerset") / "sternum_and_right_arm.toml"
+    path.write_text(head + "".join(f"\n[markers.{t}" for t in kept))
+    return load_human(HumanOptions(marker_set=str(path)))
+
+
+def test_a_trunk_with_one_marker_is_held_upright_and_the_arm_follows_the_truth(
+    sternum_and_right_arm,
+):
+    """With the sternum its only trunk marker, the trunk's tilt would trade against the
+    arm's angles; held upright (the truth's trunk is upright within 4°), the arm's angles
+    follow the truth and move smoothly."""
+    human = sternum_and_right_arm
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    truth = read_mot(MOCAP_DIR / "overhead_screwing_truth.mot")
+    solver = MarkerIK(human, trial.marker_labels)
+    assert solver.trunk_held and "pelvis tilt and list" in solver.held_coordinates
+    result = solver.solve(trial.markers_m, trial.times_s)
+    values = coordinates_from_qpos(human.model, result.qpos)
+    angles = JointAngles(coordinate_names(human.model), trial.times_s, values)
+    for name, rms_deg in (("elv_angle_r", 3.0), ("shoulder_elv_r", 3.0), ("shoulder_rot_r", 4.0)):
+        assert angle_rms_deg(angles, truth, name) < rms_deg, name
+        assert np.degrees(np.abs(np.diff(angles.coordinate(name)))).max() < 2.0, name
+    for name in ("pelvis_tilt", "pelvis_list"):  # upright, as the model stands
+        assert np.abs(angles.coordinate(name)).max() < 1e-9, name
+
+
+def test_a_heading_seen_in_too_few_frames_is_refused(sternum_and_right_arm):
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    markers = trial.markers_m.copy()
+    markers[: int(0.6 * len(markers)), trial.marker_labels.index("STRN")] = np.nan
+    solver = MarkerIK(sternum_and_right_arm, trial.marker_labels)
+    with pytest.raises(TrialError, match=r"only 40% of the frames see two of them; fill"):
+        solver.solve(markers, trial.times_s)
 
 
 def test_coordinates_round_trip(human):
