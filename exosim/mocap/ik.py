@@ -145,6 +145,9 @@ class MarkerIK(FrameSolver):
             int(np.flatnonzero(self.independent == dof)[0]) for dof in rotation
         ]
         self.held = self._held_columns(segments)
+        self._measured_arms = tuple(
+            side for side in ("r", "l") if f"shoulder_elv_{side}" not in self.held_coordinates
+        )
         super().__init__(human, self.sites, self.weights, self.held, self.settings)
 
     def _held_columns(self, segments: dict[str, str]) -> np.ndarray:
@@ -181,7 +184,7 @@ class MarkerIK(FrameSolver):
     ) -> list[np.ndarray]:
         """Starts for the first frame: trunk aligned rigidly (held upright: turned about
         the vertical as `trunk_heading` finds, or as in the `previous` frame's qpos when
-        its heading is held, and placed), arms down, forward, overhead."""
+        its heading is held, and placed), the arms with markers down, forward, overhead."""
         model = self.human.model
         base = self.human.default_qpos()
         on_trunk = self.on_trunk
@@ -210,7 +213,7 @@ class MarkerIK(FrameSolver):
         starts = []
         for elevation in ARM_STARTS_RAD:
             qpos = base.copy()
-            for side in ("r", "l"):
+            for side in self._measured_arms:  # an arm without markers stays as it stands
                 qpos[model.jnt_qposadr[model.joint(f"shoulder_elv_{side}").id]] = elevation
                 qpos[model.jnt_qposadr[model.joint(f"elv_angle_{side}").id]] = 1.2
                 qpos[model.jnt_qposadr[model.joint(f"elbow_flexion_{side}").id]] = 0.5

@@ -226,8 +226,12 @@ def test_a_trunk_with_one_marker_is_held_upright_and_the_arm_follows_the_truth(
     for name, rms_deg in (("elv_angle_r", 3.0), ("shoulder_elv_r", 3.0), ("shoulder_rot_r", 4.0)):
         assert angle_rms_deg(angles, truth, name) < rms_deg, name
         assert np.degrees(np.abs(np.diff(angles.coordinate(name)))).max() < 2.0, name
-    for name in ("pelvis_tilt", "pelvis_list"):  # upright, as the model stands
-        assert np.abs(angles.coordinate(name)).max() < 1e-9, name
+    standing = coordinates_from_qpos(human.model, human.default_qpos())[0]
+    names = coordinate_names(human.model)
+    # upright, and the left arm, without markers, hanging as the model stands
+    for name in ("pelvis_tilt", "pelvis_list", "shoulder_elv_l", "elbow_flexion_l"):
+        held = angles.coordinate(name) - standing[names.index(name)]
+        assert np.abs(held).max() < 1e-9, name
 
 
 def test_a_heading_seen_in_too_few_frames_is_refused(sternum_and_right_arm):
