@@ -234,6 +234,17 @@ def test_a_trunk_with_one_marker_is_held_upright_and_the_arm_follows_the_truth(
         assert np.abs(held).max() < 1e-9, name
 
 
+def test_a_registration_refused_with_the_trunk_held_says_it_is_held(
+    sternum_and_right_arm, monkeypatch
+):
+    from exosim.mocap import calibration
+
+    monkeypatch.setattr(calibration, "MAX_MARKER_MOVE_M", 1e-4)  # any move refused
+    trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
+    with pytest.raises(TrialError, match=r"^Registration would move marker .* held upright"):
+        calibration.register_markers(sternum_and_right_arm, trial, iterations=1, max_frames=20)
+
+
 def test_a_heading_seen_in_too_few_frames_is_refused(sternum_and_right_arm):
     trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
     markers = trial.markers_m.copy()
