@@ -302,11 +302,16 @@ class MarkerIK(FrameSolver):
         if seen >= MIN_HEADING_FRAMES:
             return
         labels = ", ".join(np.array(self.labels)[self.shows_heading]) or "none"
+        shown = (
+            f"only {seen:.0%} of the frames see two of them; fill their gaps, or"
+            if np.count_nonzero(self.shows_heading) >= 2
+            else "two are needed;"
+        )
         raise TrialError(
             f"The marker set {self.human.marker_set.name!r} puts fewer than three markers on "
             f"the trunk, so the trunk is held upright and turned as its and the shoulder "
-            f"girdles' markers ({labels}) show, but only {seen:.0%} of the frames see two of "
-            "them; fill their gaps, or use a marker set with three markers on the trunk."
+            f"girdles' markers ({labels}) show, but {shown} use a marker set with three "
+            "markers on the trunk."
         )
 
     def fit_frames(

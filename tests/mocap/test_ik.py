@@ -195,18 +195,24 @@ def test_trunk_heading_is_the_angle_that_lays_the_points_on_each_other():
     assert trunk_heading(model_xy, trial_xy[:3], visible[:3]) == 0.0
 
 
-@pytest.fixture(scope="module")
-def sternum_and_right_arm(tmp_path_factory):
-    """The default human with Plug-in Gait's sternum and right-arm markers alone."""
+RIGHT_ARM = ("RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN")
+
+
+def _with_markers(folder: Path, keep: tuple[str, ...]):
+    """The default human with Plug-in Gait's markers `keep` alone."""
     from exosim.model import load_human
 
-    keep = ("STRN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN")
     text = (MOCAP_DIR.parent / "models/human/markersets/plugingait_upper.toml").read_text()
     head, *tables = text.split("\n[markers.")
     kept = [t for t in tables if t.split("]")[0] in keep]
-    path = tmp_path_factory.mktemp("markerset") / "sternum_and_right_arm.toml"
+    path = folder / "subset.toml"
     path.write_text(head + "".join(f"\n[markers.{t}" for t in kept))
     return load_human(HumanOptions(marker_set=str(path)))
+
+
+@pytest.fixture(scope="module")
+def sternum_and_right_arm(tmp_path_factory):
+    return _with_markers(tmp_path_factory.mktemp("markerset"), ("STRN", *RIGHT_ARM))
 
 
 def test_a_trunk_with_one_marker_is_held_upright_and_the_arm_follows_the_truth(
@@ -245,13 +251,16 @@ def test_a_registration_refused_with_the_trunk_held_says_it_is_held(
         calibration.register_markers(sternum_and_right_arm, trial, iterations=1, max_frames=20)
 
 
-def test_a_heading_seen_in_too_few_frames_is_refused(sternum_and_right_arm):
+def test_a_heading_seen_in_too_few_frames_is_refused(sternum_and_right_arm, tmp_path):
     trial = read_trial(MOCAP_DIR / "overhead_screwing.c3d")
     markers = trial.markers_m.copy()
     markers[: int(0.6 * len(markers)), trial.marker_labels.index("STRN")] = np.nan
     solver = MarkerIK(sternum_and_right_arm, trial.marker_labels)
     with pytest.raises(TrialError, match=r"only 40% of the frames see two of them; fill"):
         solver.solve(markers, trial.times_s)
+    arm_alone = MarkerIK(_with_markers(tmp_path, RIGHT_ARM), trial.marker_labels)
+    with pytest.raises(TrialError, match=r"markers \(RSHO\) show, but two are needed; use"):
+        arm_alone.solve(trial.markers_m, trial.times_s)
 
 
 def test_coordinates_round_trip(human):
