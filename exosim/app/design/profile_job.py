@@ -271,6 +271,7 @@ def run_profile_design(
         bound_by=fit.max_error_Nm,
     )
     at_fit = values_at(["fit", fit.terms()], fit.torque_Nm)
+    labelled = [(_label(s), trials) for s, trials in rows]
     design = {
         "provenance": provenance,
         "trials": [e.name for e in evaluators],
@@ -295,14 +296,7 @@ def run_profile_design(
         "objective_optimised": found.objective,
         "gauss5_fit": {"rms_error_Nm": fit.rms_error_Nm, "max_error_Nm": fit.max_error_Nm},
         "per_trial": {
-            e.name: _trial_row(
-                e.name,
-                objective,
-                optimum,
-                at_fit,
-                [(_label(s), trials) for s, trials in rows],
-                held=e in held_out,
-            )
+            e.name: _trial_row(e.name, objective, optimum, at_fit, labelled, held=e in held_out)
             for e in everyone
         },
         "starts": found.starts,
