@@ -243,25 +243,41 @@ def write_rows(
     return n
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def model_and_out_parser(description: str, default_out: Path) -> argparse.ArgumentParser:
+    """The scripts' arguments: --model (the .osim) and --out (the CSV written)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
-    parser.add_argument("--check", type=Path, default=DEFAULT_CHECK)
-    parser.add_argument("--lengths", type=Path, default=DEFAULT_LENGTHS)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    args = parser.parse_args()
+    parser.add_argument("--out", type=Path, default=default_out)
+    return parser
 
-    t0 = time.perf_counter()
+
+def start_opensim() -> float:
+    """OpenSim's log cut to errors and its version printed; the start time [s]."""
     osim.Logger.setLevelString("error")
     print(osim.GetVersionAndDate(), flush=True)
+    return time.perf_counter()
+
+
+def report_rows(n: int, out: Path, geometry: Geometry, started_s: float) -> None:
+    """Print what `write_rows` wrote, the assembly's largest shift and the time taken."""
+    print(f"wrote {n} rows to {out}")
+    print(f"largest coordinate change by Model.assemble: {geometry.max_assemble_shift_rad:.1e} rad")
+    print(f"elapsed {time.perf_counter() - started_s:.1f} s")
+
+
+def main() -> None:
+    parser = model_and_out_parser(__doc__.splitlines()[0], DEFAULT_OUT)
+    parser.add_argument("--check", type=Path, default=DEFAULT_CHECK)
+    parser.add_argument("--lengths", type=Path, default=DEFAULT_LENGTHS)
+    args = parser.parse_args()
+
+    started_s = start_opensim()
     geometry = Geometry(args.model)
     if not check_against_reference(geometry, args.check, args.lengths):
         sys.exit("the recomputed rows do not match the reference; nothing written")
     poses = [(*shoulder, elbow) for shoulder in SHOULDER_POSES_DEG for elbow in ELBOW_DEG]
     n = write_rows(geometry, poses, MUSCLES, args.out)
-    print(f"wrote {n} rows to {args.out}")
-    print(f"largest coordinate change by Model.assemble: {geometry.max_assemble_shift_rad:.1e} rad")
-    print(f"elapsed {time.perf_counter() - t0:.1f} s")
+    report_rows(n, args.out, geometry, started_s)
 
 
 if __name__ == "__main__":

@@ -18,13 +18,16 @@ This file imports no exosim code.
 
 from __future__ import annotations
 
-import argparse
 import itertools
-import time
-from pathlib import Path
 
-import opensim as osim
-from make_elbow_reference import DEFAULT_MODEL, HERE, Geometry, write_rows
+from make_elbow_reference import (
+    HERE,
+    Geometry,
+    model_and_out_parser,
+    report_rows,
+    start_opensim,
+    write_rows,
+)
 
 DEFAULT_OUT = HERE / "held_out_moment_arms.csv"
 MUSCLES = tuple(
@@ -38,19 +41,12 @@ ELBOW_DEG = (0.0, 45.0)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    args = parser.parse_args()
-    t0 = time.perf_counter()
-    osim.Logger.setLevelString("error")
-    print(osim.GetVersionAndDate(), flush=True)
+    args = model_and_out_parser(__doc__.splitlines()[0], DEFAULT_OUT).parse_args()
+    started_s = start_opensim()
     geometry = Geometry(args.model, MUSCLES)
     poses = itertools.product(PLANE_DEG, ELEVATION_DEG, ROTATION_DEG, ELBOW_DEG)
     n = write_rows(geometry, poses, MUSCLES, args.out)
-    print(f"wrote {n} rows to {args.out}")
-    print(f"largest coordinate change by Model.assemble: {geometry.max_assemble_shift_rad:.1e} rad")
-    print(f"elapsed {time.perf_counter() - t0:.1f} s")
+    report_rows(n, args.out, geometry, started_s)
 
 
 if __name__ == "__main__":

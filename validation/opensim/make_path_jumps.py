@@ -22,16 +22,13 @@ This file imports no exosim code.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import itertools
 import math
 import time
-from pathlib import Path
 
 import numpy as np
-import opensim as osim
-from make_elbow_reference import DEFAULT_MODEL, HERE, Geometry
+from make_elbow_reference import HERE, Geometry, model_and_out_parser, start_opensim
 from make_reference import INDEPENDENT
 
 DEFAULT_OUT = HERE / "path_jumps.csv"
@@ -96,13 +93,8 @@ def jumps(geometry: Geometry, muscles: list[str], crossed: tuple[str, ...]) -> t
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    args = parser.parse_args()
-    t0 = time.perf_counter()
-    osim.Logger.setLevelString("error")
-    print(osim.GetVersionAndDate(), flush=True)
+    args = model_and_out_parser(__doc__.splitlines()[0], DEFAULT_OUT).parse_args()
+    t0 = start_opensim()
     shoulder, biarticular = SHOULDER.split(), BIARTICULAR.split()
     geometry = Geometry(args.model, tuple(shoulder + biarticular))
     shoulder_jumps, shoulder_steps = jumps(geometry, shoulder, COORDINATES[:3])
