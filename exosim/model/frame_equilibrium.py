@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import itertools
 import math
 import time
@@ -32,7 +33,7 @@ from exosim.model.worn_statics import WornStatics
 __all__ = ["FrameEquilibrium", "FrameStatus", "Trajectory", "solve_frames"]
 
 _PREDICTED_MAX_STEP = 0.02  # chosen [rad or m]: a 100 Hz trial's frames move less
-_PREDICTED_FROM = 3  # converged frames a start is extrapolated from (a quadratic)
+_PREDICTED_FROM = 6  # chosen: converged frames a start is extrapolated from (a quintic)
 
 
 class FrameStatus(enum.Enum):
@@ -217,32 +218,37 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
+@functools.cache
+def _differences(count: int) -> np.ndarray:
+    """The weights (oldest first) that extrapolate the polynomial through `count` equally
+    spaced values one spacing on, (−1)^(count−1−i)·C(count, i): [−1, 2] the line's
+    through two, [1, −3, 3] the quadratic's through three."""
+    return np.array([(-1.0) ** (count - 1 - i) * math.comb(count, i) for i in range(count)])
+
+
 def _extrapolated(composed: ComposedModel, recent: list[FrameEquilibrium]):
-    """The start one frame on from the last two or three converged frames (`recent`,
-    oldest first): the device's coordinates moved on from the last along the
-    quadratic through them (the linear with two; in the dofs' tangent space, so that
-    the cuff balls stay unit quaternions), the multipliers likewise where the closure
-    was active in all of them (else the last's), the last's active set. None when the
-    predicted step moves a coordinate more than `_PREDICTED_MAX_STEP` (poses further
-    apart than a trial's frames: the last equilibrium is the safer start)."""
+    """The start one frame on from the last two to `_PREDICTED_FROM` converged frames
+    (`recent`, oldest first): the device's coordinates moved on from the last along the
+    polynomial through them (in the dofs' tangent space, so that the cuff balls stay
+    unit quaternions: the frames' steps extrapolated one order lower), the multipliers
+    likewise where the closure was active in all of them (else the last's), the last's
+    active set. None when the predicted step moves a coordinate more than
+    `_PREDICTED_MAX_STEP` (poses further apart than a trial's frames: the last
+    equilibrium is the safer start)."""
     model = composed.device_model
-    configurations = [frame.device_qpos.copy() for frame in recent]
-    steps = []
-    for before, after in itertools.pairwise(configurations):
-        step = np.zeros(model.nv)
-        mujoco.mj_differentiatePos(model, step, 1.0, before, after)
-        steps.append(step)
-    step = steps[-1] if len(steps) == 1 else 2.0 * steps[-1] - steps[-2]
+    step, between = np.zeros(model.nv), np.zeros(model.nv)
+    weights = _differences(len(recent) - 1)
+    for weight, (before, after) in zip(weights.tolist(), itertools.pairwise(recent), strict=True):
+        mujoco.mj_differentiatePos(model, between, 1.0, before.device_qpos, after.device_qpos)
+        step += weight * between
     if float(np.abs(step).max()) > _PREDICTED_MAX_STEP:
         return None
-    q = configurations[-1]
-    mujoco.mj_integratePos(model, q, step, 1.0)
     last = recent[-1]
-    lam = [frame.multipliers for frame in recent]
-    predicted = 2.0 * lam[-1] - lam[-2] if len(lam) == 2 else 3.0 * (lam[-1] - lam[-2]) + lam[-3]
-    every = np.logical_and.reduce([frame.active for frame in recent])
-    multipliers = np.where(every, predicted, last.multipliers)
-    return q, multipliers, last.active
+    q = last.device_qpos.copy()
+    mujoco.mj_integratePos(model, q, step, 1.0)
+    predicted = _differences(len(recent)) @ np.array([frame.multipliers for frame in recent])
+    every = np.array([frame.active for frame in recent]).all(axis=0)
+    return q, np.where(every, predicted, last.multipliers), last.active
 
 
 def _frame(
@@ -252,7 +258,7 @@ def _frame(
     from scipy.linalg import lapack  # here: a trial without the worn device imports no SciPy
 
     q = solution.qpos
-    problem.evaluate(q)  # leaves problem.data at the solution
+    rows = problem.evaluate(q)  # leaves problem.data at the solution
     lam, active = solution.multipliers, solution.active
     lo, hi = params.angle_range_rad
     sides = problem.sides
@@ -273,9 +279,10 @@ def _frame(
     belt_jacobian = np.zeros((6, model.nv))
     mujoco.mj_jacBody(model, data, belt_jacobian[:3], belt_jacobian[3:], problem.belt)
     J_belt_T = belt_jacobian[:, problem.belt_columns].T
-    _, _, on_belt, info = lapack.dgesv(J_belt_T, problem.springs(q)[problem.belt_columns])
+    springs = rows.force[problem.belt_columns]  # the belt's joints carry springs alone
+    _, _, on_belt, info = lapack.dgesv(J_belt_T, springs)
     if info != 0:  # the belt's joints at a singular pose: the least-squares wrench
-        on_belt = np.linalg.lstsq(J_belt_T, problem.springs(q)[problem.belt_columns])[0]
+        on_belt = np.linalg.lstsq(J_belt_T, springs)[0]
     flag, message = FrameStatus.CONVERGED, ""
     travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
     if not solution.status.converged:

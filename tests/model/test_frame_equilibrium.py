@@ -1,7 +1,8 @@
 """The fast path of the worn device's equilibrium (the last frame's stiffness reused,
-the start extrapolated from the last two frames) against Newton's method from the last
+the start extrapolated from the last frames) against Newton's method from the last
 frame alone, frame by frame: the same equilibria and the same flags."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions, SupportMode
-from exosim.model.frame_equilibrium import FrameStatus, solve_frames
+from exosim.model.frame_equilibrium import FrameStatus, _differences, solve_frames
 
 SCREWING = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
 RAISE_FRAMES = slice(250, 450)  # the bundled trial: arms resting at 10°, raised to 120°
@@ -87,3 +88,16 @@ def test_frames_the_cuff_cannot_reach_are_flagged_alike(composed):
     flags = {f.flag for f in reference.frames}
     assert FrameStatus.CONVERGED in flags and len(flags) > 1
     _assert_same_equilibria(fast, reference)
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 6])
+def test_the_start_s_weights_continue_a_polynomial_exactly(count):
+    # Through `count` equally spaced values of a polynomial of degree count − 1, the
+    # weights give its value one spacing on; one degree more, they miss by its leading
+    # coefficient times count! (the finite difference of order count).
+    rng = np.random.default_rng(count)
+    exact = np.polynomial.Polynomial(rng.normal(size=count))
+    assert _differences(count) @ exact(np.arange(count)) == pytest.approx(exact(count), abs=1e-9)
+    higher = exact + np.polynomial.Polynomial([0.0] * count + [1.0])
+    miss = higher(count) - _differences(count) @ higher(np.arange(count))
+    assert miss == pytest.approx(math.factorial(count), rel=1e-9)
