@@ -85,9 +85,9 @@ def test_a_counted_bar_names_what_it_counts(monkeypatch):
 def test_the_ik_job_reports_every_frame_it_solves_once():
     reports: list[tuple[int, int]] = []
     run_ik_job(IKJob(trial_path=TRIAL), progress=lambda *report: reports.append(report))
-    # 2000 frames: registration solves them all, then 400 spread frames before its first
-    # pass and after each of its four, then inverse kinematics solves all 2000 again.
-    total = 2000 + 5 * 400 + 2000
+    # 2000 frames: registration solves 400 spread frames as a sequence of their own, then
+    # after each of its four passes, then inverse kinematics solves all 2000.
+    total = 5 * 400 + 2000
     assert {report_total for _, report_total in reports} == {total}
     assert sum(frames for frames, _ in reports) == total
     assert max(frames for frames, _ in reports) <= BLOCK_FRAMES

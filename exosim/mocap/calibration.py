@@ -53,6 +53,12 @@ REGISTRATION_FRAMES = 400  # frames the registration passes use, spread over the
 APART_FROM = 4
 """How many times longer than the spread frames' warm-ups a trial is before their starts
 are solved apart (`_starts_apart`; chosen: a cold start costs several warm frames)."""
+IN_SEQUENCE_SPACING = 6
+"""Spread frames at most this many frames apart (60 ms at 100 Hz) are solved first as a
+sequence of their own, each from the fits before it, instead of from the whole trial's
+fits (`_in_sequence`; chosen: on the bundled trials, whose 400 spread frames are five or
+six apart, every marker moves as after the whole trial's first pass to within 0.004 mm,
+with a fifth of the frames solved)."""
 MAX_MARKER_MOVE_M = 0.1  # chosen: a broad trunk moves its markers 70 mm, a mislabel far more
 
 
@@ -196,11 +202,15 @@ def register_markers(
     markers = trial.markers_m[frames]
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    if _starts_apart(trial.n_frames, frames.size):
-        qpos = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress).qpos
+    if _in_sequence(frames):
+        before = solver.solve(markers, trial.times_s[frames], progress=progress)
     else:
-        qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
-    before = solver.solve(markers, qpos_start=qpos, progress=progress)
+        if _starts_apart(trial.n_frames, frames.size):
+            fits = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress)
+            qpos = fits.qpos
+        else:
+            qpos = solver.solve(trial.markers_m, trial.times_s, progress=progress).qpos_at(frames)
+        before = solver.solve(markers, qpos_start=qpos, progress=progress)
     result = before
     data = mujoco.MjData(model)
     segments = body_segments(model)
@@ -246,11 +256,22 @@ def register_markers(
 
 def registration_frames(n_frames: int) -> int:
     """Frames the inverse kinematics of `register_markers` solves on an `n_frames` trial
-    (warm-ups not counted): the whole trial once, or its spread frames apart
-    (`_starts_apart`), then the spread frames once per pass and once before."""
-    spread = _registration_frames(n_frames, REGISTRATION_FRAMES).size
-    first = spread if _starts_apart(n_frames, spread) else n_frames
+    (warm-ups not counted): the spread frames once per pass and once before, that first
+    time in sequence (`_in_sequence`) or from the fits of the whole trial or of the
+    spread frames apart (`_starts_apart`)."""
+    frames = _registration_frames(n_frames, REGISTRATION_FRAMES)
+    spread = frames.size
+    if _in_sequence(frames):
+        first = 0
+    else:
+        first = spread if _starts_apart(n_frames, spread) else n_frames
     return first + (REGISTRATION_ITERATIONS + 1) * spread
+
+
+def _in_sequence(frames: np.ndarray) -> bool:
+    """Whether the spread `frames` are solved first as a sequence of their own: when no
+    two are more than `IN_SEQUENCE_SPACING` frames apart."""
+    return int(np.diff(frames).max(initial=0)) <= IN_SEQUENCE_SPACING
 
 
 def _starts_apart(n_frames: int, spread: int) -> bool:
