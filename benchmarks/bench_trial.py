@@ -2,8 +2,9 @@
 
 The bundled overhead-screwing trial (20 s at 100 Hz, 2000 frames) on one core. The floor
 F is one `mj_inverse` of the bilateral model at the trial's states, measured in the same
-run; every stage's cost per frame is given in µs and as a multiple of F: inverse
-kinematics; inverse dynamics frame by frame (the reference); the batched pass
+run (the best of its passes so far: at the start, then between the comparisons); every
+stage's cost per frame is given in µs and as a multiple of F: inverse kinematics;
+inverse dynamics frame by frame (the reference); the batched pass
 (`exosim.dynamics.frame_batch`: one MuJoCo pass per frame giving the inverse dynamics,
 and both arms' problems and reactions assembled over runs of frames) against the
 frame-by-frame assembly it replaces; static optimisation (poly3, with and without the
@@ -19,7 +20,9 @@ the worn (profile) mode, their ratio, and the rate per condition-frame against O
 in wall time, on every core (`--workers`: IK chunks and runs of frames; measured before
 the worn device's models are loaded, as an ideal-mode command has none). The worn mode
 runs twice: as the first trial of a fresh process (the composed model in the disk cache,
-no model in memory) and warm. The comparisons leave out the device's geometry for the
+no model in memory) and warm. The whole comparisons and the run on every core are each
+the best of three, interleaved (this shared machine's speed drifts by a third from
+minute to minute). The comparisons leave out the device's geometry for the
 review files, as `exosim trial` does (its runs of frames). The composed models go to a
 temporary cache folder, so that the first build is cold.
 
@@ -63,6 +66,7 @@ from exosim.model.gauss5_cache import cached_setting_gauss5
 TRIAL = Path(__file__).resolve().parents[1] / "mocap" / "overhead_screwing.c3d"
 OPENSIM_FRAMES_PER_S = 4.35  # StaticOptimization on MoBL-ARMS, this machine (README)
 DEVICE_FRAMES = 400
+REPEATS = 3  # the whole comparisons and the run on every core: the best of so many
 
 
 clock = time.perf_counter  # wall time; --cpu: the process's CPU time
@@ -115,14 +119,14 @@ def measure(human, cache_folder: str) -> None:
     os.environ["EXOSIM_CACHE_DIR"] = cache_folder  # from here on, for the composed models
     model = dynamics_model(human)
     motion = (kinematics.qpos, kinematics.qvel, kinematics.qacc)
-    F = floor_us(model, *motion)
+    floor = [floor_us(model, *motion)]  # the best F so far
 
     def row(label: str, seconds: float, frames: int = n) -> None:
         us = seconds / frames * 1e6
-        print(f"{label:46s} {frames / seconds:8.0f} frames/s {us:9.1f} us {us / F:7.2f} F")
+        print(f"{label:46s} {frames / seconds:8.0f} frames/s {us:9.1f} us {us / floor[0]:7.2f} F")
 
     print(f"trial: {n} frames, 2 arms, {model.nu} muscles, one core")
-    print(f"floor F = one mj_inverse:                      {F:.1f} us")
+    print(f"floor F = one mj_inverse:                      {floor[0]:.1f} us")
     row("inverse kinematics", ik_s)
     needed, id_s = timed(inverse_dynamics, human, *motion, model=model)
     row("inverse dynamics, frame by frame (reference)", id_s)
@@ -185,27 +189,30 @@ def measure(human, cache_folder: str) -> None:
         ("profile, fresh", SupportMode.PROFILE),
         ("profile, warm", SupportMode.PROFILE),
     ]
-    whole = {}
-    for label, mode in runs:
-        if label == "profile, fresh":
-            forget_composed()
-        settings = TrialSettings(support_mode=mode)
-        fit_s = 0.0
-        if mode is SupportMode.IDEAL:  # once per setting, not per frame: shown apart
-            setting_gauss5.cache_clear()
-            setting = DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm)
-            _, sweep_s = timed(setting_gauss5, setting, settings.device_parameters())
-            cached_setting_gauss5.cache_clear()
-            support_torque(settings)  # into the disk cache
-            cached_setting_gauss5.cache_clear()
-            _, fit_s = timed(support_torque, settings)
-            print(
-                f"T(θ) of the setting: sweep and fit {sweep_s:.2f} s, "
-                f"from the disk cache {fit_s:.3f} s"
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
+    setting_gauss5.cache_clear()  # once per setting, not per frame: shown apart
+    setting = DeviceSetting.from_mm(settings.bc_mm, settings.ba_mm)
+    _, sweep_s = timed(setting_gauss5, setting, settings.device_parameters())
+    cached_setting_gauss5.cache_clear()
+    support_torque(settings)  # into the disk cache
+    cached_setting_gauss5.cache_clear()
+    _, fit_s = timed(support_torque, settings)
+    print(f"T(θ) of the setting: sweep and fit {sweep_s:.2f} s, from the disk cache {fit_s:.3f} s")
+    whole = {label: np.inf for label, _ in runs}
+    for _ in range(REPEATS):  # interleaved, so that a slow spell of the machine hits all
+        for label, mode in runs:
+            if label == "profile, fresh":
+                forget_composed()
+            settings = TrialSettings(support_mode=mode)
+            _, frames_s = timed(
+                compare, human, kinematics, "bench", settings, device_geometry=False
             )
-        _, frames_s = timed(compare, human, kinematics, "bench", settings, device_geometry=False)
-        row(f"Free + Exo after IK, {label}", frames_s)
-        whole[label] = fit_s + frames_s
+            whole[label] = min(whole[label], frames_s)
+        floor[0] = min(floor[0], floor_us(model, *motion, repeats=1))
+    print(f"floor F, the best of the first and the repetitions' passes: {floor[0]:.1f} us")
+    whole["ideal"] += fit_s  # the ideal mode's T(θ), read from the disk cache
+    for label, _ in runs:
+        row(f"Free + Exo after IK, {label}", whole[label])
         print(f"whole comparison with IK, {label:13s} {whole[label] + ik_s:8.2f} s")
     for label in ("profile, fresh", "profile, warm"):
         print(f"{label} / ideal, Free + Exo after IK: {whole[label] / whole['ideal']:6.2f}")
@@ -218,17 +225,20 @@ def measure(human, cache_folder: str) -> None:
 
 def every_core(human, trial, n: int) -> None:
     """IK and the ideal comparison on every core, in wall time (CPU time would miss the
-    worker processes): the per-condition-frame rate against OpenSim's."""
+    worker processes), each the best of `REPEATS`: the per-condition-frame rate against
+    OpenSim's."""
     cores = available_cores()
     settings = TrialSettings(support_mode=SupportMode.IDEAL)
     support_torque(settings)  # the setting's T(θ) into the disk cache, as a command finds it
     processing = MotionProcessing(ik=IKSettings(workers=cores))
-    start = time.perf_counter()
-    kinematics = kinematics_from_markers(human, trial, processing=processing)
-    ik_s = time.perf_counter() - start
-    start = time.perf_counter()
-    compare_in_runs(human, kinematics, "bench", settings, workers=cores)
-    compare_s = time.perf_counter() - start
+    ik_s = compare_s = np.inf
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        kinematics = kinematics_from_markers(human, trial, processing=processing)
+        ik_s = min(ik_s, time.perf_counter() - start)
+        start = time.perf_counter()
+        compare_in_runs(human, kinematics, "bench", settings, workers=cores)
+        compare_s = min(compare_s, time.perf_counter() - start)
     per_condition_s = (ik_s + compare_s) / (2 * n)
     print(
         f"on {cores} processes, wall time: IK {ik_s:.2f} s, Free + Exo ideal {compare_s:.2f} s, "
