@@ -52,6 +52,7 @@ GLENOID_HALF_ANGLES_RAD = (
     float(np.arctan(GLENOID_WIDTH_M / 2 / HEAD_TO_GLENOID_M)),  # antero-posterior
 )
 N_FACETS = 16
+_WRAPPING_GEOMS = (int(mujoco.mjtWrap.mjWRAP_SPHERE), int(mujoco.mjtWrap.mjWRAP_CYLINDER))
 
 
 class PathGeometry:
@@ -61,14 +62,27 @@ class PathGeometry:
         self.model = model
         self.tendons = model.actuator_trnid[:, 0].copy()
         site_bodies, offsets = [], []
-        for tendon in self.tendons:
+        self.touches = np.zeros((self.tendons.size, model.nbody), dtype=bool)
+        for muscle, tendon in enumerate(self.tendons):
             offsets.append(len(site_bodies))
             start, count = model.tendon_adr[tendon], model.tendon_num[tendon]
             for k in range(start, start + count):
                 if model.wrap_type[k] == mujoco.mjtWrap.mjWRAP_SITE:
                     site_bodies.append(model.site_bodyid[model.wrap_objid[k]])
+                    self.touches[muscle, site_bodies[-1]] = True
+                elif model.wrap_type[k] in _WRAPPING_GEOMS:
+                    self.touches[muscle, model.geom_bodyid[model.wrap_objid[k]]] = True
         self.site_bodies = np.array(site_bodies, dtype=int)
         self.site_offsets = np.array(offsets, dtype=int)
+
+    def crossing(self, insides: list[np.ndarray]) -> np.ndarray:
+        """(k,) indices of the muscles whose paths may leave one of the subtrees
+        `insides` ((nbody,) masks): a site or wrapping geom inside it and one outside.
+        The others pull on none of them in any pose."""
+        crossing = np.zeros(self.tendons.size, dtype=bool)
+        for inside in insides:
+            crossing |= (self.touches & inside).any(axis=1) & (self.touches & ~inside).any(axis=1)
+        return np.flatnonzero(crossing)
 
     def points(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All path points of every muscle at data's pose.
@@ -81,12 +95,19 @@ class PathGeometry:
             data.wrap_xpos.reshape(-1, 3),
             data.ten_wrapadr[self.tendons],
             data.ten_wrapnum[self.tendons],
+            np.arange(self.tendons.size),
         )
 
     def _points(
-        self, wrap_obj: np.ndarray, wrap_xpos: np.ndarray, adr: np.ndarray, num: np.ndarray
+        self,
+        wrap_obj: np.ndarray,
+        wrap_xpos: np.ndarray,
+        adr: np.ndarray,
+        num: np.ndarray,
+        muscles: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The path points of `num.size` paths (tendon i % n_tendons) in the wrap buffers."""
+        """The path points of `num.size` paths (path i muscle `muscles[i]`) in the wrap
+        buffers; their owners are the paths' indices."""
         owners = np.repeat(np.arange(num.size), num)
         group_start = np.repeat(np.cumsum(num) - num, num)
         index = np.repeat(adr, num) + np.arange(owners.size) - group_start
@@ -94,7 +115,7 @@ class PathGeometry:
         is_site = code == -1
         sites_before = np.cumsum(is_site) - is_site  # sites earlier in the whole buffer
         site_rank = sites_before - np.repeat(sites_before[np.cumsum(num) - num], num)
-        tendon = owners % self.tendons.size
+        tendon = np.repeat(muscles, num)
         bodies = np.where(
             is_site,
             self.site_bodies[
@@ -149,13 +170,16 @@ def batch_pull_directions(
         insides: (nbody,) masks of the subtrees.
     """
     c, width = wrap_obj.shape
-    adr = wrap_adr + width * np.arange(c)[:, None]  # into the frames' buffers end to end
+    muscles = geometry.crossing(insides)  # the others' pulls are zero
+    adr = wrap_adr[:, muscles] + width * np.arange(c)[:, None]  # the frames' buffers end to end
+    num = wrap_num[:, muscles].reshape(-1)
     points = geometry._points(
-        wrap_obj.reshape(-1), wrap_xpos.reshape(-1, 3), adr.reshape(-1), wrap_num.reshape(-1)
+        wrap_obj.reshape(-1), wrap_xpos.reshape(-1, 3), adr.reshape(-1), num, np.tile(muscles, c)
     )
-    return np.stack(
-        [_pulls(*points, inside, wrap_num.size).reshape(c, -1, 3) for inside in insides], axis=1
-    )
+    out = np.zeros((c, len(insides), wrap_num.shape[1], 3))
+    for i, inside in enumerate(insides):
+        out[:, i, muscles] = _pulls(*points, inside, num.size).reshape(c, muscles.size, 3)
+    return out
 
 
 def _pulls(

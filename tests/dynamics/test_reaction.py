@@ -111,3 +111,18 @@ def test_a_device_wrench_on_the_humerus_enters_the_reaction(human):
     to_glenoid = lifted.gh_base_N - plain.gh_base_N
     np.testing.assert_allclose(to_glenoid, reaction_in_glenoid(model, data, "r", -push), atol=1e-6)
     np.testing.assert_array_equal(lifted.gh_per_activation_N, plain.gh_per_activation_N)
+
+
+SHOULDER_MUSCLES = (  # the muscles of MoBL-ARMS that cross the glenohumeral joint
+    "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 "
+    "CORB TRIlong BIClong BICshort"
+).split()
+
+
+def test_the_paths_that_may_pull_on_the_humeri_are_the_shoulder_muscles(human):
+    # The batched pulls leave out the muscles whose paths never leave a humerus subtree:
+    # those must be every muscle but the ones crossing the glenohumeral joints.
+    model = dynamics_model(human)
+    insides = [arm.inside for arm in FrameBuilder(human, model).arms]
+    crossing = {model.actuator(int(i)).name for i in PathGeometry(model).crossing(insides)}
+    assert crossing == {f"{m}{suffix}" for m in SHOULDER_MUSCLES for suffix in ("", "_l")}
