@@ -11,7 +11,7 @@ frame-by-frame assembly it replaces; static optimisation (poly3, with and withou
 stability constraint, both arms), frame by frame and batched over runs of frames
 (`exosim.dynamics.recruitment_batch`, stacking the problems included); the worn device's
 equilibrium (profile and mechanism modes, the fast path: the last frame's stiffness
-reused and the start extrapolated from the last three frames; and the reference: Newton's
+reused and the start extrapolated from the last six frames; and the reference: Newton's
 method with finite differences at every step from the last frame), with the composed
 model's cost: built with nothing cached (the human's spec included), from the disk
 cache, from memory; and the whole comparison (IK once, Free and Exo) in the ideal and

@@ -351,9 +351,9 @@ def solve_frames(
             frame's stiffness, secant-updated (`solve_statics`), instead of finite
             differences at every step: the same tolerances, about a tenth of the
             model evaluations.
-        predict: a frame after two or three converged ones starts from their
-            equilibria extrapolated (`_extrapolated`), then from the last alone if
-            that fails.
+        predict: a frame after two to `_PREDICTED_FROM` converged ones starts from
+            their equilibria extrapolated (`_extrapolated`), then from the last alone
+            if that fails.
         progress: called with 1 after each frame, when given.
 
     Raises:
