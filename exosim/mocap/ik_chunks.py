@@ -11,7 +11,7 @@ proximal term's pull towards the previous frame fades within a frame wherever ma
 see a coordinate (their stiffness is 400 times its weight or more), and held
 coordinates start at the same pose in every chunk, so after the warm-up a chunk's fits
 are the whole sequence's to within the step tolerance. Frames given their own starts
-(`qpos_start`) need no warm-up and are split as they are.
+(`qpos_start`) need no warm-up and are split as they are, into shorter chunks.
 
 The processes are forked (`exosim.processes`), so they inherit the solver and the
 markers without copying them; each reports its frames as it goes and returns its
@@ -38,6 +38,7 @@ __all__ = [
     "BLOCK_FRAMES",
     "MAX_CHUNK_FRAMES",
     "MIN_CHUNK_FRAMES",
+    "MIN_STARTED_CHUNK_FRAMES",
     "WARM_UP_FRAMES",
     "TrialFits",
     "chunk_bounds",
@@ -47,6 +48,10 @@ __all__ = [
 
 WARM_UP_FRAMES = 10  # chosen: the pull of a cold start fades within one frame (above)
 MIN_CHUNK_FRAMES = 1000  # measured: 2000 frames take 0.21-0.23 s as two chunks, 0.33-0.38 s as one
+MIN_STARTED_CHUNK_FRAMES = 200
+"""Chunks of frames with their own starts need no warm-up, so they may be shorter
+(chosen; measured: the registration's passes over 400 frames as two chunks took
+`register_markers` 0.55–0.58 s, against 0.61–0.62 s as one, median of six each)."""
 MAX_CHUNK_FRAMES = 20_000  # chosen: a chunk's arrays (0.4 kB a frame) cross as 8 MB
 CHUNKS_PER_WORKER = 4  # smaller chunks near the end keep every process busy
 BLOCK_FRAMES = 50  # frames between reductions to arrays and progress reports (chosen)
@@ -114,11 +119,13 @@ class TrialFits:
             getattr(whole, field.name)[rows] = getattr(self, field.name)
 
 
-def chunk_bounds(n_frames: int, workers: int) -> list[tuple[int, int]]:
+def chunk_bounds(
+    n_frames: int, workers: int, min_frames: int = MIN_CHUNK_FRAMES
+) -> list[tuple[int, int]]:
     """(first, end) of the chunks `n_frames` frames are cut into for `workers` processes:
-    consecutive, covering every frame once, each at least `MIN_CHUNK_FRAMES` long and,
-    when the trial is cut, at most `MAX_CHUNK_FRAMES`."""
-    chunks = max(1, min(workers * CHUNKS_PER_WORKER, n_frames // MIN_CHUNK_FRAMES))
+    consecutive, covering every frame once, each at least `min_frames` long and, when the
+    trial is cut, at most `MAX_CHUNK_FRAMES`."""
+    chunks = max(1, min(workers * CHUNKS_PER_WORKER, n_frames // min_frames))
     if chunks > 1:
         chunks = max(chunks, -(-n_frames // MAX_CHUNK_FRAMES))
     edges = np.linspace(0, n_frames, chunks + 1).round().astype(int)
@@ -143,7 +150,8 @@ def fit_in_chunks(
     """
     n_frames = markers_m.shape[0]
     whole = _empty_fits(solver, n_frames)
-    bounds = chunk_bounds(n_frames, workers)
+    shortest = MIN_CHUNK_FRAMES if qpos_start is None else MIN_STARTED_CHUNK_FRAMES
+    bounds = chunk_bounds(n_frames, workers, shortest)
     if workers == 1 or len(bounds) == 1:
         _fit_range(solver, markers_m, visible, qpos_start, (0, n_frames), whole, progress)
         return whole

@@ -14,6 +14,7 @@ from exosim.mocap.ik_chunks import (
     BLOCK_FRAMES,
     MAX_CHUNK_FRAMES,
     MIN_CHUNK_FRAMES,
+    MIN_STARTED_CHUNK_FRAMES,
     chunk_bounds,
 )
 from exosim.mocap.io import read_trial
@@ -34,6 +35,11 @@ def test_chunks_cover_every_frame_once_in_order(n_frames, workers):
     if len(bounds) > 1:
         assert MIN_CHUNK_FRAMES <= min(lengths) and max(lengths) <= MAX_CHUNK_FRAMES
     assert len(bounds) <= max(1, 4 * workers, -(-n_frames // MAX_CHUNK_FRAMES))
+
+
+def test_frames_with_their_own_starts_are_cut_into_shorter_chunks():
+    assert chunk_bounds(400, 2) == [(0, 400)]
+    assert chunk_bounds(400, 2, MIN_STARTED_CHUNK_FRAMES) == [(0, 200), (200, 400)]
 
 
 @pytest.fixture(scope="module")
