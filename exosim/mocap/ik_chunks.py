@@ -51,7 +51,7 @@ MIN_CHUNK_FRAMES = 1000  # measured: 2000 frames take 0.21-0.23 s as two chunks,
 MIN_STARTED_CHUNK_FRAMES = 200
 """Chunks of frames with their own starts need no warm-up, so they may be shorter
 (chosen; measured: the registration's passes over 400 frames as two chunks took
-`register_markers` 0.55–0.58 s, against 0.61–0.62 s as one, median of six each)."""
+`register_markers` 0.575 s against 0.624 s as one, medians of six runs each)."""
 MAX_CHUNK_FRAMES = 20_000  # chosen: a chunk's arrays (0.4 kB a frame) cross as 8 MB
 CHUNKS_PER_WORKER = 4  # smaller chunks near the end keep every process busy
 BLOCK_FRAMES = 50  # frames between reductions to arrays and progress reports (chosen)
