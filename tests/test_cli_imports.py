@@ -99,7 +99,8 @@ def short_mot(tmp_path_factory):
 def test_a_trial_imports_no_review_library(short_mot, tmp_path, human):
     args = ("trial", str(short_mot), "--support-mode", "ideal", "--quiet", "--out")
     first = imported_by(*args, str(tmp_path / "first"))  # fills the caches: T(θ)'s fit
-    assert {"mujoco", "matplotlib"} <= first  # the comparison and its figures
+    assert "mujoco" in first  # the comparison; its figures are drawn by a process of their own
+    assert "matplotlib" not in first and (tmp_path / "first" / "gh_forces.png").is_file()
     assert not first & {*REVIEW_ONLY, "scipy.signal", "scipy.stats"}
     modules = imported_by(*args, str(tmp_path / "second"))
     assert not modules & set(REVIEW_ONLY)

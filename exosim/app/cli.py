@@ -246,6 +246,7 @@ def _trial(args: argparse.Namespace) -> None:
     from exosim.mocap.ik import IKSettings
     from exosim.mocap.kinematics import MotionProcessing
     from exosim.model import Subject
+    from exosim.review.figure_process import FigureProcess
 
     _check_settings([args.bc_mm], [args.ba_mm], args.calibration)
     processing = MotionProcessing(ik=IKSettings(workers=_ik_workers(args)))
@@ -292,7 +293,7 @@ def _trial(args: argparse.Namespace) -> None:
         processing=processing,
     )
     whole = args.rerun is not None or args.mcap is not None or args.opensim
-    with output_folder(out, stale=STALE_PATTERNS):
+    with output_folder(out, stale=STALE_PATTERNS), FigureProcess() as figures:
         with counted_bar(desc=f"{args.trial.stem} IK", quiet=args.quiet) as progress:
             prepared = prepare_trial(job, progress=progress, keep_markers=whole)
         total = comparison_frames(prepared.motion.times_s.size, settings)
@@ -311,9 +312,12 @@ def _trial(args: argparse.Namespace) -> None:
                     emg_map=job.emg_map,
                     progress=progress,
                     workers=processing.ik.workers,
+                    figures=figures,
                 )
         if whole:
-            written = write_trial_outputs(outcome, out, provenance=made_by, opensim=args.opensim)
+            written = write_trial_outputs(
+                outcome, out, provenance=made_by, opensim=args.opensim, figures=figures
+            )
             written += _write_reviews(args, outcome, prepared)
     print("\n".join(summary_lines(outcome)))
     print(f"wrote {len(written)} files to {out}/")

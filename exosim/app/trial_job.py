@@ -66,6 +66,8 @@ from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
 from exosim.model.myoarm import side_name
+from exosim.review.figure_curves import figure_curves
+from exosim.review.figure_process import FigureProcess
 from exosim.review.html_page import Provenance
 from exosim.review.report_html import trial_report_html
 
@@ -410,15 +412,19 @@ def write_trial_outputs(
     *,
     provenance: Provenance,
     opensim: bool = False,
+    figures: FigureProcess | None = None,
 ) -> list[Path]:
     """Write the tables, summary, figures and report into `out_dir` (created if needed),
     and with `opensim` the results in OpenSim's files (`exosim.review.opensim_results`);
-    `provenance` (`exosim.app.provenance.provenance`) is what the report says made them."""
+    `provenance` (`exosim.app.provenance.provenance`) is what the report says made them;
+    the figures drawn by `figures` when given, else in this process."""
     human, result = outcome.human, outcome.comparison
     with staging_folder(Path(out_dir)) as staging:
         _write_frames_csv(staging / FRAMES_CSV["free"], human, result, result.free)
         _write_frames_csv(staging / FRAMES_CSV["exo"], human, result, result.exo)
-        return _finish_outputs(outcome, staging, Path(out_dir), provenance, opensim=opensim)
+        return _finish_outputs(
+            outcome, staging, Path(out_dir), provenance, opensim=opensim, figures=figures
+        )
 
 
 def compare_and_write_in_runs(
@@ -431,11 +437,12 @@ def compare_and_write_in_runs(
     progress: Callable[[int], None] | None = None,
     run_frames: int = RUN_FRAMES,
     workers: int = 1,
+    figures: FigureProcess | None = None,
 ) -> tuple[TrialOutcome, list[Path]]:
     """The comparison of a prepared trial run by run (`exosim.comparison.runs`), each
     run's rows written as it is done (on `workers` processes), then the summary,
-    figures and report as `write_trial_outputs` writes them; memory stays bounded
-    whatever the trial's length.
+    figures and report as `write_trial_outputs` writes them (the figures by `figures`
+    when given); memory stays bounded whatever the trial's length.
 
     Returns:
         The outcome (activations kept only of the deltoids and the EMG-mapped muscles),
@@ -474,7 +481,7 @@ def compare_and_write_in_runs(
             _emg_row(prepared.trial, comparison, channel, muscle) for channel, muscle in emg_map
         )
         outcome = TrialOutcome(human, comparison, emg=emg, warnings=prepared.warnings)
-        return outcome, _finish_outputs(outcome, staging, out_dir, provenance)
+        return outcome, _finish_outputs(outcome, staging, out_dir, provenance, figures=figures)
 
 
 def _run_rows(staging: Path, index: int, key: str) -> Path:
@@ -490,17 +497,22 @@ def _finish_outputs(
     provenance: Provenance,
     *,
     opensim: bool = False,
+    figures: FigureProcess | None = None,
 ) -> list[Path]:
-    """Beside the per-frame tables in `staging`: the summary, figures, OpenSim's files
-    and the report; then every file moved into `out_dir`."""
-    from exosim.review.comparison_figures import plot_comparison  # matplotlib, only here
-
+    """Beside the per-frame tables in `staging`: the summary, figures (by `figures`
+    when given, else in this process), OpenSim's files and the report; then every file
+    moved into `out_dir`."""
     human, result = outcome.human, outcome.comparison
     names = [*FRAMES_CSV.values(), "summary.json"]
     summary_data = outcome.summary()
     (staging / "summary.json").write_text(json.dumps(summary_data, indent=2) + "\n")
-    figures = plot_comparison(result, staging)
-    names += figures
+    if figures is not None:
+        figure_names = figures.draw(figure_curves(result), staging)
+    else:
+        from exosim.review.comparison_figures import plot_comparison  # matplotlib, only here
+
+        figure_names = plot_comparison(result, staging)
+    names += figure_names
     if opensim:
         from exosim.review.opensim_results import write_opensim_results
 
@@ -508,9 +520,9 @@ def _finish_outputs(
     report = trial_report_html(
         result,
         summary_data,
-        {name: (staging / name).read_bytes() for name in figures},
+        {name: (staging / name).read_bytes() for name in figure_names},
         provenance,
-        files=[name for name in names if name not in figures],
+        files=[name for name in names if name not in figure_names],
     )
     (staging / REPORT_NAME).write_text(report, encoding="utf-8")
     names.append(REPORT_NAME)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from exosim.review.comparison_figures import PLOTTED_BINS, _decimated, _decimated_times
+from exosim.review.figure_curves import PLOTTED_BINS, _decimated, _decimated_times
 
 
 def test_a_long_curve_keeps_every_extreme_and_its_time_order():
