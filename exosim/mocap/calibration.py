@@ -56,7 +56,7 @@ are solved apart (`_starts_apart`; chosen: a cold start costs several warm frame
 IN_SEQUENCE_SPACING = 6
 """Spread frames at most this many frames apart (60 ms at 100 Hz) are solved first as a
 sequence of their own, each from the fits before it, instead of from the whole trial's
-fits (`_in_sequence`; chosen: on the bundled trials, whose 400 spread frames are five or
+fits (`_first_pass`; chosen: on the bundled trials, whose 400 spread frames are five or
 six apart, every marker moves as after the whole trial's first pass to within 0.004 mm,
 with a fifth of the frames solved)."""
 MAX_MARKER_MOVE_M = 0.1  # chosen: a broad trunk moves its markers 70 mm, a mislabel far more
@@ -202,10 +202,11 @@ def register_markers(
     markers = trial.markers_m[frames]
     targets = markers[:, solver.columns]
     original = model.site_pos[solver.sites].copy()
-    if _in_sequence(frames):
+    first = _first_pass(trial.n_frames, frames)
+    if first == "sequence":
         before = solver.solve(markers, trial.times_s[frames], progress=progress)
     else:
-        if _starts_apart(trial.n_frames, frames.size):
+        if first == "apart":
             fits = solver.solve_apart(trial.markers_m, frames, trial.times_s, progress=progress)
             qpos = fits.qpos
         else:
@@ -257,21 +258,21 @@ def register_markers(
 def registration_frames(n_frames: int) -> int:
     """Frames the inverse kinematics of `register_markers` solves on an `n_frames` trial
     (warm-ups not counted): the spread frames once per pass and once before, that first
-    time in sequence (`_in_sequence`) or from the fits of the whole trial or of the
-    spread frames apart (`_starts_apart`)."""
+    time from the fits of the whole trial or of the spread frames apart when
+    `_first_pass` says so."""
     frames = _registration_frames(n_frames, REGISTRATION_FRAMES)
-    spread = frames.size
-    if _in_sequence(frames):
-        first = 0
-    else:
-        first = spread if _starts_apart(n_frames, spread) else n_frames
-    return first + (REGISTRATION_ITERATIONS + 1) * spread
+    first = {"sequence": 0, "apart": frames.size, "whole": n_frames}
+    return first[_first_pass(n_frames, frames)] + (REGISTRATION_ITERATIONS + 1) * frames.size
 
 
-def _in_sequence(frames: np.ndarray) -> bool:
-    """Whether the spread `frames` are solved first as a sequence of their own: when no
-    two are more than `IN_SEQUENCE_SPACING` frames apart."""
-    return int(np.diff(frames).max(initial=0)) <= IN_SEQUENCE_SPACING
+def _first_pass(n_frames: int, frames: np.ndarray) -> str:
+    """How the spread `frames` of an `n_frames` trial are first fitted: ``sequence``, as
+    a sequence of their own, when no two are more than `IN_SEQUENCE_SPACING` frames
+    apart; else ``apart``, each after a warm-up of its own (`_starts_apart`), or
+    ``whole``, from the fits of the whole trial."""
+    if int(np.diff(frames).max(initial=0)) <= IN_SEQUENCE_SPACING:
+        return "sequence"
+    return "apart" if _starts_apart(n_frames, frames.size) else "whole"
 
 
 def _starts_apart(n_frames: int, spread: int) -> bool:

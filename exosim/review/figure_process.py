@@ -58,13 +58,14 @@ class FigureProcess:
         error: BaseException | None,
         traceback: TracebackType | None,
     ) -> None:
-        try:
-            self._connection.send(None)
-        except (BrokenPipeError, OSError):
-            pass
+        if error is None:  # done: told to stop, once it has imported what it draws with
+            try:
+                self._connection.send(None)
+            except OSError:
+                pass
+            self._process.join(_JOIN_S)
         self._connection.close()
-        self._process.join(_JOIN_S)
-        if self._process.is_alive():
+        if self._process.is_alive():  # the trial failed or was interrupted: no waiting
             self._process.terminate()
             self._process.join()
 

@@ -338,7 +338,7 @@ def _holding(
 ) -> ProfileDesignJob:
     """`job` with the spline coefficients `covered` barely reaches held at those of the
     fit of `reference` (a device setting's T)."""
-    free = make_form(job.form, knots=job.knots)
+    free = job.make_form()  # nothing held yet
     fit = free.start(reference, limits)
     return replace(job, held=tuple((j, float(fit[j])) for j in free.uncovered(covered)))
 
