@@ -69,10 +69,15 @@ def _sweeps(muscle: str) -> list[tuple[int, np.ndarray]]:
     return sweeps
 
 
+def sweep_poses(muscle: str) -> np.ndarray:
+    """(n, 4) every pose of `muscle`'s sweeps [deg]."""
+    return np.concatenate([poses for _, poses in _sweeps(muscle)])
+
+
 def path_jumps(model: mujoco.MjModel, tendon: int, muscle: str, side: str = "r") -> PathJumps:
     """The largest jumps of tendon `tendon` (carrying reference muscle `muscle`) in `model`."""
     sweeps = _sweeps(muscle)
-    every_pose = np.concatenate([poses for _, poses in sweeps])
+    every_pose = sweep_poses(muscle)
     paths = GridEvaluator(model, every_pose, (), side).evaluate(np.array([tendon]))
     worst_length, worst_arm, where = 0.0, 0.0, (0.0,) * len(COORDINATES)
     step = np.deg2rad(SWEEP_STEP_DEG)

@@ -25,9 +25,14 @@ length by about 1 % of L0, as much as 1 mm of moment arm moves the joint moment 
 typical 20 mm arms by 5 %, the same order), under a soft-L1 loss beyond 3 units, so
 that the reference's own wrapping jumps that its discontinuity list misses do not pull
 the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
-geometry the data does not see stays where MoBL-ARMS has it; and a steep penalty on any
-via or side site coming within 1 mm of a wrap surface at a grid pose (MuJoCo skips the
-wrap of a site inside it, and the path jumps). Bounds: via sites within 15 mm of
+geometry the data does not see stays where MoBL-ARMS has it; and steep penalties on the
+two states that make a MuJoCo path jump at a wrap object, at every pose of the
+continuity sweeps (`exosim.model.wrap_guards`): per site next to or siding a wrap
+object, its coming within 1 mm of the object's surface; per wrap with a side site, a
+site's direction from the centre coming near opposite the side site's. Each is the norm
+over the poses of the shortfall, or of the radius times the depth in the crossing's
+band, / 0.05 mm (chosen: one pose 0.05 mm short costs as much as 1 mm of moment arm at
+one grid pose); the soft-L1 loss does not soften them. Bounds: via sites within 15 mm of
 their start (about the scatter of muscle attachment centroids between specimens),
 wrap centres within 25 mm, side-site offsets within 30 mm (enough to turn a side site
 three radii out on a 10 mm object by 90°), radii 4–60 mm (or half to 1.5 times a
@@ -56,7 +61,7 @@ from exosim.model.muscle_paths import (
 )
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.osim_paths import read_osim_paths, turned_sides, wrap_variants
-from exosim.model.path_continuity import PathJumps, path_jumps
+from exosim.model.path_continuity import PathJumps, path_jumps, sweep_poses
 from exosim.model.reference import (
     COORDINATES,
     CROSSED,
@@ -66,6 +71,7 @@ from exosim.model.reference import (
     ReferencePaths,
     path_errors,
 )
+from exosim.model.wrap_guards import CLEARANCE_M, WrapGuards
 
 MOMENT_ARM_SCALE_M = 1e-3
 LENGTH_SCALE = 0.005
@@ -75,8 +81,7 @@ WRAP_BOUND_M = 0.025
 SIDE_BOUND_M = 0.03
 RADIUS_BOUNDS_M = (0.004, 0.06)
 ROBUST_SCALE = 3.0
-CLEARANCE_M = 1e-3  # sites stay this far outside a wrap surface: MuJoCo skips the wrap of a
-CLEARANCE_SCALE_M = 0.5e-3  # site inside it, and the path jumps
+GUARD_SCALE_M = 0.05e-3  # the wrap guards' penalties (see above)
 CHECK_POSE_STRIDE = 3  # every third grid pose decides which segments a wrap object cuts
 SCREEN_EVALUATIONS = 40
 MAX_STARTS = 8  # MoBL-ARMS-derived starts screened per muscle, beside MyoArm's
@@ -276,52 +281,45 @@ def _residual_function(
     length_ok = reference.length_valid[:, j]
     target_length = reference.length_m[length_ok, j]
 
-    pairs = np.array(_wrap_neighbours(model, tendon), dtype=int).reshape(-1, 2)
-    sites, geoms = pairs[:, 0], pairs[:, 1]
-    n = len(evaluator.qpos)
-    site_pos, geom_pos = np.empty((n, len(sites), 3)), np.empty((n, len(sites), 3))
-    geom_axis = np.empty((n, len(sites), 3))
-    cylinder = model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CYLINDER
-
-    def observe(i: int, data: mujoco.MjData) -> None:
-        site_pos[i], geom_pos[i] = data.site_xpos[sites], data.geom_xpos[geoms]
-        geom_axis[i] = data.geom_xmat[geoms][:, [2, 5, 8]]
-
-    def clearance_m() -> np.ndarray:
-        """(n, pairs) distance of each site outside its wrap surface [m]."""
-        offset = site_pos - geom_pos
-        along = np.einsum("npk,npk->np", offset, geom_axis)
-        offset = offset - np.where(cylinder[None, :, None], along[..., None] * geom_axis, 0.0)
-        return np.linalg.norm(offset, axis=2) - model.geom_size[geoms, 0]
+    guards = WrapGuards(model, _wraps(model, tendon), sweep_poses(muscle))
 
     def residual(x: np.ndarray) -> np.ndarray:
         _write(model, where, x)
-        paths = evaluator.evaluate(tendons, observe=observe)
+        paths = evaluator.evaluate(tendons)
         arm = paths.moment_arm_m[:, 0, columns][valid]
         length = paths.length_m[length_ok, 0]
+        clearance, crossing = guards.distances_m(model)
+        inside = np.maximum(CLEARANCE_M - clearance, 0.0)
         return np.concatenate(
             [
-                (arm - target_arm) / MOMENT_ARM_SCALE_M,
-                (length - target_length) / target_length / LENGTH_SCALE,
+                _soft_l1((arm - target_arm) / MOMENT_ARM_SCALE_M),
+                _soft_l1((length - target_length) / target_length / LENGTH_SCALE),
                 (x - x0) / PRIOR_SCALE_M,
-                np.maximum(CLEARANCE_M - clearance_m().ravel(), 0.0) / CLEARANCE_SCALE_M,
+                np.linalg.norm(inside, axis=0) / GUARD_SCALE_M,
+                np.linalg.norm(crossing, axis=0) / GUARD_SCALE_M,
             ]
         )
 
     return residual
 
 
-def _wrap_neighbours(model: mujoco.MjModel, tendon: int) -> list[tuple[int, int]]:
-    """(site, geom) ids of every site next to, or siding, a wrap geom of `tendon`."""
+def _soft_l1(f: np.ndarray) -> np.ndarray:
+    """Residuals `f` whose squares are the soft-L1 loss C² ρ((f / C)²), ρ(z) = 2(√(1 + z) − 1),
+    C = `ROBUST_SCALE`: quadratic within C, linear beyond."""
+    c = ROBUST_SCALE
+    return np.sign(f) * c * np.sqrt(2.0 * (np.sqrt(1.0 + (f / c) ** 2) - 1.0))
+
+
+def _wraps(model: mujoco.MjModel, tendon: int) -> np.ndarray:
+    """(k, 4) per wrap geom of `tendon`: its id, the ids of the sites before and after
+    it, and its side site's id (−1: none)."""
     adr, num = model.tendon_adr[tendon], model.tendon_num[tendon]
-    pairs = []
-    for k in range(adr, adr + num):
-        if model.wrap_type[k] in _WRAP_TYPES:
-            geom = int(model.wrap_objid[k])
-            pairs += [(int(model.wrap_objid[k - 1]), geom), (int(model.wrap_objid[k + 1]), geom)]
-            if model.wrap_prm[k] >= 0:
-                pairs.append((int(model.wrap_prm[k]), geom))
-    return pairs
+    rows = [
+        (model.wrap_objid[k], model.wrap_objid[k - 1], model.wrap_objid[k + 1], model.wrap_prm[k])
+        for k in range(adr, adr + num)
+        if model.wrap_type[k] in _WRAP_TYPES
+    ]
+    return np.array(rows, dtype=int).reshape(-1, 4)
 
 
 def fit_muscle(
@@ -357,8 +355,6 @@ def fit_muscle(
         bounds=_bounds(where, x0),
         x_scale=1e-3,
         diff_step=1e-4,
-        loss="soft_l1",
-        f_scale=ROBUST_SCALE,
         max_nfev=max_evaluations,
     )
     _write(model, where, solution.x)

@@ -23,7 +23,6 @@ points' motion, and the two differ everywhere (the README shows how).
 """
 
 import csv
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -251,16 +250,8 @@ class GridEvaluator:
         self.slopes = np.stack([coupling.jacobian(q)[:, columns] for q in self.qpos])
         self.tendons = np.array([model.tendon(side_name(f"{m}_tendon", side)).id for m in muscles])
 
-    def evaluate(
-        self,
-        tendons: np.ndarray | None = None,
-        *,
-        observe: Callable[[int, mujoco.MjData], None] | None = None,
-    ) -> ModelPaths:
-        """Lengths (n_poses, k) [m] and moment arms (n_poses, k, 4) [m] of `tendons` (ids).
-
-        `observe(i, data)`, if given, is called at each pose i after the position stage.
-        """
+    def evaluate(self, tendons: np.ndarray | None = None) -> ModelPaths:
+        """Lengths (n_poses, k) [m] and moment arms (n_poses, k, 4) [m] of `tendons` (ids)."""
         model, data = self.model, self.data
         tendons = self.tendons if tendons is None else tendons
         n = len(self.qpos)
@@ -276,8 +267,6 @@ class GridEvaluator:
             for k, (adr, nnz) in enumerate(zip(rowadr, rownnz, strict=True)):
                 cols = model.ten_J_colind[adr : adr + nnz]
                 moment[i, k] = -data.ten_J[adr : adr + nnz] @ self.slopes[i, cols]
-            if observe is not None:
-                observe(i, data)
         return ModelPaths(length, moment)
 
 
