@@ -69,7 +69,8 @@ class WrapGuards:
         p = [index[int(b)] for b in parent]
         g = [index[int(b)] for b in geom_body]
         # world -> each object's own frame (its axes: the geom's, fixed in its body)
-        self.frame = np.array([_geom_frame(model.geom_quat[gid]) for gid in objects])
+        frames = [_geom_frame(model.geom_quat[gid]) for gid in objects]
+        self.frame = np.array(frames).reshape(-1, 3, 3)
         to_object = self.frame.swapaxes(1, 2)[None] @ xmat[:, g].swapaxes(2, 3)
         n = len(qpos)
 

@@ -87,3 +87,14 @@ def test_the_crossing_guard_covers_where_mujocos_path_jumps():
     assert crossing[jumps[0]] > 0 and crossing[jumps[0] + 1] > 0
     assert np.mean(crossing > 0) < 0.15
     assert guards.distances_m(model)[0].min() > 5e-3  # not a site inside its object
+
+
+def test_a_path_without_wraps_has_nothing_to_guard():
+    path = MusclePath(
+        "DELT2",
+        (PathSite("scapula_r", (0.0, 0.0, 0.03)), PathSite("humerus_r", (0.0, -0.1, 0.02))),
+    )
+    model, wraps, guards = _guards(path, POSES_DEG)
+    clearance, crossing = guards.distances_m(model)
+    assert wraps.shape == (0, 4)
+    assert clearance.shape == crossing.shape == (len(POSES_DEG), 0)
