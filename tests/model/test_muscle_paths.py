@@ -143,9 +143,8 @@ def test_the_fitted_paths_add_no_mass():
 
 # Paths that still jump, where (README, Known limitations).
 JUMPING = {
-    "SUBSC": "11.8 mm length jump at plane 120°, elevation 45°, rotation −38°",
     # OpenSim's own BIClong swings 18.9 mm/° there (README, "The human model")
-    "BIClong": "19.7 mm moment-arm step about the plane, plane 64–65°, elevation 150°",
+    "BIClong": "19.6 mm moment-arm step about the plane, plane 63–64°, elevation 150°",
 }
 
 
@@ -333,8 +332,8 @@ def held_out_errors():
 
 
 # Muscles whose RMS targets fail between the grid's poses too (DELT1 about the plane and
-# axial rotation, PECM1-3 about the plane), for the reasons the path table gives.
-MISSING_HELD_OUT = "DELT1 PECM1 PECM2 PECM3".split()
+# axial rotation, PECM2 and PECM3 about the plane), for the reasons the README gives.
+MISSING_HELD_OUT = "DELT1 PECM2 PECM3".split()
 
 
 @pytest.mark.parametrize(
