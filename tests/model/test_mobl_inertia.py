@@ -16,6 +16,7 @@ from exosim.model.mobl_inertia import (
     thorax_gravity_m_s2,
     with_mobl_inertia,
 )
+from exosim.model.muscle_paths import MOVING_BODY_MASS_KG, PATH_ELEMENT_MARK
 from exosim.model.myoarm import load_base_spec, quiet_mujoco
 from exosim.model.report import hand_com_from_wrist_mm, mobl_mass_rows
 from tests.model.mobl_reference import REFERENCE_DIR, needs_reference
@@ -85,7 +86,23 @@ def test_mobl_inertia_on_both_arms(mobl_model):
     hand = [mobl_model.body(b).mass[0] for b in ("scaphoid_l", "distph3_r", "firstmc_r")]
     assert hand == [0.0, 0.0, 0.0]
     arm_r = sum(mobl_model.body(s.body).mass[0] for s in right.values())
-    assert mobl_model.body_subtreemass[mobl_model.body("clavicle_r").id] == pytest.approx(arm_r)
+    clavicle = mobl_model.body("clavicle_r").id
+    moving_sites = [  # the fitted paths' moving-site bodies on the arm, about 1 mg each
+        mobl_model.body_mass[b]
+        for b in range(mobl_model.nbody)
+        if PATH_ELEMENT_MARK in mobl_model.body(b).name and _descends(mobl_model, b, clavicle)
+    ]
+    assert moving_sites and max(moving_sites) < 2 * MOVING_BODY_MASS_KG
+    expected = arm_r + sum(moving_sites)  # nothing else on the arm has mass
+    assert mobl_model.body_subtreemass[clavicle] == pytest.approx(expected, rel=1e-12)
+
+
+def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return False
 
 
 def test_gravity_torques_are_the_potential_gradient(mobl_human, mobl_model):
