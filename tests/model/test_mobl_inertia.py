@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from exosim.model import load_human
+from exosim.model.human import _is_descendant
 from exosim.model.mobl_inertia import (
     MOBL_GRAVITY_M_S2,
     gravity_torques_Nm,
@@ -90,19 +91,11 @@ def test_mobl_inertia_on_both_arms(mobl_model):
     moving_sites = [  # the fitted paths' moving-site bodies on the arm, about 1 mg each
         mobl_model.body_mass[b]
         for b in range(mobl_model.nbody)
-        if PATH_ELEMENT_MARK in mobl_model.body(b).name and _descends(mobl_model, b, clavicle)
+        if PATH_ELEMENT_MARK in mobl_model.body(b).name and _is_descendant(mobl_model, b, clavicle)
     ]
     assert moving_sites and max(moving_sites) < 2 * MOVING_BODY_MASS_KG
     expected = arm_r + sum(moving_sites)  # nothing else on the arm has mass
     assert mobl_model.body_subtreemass[clavicle] == pytest.approx(expected, rel=1e-12)
-
-
-def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
-    while body > 0:
-        if body == ancestor:
-            return True
-        body = model.body_parentid[body]
-    return False
 
 
 def test_gravity_torques_are_the_potential_gradient(mobl_human, mobl_model):
