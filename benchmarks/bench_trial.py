@@ -245,6 +245,18 @@ def every_core(human, trial, n: int) -> None:
         f"per condition-frame {per_condition_s * 1e3:.3f} ms, "
         f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
     )
+    # what the processes cost each other: one process's share of the runs, alone
+    frames = -(-n // cores)
+    share = kinematics.frames(0, frames)
+    alone_s = np.inf
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        compare(human, share, "bench", settings, device_geometry=False)
+        alone_s = min(alone_s, time.perf_counter() - start)
+    print(
+        f"  one process's share ({frames} frames) alone: {alone_s:.2f} s; "
+        f"all {cores} at once take {compare_s / alone_s:.2f} times as long"
+    )
 
 
 if __name__ == "__main__":
