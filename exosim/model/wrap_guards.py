@@ -31,10 +31,11 @@ CROSSING_BAND_DEG = 10.0
 class WrapGuards:
     """How far a path's wrap objects are from making it jump, over a set of poses.
 
-    A site's position in its object's body frame at pose i is R_i s + t_i + P_i (b − b₀):
-    s the site's position on its body, (R_i, t_i) that body's frame in the object's body
-    frame, and, for a moving site's body (a slide-jointed body whose origin b the fit
-    shifts from b₀), P_i its parent's rotation into the object's body frame.
+    A site's position in its object's own frame (the geom's axes, about its body's
+    origin) at pose i is R_i s + t_i + P_i (b − b₀): s the site's position on its body,
+    (R_i, t_i) that body's frame in the object's, and, for a moving site's body (a
+    slide-jointed body whose origin b the fit shifts from b₀), P_i its parent's rotation
+    into the object's frame; the object's centre, rotated alike, is taken off.
 
     Args:
         model: the fitting model, holding the geometry the fit starts from.

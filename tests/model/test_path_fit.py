@@ -89,3 +89,17 @@ def test_fit_paths_refuses_a_count_below_its_minimum(option, message, capsys):
 
     assert main(["model", "fit-paths", "--muscles", MUSCLE, *option]) == 1
     assert capsys.readouterr().err == f"exosim: error: {message}\n"
+
+
+def test_the_robust_residuals_carry_scipys_soft_l1_loss():
+    """Their squares are least_squares' soft-L1 ρ at the same scale (scipy's own loss
+    function), and they keep each residual's sign: linear loss on them is the fit's
+    former soft-L1 loss for the data, while the guards' penalties stay quadratic."""
+    from scipy.optimize._lsq.least_squares import soft_l1
+
+    f = np.array([-40.0, -3.0, -0.2, 0.0, 0.5, 3.0, 12.0])
+    c = path_fit.ROBUST_SCALE
+    rho = np.empty((3, f.size))
+    soft_l1((f / c) ** 2, rho, cost_only=False)
+    np.testing.assert_allclose(path_fit._soft_l1(f) ** 2, c**2 * rho[0], rtol=1e-12)
+    assert np.all(np.sign(path_fit._soft_l1(f)) == np.sign(f))
