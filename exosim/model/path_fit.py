@@ -69,6 +69,7 @@ from exosim.model.reference import (
     GridEvaluator,
     PathErrors,
     ReferencePaths,
+    coupled_qpos,
     path_errors,
 )
 from exosim.model.wrap_guards import CLEARANCE_M, WrapGuards
@@ -395,7 +396,7 @@ def start_paths(
     `turned` the first of them with each wrap's side site turned (`turned_sides`),
     MyoArm's, and the muscle's path in `current` (the table's) if it has one."""
     base = base_model()
-    check_poses = GridEvaluator(base, reference.poses_deg, ()).qpos[::CHECK_POSE_STRIDE]
+    check_poses = coupled_qpos(base, reference.poses_deg)[::CHECK_POSE_STRIDE]
     osim = read_osim_paths(folder, muscles)
     out = {}
     for muscle in muscles:

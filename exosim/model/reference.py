@@ -218,6 +218,24 @@ class ModelPaths:
     moment_arm_m: np.ndarray
 
 
+def _coordinate_joints(model: mujoco.MjModel, side: str) -> list[int]:
+    return [model.joint(side_name(f"{c}_r", side)).id for c in COORDINATES]
+
+
+def coupled_qpos(
+    model: mujoco.MjModel,
+    poses_deg: np.ndarray,
+    side: str = "r",
+    coupling: CoupledCoordinates | None = None,
+) -> np.ndarray:
+    """(n_poses, nq) the positions of `poses_deg` ((n_poses, 4) values of `COORDINATES`
+    [deg] of one arm; other joints at qpos0), the shoulder girdle following."""
+    coupling = coupling or CoupledCoordinates.from_model(model)
+    qpos = np.tile(model.qpos0, (len(poses_deg), 1))
+    qpos[:, model.jnt_qposadr[_coordinate_joints(model, side)]] = np.deg2rad(poses_deg)
+    return coupling.apply(qpos)
+
+
 class GridEvaluator:
     """Lengths and moment arms (−dL/dq, couplings followed) of one arm's tendons on a pose grid.
 
@@ -239,10 +257,8 @@ class GridEvaluator:
         self.poses_deg = np.asarray(poses_deg, dtype=float)
         self.data = mujoco.MjData(model)
         coupling = CoupledCoordinates.from_model(model)
-        joints = [model.joint(side_name(f"{c}_r", side)).id for c in COORDINATES]
-        qpos = np.tile(model.qpos0, (len(poses_deg), 1))
-        qpos[:, model.jnt_qposadr[joints]] = np.deg2rad(poses_deg)
-        self.qpos = coupling.apply(qpos)
+        joints = _coordinate_joints(model, side)
+        self.qpos = coupled_qpos(model, poses_deg, side, coupling)
         columns = [
             int(np.flatnonzero(coupling.independent_dofs == model.jnt_dofadr[j])[0]) for j in joints
         ]

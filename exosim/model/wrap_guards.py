@@ -19,7 +19,7 @@ over the poses.
 import mujoco
 import numpy as np
 
-from exosim.model.reference import GridEvaluator
+from exosim.model.reference import coupled_qpos
 
 CLEARANCE_M = 1e-3  # sites stay this far outside a wrap surface (chosen)
 # A site's direction within this angle of opposite the side site's, or a sphere's side
@@ -57,7 +57,7 @@ class WrapGuards:
         geom_body = model.geom_bodyid[objects]
         self.site_body, self.origin_m = site_body, model.body_pos[site_body].copy()
         bodies = np.unique(np.concatenate([site_body, parent, geom_body]))
-        qpos = GridEvaluator(model, poses_deg, ()).qpos
+        qpos = coupled_qpos(model, poses_deg)
         data = mujoco.MjData(model)
         xpos = np.empty((len(qpos), len(bodies), 3))
         xmat = np.empty((len(qpos), len(bodies), 3, 3))

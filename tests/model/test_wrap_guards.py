@@ -6,7 +6,7 @@ import pytest
 
 from exosim.model.muscle_paths import MusclePath, PathSite, PathWrap, load_muscle_paths
 from exosim.model.path_fit import _locate, _vector_of, _wraps, _write, fitting_model
-from exosim.model.reference import GridEvaluator
+from exosim.model.reference import GridEvaluator, coupled_qpos
 from exosim.model.wrap_guards import WrapGuards
 
 POSES_DEG = np.array(
@@ -36,7 +36,7 @@ def test_clearance_is_each_sites_distance_from_its_object_where_mujoco_puts_them
     objects = np.concatenate([wraps[:, 0], wraps[:, 0], wraps[sided, 0]])
     data = mujoco.MjData(model)
     expected = []
-    for qpos in GridEvaluator(model, POSES_DEG, ()).qpos:
+    for qpos in coupled_qpos(model, POSES_DEG):
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         row = []
