@@ -121,6 +121,7 @@ def _model(args: argparse.Namespace) -> None:
         COORDINATES,
         load_held_out_reference,
         load_reference_paths,
+        load_rotation_reference,
     )
     from exosim.model.report import model_report, report_lines
 
@@ -133,7 +134,9 @@ def _model(args: argparse.Namespace) -> None:
     notes = sys.stderr if args.json else sys.stdout
     report = model_report(load_human(options))
     lines = report_lines(report)
-    report["mobl_arms_paths"] = report["mobl_arms_paths_held_out"] = None
+    tables = reference_report.VALIDATION_TABLES
+    for key in ("mobl_arms_paths", *tables):
+        report[key] = None
     if folder is None:
         print(reference_report.skipped_line(), file=notes)
     else:
@@ -149,18 +152,26 @@ def _model(args: argparse.Namespace) -> None:
             ]
             for path in write_elevation_figures(curves, args.figures):
                 print(f"wrote {path}", file=notes)
-        held_out = load_held_out_reference()
-        if args.max_plane_deg is not None:  # no table when no held-out pose is left
-            planes = held_out.poses_deg[:, COORDINATES.index("elv_angle")]
-            held_out = held_out.subset(planes <= args.max_plane_deg)
-        for key, grid, between in (
-            ("mobl_arms_paths", reference, False),
-            ("mobl_arms_paths_held_out", held_out, True),
+        rotation = load_rotation_reference()
+        rotations = rotation.poses_deg[:, COORDINATES.index("shoulder_rot")]
+        grids = {
+            "mobl_arms_paths_held_out": load_held_out_reference(),
+            "mobl_arms_paths_external_rotation": rotation.subset(rotations < 0.0),
+            "mobl_arms_paths_internal_rotation": rotation.subset(rotations > 0.0),
+        }
+        if args.max_plane_deg is not None:  # no table where none of its poses is left
+            for key, grid in grids.items():
+                planes = grid.poses_deg[:, COORDINATES.index("elv_angle")]
+                grids[key] = grid.subset(planes <= args.max_plane_deg)
+        for key, grid, where, source in (
+            ("mobl_arms_paths", reference, "poses", ""),
+            *((k, grids[k], *tables[k]) for k in tables),
         ):
             if len(grid.poses_deg):
                 comparison = reference_report.compare_with_reference(mobl_human, grid)
                 report[key] = reference_report.comparison_dict(comparison)
-                lines += ["", *reference_report.comparison_lines(report[key], held_out=between)]
+                table = reference_report.comparison_lines(report[key], where=where, source=source)
+                lines += ["", *table]
     print(json.dumps(report, indent=2) if args.json else "\n".join(lines))
 
 

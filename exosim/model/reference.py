@@ -37,12 +37,16 @@ DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared" / "refere
 VALIDATION_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
 ELBOW_REFERENCE_PATH = VALIDATION_DIR / "elbow_moment_arms.csv"
 HELD_OUT_REFERENCE_PATH = VALIDATION_DIR / "held_out_moment_arms.csv"
+ROTATION_REFERENCE_PATH = VALIDATION_DIR / "rotation_moment_arms.csv"
 COORDINATES = ("elv_angle", "shoulder_elv", "shoulder_rot", "elbow_flexion")
 REFERENCE_MUSCLES = (
     "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 CORB "
     "TRIlong TRIlat TRImed BIClong BICshort BRA BRD"
 ).split()
 DISCONTINUITY_MOMENT_ARM_M = 0.1  # the reference README's bound for a path discontinuity
+# The reference README's other test: a length this far from the mean of its two
+# shoulder_elv neighbours (a wrapping failure or switch).
+DISCONTINUITY_LENGTH_M = 0.015
 SHORTEST_PATH_TOLERANCE_M = 5e-3  # the moment-arm RMS target of the path fit
 # (muscle, coordinate) whose reference moment arm is not −dL/dq anywhere (moving points)
 NOT_ENVELOPE = {(m, "shoulder_elv") for m in ("PECM1", "PECM2", "PECM3", "LAT1", "LAT2", "LAT3")}
@@ -154,6 +158,37 @@ def load_held_out_reference(path: Path = HELD_OUT_REFERENCE_PATH) -> ReferencePa
     axial rotations −45 and −15°, elbow 0 and 45°, computed by OpenSim as the main
     reference is (its README says how). The path fit never sees them."""
     return _validation_table(Path(path))
+
+
+def load_rotation_reference(path: Path = ROTATION_REFERENCE_PATH) -> ReferencePaths:
+    """The rest of MoBL-ARMS's axial rotation range (``validation/opensim/
+    rotation_moment_arms.csv``): the muscles crossing the shoulder at rotations −90, −75,
+    +10 and +20° on the grid's planes of elevation and elevations, elbow 0 and 90°,
+    computed by OpenSim as the main reference is (its README says how). The path fit never
+    sees them. Its elevations are the grid's, so the reference's own discontinuity test
+    applies: a length more than `DISCONTINUITY_LENGTH_M` from the mean of its two
+    shoulder_elv neighbours is left out."""
+    rows = _read_rows(Path(path))
+    return _reference_from_rows(rows, rows, _elevation_outliers(rows))
+
+
+def _elevation_outliers(rows: list[dict]) -> set[tuple[tuple[float, ...], str]]:
+    """(pose, muscle) whose length is more than `DISCONTINUITY_LENGTH_M` from the mean of
+    the lengths one step below and above in shoulder_elv, where the table has both."""
+    k = COORDINATES.index("shoulder_elv")
+    length = {(_pose_key(r), r["muscle"]): float(r["mtu_length_m"]) for r in rows}
+    steps = sorted({p[k] for p, _ in length})
+    outliers = set()
+    for (pose, muscle), value in length.items():
+        i = steps.index(pose[k])
+        if 0 < i < len(steps) - 1:
+            below, above = (
+                length.get(((*pose[:k], steps[i + d], *pose[k + 1 :]), muscle)) for d in (-1, 1)
+            )
+            if below is not None and above is not None:
+                if abs(value - (below + above) / 2) > DISCONTINUITY_LENGTH_M:
+                    outliers.add((pose, muscle))
+    return outliers
 
 
 def _validation_table(path: Path) -> ReferencePaths:

@@ -43,6 +43,24 @@ FIGURE_ELEVATION_DEG = (0.0, 150.0)
 MODEL_CURVE_STEP_DEG = 5.0
 
 
+# The tables beside the grid's, from `exosim.model.reference`'s validation files (none
+# of them fitted): JSON key -> (which poses, the file holding them).
+VALIDATION_TABLES = {
+    "mobl_arms_paths_held_out": (
+        "poses between the grid's, held out of the fit",
+        "validation/opensim/held_out_moment_arms.csv",
+    ),
+    "mobl_arms_paths_external_rotation": (
+        "poses at axial rotations −90 and −75°, MoBL-ARMS's range beyond the grid's, not fitted",
+        "validation/opensim/rotation_moment_arms.csv",
+    ),
+    "mobl_arms_paths_internal_rotation": (
+        "poses at axial rotations +10 and +20°, MoBL-ARMS's range beyond the grid's, not fitted",
+        "validation/opensim/rotation_moment_arms.csv",
+    ),
+}
+
+
 def reference_folder(given: Path | None) -> Path | None:
     """The reference folder to compare with, or None when the default one is absent.
 
@@ -150,14 +168,11 @@ def comparison_dict(comparison: ReferenceComparison) -> dict:
     }
 
 
-def comparison_lines(data: dict, *, held_out: bool = False) -> list[str]:
+def comparison_lines(data: dict, *, where: str = "poses", source: str = "") -> list[str]:
     """`comparison_dict`'s table as text lines: per muscle and coordinate RMS / max;
-    `held_out` titles it as the comparison at the poses between the grid's."""
+    `where` says which poses they are (after their count), `source` the file holding them."""
     width = 15
-    where, source = ("poses", "")
-    if held_out:
-        where = "poses between the grid's, held out of the fit"
-        source = "validation/opensim/held_out_moment_arms.csv; "
+    source = f"{source}; " if source else ""
     lines = [
         f"Muscle paths against MoBL-ARMS (OpenSim 4.6, −dL/dq with the girdle following), "
         f"right arm at MoBL-ARMS's size, {data['poses']} {where} ({source}planes of "

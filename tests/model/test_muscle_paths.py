@@ -336,20 +336,69 @@ def held_out_errors():
 MISSING_HELD_OUT = "DELT1 PECM2 PECM3".split()
 
 
-@pytest.mark.parametrize(
-    "muscle",
-    [
-        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="misses a target on the grid"))
-        if m in MISSING_HELD_OUT
-        else m
-        for m in "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 "
-        "CORB TRIlong BIClong BICshort".split()
-    ],
-)
+SHOULDER_PATHS = (
+    "DELT1 DELT2 DELT3 SUPSP INFSP SUBSC TMIN TMAJ PECM1 PECM2 PECM3 LAT1 LAT2 LAT3 "
+    "CORB TRIlong BIClong BICshort"
+).split()
+
+
+def _shoulder_paths_missing(missing: list[str]) -> list:
+    """The shoulder-crossing muscles as test parameters, those in `missing` strictly
+    expected to fail."""
+    miss = pytest.mark.xfail(strict=True, reason="misses a target on the grid")
+    return [pytest.param(m, marks=miss) if m in missing else m for m in SHOULDER_PATHS]
+
+
+@pytest.mark.parametrize("muscle", _shoulder_paths_missing(MISSING_HELD_OUT))
 def test_the_paths_meet_the_rms_targets_between_the_grid_poses(held_out_errors, muscle):
     """At 80 poses between the grid's (OpenSim 4.6 on MoBL-ARMS, not fitted), each path's
     moment-arm RMS is within the target about every coordinate it crosses, and its length
     RMS within the length target: the fit holds between the poses it was fitted on."""
     e = held_out_errors[muscle]
+    misses = [c for c, rms in e.moment_arm_rms_mm.items() if rms > TARGET_RMS_MM]
+    assert misses == [] and e.length_rms_pct <= TARGET_LENGTH_PCT, e
+
+
+@pytest.fixture(scope="module")
+def rotation_reference():
+    from exosim.model.reference import load_rotation_reference
+
+    return load_rotation_reference()
+
+
+def test_the_rotation_table_leaves_out_opensims_wrapping_failures(rotation_reference):
+    """OpenSim's TMAJ at plane 90°, elevation 105°, rotation −90° is 2.47 m long (its
+    wrap taken the wrong way round, 10 times its length at the grid's rotations); the
+    reference's own neighbour test leaves it out."""
+    j = rotation_reference.muscle("TMAJ")
+    i = rotation_reference.poses_deg.tolist().index([90.0, 105.0, -90.0, 0.0])
+    assert rotation_reference.length_m[i, j] > 2.0
+    assert not rotation_reference.length_valid[i, j]
+
+
+@pytest.fixture(scope="module")
+def internal_rotation_errors(rotation_reference):
+    """The paths' errors at axial rotations +10 and +20° (MoBL-ARMS's range beyond the
+    grid's 0°, where the bundled screwing trial's arms are), which the fit never sees."""
+    rotations = rotation_reference.poses_deg[:, 2]
+    grid = rotation_reference.subset(rotations > 0.0)
+    model = fitting_model(list(load_muscle_paths().values()))
+    paths = GridEvaluator(model, grid.poses_deg, grid.muscles).evaluate()
+    return {m: path_errors(grid, paths, m) for m in grid.muscles}
+
+
+# Muscles whose RMS targets fail at internal rotations beyond the grid's (DELT1 and
+# PECM2 about the plane of elevation, as on the grid).
+MISSING_INTERNAL_ROTATION = "DELT1 PECM2".split()
+
+
+@pytest.mark.parametrize("muscle", _shoulder_paths_missing(MISSING_INTERNAL_ROTATION))
+def test_the_paths_meet_the_rms_targets_at_internal_rotations_beyond_the_grid(
+    internal_rotation_errors, muscle
+):
+    """At 220 poses at axial rotations +10 and +20° (OpenSim 4.6 on MoBL-ARMS, not fitted),
+    each path's moment-arm RMS is within the target about every coordinate it crosses,
+    and its length RMS within the length target."""
+    e = internal_rotation_errors[muscle]
     misses = [c for c, rms in e.moment_arm_rms_mm.items() if rms > TARGET_RMS_MM]
     assert misses == [] and e.length_rms_pct <= TARGET_LENGTH_PCT, e

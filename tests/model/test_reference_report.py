@@ -226,6 +226,26 @@ def test_cli_json_holds_the_held_out_table(capsys):
 
 
 @needs_reference
+def test_cli_json_holds_the_rotation_tables(capsys):
+    """The rotation tables split the rotation file at 0°: −90 and −75° on one side, +10
+    and +20° on the other, each the model there as an evaluator gives it."""
+    from exosim.model.reference import GridEvaluator, load_rotation_reference, path_errors
+
+    assert main(["model", "report", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    rotation = load_rotation_reference()
+    rotations = rotation.poses_deg[:, 2]
+    for key, side in (("external", rotations < 0), ("internal", rotations > 0)):
+        table, grid = report[f"mobl_arms_paths_{key}_rotation"], rotation.subset(side)
+        assert table["poses"] == len(grid.poses_deg) == 220
+        paths = GridEvaluator(load_human(mobl_size_options()).model, grid.poses_deg, grid.muscles)
+        expected = path_errors(grid, paths.evaluate(), "DELT1").moment_arm_rms_mm["elv_angle"]
+        assert table["muscles"]["DELT1"]["moment_arm_rms_mm"]["elv_angle"] == pytest.approx(
+            expected, abs=1e-3
+        )
+
+
+@needs_reference
 def test_cli_compares_up_to_a_plane_of_elevation(comparison, capsys):
     """--max-plane-deg 90 compares on the grid's planes 0–90°: the errors are those of the
     evaluator on that subset."""
@@ -275,7 +295,8 @@ def test_cli_skips_the_section_when_the_default_folder_is_absent(tmp_path, capsy
     assert main(["model", "report", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["mobl_arms_paths"] is None
-    assert json.loads(captured.out)["mobl_arms_paths_held_out"] is None
+    for key in ("held_out", "external_rotation", "internal_rotation"):
+        assert json.loads(captured.out)[f"mobl_arms_paths_{key}"] is None
     assert "skipped" in captured.err
 
 

@@ -243,6 +243,16 @@ def write_rows(
     return n
 
 
+def write_table(
+    model: Path, poses_deg: Iterable[tuple[float, ...]], muscles: tuple[str, ...], out: Path
+) -> None:
+    """Start OpenSim, write `COLUMNS` for `muscles` at `poses_deg` into `out`, and report."""
+    started_s = start_opensim()
+    geometry = Geometry(model, muscles)
+    n = write_rows(geometry, poses_deg, muscles, out)
+    report_rows(n, out, geometry, started_s)
+
+
 def model_and_out_parser(description: str, default_out: Path) -> argparse.ArgumentParser:
     """The scripts' arguments: --model (the .osim) and --out (the CSV written)."""
     parser = argparse.ArgumentParser(description=description)

@@ -20,14 +20,7 @@ from __future__ import annotations
 
 import itertools
 
-from make_elbow_reference import (
-    HERE,
-    Geometry,
-    model_and_out_parser,
-    report_rows,
-    start_opensim,
-    write_rows,
-)
+from make_elbow_reference import HERE, model_and_out_parser, write_table
 
 DEFAULT_OUT = HERE / "held_out_moment_arms.csv"
 MUSCLES = tuple(
@@ -42,11 +35,8 @@ ELBOW_DEG = (0.0, 45.0)
 
 def main() -> None:
     args = model_and_out_parser(__doc__.splitlines()[0], DEFAULT_OUT).parse_args()
-    started_s = start_opensim()
-    geometry = Geometry(args.model, MUSCLES)
     poses = itertools.product(PLANE_DEG, ELEVATION_DEG, ROTATION_DEG, ELBOW_DEG)
-    n = write_rows(geometry, poses, MUSCLES, args.out)
-    report_rows(n, args.out, geometry, started_s)
+    write_table(args.model, poses, MUSCLES, args.out)
 
 
 if __name__ == "__main__":
