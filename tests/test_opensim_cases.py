@@ -46,7 +46,7 @@ def _reduction_pct(free: float, exo: float) -> float:
     return 100.0 * (1.0 - exo / free)
 
 
-@pytest.mark.parametrize("case", ["overhead", "rest"])
+@pytest.mark.parametrize("case", ["overhead", "rest", "flexion", "abduction"])
 def test_free_and_exo_agree_with_opensim(case, tmp_path):
     settings = TrialSettings(
         support_mode=SupportMode.IDEAL,
