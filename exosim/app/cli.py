@@ -123,6 +123,7 @@ def _model(args: argparse.Namespace) -> None:
         load_reference_paths,
         load_rotation_reference,
     )
+    from exosim.model.reference_jumps import away_from_jumps, load_path_jumps
     from exosim.model.report import model_report, report_lines
 
     folder = reference_report.reference_folder(args.reference)
@@ -134,7 +135,7 @@ def _model(args: argparse.Namespace) -> None:
     notes = sys.stderr if args.json else sys.stdout
     report = model_report(load_human(options))
     lines = report_lines(report)
-    tables = reference_report.VALIDATION_TABLES
+    tables = reference_report.FURTHER_TABLES
     for key in ("mobl_arms_paths", *tables):
         report[key] = None
     if folder is None:
@@ -155,6 +156,7 @@ def _model(args: argparse.Namespace) -> None:
         rotation = load_rotation_reference()
         rotations = rotation.poses_deg[:, COORDINATES.index("shoulder_rot")]
         grids = {
+            "mobl_arms_paths_away_from_jumps": away_from_jumps(reference, load_path_jumps()),
             "mobl_arms_paths_held_out": load_held_out_reference(),
             "mobl_arms_paths_external_rotation": rotation.subset(rotations < 0.0),
             "mobl_arms_paths_internal_rotation": rotation.subset(rotations > 0.0),

@@ -43,9 +43,16 @@ FIGURE_ELEVATION_DEG = (0.0, 150.0)
 MODEL_CURVE_STEP_DEG = 5.0
 
 
-# The tables beside the grid's, from `exosim.model.reference`'s validation files (none
-# of them fitted): JSON key -> (which poses, the file holding them).
-VALIDATION_TABLES = {
+# The tables after the grid's: JSON key -> (which poses, the file they come from). The
+# first is the grid less the poses next to MoBL-ARMS's own jumps
+# (`exosim.model.reference_jumps`), the others `exosim.model.reference`'s validation
+# tables, none of them fitted.
+FURTHER_TABLES = {
+    "mobl_arms_paths_away_from_jumps": (
+        "poses less, per muscle, those next to a jump of MoBL-ARMS's own path (counted as "
+        "left out)",
+        "validation/opensim/path_jumps.csv",
+    ),
     "mobl_arms_paths_held_out": (
         "poses between the grid's, held out of the fit",
         "validation/opensim/held_out_moment_arms.csv",

@@ -226,6 +226,28 @@ def test_cli_json_holds_the_held_out_table(capsys):
 
 
 @needs_reference
+def test_cli_json_holds_the_grid_away_from_mobl_arms_jumps(capsys):
+    """The table after the grid's leaves out, per muscle, the grid poses next to its
+    listed jumps, beside those the grid's table leaves out."""
+    from exosim.model.reference import load_reference_paths
+    from exosim.model.reference_jumps import away_from_jumps, load_path_jumps, next_to_jumps
+
+    assert main(["model", "report", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    reference = load_reference_paths()
+    away, near = (
+        away_from_jumps(reference, load_path_jumps()),
+        next_to_jumps(reference, load_path_jumps()),
+    )
+    j = reference.muscle("DELT1")
+    table = report["mobl_arms_paths_away_from_jumps"]["muscles"]["DELT1"]
+    assert (
+        table["poses_left_out"] == int((~away.length_valid[:, j]).sum()) >= near[:, j].sum() > 100
+    )
+    assert table["poses_left_out"] > report["mobl_arms_paths"]["muscles"]["DELT1"]["poses_left_out"]
+
+
+@needs_reference
 def test_cli_json_holds_the_rotation_tables(capsys):
     """The rotation tables split the rotation file at 0°: −90 and −75° on one side, +10
     and +20° on the other, each the model there as an evaluator gives it."""
@@ -295,7 +317,7 @@ def test_cli_skips_the_section_when_the_default_folder_is_absent(tmp_path, capsy
     assert main(["model", "report", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["mobl_arms_paths"] is None
-    for key in ("held_out", "external_rotation", "internal_rotation"):
+    for key in ("away_from_jumps", "held_out", "external_rotation", "internal_rotation"):
         assert json.loads(captured.out)[f"mobl_arms_paths_{key}"] is None
     assert "skipped" in captured.err
 
