@@ -28,6 +28,7 @@ from exosim.model.reference import (
 )
 
 __all__ = [
+    "FURTHER_TABLES",
     "ElevationCurves",
     "ReferenceComparison",
     "compare_with_reference",
@@ -41,8 +42,6 @@ __all__ = [
 FIGURE_MUSCLES = ("DELT1", "DELT2", "DELT3")
 FIGURE_ELEVATION_DEG = (0.0, 150.0)
 MODEL_CURVE_STEP_DEG = 5.0
-
-
 # The tables after the grid's: JSON key -> (which poses, the file they come from). The
 # first is the grid less the poses next to MoBL-ARMS's own jumps
 # (`exosim.model.reference_jumps`), the others `exosim.model.reference`'s validation
