@@ -9,11 +9,11 @@ Run with a Python that has the `opensim` package (4.6), not exosim's:
 
 The shared reference grid holds axial rotation at -60, -30 and 0 deg; MoBL-ARMS's
 shoulder_rot range is -90 to +20 deg, and recorded arms go beyond the grid within it
-(the bundled screwing trial's at +5 to +11 deg). This script computes the same
-columns, with the same methods (`make_elbow_reference.Geometry`), on the grid's planes
-of elevation (0-120 deg in 30) and elevations (0-150 deg in 15) at the rotations given
-(default -90, -75, +10 and +20 deg: the rest of MoBL-ARMS's range), elbow flexion 0 and
-90 deg, pro_sup = deviation = flexion = 0.
+(the bundled screwing trial's at +4 to +11 deg in its task window). This script
+computes the same columns, with the same methods (`make_elbow_reference.Geometry`), on
+the grid's planes of elevation (0-120 deg in 30) and elevations (0-150 deg in 15) at
+the rotations given (default -90, -75, +10 and +20 deg: the rest of MoBL-ARMS's range),
+elbow flexion 0 and 90 deg, pro_sup = deviation = flexion = 0.
 
 This file imports no exosim code.
 """
