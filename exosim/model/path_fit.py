@@ -19,12 +19,14 @@ best of all with no jump over fine sweeps of the grid's box
 (`exosim.model.path_continuity`) is refined further, and kept refined if it stays
 continuous. The fit works on the unscaled model, which has MoBL-ARMS's size.
 
-Residuals, per valid grid row: moment-arm error / 1 mm and length error / 0.5 % of
-the reference length (chosen: a 0.5 % length error moves a fibre of 0.1 m optimal
-length by about 1 % of L0, as much as 1 mm of moment arm moves the joint moment at
-typical 20 mm arms by 5 %, the same order), under a soft-L1 loss beyond 3 units, so
-that the reference's own wrapping jumps that its discontinuity list misses do not pull
-the fit; and a weak pull of each parameter towards its start, shift / 20 mm, so that
+Residuals, per valid grid row, less the muscle's rows next to one of MoBL-ARMS's own
+path jumps (`exosim.model.reference_jumps`: no continuous path matches both sides of a
+jump, and fitted to both, PECM3's path held worse between the grid's poses): moment-arm
+error / 1 mm and length error / 0.5 % of the reference length (chosen: a 0.5 % length
+error moves a fibre of 0.1 m optimal length by about 1 % of L0, as much as 1 mm of
+moment arm moves the joint moment at typical 20 mm arms by 5 %, the same order), under
+a soft-L1 loss beyond 3 units, so that jumps neither list holds do not pull the fit;
+and a weak pull of each parameter towards its start, shift / 20 mm, so that
 geometry the data does not see stays where MoBL-ARMS has it; and steep penalties on the
 two states that make a MuJoCo path jump at a wrap object, at every pose of the
 continuity sweeps (`exosim.model.wrap_guards`): per site next to or siding a wrap
@@ -72,6 +74,7 @@ from exosim.model.reference import (
     coupled_qpos,
     path_errors,
 )
+from exosim.model.reference_jumps import away_from_jumps, load_path_jumps
 from exosim.model.wrap_guards import CLEARANCE_M, WrapGuards
 
 MOMENT_ARM_SCALE_M = 1e-3
@@ -494,6 +497,13 @@ def fit_muscle_path(
     return refined
 
 
+def fit_target(reference: ReferencePaths, extra: ReferencePaths | None = None) -> ReferencePaths:
+    """What the fit matches: `reference` less, per muscle, its rows next to MoBL-ARMS's own
+    path jumps (`away_from_jumps`), then `extra`'s poses when given."""
+    away = away_from_jumps(reference, load_path_jumps())
+    return away if extra is None else away.joined(extra)
+
+
 def fit_paths(
     reference: ReferencePaths,
     folder: Path,
@@ -507,7 +517,8 @@ def fit_paths(
     seed: int = 0,
     progress: Callable[[str], None] = lambda line: None,
 ) -> dict[str, MuscleFit]:
-    """Fit the paths of `muscles` to `reference` (read from `folder` with its model file).
+    """Fit the paths of `muscles` to `reference` (read from `folder` with its model file),
+    less its rows next to MoBL-ARMS's own path jumps.
 
     Starts come from `reference`'s grid and `current` (the table's paths), with `turned`
     the turned side sites as well (`start_paths`); the fit also
@@ -516,7 +527,7 @@ def fit_paths(
     a time.
     """
     starts = start_paths(reference, folder, muscles, current, turned=turned)
-    target = reference if extra is None else reference.joined(extra)
+    target = fit_target(reference, extra)
     fits: dict[str, MuscleFit] = {}
     with concurrent.futures.ProcessPoolExecutor(
         max_workers=jobs, mp_context=multiprocessing.get_context("spawn")

@@ -332,8 +332,8 @@ def held_out_errors():
 
 
 # Muscles whose RMS targets fail between the grid's poses too (DELT1 about the plane and
-# axial rotation, PECM2 and PECM3 about the plane), for the reasons the README gives.
-MISSING_HELD_OUT = "DELT1 PECM2 PECM3".split()
+# axial rotation, PECM2 about the plane), for the reasons the README gives.
+MISSING_HELD_OUT = "DELT1 PECM2".split()
 
 
 SHOULDER_PATHS = (

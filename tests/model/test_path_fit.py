@@ -16,6 +16,7 @@ from exosim.model.path_fit import (
     fitting_model,
 )
 from exosim.model.reference import GridEvaluator, load_held_out_reference
+from tests.model.mobl_reference import needs_reference
 
 MUSCLE = "SUBSC"  # a via site on each of two bodies and a wrap with a side site
 
@@ -103,3 +104,22 @@ def test_the_robust_residuals_carry_scipys_soft_l1_loss():
     soft_l1((f / c) ** 2, rho, cost_only=False)
     np.testing.assert_allclose(path_fit._soft_l1(f) ** 2, c**2 * rho[0], rtol=1e-12)
     assert np.all(np.sign(path_fit._soft_l1(f)) == np.sign(f))
+
+
+@needs_reference
+def test_the_fit_leaves_out_the_rows_next_to_mobl_arms_own_jumps():
+    """DELT1's length jumps 13.4 mm between planes 54° and 55° at elevation 45°, rotation
+    −60° (validation/opensim/path_jumps.csv): the fit matches neither grid pose beside it
+    (planes 30° and 60°), keeps DELT2's rows there, and appends the extra poses."""
+    from exosim.model.reference import load_elbow_reference, load_reference_paths
+
+    grid, elbow = load_reference_paths(), load_elbow_reference()
+    target = path_fit.fit_target(grid, elbow)
+    assert len(target.poses_deg) == len(grid.poses_deg) + len(elbow.poses_deg)
+    poses = grid.poses_deg.tolist()
+    for plane in (30.0, 60.0):
+        i = poses.index([plane, 45.0, -60.0, 0.0])
+        assert grid.length_valid[i, grid.muscle("DELT1")]
+        assert not target.length_valid[i, target.muscle("DELT1")]
+        assert not target.valid[i, target.muscle("DELT1")].any()
+        assert target.length_valid[i, target.muscle("DELT2")]
