@@ -144,7 +144,7 @@ def test_the_fitted_paths_add_no_mass():
 # Paths that still jump, where (README, Known limitations).
 JUMPING = {
     # OpenSim's own BIClong swings 18.9 mm/° there (README, "The human model")
-    "BIClong": "19.6 mm moment-arm step about the plane, plane 63–64°, elevation 150°",
+    "BIClong": "18.2 mm moment-arm step about the plane, plane 63–64°, elevation 150°",
 }
 
 
