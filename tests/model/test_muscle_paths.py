@@ -332,8 +332,8 @@ def held_out_errors():
 
 
 # Muscles whose RMS targets fail between the grid's poses too (DELT1 about the plane and
-# axial rotation, PECM2 about the plane), for the reasons the README gives.
-MISSING_HELD_OUT = "DELT1 PECM2".split()
+# axial rotation), for the reasons the README gives.
+MISSING_HELD_OUT = ["DELT1"]
 
 
 SHOULDER_PATHS = (
@@ -387,9 +387,9 @@ def internal_rotation_errors(rotation_reference):
     return {m: path_errors(grid, paths, m) for m in grid.muscles}
 
 
-# Muscles whose RMS targets fail at internal rotations beyond the grid's (DELT1 and
-# PECM2 about the plane of elevation, as on the grid).
-MISSING_INTERNAL_ROTATION = "DELT1 PECM2".split()
+# Muscles whose RMS targets fail at internal rotations beyond the grid's (DELT1 about
+# the plane of elevation, as on the grid).
+MISSING_INTERNAL_ROTATION = ["DELT1"]
 
 
 @pytest.mark.parametrize("muscle", _shoulder_paths_missing(MISSING_INTERNAL_ROTATION))
