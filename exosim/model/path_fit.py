@@ -276,6 +276,7 @@ def _residual_function(
     tendon: int,
     where: _Parameters,
     x0: np.ndarray,
+    guards: WrapGuards,
 ) -> Callable[[np.ndarray], np.ndarray]:
     j = reference.muscle(muscle)
     tendons = np.array([tendon])
@@ -284,8 +285,6 @@ def _residual_function(
     target_arm = reference.moment_arm_m[:, j, columns][valid]
     length_ok = reference.length_valid[:, j]
     target_length = reference.length_m[length_ok, j]
-
-    guards = WrapGuards(model, _wraps(model, tendon), sweep_poses(muscle))
 
     def residual(x: np.ndarray) -> np.ndarray:
         _write(model, where, x)
@@ -326,6 +325,14 @@ def _wraps(model: mujoco.MjModel, tendon: int) -> np.ndarray:
     return np.array(rows, dtype=int).reshape(-1, 4)
 
 
+def start_guards(model: mujoco.MjModel, start: MusclePath, muscle: str) -> WrapGuards:
+    """The wrap guards of `start`'s tendon in `model` over `muscle`'s continuity sweeps.
+    Built once per tendon: they follow its sites and wrap objects wherever the fit moves
+    them."""
+    tendon = model.tendon(f"{start.muscle}_tendon").id
+    return WrapGuards(model, _wraps(model, tendon), sweep_poses(muscle))
+
+
 def fit_muscle(
     model: mujoco.MjModel,
     evaluator: GridEvaluator,
@@ -335,13 +342,15 @@ def fit_muscle(
     *,
     max_evaluations: int,
     anchor: np.ndarray | None = None,
+    guards: WrapGuards | None = None,
 ) -> MuscleFit:
     """Fit `start`'s geometry in `model` (changed in place) to reference muscle `muscle`,
     from the geometry the model holds.
 
     `start.muscle` names the tendon in `model`; the result carries `muscle`. The bounds
     and the pull towards the start are about `anchor` (a parameter vector) when given,
-    else about the geometry the fit starts from.
+    else about the geometry the fit starts from. `guards` are the tendon's wrap guards
+    (`start_guards`; built here when not given: they hold for any geometry of the path).
     """
     where = _locate(model, start)
     x_first = _vector_of(model, where)
@@ -352,7 +361,9 @@ def fit_muscle(
         return path_errors_of(evaluator, reference, tendon, muscle)
 
     before = errors()
-    residual = _residual_function(model, evaluator, reference, muscle, tendon, where, x0)
+    if guards is None:
+        guards = start_guards(model, start, muscle)
+    residual = _residual_function(model, evaluator, reference, muscle, tendon, where, x0, guards)
     solution = least_squares(
         residual,
         x_first,
@@ -446,9 +457,12 @@ def fit_muscle_path(
     def rank(trial: MuscleFit) -> tuple[bool, float]:
         return (not trial.jumps.continuous, trial.cost)
 
+    guards = [start_guards(model, c, muscle) for c in candidates]
     trials, screened = [], []
     for k, c in enumerate(candidates):
-        fit = fit_muscle(model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS)
+        fit = fit_muscle(
+            model, evaluator, sub, c, muscle, max_evaluations=SCREEN_EVALUATIONS, guards=guards[k]
+        )
         trials.append(replace(fit, start=k, jumps=path_jumps(model, tendon(c), muscle)))
         screened.append(_vector_of(model, _locate(model, c)))
 
@@ -463,6 +477,7 @@ def fit_muscle_path(
             muscle,
             max_evaluations=evaluations,
             anchor=screened[k],
+            guards=guards[k],
         )
         jumps = path_jumps(model, tendon(candidates[k]), muscle)
         return replace(fit, before=trials[k].before, start=k, jumps=jumps, restart=restart)

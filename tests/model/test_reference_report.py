@@ -234,11 +234,8 @@ def test_cli_json_holds_the_grid_away_from_mobl_arms_jumps(capsys):
 
     assert main(["model", "report", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    reference = load_reference_paths()
-    away, near = (
-        away_from_jumps(reference, load_path_jumps()),
-        next_to_jumps(reference, load_path_jumps()),
-    )
+    reference, jumps = load_reference_paths(), load_path_jumps()
+    away, near = away_from_jumps(reference, jumps), next_to_jumps(reference, jumps)
     j = reference.muscle("DELT1")
     table = report["mobl_arms_paths_away_from_jumps"]["muscles"]["DELT1"]
     assert (
