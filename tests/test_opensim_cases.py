@@ -1,16 +1,22 @@
 """Free and Exo against OpenSim 4.6 on MoBL-ARMS, on the cases of validation/opensim/.
 
 OpenSim's results are committed there (`summary.csv`, made by `make_reference.py`);
-exosim runs the same `.mot` files as `run_exosim.py` does. The two differ in the
-subject (exosim's default 1.75 m, 75 kg against MoBL-ARMS's masses), in MoBL-ARMS's
-phantom-body inertia (which exosim leaves out) and in the paths' remaining errors, so
-the bounds are those of two models of one shoulder, not of one model twice: the
+exosim runs the same `.mot` files as `run_exosim.py` does, on MoBL-ARMS's body (its
+size and segment inertia, `exosim.model.mobl_inertia.mobl_human`). The two still
+differ in MoBL-ARMS's phantom-body inertia (which exosim leaves out), in the paths'
+remaining errors and in what a muscle can give (OpenSim's StaticOptimization counts a
+stretched muscle's passive fibre force as capacity, `validation/opensim/README.md`),
+so the bounds are those of two models of one shoulder, not of one model twice: the
 anterior deltoid within 0.03 of activation and the glenohumeral force within 20 %,
-each reduction within 10 points.
+each reduction within 10 points. `rotation`, `reach` and `across` were added after the
+paths were fitted and the first four cases compared.
 """
 
 import csv
+import functools
 import importlib.util
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +25,7 @@ import pytest
 from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
+from exosim.model.mobl_inertia import mobl_human
 
 CASES_DIR = Path(__file__).resolve().parents[1] / "validation" / "opensim"
 DELT1_TOLERANCE = 0.03
@@ -46,28 +53,59 @@ def _reduction_pct(free: float, exo: float) -> float:
     return 100.0 * (1.0 - exo / free)
 
 
-@pytest.mark.parametrize("case", ["overhead", "rest", "flexion", "abduction"])
-def test_free_and_exo_agree_with_opensim(case, tmp_path):
+CASES = ["overhead", "rest", "flexion", "abduction", "rotation", "reach", "across"]
+
+
+@functools.cache
+def _means(case: str) -> dict[str, dict[str, float]]:
+    """exosim's right-arm mean DELT1 activation and GH force, Free and Exo, on MoBL's body."""
     settings = TrialSettings(
         support_mode=SupportMode.IDEAL,
         support_profile=CASES_DIR / "support_gauss.json",
         criterion=Criterion.POLY2,
         stability=False,
     )
-    job = TrialJob(_reclined(case, tmp_path), settings=settings)
-    result = compare_prepared(prepare_trial(job), settings).comparison
+    with tempfile.TemporaryDirectory() as folder:
+        job = TrialJob(_reclined(case, Path(folder)), settings=settings)
+        prepared = replace(prepare_trial(job), human=mobl_human())
+    result = compare_prepared(prepared, settings).comparison
     right = list(result.free.muscles).index("DELT1")
-    ours = {
+    return {
         condition: {
             "DELT1": float(np.mean(outcome.activations[:, right])),
             "gh": float(np.mean(outcome.gh_magnitude_N[:, 0])),
         }
         for condition, outcome in (("free", result.free), ("exo", result.exo))
     }
-    theirs = _opensim(case)
-    assert ours["free"]["DELT1"] == pytest.approx(theirs["free"]["DELT1"], abs=DELT1_TOLERANCE)
-    assert ours["free"]["gh"] == pytest.approx(theirs["free"]["gh"], rel=GH_TOLERANCE)
-    for quantity in ("DELT1", "gh"):
-        mine = _reduction_pct(ours["free"][quantity], ours["exo"][quantity])
-        reference = _reduction_pct(theirs["free"][quantity], theirs["exo"][quantity])
-        assert mine == pytest.approx(reference, abs=REDUCTION_TOLERANCE_PCT), quantity
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_free_condition_agrees_with_opensim(case):
+    ours, theirs = _means(case)["free"], _opensim(case)["free"]
+    assert ours["DELT1"] == pytest.approx(theirs["DELT1"], abs=DELT1_TOLERANCE)
+    assert ours["gh"] == pytest.approx(theirs["gh"], rel=GH_TOLERANCE)
+
+
+@pytest.mark.parametrize(
+    ("case", "quantity"),
+    [(case, "DELT1") for case in CASES]
+    + [(case, "gh") for case in CASES if case != "across"]
+    + [
+        pytest.param(
+            "across",
+            "gh",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="across the body exosim's Exo condition loads SUBSC more than "
+                "OpenSim's (117 N against 91 N), where SUBSC's path misses MoBL-ARMS's at "
+                "planes 90-120 deg, and OpenSim's TRIlong draws capacity from its passive "
+                "fibre force: GH reduced 18 % against 40 % (validation/opensim/README.md)",
+            ),
+        )
+    ],
+)
+def test_support_reduces_as_in_opensim(case, quantity):
+    ours, theirs = _means(case), _opensim(case)
+    mine = _reduction_pct(ours["free"][quantity], ours["exo"][quantity])
+    reference = _reduction_pct(theirs["free"][quantity], theirs["exo"][quantity])
+    assert mine == pytest.approx(reference, abs=REDUCTION_TOLERANCE_PCT)

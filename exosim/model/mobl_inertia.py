@@ -12,13 +12,14 @@ does.
 
 import copy
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from exosim.errors import ModelError
+from exosim.model.cache import load_human
 from exosim.model.human import HumanModel, HumanOptions
 from exosim.model.myoarm import SIDES, side_name
 from exosim.model.scaling import Subject
@@ -68,6 +69,13 @@ def mobl_size_options(sex: str = "male") -> HumanOptions:
     """Build options for the model at MoBL-ARMS's size: every segment factor 1."""
     scales = tuple((segment, 1.0) for segment in sorted(segment_roots()))
     return HumanOptions(subject=Subject(sex=sex, segment_scales=scales))
+
+
+def mobl_human(sex: str = "male") -> HumanModel:
+    """The human model at MoBL-ARMS's size with MoBL-ARMS's inertia (`with_mobl_inertia`):
+    the body OpenSim's MoBL-ARMS has, for comparisons with it."""
+    human = load_human(mobl_size_options(sex))
+    return replace(human, model=with_mobl_inertia(human.model))
 
 
 def _hand_bodies(model: mujoco.MjModel, side: str) -> list[int]:

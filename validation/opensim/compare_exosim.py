@@ -31,6 +31,11 @@ def _mean(values: list[float]) -> float:
     return sum(values) / len(values)
 
 
+def _reduction(free: float, exo: float) -> str:
+    """1 − exo / free [%], or "–" where free is below the table's last digit."""
+    return f"{100 * (1 - exo / free):.0f}" if free >= 5e-4 else "–"
+
+
 def opensim_means(case: str, condition: str, max_elv_deg: float) -> dict[str, float]:
     with open(HERE / "frames.csv", encoding="utf-8") as fh:
         rows = [
@@ -75,11 +80,10 @@ def main() -> None:
         for label, _, _ in QUANTITIES:
             fmt = "{:.0f}" if label.startswith("GH") else "{:.3f}"
             cells = [fmt.format(x) for x in (of[label], oe[label], ef[label], ee[label])]
-            red_o = 100 * (1 - oe[label] / of[label])
-            red_e = 100 * (1 - ee[label] / ef[label])
+            red_o, red_e = _reduction(of[label], oe[label]), _reduction(ef[label], ee[label])
             print(
-                f"| {case} | {label} | {cells[0]} | {cells[1]} | {red_o:.0f} "
-                f"| {cells[2]} | {cells[3]} | {red_e:.0f} |"
+                f"| {case} | {label} | {cells[0]} | {cells[1]} | {red_o} "
+                f"| {cells[2]} | {cells[3]} | {red_e} |"
             )
         print(
             f"| {case} | largest reserve N·m | {of['reserve']:.2f} | {oe['reserve']:.2f} | "

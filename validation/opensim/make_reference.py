@@ -17,6 +17,8 @@ glenohumeral joint (`shoulder2`, humerus in its parent), and writes:
   activation, GH force magnitude (mean, max), reserves' largest magnitude, support
   torque (mean), seconds per frame of StaticOptimization.
 - `frames.csv`: per frame, shoulder_elv, DELT1-3, SUPSP, INFSP, GH force, reserves, support.
+- `forces.csv`: every 10th frame, the GH force magnitude and the 22 muscles' forces
+  [N] that StaticOptimization gave JointReaction.
 - `gh_force.csv`: case, condition, mean GH force components on the humerus, in
   ground and in the scapula frame.
 
@@ -59,6 +61,7 @@ MUSCLES_22 = (
     "CORB TRIlong TRIlat TRImed BIClong BICshort BRA BRD"
 ).split()
 PER_FRAME_MUSCLES = ("DELT1", "DELT2", "DELT3", "SUPSP", "INFSP")
+FORCES_EVERY_FRAMES = 10  # forces.csv: every 10th frame (0.1 s)
 RESERVE_OPTIMAL_FORCE_NM = 1.0
 GH_JOINT = "shoulder2"  # humphant1 -> humerus; the phantoms before it weigh 1e-4 kg
 # Support torque about shoulder_elv, θ in degrees: A·exp(−((θ − B)/C)²).
@@ -124,6 +127,45 @@ CASES = (
         4.0,
         lambda t: _pose(
             t, elv_angle=0.0, shoulder_elv=_ramp(t, 30.0, 150.0, 4.0), elbow_flexion=20.0
+        ),
+    ),
+    Case(
+        "rotation",
+        "axial rotation: elv_angle 20, shoulder_elv 90, shoulder_rot -60 -> 10 (half-cosine), "
+        "elbow 90",
+        4.0,
+        lambda t: _pose(
+            t,
+            elv_angle=20.0,
+            shoulder_elv=90.0,
+            shoulder_rot=_ramp(t, -60.0, 10.0, 4.0),
+            elbow_flexion=90.0,
+        ),
+    ),
+    Case(
+        "reach",
+        "forward reach: elv_angle 30 -> 100, shoulder_elv 40 -> 120, shoulder_rot -30, "
+        "elbow 90 -> 30 (half-cosines)",
+        4.0,
+        lambda t: _pose(
+            t,
+            elv_angle=_ramp(t, 30.0, 100.0, 4.0),
+            shoulder_elv=_ramp(t, 40.0, 120.0, 4.0),
+            shoulder_rot=-30.0,
+            elbow_flexion=_ramp(t, 90.0, 30.0, 4.0),
+        ),
+    ),
+    Case(
+        "across",
+        "across the body: elv_angle 110, shoulder_elv 60 -> 105 (half-cosine), "
+        "shoulder_rot -20, elbow 90",
+        4.0,
+        lambda t: _pose(
+            t,
+            elv_angle=110.0,
+            shoulder_elv=_ramp(t, 60.0, 105.0, 4.0),
+            shoulder_rot=-20.0,
+            elbow_flexion=90.0,
         ),
     ),
 )
@@ -394,6 +436,11 @@ def run_condition(
             "reserve_max_abs_Nm": np.abs(reserve_Nm).max(axis=1),
             "support_torque_Nm": support,
         },
+        "forces": {
+            "time_s": f[::FORCES_EVERY_FRAMES, 0],
+            "gh_force_N": gh_N[::FORCES_EVERY_FRAMES],
+            **{m: f[::FORCES_EVERY_FRAMES, f_labels.index(m)] for m in MUSCLES_22},
+        },
     }
     print(
         f"{case.name:10s} {condition:4s} frames {len(act)}  "
@@ -451,6 +498,15 @@ def write_tables(rows: list[dict], out: Path) -> None:
             columns = [r["per_frame"][k] for k in keys]
             for values in zip(*columns, strict=True):
                 w.writerow([r["case"], r["condition"], *(f"{v:.4g}" for v in values)])
+    with open(out / "forces.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        keys = list(rows[0]["forces"])
+        named = [k if k.endswith(("_s", "_N")) else f"{k}_N" for k in keys]
+        w.writerow(["case", "condition", *named])
+        for r in rows:
+            columns = [r["forces"][k] for k in keys]
+            for values in zip(*columns, strict=True):
+                w.writerow([r["case"], r["condition"], *(f"{v:.6g}" for v in values)])
     with open(out / "gh_force.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["case", "condition", "frame", "fx_mean_N", "fy_mean_N", "fz_mean_N"])

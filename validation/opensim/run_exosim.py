@@ -1,12 +1,15 @@
 """Run exosim on this folder's OpenSim cases and set the results beside OpenSim's.
 
-    python validation/opensim/run_exosim.py [--out DIR] [CASE ...]
+    python validation/opensim/run_exosim.py [--out DIR] [--mobl-body] [CASE ...]
 
 Each CASE.mot (default: every case) is copied with a ``pelvis_tilt`` column of −10°
 (the trunk reclined 10°, as MoBL-ARMS's locked ``r_z``) and run with
 ``exosim trial --support-mode ideal --support-profile support_gauss.json --criterion
 poly2 --no-stability`` (OpenSim's static optimisation has no stability constraint);
-then `compare_exosim.py` prints the table. Uses the ``exosim`` on PATH.
+then `compare_exosim.py` prints the table. Uses the ``exosim`` on PATH. With
+``--mobl-body`` the same comparison runs in this process on MoBL-ARMS's body (its size
+and segment inertia, `exosim.model.mobl_inertia.mobl_human`) instead of exosim's
+default subject, as `tests/test_opensim_cases.py` runs it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-CASES = ("overhead", "rest", "flexion", "abduction")
+CASES = ("overhead", "rest", "flexion", "abduction", "rotation", "reach", "across")
 TRUNK_RECLINE_DEG = -10.0
 
 
@@ -37,16 +40,46 @@ def reclined_copy(mot: Path, out: Path) -> Path:
     return target
 
 
+def run_on_mobl_body(mot: Path, out: Path) -> None:
+    """The `exosim trial` comparison of `mot` on MoBL-ARMS's body, its tables written to `out`."""
+    from dataclasses import replace
+
+    from exosim.app.provenance import provenance
+    from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial, write_trial_outputs
+    from exosim.comparison.pipeline import SupportMode, TrialSettings
+    from exosim.dynamics.recruitment import Criterion
+    from exosim.model.mobl_inertia import mobl_human
+
+    settings = TrialSettings(
+        support_mode=SupportMode.IDEAL,
+        support_profile=HERE / "support_gauss.json",
+        criterion=Criterion.POLY2,
+        stability=False,
+    )
+    prepared = replace(prepare_trial(TrialJob(mot, settings=settings)), human=mobl_human())
+    outcome = compare_prepared(prepared, settings)
+    write_trial_outputs(outcome, out, provenance=provenance(trial_path=mot))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("cases", nargs="*", default=list(CASES))
     parser.add_argument("--out", type=Path, default=Path("results/opensim_cases"))
+    parser.add_argument(
+        "--mobl-body",
+        action="store_true",
+        help="MoBL-ARMS's size and inertia, not exosim's subject",
+    )
     args = parser.parse_args()
     pairs = []
     with tempfile.TemporaryDirectory() as scratch:
         for case in args.cases:
             mot = reclined_copy(HERE / f"{case}.mot", Path(scratch))
             out = args.out / case
+            pairs.append(f"{case}={out}")
+            if args.mobl_body:
+                run_on_mobl_body(mot, out)
+                continue
             subprocess.run(
                 [
                     "exosim",
@@ -65,7 +98,6 @@ def main() -> None:
                 check=True,
                 stdout=subprocess.DEVNULL,
             )
-            pairs.append(f"{case}={out}")
     subprocess.run([sys.executable, str(HERE / "compare_exosim.py"), *pairs], check=True)
 
 

@@ -1,0 +1,79 @@
+"""exosim's glenohumeral reaction against OpenSim 4.6's JointReaction, given the same forces.
+
+On the cases of validation/opensim/, OpenSim's StaticOptimization muscle forces
+(`forces.csv`, every 10th frame) are applied along exosim's paths on MoBL-ARMS's body
+(`exosim.model.mobl_inertia.mobl_human`): the reaction is the humerus subtree's weight
+and inertia (MuJoCo's `mj_rnePostConstraint`, muscles off) less the muscles' pulls on
+it (`path_pull_directions`), as exosim's static optimisation forms it. What can differ
+is the muscles' lines of action where the humerus leaves them (paths fitted to
+MoBL-ARMS's lengths and moment arms, not to its points), the motion's derivatives
+(exosim's filter against OpenSim's splines; these motions are slow) and MoBL-ARMS's
+phantom bodies (1e-4 kg). A line of action a few degrees off changes a force of
+200–500 N by a few per cent, so the bound is 10 % of OpenSim's magnitude in every
+sampled frame but one: in `reach` at 2.0 s OpenSim's StaticOptimization leaves its
+neighbours' solution for one frame (SUBSC 90 N and TRIlong 93 N, where the frames 0.1 s
+either side have under 0.7 and 0.02 N) and its GH force falls to 178 N
+between 417 and 407 N; there exosim's reaction with those forces is 227 N (Free) and
+134 N against 114 N (Exo), the lines of action of forces that mostly cancel.
+"""
+
+import csv
+import importlib.util
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.app.trial_job import TrialJob, prepare_trial
+from exosim.dynamics.inverse import dynamics_model
+from exosim.dynamics.reaction import REACTION_BODY, PathGeometry, path_pull_directions, subtree_mask
+from exosim.model.mobl_inertia import mobl_human
+
+CASES_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
+CASES = ["overhead", "rest", "flexion", "abduction", "rotation", "reach", "across"]
+RELATIVE_TOLERANCE = 0.10
+OPENSIM_OUTLIERS = {("reach", "2")}  # (case, time_s): see above
+
+
+def _reclined(case: str, folder: Path) -> Path:
+    spec = importlib.util.spec_from_file_location("run_exosim", CASES_DIR / "run_exosim.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.reclined_copy(CASES_DIR / f"{case}.mot", folder)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_reaction_with_opensims_forces_is_opensims(case):
+    with open(CASES_DIR / "forces.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["case"] == case]
+    with tempfile.TemporaryDirectory() as folder:
+        kinematics = prepare_trial(TrialJob(_reclined(case, Path(folder)))).kinematics
+    human = mobl_human()
+    model = dynamics_model(human)
+    data = mujoco.MjData(model)
+    root = model.body(REACTION_BODY).id
+    inside = subtree_mask(model, root)
+    geometry = PathGeometry(model)
+    muscles = [model.actuator(a).name for a in range(model.nu)]
+    assert rows and len(rows) == 2 * len(rows[::2])  # Free and Exo, the same frames
+    for row in rows:
+        if (case, row["time_s"]) in OPENSIM_OUTLIERS:
+            continue
+        frame = round(float(row["time_s"]) * 100.0)  # the cases are at 100 Hz
+        data.qpos[:] = kinematics.qpos[frame]
+        data.qvel[:] = kinematics.qvel[frame]
+        data.qacc[:] = kinematics.qacc[frame]
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        data.actuator_force[:] = 0.0
+        mujoco.mj_rnePostConstraint(model, data)
+        tension = np.array([float(row.get(f"{m}_N", 0.0)) for m in muscles])
+        pulls = path_pull_directions(geometry, data, inside)
+        reaction = data.cfrc_int[root][3:] - pulls.T @ tension
+        opensim = float(row["gh_force_N"])
+        assert np.linalg.norm(reaction) == pytest.approx(opensim, rel=RELATIVE_TOLERANCE), (
+            row["condition"],
+            row["time_s"],
+        )
