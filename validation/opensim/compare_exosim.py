@@ -7,7 +7,8 @@ RESULTS_DIR is the `--out` folder of `exosim trial CASE.mot --support-mode ideal
 frames_exo.csv); CASE may carry a suffix after `_` (`overhead_reclined`) to tell
 variants apart. Prints a Markdown table: per case, the right arm's mean DELT1 and INFSP
 activation, mean GH force magnitude and largest reserve, Free and Exo, and the
-reduction 1 − mean Exo / mean Free [%], for OpenSim (frames.csv) and exosim. With
+reduction 1 − mean Exo / mean Free [%], for OpenSim (frames.csv) and exosim, and the
+root mean square of exosim's per-frame value less OpenSim's (frames matched by time). With
 --max-elevation-deg, only frames with shoulder_elv at or below it count.
 """
 
@@ -36,6 +37,20 @@ def _reduction(free: float, exo: float) -> str:
     return f"{100 * (1 - exo / free):.0f}" if free >= 5e-4 else "–"
 
 
+def _series(rows: list[dict], time_key: str, columns: dict[str, str]) -> dict[int, dict]:
+    """Per frame (keyed by its time in ms), each label's value."""
+    return {
+        round(1000 * float(r[time_key])): {label: float(r[col]) for label, col in columns.items()}
+        for r in rows
+    }
+
+
+def _summary(series: dict[int, dict], reserve: float) -> dict[str, float]:
+    out = {label: _mean([frame[label] for frame in series.values()]) for label, _, _ in QUANTITIES}
+    out["reserve"], out["frames"], out["series"] = reserve, len(series), series
+    return out
+
+
 def opensim_means(case: str, condition: str, max_elv_deg: float) -> dict[str, float]:
     with open(HERE / "frames.csv", encoding="utf-8") as fh:
         rows = [
@@ -45,20 +60,23 @@ def opensim_means(case: str, condition: str, max_elv_deg: float) -> dict[str, fl
             and r["condition"] == condition
             and float(r["shoulder_elv_deg"]) <= max_elv_deg
         ]
-    out = {label: _mean([float(r[col]) for r in rows]) for label, col, _ in QUANTITIES}
-    out["reserve"] = max(float(r["reserve_max_abs_Nm"]) for r in rows)
-    out["frames"] = len(rows)
-    return out
+    series = _series(rows, "time_s", {label: col for label, col, _ in QUANTITIES})
+    return _summary(series, max(float(r["reserve_max_abs_Nm"]) for r in rows))
 
 
 def exosim_means(results: Path, condition: str, max_elv_deg: float) -> dict[str, float]:
     with open(results / f"frames_{condition}.csv", encoding="utf-8") as fh:
         rows = [r for r in csv.DictReader(fh) if float(r["shoulder_elv_r_deg"]) <= max_elv_deg]
-    out = {label: _mean([float(r[col]) for r in rows]) for label, _, col in QUANTITIES}
+    series = _series(rows, "time_s", {label: col for label, _, col in QUANTITIES})
     reserves = [c for c in rows[0] if c.startswith("reserve_") and c.endswith("_r_Nm")]
-    out["reserve"] = max(abs(float(r[c])) for r in rows for c in reserves)
-    out["frames"] = len(rows)
-    return out
+    return _summary(series, max(abs(float(r[c])) for r in rows for c in reserves))
+
+
+def rms_difference(ours: dict, theirs: dict, label: str) -> float:
+    """Root mean square of exosim's value less OpenSim's over the frames both have."""
+    times = ours["series"].keys() & theirs["series"].keys()
+    squares = [(ours["series"][t][label] - theirs["series"][t][label]) ** 2 for t in times]
+    return math.sqrt(_mean(squares))
 
 
 def main() -> None:
@@ -68,9 +86,9 @@ def main() -> None:
     args = parser.parse_args()
     print(
         "| case | quantity | OpenSim Free | OpenSim Exo | OpenSim red. % "
-        "| exosim Free | exosim Exo | exosim red. % |"
+        "| exosim Free | exosim Exo | exosim red. % | RMS per frame Free | Exo |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for run in args.runs:
         case, _, folder = run.partition("=")
         base = case.split("_")[0]
@@ -81,16 +99,17 @@ def main() -> None:
             fmt = "{:.0f}" if label.startswith("GH") else "{:.3f}"
             cells = [fmt.format(x) for x in (of[label], oe[label], ef[label], ee[label])]
             red_o, red_e = _reduction(of[label], oe[label]), _reduction(ef[label], ee[label])
+            rms = [fmt.format(rms_difference(e, o, label)) for e, o in ((ef, of), (ee, oe))]
             print(
                 f"| {case} | {label} | {cells[0]} | {cells[1]} | {red_o} "
-                f"| {cells[2]} | {cells[3]} | {red_e} |"
+                f"| {cells[2]} | {cells[3]} | {red_e} | {rms[0]} | {rms[1]} |"
             )
         print(
             f"| {case} | largest reserve N·m | {of['reserve']:.2f} | {oe['reserve']:.2f} | "
-            f"| {ef['reserve']:.2f} | {ee['reserve']:.2f} | |"
+            f"| {ef['reserve']:.2f} | {ee['reserve']:.2f} | | | |"
         )
         if of["frames"] != ef["frames"]:
-            print(f"| {case} | frames | {of['frames']} | | | {ef['frames']} | | |")
+            print(f"| {case} | frames | {of['frames']} | | | {ef['frames']} | | | | |")
 
 
 if __name__ == "__main__":
