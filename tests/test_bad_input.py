@@ -118,6 +118,10 @@ TRIAL_CASES = {
         ["--support-profile", "{profile:good}"],
         "use --support-mode ideal with it",
     ),
+    "mobl body worn": (
+        ["--body", "mobl-arms"],
+        "--body mobl-arms compares in the ideal support mode only",
+    ),
 }
 PROFILES = {
     "a_text": [{**GOOD_TERM, "a_Nm": "five"}],
@@ -137,6 +141,11 @@ def test_trial_options_are_refused_before_the_work(capsys, tmp_path, a_file, cas
         args.append(option.replace("{tmp}", str(tmp_path)))
     out = tmp_path / "out"
     refused(capsys, ["trial", ANGLES, *args, "--out", out], message, tmp_path)
+
+
+def test_the_mobl_body_is_refused_for_a_marker_trial(capsys, tmp_path):
+    args = ["trial", SCREWING, "--body", "mobl-arms", "--support-mode", "ideal"]
+    refused(capsys, [*args, "--out", tmp_path / "out"], "takes a joint-angle trial", tmp_path)
 
 
 def test_ik_refuses_no_workers_before_the_work(capsys, tmp_path):

@@ -1,8 +1,8 @@
 """Free and Exo against OpenSim 4.6 on MoBL-ARMS, on the cases of validation/opensim/.
 
 OpenSim's results are committed there (`summary.csv`, made by `make_reference.py`);
-exosim runs the same `.mot` files as `run_exosim.py` does, on MoBL-ARMS's body (its
-size and segment inertia, `exosim.model.mobl_inertia.mobl_human`). The two still
+exosim runs the same `.mot` files as `run_exosim.py --mobl-body` does, on MoBL-ARMS's
+body (its size and segment inertia: `exosim trial --body mobl-arms`). The two still
 differ in MoBL-ARMS's phantom-body inertia (which exosim leaves out), in the paths'
 remaining errors and in what a muscle can give (OpenSim's StaticOptimization counts a
 stretched muscle's passive fibre force as capacity, `validation/opensim/README.md`),
@@ -16,16 +16,15 @@ import csv
 import functools
 import importlib.util
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from exosim.app import cli
 from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
-from exosim.model.mobl_inertia import mobl_human
 
 CASES_DIR = Path(__file__).resolve().parents[1] / "validation" / "opensim"
 DELT1_TOLERANCE = 0.03
@@ -66,8 +65,8 @@ def _means(case: str) -> dict[str, dict[str, float]]:
         stability=False,
     )
     with tempfile.TemporaryDirectory() as folder:
-        job = TrialJob(_reclined(case, Path(folder)), settings=settings)
-        prepared = replace(prepare_trial(job), human=mobl_human())
+        job = TrialJob(_reclined(case, Path(folder)), settings=settings, mobl_body=True)
+        prepared = prepare_trial(job)
     result = compare_prepared(prepared, settings).comparison
     right = list(result.free.muscles).index("DELT1")
     return {
@@ -97,7 +96,7 @@ def test_free_condition_agrees_with_opensim(case):
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="across the body exosim's Exo condition loads SUBSC more than "
-                "OpenSim's (117 N against 91 N), where SUBSC's path misses MoBL-ARMS's at "
+                "OpenSim's (116 N against 91 N), where SUBSC's path misses MoBL-ARMS's at "
                 "planes 90-120 deg, and OpenSim's TRIlong draws capacity from its passive "
                 "fibre force: GH reduced 18 % against 40 % (validation/opensim/README.md)",
             ),
@@ -109,3 +108,15 @@ def test_support_reduces_as_in_opensim(case, quantity):
     mine = _reduction_pct(ours["free"][quantity], ours["exo"][quantity])
     reference = _reduction_pct(theirs["free"][quantity], theirs["exo"][quantity])
     assert mine == pytest.approx(reference, abs=REDUCTION_TOLERANCE_PCT)
+
+
+def test_the_command_runs_on_mobl_arms_body(tmp_path):
+    """`exosim trial --body mobl-arms` compares on the body these tests use."""
+    out = tmp_path / "out"
+    args = ["trial", str(_reclined("rest", tmp_path)), "--out", str(out), "--quiet"]
+    args += ["--support-mode", "ideal", "--support-profile", str(CASES_DIR / "support_gauss.json")]
+    args += ["--criterion", "poly2", "--no-stability", "--body", "mobl-arms"]
+    assert cli.main(args) == 0
+    with open(out / "frames_free.csv", newline="") as f:
+        delt1 = [float(row["DELT1"]) for row in csv.DictReader(f)]
+    assert np.mean(delt1) == pytest.approx(_means("rest")["free"]["DELT1"], abs=1e-6)

@@ -304,6 +304,7 @@ def _trial(args: argparse.Namespace) -> None:
         emg_map=tuple(_emg_pair(text) for text in args.emg),
         up_axis=UpAxis(args.up_axis),
         processing=processing,
+        mobl_body=args.body == "mobl-arms",
     )
     whole = args.rerun is not None or args.mcap is not None or args.opensim
     with output_folder(out, stale=STALE_PATTERNS), FigureProcess() as figures:

@@ -357,7 +357,16 @@ def _trial_command(commands: Commands) -> None:
     trial.add_argument(
         "--passive-forces",
         action="store_true",
-        help="let the muscles' passive forces act (OpenSim's static optimisation leaves them out)",
+        help="let the muscles' passive forces act on the joints (off by default, as OpenSim "
+        "documents its static optimisation)",
+    )
+    trial.add_argument(
+        "--body",
+        choices=("subject", "mobl-arms"),
+        default="subject",
+        help="the subject's body, scaled from height and mass (default), or MoBL-ARMS's own "
+        "size and segment inertia, for comparisons with OpenSim on MoBL-ARMS (joint-angle "
+        "trials, ideal support)",
     )
     trial.add_argument(
         "--markerset",

@@ -44,13 +44,14 @@ from exosim.app.ik_job import IKJob, run_ik_job
 from exosim.app.outputs import staging_folder
 from exosim.comparison.pipeline import (
     ComparisonResult,
+    SupportMode,
     TrialSettings,
     compare,
     summary,
 )
 from exosim.comparison.runs import RUN_FRAMES, compare_in_runs, kept_muscles
 from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult
-from exosim.errors import TrialError
+from exosim.errors import SettingError, TrialError
 from exosim.mocap.dependent_coordinates import check_dependent_coordinates
 from exosim.mocap.emg import compare_to_activation, emg_envelope
 from exosim.mocap.io import read_trial
@@ -65,6 +66,7 @@ from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
 from exosim.model import HumanModel, HumanOptions, Subject, load_human
+from exosim.model.mobl_inertia import mobl_human
 from exosim.model.myoarm import side_name
 from exosim.review.figure_curves import figure_curves
 from exosim.review.figure_process import FigureProcess
@@ -96,6 +98,8 @@ class TrialJob:
         register: register the model's markers to the subject (see `exosim.app.ik_job`).
         emg_map: (analog channel, muscle) pairs to compare with the activations.
         up_axis: the marker files' vertical axis (`exosim.mocap.vertical`).
+        mobl_body: compare on MoBL-ARMS's body (`exosim.model.mobl_inertia.mobl_human`)
+            instead of the subject's: joint-angle trials in the ideal support mode only.
     """
 
     trial_path: Path
@@ -108,6 +112,21 @@ class TrialJob:
     processing: MotionProcessing = field(default_factory=MotionProcessing)
     emg_map: tuple[tuple[str, str], ...] = ()
     up_axis: UpAxis = UpAxis.AUTO
+    mobl_body: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.mobl_body:
+            return
+        if Path(self.trial_path).suffix.lower() not in (".mot", ".sto"):
+            raise SettingError(
+                "--body mobl-arms takes a joint-angle trial (.mot or .sto): a marker trial "
+                "is fitted on its subject's body; leave --body out for it."
+            )
+        if self.settings.support_mode is not SupportMode.IDEAL:
+            raise SettingError(
+                "--body mobl-arms compares in the ideal support mode only (the worn device "
+                "is built on the subject's body); add --support-mode ideal."
+            )
 
 
 @dataclass(frozen=True)
@@ -174,7 +193,10 @@ def prepare_trial(
     if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
     if path.suffix.lower() in (".mot", ".sto"):
-        human = load_human(HumanOptions(subject=job.subject))
+        if job.mobl_body:
+            human = mobl_human(job.subject.sex)
+        else:
+            human = load_human(HumanOptions(subject=job.subject))
         angles, mismatches = check_dependent_coordinates(
             human, _with_model_names(read_mot(path), human)
         )

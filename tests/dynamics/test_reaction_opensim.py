@@ -2,7 +2,7 @@
 
 On the cases of validation/opensim/, OpenSim's StaticOptimization muscle forces
 (`forces.csv`, every 10th frame) are applied along exosim's paths on MoBL-ARMS's body
-(`exosim.model.mobl_inertia.mobl_human`): the reaction is the humerus subtree's weight
+(`exosim trial --body mobl-arms`): the reaction is the humerus subtree's weight
 and inertia (MuJoCo's `mj_rnePostConstraint`, muscles off) less the muscles' pulls on
 it (`path_pull_directions`), as exosim's static optimisation forms it. What can differ
 is the muscles' lines of action where the humerus leaves them (paths fitted to
@@ -27,9 +27,9 @@ import numpy as np
 import pytest
 
 from exosim.app.trial_job import TrialJob, prepare_trial
+from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.inverse import dynamics_model
 from exosim.dynamics.reaction import REACTION_BODY, PathGeometry, path_pull_directions, subtree_mask
-from exosim.model.mobl_inertia import mobl_human
 
 CASES_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
 CASES = ["overhead", "rest", "flexion", "abduction", "rotation", "reach", "across"]
@@ -48,9 +48,11 @@ def _reclined(case: str, folder: Path) -> Path:
 def test_reaction_with_opensims_forces_is_opensims(case):
     with open(CASES_DIR / "forces.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["case"] == case]
+    settings = TrialSettings(support_mode=SupportMode.IDEAL)
     with tempfile.TemporaryDirectory() as folder:
-        kinematics = prepare_trial(TrialJob(_reclined(case, Path(folder)))).kinematics
-    human = mobl_human()
+        job = TrialJob(_reclined(case, Path(folder)), settings=settings, mobl_body=True)
+        prepared = prepare_trial(job)
+    kinematics, human = prepared.kinematics, prepared.human
     model = dynamics_model(human)
     data = mujoco.MjData(model)
     root = model.body(REACTION_BODY).id

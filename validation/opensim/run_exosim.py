@@ -7,9 +7,9 @@ Each CASE.mot (default: every case) is copied with a ``pelvis_tilt`` column of â
 ``exosim trial --support-mode ideal --support-profile support_gauss.json --criterion
 poly2 --no-stability`` (OpenSim's static optimisation has no stability constraint);
 then `compare_exosim.py` prints the table. Uses the ``exosim`` on PATH. With
-``--mobl-body`` the same comparison runs in this process on MoBL-ARMS's body (its size
-and segment inertia, `exosim.model.mobl_inertia.mobl_human`) instead of exosim's
-default subject, as `tests/test_opensim_cases.py` runs it.
+``--mobl-body`` each trial runs with ``--body mobl-arms`` (MoBL-ARMS's size and segment
+inertia, `exosim.model.mobl_inertia.mobl_human`, instead of exosim's default subject),
+as `tests/test_opensim_cases.py` runs them.
 """
 
 from __future__ import annotations
@@ -40,27 +40,6 @@ def reclined_copy(mot: Path, out: Path) -> Path:
     return target
 
 
-def run_on_mobl_body(mot: Path, out: Path) -> None:
-    """The `exosim trial` comparison of `mot` on MoBL-ARMS's body, its tables written to `out`."""
-    from dataclasses import replace
-
-    from exosim.app.provenance import provenance
-    from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial, write_trial_outputs
-    from exosim.comparison.pipeline import SupportMode, TrialSettings
-    from exosim.dynamics.recruitment import Criterion
-    from exosim.model.mobl_inertia import mobl_human
-
-    settings = TrialSettings(
-        support_mode=SupportMode.IDEAL,
-        support_profile=HERE / "support_gauss.json",
-        criterion=Criterion.POLY2,
-        stability=False,
-    )
-    prepared = replace(prepare_trial(TrialJob(mot, settings=settings)), human=mobl_human())
-    outcome = compare_prepared(prepared, settings)
-    write_trial_outputs(outcome, out, provenance=provenance(trial_path=mot))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("cases", nargs="*", default=list(CASES))
@@ -77,9 +56,7 @@ def main() -> None:
             mot = reclined_copy(HERE / f"{case}.mot", Path(scratch))
             out = args.out / case
             pairs.append(f"{case}={out}")
-            if args.mobl_body:
-                run_on_mobl_body(mot, out)
-                continue
+            body = ["--body", "mobl-arms"] if args.mobl_body else []
             subprocess.run(
                 [
                     "exosim",
@@ -94,6 +71,7 @@ def main() -> None:
                     "--no-stability",
                     "--out",
                     str(out),
+                    *body,
                 ],
                 check=True,
                 stdout=subprocess.DEVNULL,
