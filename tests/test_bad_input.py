@@ -122,6 +122,10 @@ TRIAL_CASES = {
         ["--body", "mobl-arms"],
         "--body mobl-arms compares in the ideal support mode only",
     ),
+    "mobl body with a height": (
+        ["--body", "mobl-arms", "--support-mode", "ideal", "--subject-height-m", "1.6"],
+        "--body mobl-arms has MoBL-ARMS's own size and masses",
+    ),
 }
 PROFILES = {
     "a_text": [{**GOOD_TERM, "a_Nm": "five"}],

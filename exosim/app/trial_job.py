@@ -127,6 +127,12 @@ class TrialJob:
                 "--body mobl-arms compares in the ideal support mode only (the worn device "
                 "is built on the subject's body); add --support-mode ideal."
             )
+        default = Subject()
+        if (self.subject.height_m, self.subject.mass_kg) != (default.height_m, default.mass_kg):
+            raise SettingError(
+                "--body mobl-arms has MoBL-ARMS's own size and masses; leave out "
+                "--subject-height-m and --subject-mass-kg."
+            )
 
 
 @dataclass(frozen=True)
