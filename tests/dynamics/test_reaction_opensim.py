@@ -59,7 +59,8 @@ def test_reaction_with_opensims_forces_is_opensims(case):
     inside = subtree_mask(model, root)
     geometry = PathGeometry(model)
     muscles = [model.actuator(a).name for a in range(model.nu)]
-    assert rows and len(rows) == 2 * len(rows[::2])  # Free and Exo, the same frames
+    times = {c: [r["time_s"] for r in rows if r["condition"] == c] for c in ("free", "exo")}
+    assert times["free"] and times["free"] == times["exo"]
     for row in rows:
         if (case, row["time_s"]) in OPENSIM_OUTLIERS:
             continue
