@@ -250,6 +250,17 @@ def test_trial_help_describes_every_option(capsys):
 # --- the files themselves --------------------------------------------------------------------
 
 
+def test_a_mot_with_both_mobl_arms_thorax_tilt_and_pelvis_tilt_is_refused(capsys, tmp_path):
+    truth = read_mot(ANGLES)  # it holds pelvis_tilt
+    assert "pelvis_tilt" in truth.names
+    names = (*truth.names, "r_z")
+    values = np.column_stack([truth.values, np.zeros(truth.times_s.size)])
+    path = tmp_path / "two_tilts.mot"
+    write_mot(path, JointAngles(names=names, times_s=truth.times_s, values=values))
+    args = ["trial", path, "--support-mode", "ideal", "--out", tmp_path / "out"]
+    refused(capsys, args, "hold both r_z (MoBL-ARMS's thorax tilt) and pelvis_tilt", tmp_path)
+
+
 def test_a_mot_with_nan_rows_is_refused_naming_column_and_times(capsys, tmp_path):
     truth = read_mot(ANGLES)
     values = truth.values[:300].copy()

@@ -62,6 +62,7 @@ from exosim.mocap.kinematics import (
     TrialKinematics,
     angle_motion,
 )
+from exosim.mocap.mobl_thorax import MOBL_THORAX_DEFAULT_RAD, with_mobl_thorax
 from exosim.mocap.opensim_files import JointAngles, read_mot
 from exosim.mocap.trial import Trial
 from exosim.mocap.vertical import UpAxis
@@ -99,7 +100,9 @@ class TrialJob:
         emg_map: (analog channel, muscle) pairs to compare with the activations.
         up_axis: the marker files' vertical axis (`exosim.mocap.vertical`).
         mobl_body: compare on MoBL-ARMS's body (`exosim.model.mobl_inertia.mobl_human`)
-            instead of the subject's: joint-angle trials in the ideal support mode only.
+            instead of the subject's, its thorax reclined 10° as MoBL-ARMS's model file
+            locks it where the file gives no trunk tilt (`exosim.mocap.mobl_thorax`):
+            joint-angle trials in the ideal support mode only.
     """
 
     trial_path: Path
@@ -203,9 +206,9 @@ def prepare_trial(
             human = mobl_human(job.subject.sex)
         else:
             human = load_human(HumanOptions(subject=job.subject))
-        angles, mismatches = check_dependent_coordinates(
-            human, _with_model_names(read_mot(path), human)
-        )
+        thorax_default = MOBL_THORAX_DEFAULT_RAD if job.mobl_body else None
+        angles = with_mobl_thorax(read_mot(path), default_rad=thorax_default)
+        angles, mismatches = check_dependent_coordinates(human, _with_model_names(angles, human))
         warnings = tuple(m.sentence() for m in mismatches)
         motion = angle_motion(human, angles, processing=job.processing)
         sides = tuple(s for s in ("r", "l") if side_name("shoulder_elv_r", s) in angles.names)
