@@ -2,8 +2,8 @@
 
 MoBL-ARMS's ``groundthorax`` joint turns the thorax by ``r_z`` about the ground's
 lateral (Z) axis, locked at 10° in its model file: the trunk reclined 10° (the
-reference's README, `../shared/reference/mobl-arms/`), and OpenSim writes the
-coordinate into the motion files it makes. exosim's trunk turns with its pelvis,
+reference's README, `../shared/reference/mobl-arms/`); a motion file of the model's
+whole coordinate set holds it. exosim's trunk turns with its pelvis,
 upright at pelvis_tilt 0 and reclined as pelvis_tilt goes negative: pelvis_tilt −10°
 gives the humerus-to-elbow direction of OpenSim's MoBL-ARMS to 0.001 at the OpenSim
 cases' rest and overhead poses (`validation/opensim/README.md`). So a file's r_z
