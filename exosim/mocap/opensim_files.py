@@ -9,7 +9,10 @@ missing coordinate (NaN).
 MOT/STO: a name line, key=value lines (version, nRows, nColumns, inDegrees), the
 line "endheader", a column-name line starting with "time", then one row per time.
 Rotational coordinates are in degrees when inDegrees=yes; translations are always
-in metres.
+in metres. OpenSim 4's states tables name a coordinate's value by its path,
+``/jointset/<joint>/<coordinate>/value``, beside its ``/speed`` and the muscles'
+states: the values are read under the coordinate's name, the rest is left out (the
+speeds follow from the values).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Literal
@@ -38,6 +42,7 @@ __all__ = [
 ]
 
 TRANSLATION_SUFFIXES = ("_tx", "_ty", "_tz")
+_STATE_VALUE = re.compile(r"/jointset/[^/]+/([^/]+)/value")  # a states table's coordinate
 _ROWS_PER_BLOCK = 4096  # rows of a .mot parsed into one array before the next
 """OpenSim's names for translational coordinates end so (pelvis_tx, ...)."""
 
@@ -273,6 +278,8 @@ def read_mot(
         raise TrialError(f"{file}: nRows={header['nrows']} but the table has {len(table)} rows.")
     names = tuple(columns[1:])
     values = table[:, 1:]
+    if any(name.startswith("/") for name in names):
+        names, values = _state_values(file, names, values)
     if in_degrees == "yes":
         for column in np.flatnonzero(_rotational_mask(names, rotational)):
             np.radians(values[:, column], out=values[:, column])  # in place: no copy
@@ -321,6 +328,19 @@ def write_mot(
     for time_s, row in zip(angles.times_s.tolist(), values.tolist(), strict=True):
         lines.append("\t".join(f"{v:.10f}" for v in (time_s, *row)))
     _write_text(file, lines)
+
+
+def _state_values(
+    file: Path, names: tuple[str, ...], values: np.ndarray
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """A states table's coordinate values, named as their coordinates."""
+    kept = [(i, m.group(1)) for i, name in enumerate(names) if (m := _STATE_VALUE.fullmatch(name))]
+    if not kept:
+        raise TrialError(
+            f"{file} names its columns by path but holds no coordinate values "
+            "(/jointset/<joint>/<coordinate>/value); give a table of joint angles."
+        )
+    return tuple(name for _, name in kept), values[:, [i for i, _ in kept]]
 
 
 def _numbered_lines(file: Path) -> Iterator[tuple[int, str]]:

@@ -1,5 +1,6 @@
 """MoBL-ARMS's thorax tilt r_z in a joint-angle file, as the model's pelvis_tilt."""
 
+import csv
 import math
 from pathlib import Path
 
@@ -76,3 +77,34 @@ def test_the_mobl_body_reclines_a_bare_file_as_mobl_arms_does(tmp_path):
     assert on_mobl == _frames(with_tilt, tmp_path / "b", "--body", "mobl-arms")
     upright = _rewritten(rest, tmp_path / "upright.mot", ("pelvis_tilt", 0.0))
     assert on_mobl != _frames(upright, tmp_path / "c", "--body", "mobl-arms")
+
+
+def test_an_opensim_4_states_table_of_mobl_arms_runs_as_its_mot(tmp_path):
+    """Coordinates by path, in radians, beside speeds and a muscle state, r_z included."""
+    rest = read_mot(CASES_DIR / "rest.mot")
+    names = [f"/jointset/joint_{i}/{name}/value" for i, name in enumerate(rest.names)]
+    speeds = [f"/jointset/joint_{i}/{name}/speed" for i, name in enumerate(rest.names)]
+    columns = [*names, "/jointset/groundthorax/r_z/value", *speeds, "/forceset/DELT1/activation"]
+    n = rest.times_s.size
+    table = np.column_stack(
+        [rest.values, np.full(n, MOBL_THORAX_DEFAULT_RAD), np.zeros((n, len(speeds) + 1))]
+    )
+    states = tmp_path / "rest_states.sto"
+    lines = ["rest_states", "version=1", "OpenSimVersion=4.6", "inDegrees=no", "endheader"]
+    lines.append("\t".join(["time", *columns]))
+    rows = zip(rest.times_s, table, strict=True)
+    lines += ["\t".join(f"{v:.12g}" for v in (t, *row)) for t, row in rows]
+    states.write_text("\n".join(lines) + "\n")
+    tilted = _rewritten(CASES_DIR / "rest.mot", tmp_path / "tilt.mot", ("pelvis_tilt", -10.0))
+    for trial, out in ((states, "a"), (tilted, "b")):
+        args = ["trial", str(trial), "--support-mode", "ideal", "--out", str(tmp_path / out)]
+        assert cli.main([*args, "--quiet"]) == 0
+    a, b = (_free_columns(tmp_path / out) for out in ("a", "b"))
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+
+
+def _free_columns(out: Path) -> np.ndarray:
+    """The right arm's DELT1 activation and GH force magnitude in a trial's frames_free.csv."""
+    with open(out / "frames_free.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return np.array([[float(r["DELT1"]), float(r["gh_magnitude_N"])] for r in rows])
