@@ -204,25 +204,30 @@ def test_sto_without_nrows_and_with_extra_header_lines(tmp_path):
     np.testing.assert_array_equal(states.values, [[0.5, 0.9], [0.6, 0.91]])
 
 
-def test_an_opensim_4_states_table_gives_its_coordinate_values(tmp_path):
+def _states_table(tmp_path, columns: list[str], rows: list[list[float]]):
+    """An OpenSim 4 states table (radians) of `columns` after time."""
     path = tmp_path / "states.sto"
-    path.write_text(
-        "states\nversion=1\nOpenSimVersion=4.6\nDataType=double\ninDegrees=no\nendheader\n"
-        "time\t/jointset/shoulder0/elv_angle/value\t/jointset/shoulder0/elv_angle/speed\t"
-        "/forceset/DELT1/activation\t/jointset/groundthorax/r_z/value\n"
-        "0.0\t0.5\t1.0\t0.02\t0.1745\n0.01\t0.51\t1.0\t0.03\t0.1745\n"
-    )
-    states = read_mot(path)
+    lines = ["states", "version=1", "OpenSimVersion=4.6", "inDegrees=no", "endheader"]
+    lines += ["\t".join(["time", *columns]), *("\t".join(map(str, row)) for row in rows)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_an_opensim_4_states_table_gives_its_coordinate_values(tmp_path):
+    columns = [
+        "/jointset/shoulder0/elv_angle/value",
+        "/jointset/shoulder0/elv_angle/speed",
+        "/forceset/DELT1/activation",
+        "/jointset/groundthorax/r_z/value",
+    ]
+    rows = [[0.0, 0.5, 1.0, 0.02, 0.1745], [0.01, 0.51, 1.0, 0.03, 0.1745]]
+    states = read_mot(_states_table(tmp_path, columns, rows))
     assert states.names == ("elv_angle", "r_z")
     np.testing.assert_array_equal(states.values, [[0.5, 0.1745], [0.51, 0.1745]])
 
 
 def test_a_states_table_without_coordinate_values_is_refused(tmp_path):
-    path = tmp_path / "activations.sto"
-    path.write_text(
-        "states\nversion=1\ninDegrees=no\nendheader\n"
-        "time\t/forceset/DELT1/activation\n0.0\t0.02\n0.01\t0.03\n"
-    )
+    path = _states_table(tmp_path, ["/forceset/DELT1/activation"], [[0.0, 0.02], [0.01, 0.03]])
     with pytest.raises(TrialError, match="holds no coordinate values"):
         read_mot(path)
 
