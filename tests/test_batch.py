@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exosim.app import cli
 from exosim.app.batch import (
     Executor,
     TaskStatus,
@@ -164,7 +165,17 @@ def test_config_defaults(tmp_path):
     assert config.settings == (TrialSettings(),)
 
 
+MOBL = '[batch]\ntrials = ["a.mot"]\n[batch.device]\nsupport_mode = ["ideal"]\n[batch.subject]\n'
 BAD_CONFIGS = [
+    (MOBL + 'body = "opensim"\n', "body in [batch.subject] of batch.toml must be 'subject' or"),
+    (
+        '[batch]\ntrials = ["a.mot"]\n[batch.subject]\nbody = "mobl-arms"\n',
+        'body = "mobl-arms" in [batch.subject] of batch.toml compares in the ideal support',
+    ),
+    (
+        MOBL + 'body = "mobl-arms"\nmass_kg = 80\n',
+        "has MoBL-ARMS's own size and masses; leave out mass_kg.",
+    ),
     (
         "[batch]\ntrials = []\n",
         "[batch] of batch.toml names no trials; list paths or globs, e.g. "
@@ -245,6 +256,29 @@ def test_bad_config_is_refused_before_anything_is_written(tmp_path, text, messag
         run_batch_command(_config(tmp_path, text), out=out)
     assert message in str(raised.value)
     assert not out.exists()
+
+
+def test_mobl_body_takes_joint_angle_trials_only(tmp_path):
+    (tmp_path / "a.c3d").write_text("")
+    text = MOBL.replace("a.mot", "a.c3d") + 'body = "mobl-arms"\n'
+    with pytest.raises(
+        SettingError, match=r"takes joint-angle trials \(\.mot or \.sto\), not a\.c3d"
+    ):
+        load_batch_config(_config(tmp_path, text))
+
+
+def test_a_batch_on_mobl_arms_body_is_exosim_trial_on_it(tmp_path):
+    rest = Path(__file__).resolve().parents[1] / "validation" / "opensim" / "rest.mot"
+    text = MOBL.replace('"a.mot"', f'"{rest}"') + 'body = "mobl-arms"\n'
+    config = load_batch_config(_config(tmp_path, text))
+    assert config.mobl_body and config.to_json()["subject"]["body"] == "mobl-arms"
+    result = run_batch(tmp_path / "batch.toml", out_dir=tmp_path / "batch", workers=1)
+    assert [r.status for r in result.records] == [TaskStatus.OK]
+    args = ["trial", str(rest), "--support-mode", "ideal", "--out", str(tmp_path / "trial")]
+    assert cli.main([*args, "--body", "mobl-arms", "--quiet"]) == 0
+    task = tmp_path / "batch" / "rest" / "bc35_ba160_ideal"
+    for name in ("frames_free.csv", "frames_exo.csv"):
+        assert (task / name).read_bytes() == (tmp_path / "trial" / name).read_bytes()
 
 
 def test_bad_subject_is_refused(tmp_path):

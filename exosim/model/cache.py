@@ -23,8 +23,10 @@ from pathlib import Path
 import mujoco
 
 import exosim.exo
+from exosim.errors import ModelError
 from exosim.model.human import HumanModel, HumanOptions, build_human_spec, human_from_model
 from exosim.model.markerset import marker_set_path
+from exosim.model.mobl_inertia import MOBL_SEGMENTS_PATH, with_mobl_inertia
 from exosim.model.myoarm import quiet_mujoco
 from exosim.model.segments import ANTHROPOMETRY_PATH
 
@@ -43,6 +45,8 @@ def cache_key(options: HumanOptions) -> str:
         Path(options.muscle_paths_path),
         marker_set_path(options.marker_set),
     ]
+    if options.mobl_inertia:
+        data_files.append(MOBL_SEGMENTS_PATH)
     builder = sorted(Path(__file__).parent.glob("*.py"))
     payload = {
         "options": dataclasses.asdict(options),
@@ -69,6 +73,8 @@ def load_human(options: HumanOptions | None = None) -> HumanModel:
         spec = _build_spec(key, options)
         with quiet_mujoco():
             model = spec.compile()
+        if options.mobl_inertia:
+            model = with_mobl_inertia(model)
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
             mujoco.mj_saveModel(model, tmp.name, None)
@@ -87,6 +93,11 @@ def release_human(options: HumanOptions) -> None:
 def human_spec(options: HumanOptions) -> mujoco.MjSpec:
     """A copy of the human's uncompiled spec for `options`: of the one this process built
     last if it is for `options`, else of a new build (about 6 s)."""
+    if options.mobl_inertia:
+        raise ModelError(
+            "MoBL-ARMS's body is for the ideal support mode: the worn device is built on "
+            "the subject's body."
+        )
     key = cache_key(options)
     spec = _last_spec.get(key)
     if spec is None:

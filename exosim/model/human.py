@@ -65,6 +65,9 @@ class HumanOptions:
         lock_fingers: remove finger and thumb joints and the muscles crossing only them.
         muscles_path: the muscle parameter table.
         muscle_paths_path: the fitted muscle path table.
+        mobl_inertia: MoBL-ARMS's segment inertia on both arms and shoulder girdles
+            instead of the subject's (`exosim.model.mobl_inertia`; with every segment
+            factor 1: MoBL-ARMS's body, `mobl_human`).
     """
 
     subject: Subject = field(default_factory=Subject)
@@ -72,6 +75,7 @@ class HumanOptions:
     lock_fingers: bool = True
     muscles_path: str = str(DEFAULT_MUSCLES_PATH)
     muscle_paths_path: str = str(DEFAULT_PATHS_PATH)
+    mobl_inertia: bool = False
 
 
 @dataclass(frozen=True)

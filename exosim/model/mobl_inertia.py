@@ -19,7 +19,6 @@ import mujoco
 import numpy as np
 
 from exosim.errors import ModelError
-from exosim.model.cache import load_human
 from exosim.model.human import HumanModel, HumanOptions
 from exosim.model.myoarm import SIDES, side_name
 from exosim.model.scaling import Subject
@@ -74,8 +73,9 @@ def mobl_size_options(sex: str = "male") -> HumanOptions:
 def mobl_human(sex: str = "male") -> HumanModel:
     """The human model at MoBL-ARMS's size with MoBL-ARMS's inertia (`with_mobl_inertia`):
     the body OpenSim's MoBL-ARMS has, for comparisons with it."""
-    human = load_human(mobl_size_options(sex))
-    return replace(human, model=with_mobl_inertia(human.model))
+    from exosim.model.cache import load_human  # the cache builds models with this module
+
+    return load_human(replace(mobl_size_options(sex), mobl_inertia=True))
 
 
 def _hand_bodies(model: mujoco.MjModel, side: str) -> list[int]:

@@ -22,6 +22,9 @@ height_m = 1.75                # body height [m] (default 1.75)
 mass_kg = 75.0                 # body mass [kg] (default 75)
 sex = "male"                   # male | female (default male)
 name = "S01"                   # the subject in a multi-subject file (default: none)
+body = "subject"               # subject | mobl-arms: MoBL-ARMS's own size and inertia, as
+                               # `exosim trial --body` (joint-angle trials, ideal mode;
+                               # no height_m or mass_kg then)
 ```
 
 The batch is every (trial, setting) combination, settings in the order
@@ -67,7 +70,8 @@ _BATCH_KEYS = (
     "subject",
 )
 _DEVICE_KEYS = ("bc_mm", "ba_mm", "support_mode")
-_SUBJECT_KEYS = ("height_m", "mass_kg", "sex", "name")
+_SUBJECT_KEYS = ("height_m", "mass_kg", "sex", "name", "body")
+BODIES = ("subject", "mobl-arms")
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,7 @@ class BatchConfig:
             and window.
         subject: the body size of the person recorded.
         subject_name: the subject to take from a file with several.
+        mobl_body: compare on MoBL-ARMS's body (`exosim.app.trial_job.TrialJob`).
         marker_set: a bundled marker-set name, an absolute .toml path, or None to
             choose per trial.
         register: register the model's markers to each trial.
@@ -98,6 +103,7 @@ class BatchConfig:
     marker_set: str | None = None
     register: bool = True
     record: tuple[str, ...] = ()
+    mobl_body: bool = False
 
     def to_json(self) -> dict:
         """The configuration as resolved (trials expanded), for batch.json."""
@@ -121,6 +127,7 @@ class BatchConfig:
                 "mass_kg": self.subject.mass_kg,
                 "sex": self.subject.sex,
                 "name": self.subject_name,
+                "body": BODIES[self.mobl_body],
             },
         }
 
@@ -186,6 +193,12 @@ def load_batch_config(path: str | Path) -> BatchConfig:
         sex=_get(subject_table, "sex", str, "'male' or 'female'", at, "male"),
     )
     subject_name = _get(subject_table, "name", str, "a string", at, None)
+    body = _get(subject_table, "body", str, " or ".join(map(repr, BODIES)), at, BODIES[0])
+    if body not in BODIES:
+        raise _wrong("body", at, " or ".join(map(repr, BODIES)), body)
+    mobl_body = body == "mobl-arms"
+    if mobl_body:
+        _check_mobl_body(trials, settings, subject_table, at)
     return BatchConfig(
         path=path,
         name=name,
@@ -196,7 +209,31 @@ def load_batch_config(path: str | Path) -> BatchConfig:
         marker_set=marker_set,
         register=register,
         record=tuple(record),
+        mobl_body=mobl_body,
     )
+
+
+def _check_mobl_body(
+    trials: tuple[Path, ...], settings: tuple[TrialSettings, ...], subject: dict, at: str
+) -> None:
+    """What `body = "mobl-arms"` needs: joint-angle trials, the ideal mode, no body size."""
+    markers = [p.name for p in trials if p.suffix.lower() not in (".mot", ".sto")]
+    if markers:
+        raise SettingError(
+            f'body = "mobl-arms" in {at} takes joint-angle trials (.mot or .sto), not '
+            f"{', '.join(markers)}."
+        )
+    if any(s.support_mode is not SupportMode.IDEAL for s in settings):
+        raise SettingError(
+            f'body = "mobl-arms" in {at} compares in the ideal support mode only; set '
+            'support_mode = ["ideal"] in [batch.device].'
+        )
+    sized = [key for key in ("height_m", "mass_kg") if key in subject]
+    if sized:
+        raise SettingError(
+            f'body = "mobl-arms" in {at} has MoBL-ARMS\'s own size and masses; leave out '
+            f"{' and '.join(sized)}."
+        )
 
 
 class _Where:

@@ -10,7 +10,7 @@ import functools
 import hashlib
 import json
 import shutil
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from exosim.app.batch.config import BatchConfig
@@ -23,6 +23,7 @@ from exosim.exo.params import load_parameters
 from exosim.model import HumanOptions
 from exosim.model.cache import cache_key
 from exosim.model.markerset import marker_set_path
+from exosim.model.mobl_inertia import mobl_size_options
 
 __all__ = [
     "HASHED_VERSIONS",
@@ -86,14 +87,22 @@ def batch_inputs(config: BatchConfig) -> dict:
             "mass_kg": config.subject.mass_kg,
             "sex": config.subject.sex,
             "name": config.subject_name,
+            "body": "mobl-arms" if config.mobl_body else "subject",
         },
         "marker_set": marker_set,
         "register": config.register,
-        "model": cache_key(HumanOptions(subject=config.subject)),
+        "model": cache_key(_human_options(config)),
         "device_parameters": _device_parameters_sha256(),
         "code": code_sha256(),
         "versions": {name: package_version(name) for name in HASHED_VERSIONS},
     }
+
+
+def _human_options(config: BatchConfig) -> HumanOptions:
+    """The options of the model the batch's tasks run on."""
+    if config.mobl_body:
+        return replace(mobl_size_options(config.subject.sex), mobl_inertia=True)
+    return HumanOptions(subject=config.subject)
 
 
 def task_inputs(shared: dict, trial_sha256: str, settings: TrialSettings) -> dict:
@@ -238,6 +247,7 @@ def plan_tasks(
                 subject_name=config.subject_name,
                 register=config.register,
                 running_dir=running_dir,
+                mobl_body=config.mobl_body,
             )
             plans.append(Plan(prepare, tuple(exos)))
     return plans, reused

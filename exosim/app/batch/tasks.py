@@ -113,6 +113,7 @@ class PrepareSpec:
     subject_name: str | None
     register: bool
     running_dir: Path
+    mobl_body: bool = False
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,7 @@ def prepare_task(spec: PrepareSpec) -> Prepared | Failure:
             subject_name=spec.subject_name,
             subject=spec.subject,
             register=spec.register,
+            mobl_body=spec.mobl_body,
         )
         prepared = prepare_trial(job)
         human = load_human(prepared.human.options)  # what the Exo tasks will run on
