@@ -46,6 +46,7 @@ from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import ExosimError, ModelError, SettingError
 from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
+from tests.opensim_cases import CASES_DIR
 from tests.review.html_checks import assert_self_contained, cell_value, parse
 
 MOCAP_DIR = Path(__file__).resolve().parents[1] / "mocap"
@@ -268,7 +269,7 @@ def test_mobl_body_takes_joint_angle_trials_only(tmp_path):
 
 
 def test_a_batch_on_mobl_arms_body_is_exosim_trial_on_it(tmp_path):
-    rest = Path(__file__).resolve().parents[1] / "validation" / "opensim" / "rest.mot"
+    rest = CASES_DIR / "rest.mot"
     text = MOBL.replace('"a.mot"', f'"{rest}"') + 'body = "mobl-arms"\n'
     config = load_batch_config(_config(tmp_path, text))
     assert config.mobl_body and config.to_json()["subject"]["body"] == "mobl-arms"

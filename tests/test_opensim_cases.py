@@ -14,7 +14,6 @@ paths were fitted and the first four cases compared.
 
 import csv
 import functools
-import importlib.util
 import tempfile
 from pathlib import Path
 
@@ -25,8 +24,8 @@ from exosim.app import cli
 from exosim.app.trial_job import TrialJob, compare_prepared, prepare_trial
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
+from tests.opensim_cases import CASES, CASES_DIR, reclined
 
-CASES_DIR = Path(__file__).resolve().parents[1] / "validation" / "opensim"
 DELT1_TOLERANCE = 0.03
 GH_TOLERANCE = 0.20
 REDUCTION_TOLERANCE_PCT = 10.0
@@ -41,18 +40,8 @@ def _opensim(case: str) -> dict[str, dict[str, float]]:
     }
 
 
-def _reclined(case: str, folder: Path) -> Path:
-    spec = importlib.util.spec_from_file_location("run_exosim", CASES_DIR / "run_exosim.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.reclined_copy(CASES_DIR / f"{case}.mot", folder)
-
-
 def _reduction_pct(free: float, exo: float) -> float:
     return 100.0 * (1.0 - exo / free)
-
-
-CASES = ["overhead", "rest", "flexion", "abduction", "rotation", "reach", "across"]
 
 
 @functools.cache
@@ -65,7 +54,7 @@ def _means(case: str) -> dict[str, dict[str, float]]:
         stability=False,
     )
     with tempfile.TemporaryDirectory() as folder:
-        job = TrialJob(_reclined(case, Path(folder)), settings=settings, mobl_body=True)
+        job = TrialJob(reclined(case, Path(folder)), settings=settings, mobl_body=True)
         prepared = prepare_trial(job)
     result = compare_prepared(prepared, settings).comparison
     right = list(result.free.muscles).index("DELT1")
@@ -113,7 +102,7 @@ def test_support_reduces_as_in_opensim(case, quantity):
 def test_the_command_runs_on_mobl_arms_body(tmp_path):
     """`exosim trial --body mobl-arms` compares on the body these tests use."""
     out = tmp_path / "out"
-    args = ["trial", str(_reclined("rest", tmp_path)), "--out", str(out), "--quiet"]
+    args = ["trial", str(reclined("rest", tmp_path)), "--out", str(out), "--quiet"]
     args += ["--support-mode", "ideal", "--support-profile", str(CASES_DIR / "support_gauss.json")]
     args += ["--criterion", "poly2", "--no-stability", "--body", "mobl-arms"]
     assert cli.main(args) == 0

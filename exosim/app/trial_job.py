@@ -42,6 +42,7 @@ import numpy as np
 
 from exosim.app.ik_job import IKJob, run_ik_job
 from exosim.app.outputs import staging_folder
+from exosim.app.preflight import ANGLE_EXTENSIONS
 from exosim.comparison.pipeline import (
     ComparisonResult,
     SupportMode,
@@ -120,7 +121,7 @@ class TrialJob:
     def __post_init__(self) -> None:
         if not self.mobl_body:
             return
-        if Path(self.trial_path).suffix.lower() not in (".mot", ".sto"):
+        if Path(self.trial_path).suffix.lower() not in ANGLE_EXTENSIONS:
             raise SettingError(
                 "--body mobl-arms takes a joint-angle trial (.mot or .sto): a marker trial "
                 "is fitted on its subject's body; leave --body out for it."
@@ -199,9 +200,9 @@ def prepare_trial(
     """Read the trial and find its motion: inverse kinematics (`progress` and
     `keep_markers` as `exosim.app.ik_job.run_ik_job` takes them), or the .mot's angles."""
     path = Path(job.trial_path)
-    if job.emg_map and path.suffix.lower() in (".mot", ".sto"):
+    if job.emg_map and path.suffix.lower() in ANGLE_EXTENSIONS:
         raise TrialError(f"{path.name} holds joint angles, no EMG; map EMG on a C3D trial.")
-    if path.suffix.lower() in (".mot", ".sto"):
+    if path.suffix.lower() in ANGLE_EXTENSIONS:
         if job.mobl_body:
             human = mobl_human(job.subject.sex)
         else:

@@ -70,12 +70,17 @@ def mobl_size_options(sex: str = "male") -> HumanOptions:
     return HumanOptions(subject=Subject(sex=sex, segment_scales=scales))
 
 
+def mobl_body_options(sex: str = "male") -> HumanOptions:
+    """Build options for MoBL-ARMS's body: its size, with its inertia (`with_mobl_inertia`)."""
+    return replace(mobl_size_options(sex), mobl_inertia=True)
+
+
 def mobl_human(sex: str = "male") -> HumanModel:
-    """The human model at MoBL-ARMS's size with MoBL-ARMS's inertia (`with_mobl_inertia`):
-    the body OpenSim's MoBL-ARMS has, for comparisons with it."""
+    """The human model of `mobl_body_options`: the body OpenSim's MoBL-ARMS has, for
+    comparisons with it."""
     from exosim.model.cache import load_human  # the cache builds models with this module
 
-    return load_human(replace(mobl_size_options(sex), mobl_inertia=True))
+    return load_human(mobl_body_options(sex))
 
 
 def _hand_bodies(model: mujoco.MjModel, side: str) -> list[int]:

@@ -18,7 +18,6 @@ between 417 and 407 N; there exosim's reaction with those forces is 227 N (Free)
 """
 
 import csv
-import importlib.util
 import tempfile
 from pathlib import Path
 
@@ -30,18 +29,10 @@ from exosim.app.trial_job import TrialJob, prepare_trial
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.inverse import dynamics_model
 from exosim.dynamics.reaction import REACTION_BODY, PathGeometry, path_pull_directions, subtree_mask
+from tests.opensim_cases import CASES, CASES_DIR, reclined
 
-CASES_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
-CASES = ["overhead", "rest", "flexion", "abduction", "rotation", "reach", "across"]
 RELATIVE_TOLERANCE = 0.10
 OPENSIM_OUTLIERS = {("reach", "2")}  # (case, time_s): see above
-
-
-def _reclined(case: str, folder: Path) -> Path:
-    spec = importlib.util.spec_from_file_location("run_exosim", CASES_DIR / "run_exosim.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.reclined_copy(CASES_DIR / f"{case}.mot", folder)
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -50,7 +41,7 @@ def test_reaction_with_opensims_forces_is_opensims(case):
         rows = [r for r in csv.DictReader(f) if r["case"] == case]
     settings = TrialSettings(support_mode=SupportMode.IDEAL)
     with tempfile.TemporaryDirectory() as folder:
-        job = TrialJob(_reclined(case, Path(folder)), settings=settings, mobl_body=True)
+        job = TrialJob(reclined(case, Path(folder)), settings=settings, mobl_body=True)
         prepared = prepare_trial(job)
     kinematics, human = prepared.kinematics, prepared.human
     model = dynamics_model(human)

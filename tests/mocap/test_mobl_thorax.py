@@ -11,8 +11,8 @@ from exosim.app import cli
 from exosim.errors import TrialError
 from exosim.mocap.mobl_thorax import MOBL_THORAX_DEFAULT_RAD, with_mobl_thorax
 from exosim.mocap.opensim_files import JointAngles, read_mot, write_mot
+from tests.opensim_cases import CASES_DIR
 
-CASES_DIR = Path(__file__).resolve().parents[2] / "validation" / "opensim"
 TIMES = np.array([0.0, 0.01, 0.02])
 
 

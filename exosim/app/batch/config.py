@@ -44,6 +44,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from exosim.app.preflight import ANGLE_EXTENSIONS
 from exosim.comparison.pipeline import SupportMode, TrialSettings
 from exosim.dynamics.recruitment import Criterion
 from exosim.errors import SettingError
@@ -55,7 +56,7 @@ from exosim.model.markerset import marker_set_path
 
 __all__ = ["TRIAL_EXTENSIONS", "BatchConfig", "load_batch_config"]
 
-TRIAL_EXTENSIONS = (*SUPPORTED_EXTENSIONS, ".mot", ".sto")
+TRIAL_EXTENSIONS = (*SUPPORTED_EXTENSIONS, *ANGLE_EXTENSIONS)
 _BATCH_KEYS = (
     "name",
     "trials",
@@ -217,7 +218,7 @@ def _check_mobl_body(
     trials: tuple[Path, ...], settings: tuple[TrialSettings, ...], subject: dict, at: str
 ) -> None:
     """What `body = "mobl-arms"` needs: joint-angle trials, the ideal mode, no body size."""
-    markers = [p.name for p in trials if p.suffix.lower() not in (".mot", ".sto")]
+    markers = [p.name for p in trials if p.suffix.lower() not in ANGLE_EXTENSIONS]
     if markers:
         raise SettingError(
             f'body = "mobl-arms" in {at} takes joint-angle trials (.mot or .sto), not '

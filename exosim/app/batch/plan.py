@@ -10,7 +10,7 @@ import functools
 import hashlib
 import json
 import shutil
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from exosim.app.batch.config import BatchConfig
@@ -23,7 +23,7 @@ from exosim.exo.params import load_parameters
 from exosim.model import HumanOptions
 from exosim.model.cache import cache_key
 from exosim.model.markerset import marker_set_path
-from exosim.model.mobl_inertia import mobl_size_options
+from exosim.model.mobl_inertia import mobl_body_options
 
 __all__ = [
     "HASHED_VERSIONS",
@@ -101,7 +101,7 @@ def batch_inputs(config: BatchConfig) -> dict:
 def _human_options(config: BatchConfig) -> HumanOptions:
     """The options of the model the batch's tasks run on."""
     if config.mobl_body:
-        return replace(mobl_size_options(config.subject.sex), mobl_inertia=True)
+        return mobl_body_options(config.subject.sex)
     return HumanOptions(subject=config.subject)
 
 
