@@ -45,11 +45,11 @@ import numpy as np
 from exosim.app.batch.run import available_cores
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, support_torque
 from exosim.comparison.runs import compare_in_runs
-from exosim.dynamics.analysis import FrameBuilder
+from exosim.dynamics.analysis import FrameBuilder, SegmentSteps
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
-from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.ik import IKSettings
@@ -157,16 +157,22 @@ def measure(human, cache_folder: str) -> None:
         label = "with" if stability else "without"
         row(f"static optimisation, both arms, {label} stability", clock() - start)
         start = clock()
-        warm = [(None, ()), (None, ())]
-        for first in range(0, n, CHUNK_FRAMES):
-            runs = [
-                FrameRun.from_problems(
-                    [frame[side].problem for frame in problems[first : first + CHUNK_FRAMES]]
-                )
-                for side in range(2)
-            ]
-            warm = [solved.warm for solved in solve_runs(runs, settings, warm=warm)]
-        row(f"  batched, runs of {CHUNK_FRAMES} frames", clock() - start)
+        segments = SegmentSteps.of(n, CHUNK_FRAMES)
+        k, n_c = problems[0][0].problem.gain.shape[0], len(builder.arms[0].facets)
+        warm_dual = np.zeros((2 * segments.firsts.size, k))
+        warm_active = np.zeros((2 * segments.firsts.size, n_c), dtype=bool)
+        for step in range(segments.length):
+            live, frames = segments.step(step, n)
+            run = FrameRun.from_problems(
+                [problems[f][side].problem for side in range(2) for f in frames]
+            )
+            rows = np.concatenate([live, segments.firsts.size + live])
+            solved = solve_frames_from(
+                run, settings, warm_dual=warm_dual[rows], warm_active=warm_active[rows]
+            )
+            warm_dual[rows] = solved.dual
+            warm_active[rows, : solved.active.shape[1]] = solved.active
+        row(f"  batched, {segments.firsts.size} segments in step", clock() - start)
     every_core(human, trial, n)  # before the worn device's models make this process larger
     poses = kinematics.qpos[:DEVICE_FRAMES]
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)

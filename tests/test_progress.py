@@ -10,7 +10,6 @@ import exosim.app.progress
 from exosim.app.ik_job import IKJob, run_ik_job
 from exosim.app.progress import counted_bar, frame_bar
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, comparison_frames
-from exosim.dynamics.frame_batch import CHUNK_FRAMES
 from exosim.mocap.ik_chunks import BLOCK_FRAMES
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import JointAngles, read_mot
@@ -42,14 +41,15 @@ def test_a_terminal_gets_a_bar_of_frames_erased_at_the_end(monkeypatch):
 
 def test_compare_reports_every_frame_once(human):
     truth = read_mot(TRUTH)
-    frames = slice(800, 1100)  # more than one run of CHUNK_FRAMES
+    frames = slice(800, 1100)  # more than one step of the batch
     angles = JointAngles(truth.names, truth.times_s[frames], truth.values[frames])
     kinematics = kinematics_from_angles(human, angles)
     settings = TrialSettings(support_mode=SupportMode.IDEAL)
     reports: list[int] = []
     compare(human, kinematics, "held", settings, progress=reports.append)
-    whole, rest = divmod(300, CHUNK_FRAMES)
-    assert reports == [CHUNK_FRAMES] * whole + [rest]
+    # 300 frames: 37 segments of at least 8 frames asked, so 34 segments of 9 (the last
+    # of 3); a step takes the next frame of each segment still running
+    assert reports == [34] * 3 + [33] * 6
     assert sum(reports) == comparison_frames(300, settings)
     assert comparison_frames(300, TrialSettings(support_mode=SupportMode.PROFILE)) == 600
 

@@ -46,7 +46,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
-from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
 from exosim.errors import ModelError
 from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
@@ -62,6 +62,7 @@ __all__ = [
     "ConditionResult",
     "FrameBuilder",
     "IdealTorque",
+    "SegmentSteps",
     "analyse_condition",
     "analyse_condition_frame_by_frame",
     "analyse_conditions",
@@ -157,12 +158,37 @@ def _side_of(name: str) -> str:
     return "l" if name.endswith("_l") else "r"
 
 
-def _runs(n: int, chunk_frames: int, progress: Callable[[int], None] | None):
-    """The first frame of each run; `progress` hears of each run once it is done."""
-    for start in range(0, n, chunk_frames):
-        yield start
-        if progress is not None:
-            progress(min(n, start + chunk_frames) - start)
+_RUN_FIELDS = ("gain", "target", "facets", "limits")  # `FrameRun`'s, in `ArmBatch`
+MIN_SEGMENT_FRAMES = 8
+"""Frames a segment holds at least (chosen: a segment's first frame starts from no
+solution, its others from their predecessor's). The bundled trial's 8000 problems (Free
+and Exo, both arms), cut into pieces of 250 frames, took 0.60 s in segments of 9
+frames, 0.71 s in segments of 17 and 0.99 s in segments of 36 (best of two)."""
+
+
+@dataclass(frozen=True)
+class SegmentSteps:
+    """n frames cut into at most `width` consecutive segments of at least
+    `MIN_SEGMENT_FRAMES` (the last may be shorter), walked through in step.
+
+    Attributes:
+        firsts: (s,) each segment's first frame.
+        length: frames a segment holds (the steps).
+    """
+
+    firsts: np.ndarray
+    length: int
+
+    @classmethod
+    def of(cls, n: int, width: int) -> SegmentSteps:
+        count = max(1, min(width, n // MIN_SEGMENT_FRAMES))
+        length = -(-n // count)
+        return cls(np.arange(0, n, length), length)
+
+    def step(self, t: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step t: the segments still running (indices) and their frames."""
+        live = np.flatnonzero(self.firsts + t < n)
+        return live, self.firsts[live] + t
 
 
 @dataclass(frozen=True)
@@ -208,17 +234,19 @@ def analyse_conditions(
     *,
     settings: RecruitmentSettings,
     loads: tuple[ConditionLoads, ...],
-    chunk_frames: int = CHUNK_FRAMES,
+    step_frames: int = CHUNK_FRAMES,
     progress: Callable[[int], None] | None = None,
 ) -> tuple[ConditionResult, ...]:
     """`analyse_condition` of several conditions of one motion, sharing its kinematics.
 
-    The frames go in runs of `chunk_frames` (`frame_batch.py`): one MuJoCo pass per
-    frame serves every condition, the problems are assembled as arrays over the run,
-    and every condition's and arm's problems of the run are optimised in one batch
-    (`recruitment_batch.py`), warm-started from the previous run's last solution of the
-    same condition and arm. Memory beyond the results is bounded by the run's length.
-    `progress`, when given, is called with the number of frames of each run done.
+    The frames are cut into at most `step_frames` consecutive segments
+    (`SegmentSteps`), walked through in step: a step takes the next frame of every
+    segment. One MuJoCo pass per frame serves every condition, a step's problems are
+    assembled as arrays (`frame_batch.py`), and every condition's and arm's problems of
+    the step are optimised in one batch (`recruitment_batch.py`), each warm-started
+    from its segment's previous frame of the same condition and arm (a segment's
+    first frame from none). Memory beyond the results is bounded by the step's width.
+    `progress`, when given, is called with the number of frames of each step done.
 
     Raises:
         ModelError: a wrench names a body the model does not have.
@@ -242,10 +270,13 @@ def analyse_conditions(
     residual = np.zeros((k, n, 2))
     relaxation = np.zeros((k, n, 2))
     gh = np.zeros((k, n, 2, 3))
-    warm = [[(None, ()) for _ in arms] for _ in loads]
     rows = [arm.elevation_row for arm in arms]
-    for start in _runs(n, chunk_frames, progress):
-        frames = np.arange(start, min(n, start + chunk_frames))
+    segments = SegmentSteps.of(n, step_frames)
+    pairs = k * len(arms)  # (condition, arm) pairs, condition-major
+    warm_dual = np.zeros((pairs, segments.firsts.size, len(ARM_JOINTS)))
+    warm_active = np.zeros((pairs, segments.firsts.size, arms[0].facets.shape[0]), dtype=bool)
+    for step in range(segments.length):
+        live, frames = segments.step(step, n)
         batch = evaluate_frames(
             builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)
         )
@@ -258,25 +289,36 @@ def analyse_conditions(
             if load.wrenches:
                 needed -= batch.device_N[c]
                 exo_torque[c, frames] = batch.device_N[c][:, rows]
-            problems.append([arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms)])
-        runs = [
-            FrameRun(arm.gain, arm.target, arm.facets, arm.limits)
-            for condition in problems
-            for arm in condition
-        ]
-        solutions = solve_runs(runs, settings, warm=[w for condition in warm for w in condition])
-        for c, condition in enumerate(problems):
-            for i, (arm, arm_problems) in enumerate(zip(arms, condition, strict=True)):
-                solution = solutions[c * len(arms) + i]
-                warm[c][i] = solution.warm
-                activations[c, frames[:, None], arm.muscles] = solution.activations
-                reserves[c, frames, i] = solution.reserves_Nm
-                status[c, frames, i] = solution.status
-                residual[c, frames, i] = solution.residual_Nm
-                relaxation[c, frames, i] = solution.relaxation_N
-                gh[c, frames, i] = arm_problems.gh_base_N + np.einsum(
-                    "fcm,fm->fc", arm_problems.gh_per_activation_N, solution.activations
-                )
+            problems.extend(arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms))
+        run = FrameRun(
+            *(np.concatenate([getattr(p, name) for p in problems]) for name in _RUN_FIELDS)
+        )
+        solution = solve_frames_from(
+            run,
+            settings,
+            warm_dual=warm_dual[:, live].reshape(-1, warm_dual.shape[2]),
+            warm_active=warm_active[:, live].reshape(-1, warm_active.shape[2]),
+        )
+        solved = np.isfinite(solution.dual).all(axis=1).reshape(pairs, live.size)
+        for pair, arm_problems in enumerate(problems):
+            c, i = divmod(pair, len(arms))
+            at = slice(pair * live.size, (pair + 1) * live.size)
+            a = solution.activations[at]
+            activations[c, frames[:, None], arms[i].muscles] = a
+            reserves[c, frames, i] = solution.reserves_Nm[at]
+            status[c, frames, i] = solution.status[at]
+            residual[c, frames, i] = solution.residual_Nm[at]
+            relaxation[c, frames, i] = solution.relaxation_N[at]
+            gh[c, frames, i] = arm_problems.gh_base_N + np.einsum(
+                "fcm,fm->fc", arm_problems.gh_per_activation_N, a
+            )
+            kept = live[solved[pair]]  # a FAILED frame leaves its segment's start as it was
+            warm_dual[pair, kept] = solution.dual[at][solved[pair]]
+            held = solution.active[at][solved[pair]]
+            warm_active[pair, kept] = False
+            warm_active[pair, kept, : held.shape[1]] = held
+        if progress is not None:
+            progress(frames.size)
     return tuple(
         condition_result(
             model,

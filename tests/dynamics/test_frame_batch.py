@@ -11,6 +11,7 @@ from exosim.dynamics.analysis import (
     ConditionLoads,
     FrameBuilder,
     IdealTorque,
+    SegmentSteps,
     analyse_condition,
     analyse_condition_frame_by_frame,
     analyse_conditions,
@@ -109,12 +110,29 @@ def test_batched_frames_equal_the_frame_by_frame_reference(human, motion, device
     }[device]
     reference = analyse_condition_frame_by_frame(human, *motion, settings=settings, **loads)
     _assert_same(analyse_condition(human, *motion, settings=settings, **loads), reference)
-    # Runs that do not divide the trial carry each condition's warm start across them.
+    # Three segments (14, 14 and 12 frames), each frame warm-started from its predecessor.
     load = ConditionLoads(**loads)
-    (chunked,) = analyse_conditions(
-        human, *motion, settings=settings, loads=(load,), chunk_frames=7
-    )
-    _assert_same(chunked, reference)
+    (stepped,) = analyse_conditions(human, *motion, settings=settings, loads=(load,), step_frames=3)
+    _assert_same(stepped, reference)
+
+
+@pytest.mark.parametrize(
+    ("n", "width", "firsts", "length"),
+    [
+        (300, 64, list(range(0, 300, 9)), 9),  # 37 segments of 8 asked: 34 of 9
+        (40, 3, [0, 14, 28], 14),
+        (5, 64, [0], 5),  # fewer frames than a segment holds: one segment
+        (64, 64, list(range(0, 64, 8)), 8),
+    ],
+)
+def test_segments_visit_every_frame_once_in_time_order(n, width, firsts, length):
+    segments = SegmentSteps.of(n, width)
+    assert segments.firsts.tolist() == firsts and segments.length == length
+    visits = [segments.step(t, n) for t in range(segments.length)]
+    frames = np.concatenate([f for _, f in visits])
+    assert sorted(frames.tolist()) == list(range(n))
+    for t, (live, f) in enumerate(visits):
+        assert (f == segments.firsts[live] + t).all()
 
 
 @pytest.mark.parametrize("passive_forces", [False, True])
@@ -152,7 +170,7 @@ def test_conditions_sharing_the_frames_equal_each_alone(human, motion):
     ideal = ConditionLoads(ideal=IdealTorque(torque_Nm=lambda theta: 0.05 * theta))
     worn = ConditionLoads(wrenches=_wrenches(motion[0]))
     together = analyse_conditions(
-        human, *motion, settings=settings, loads=(ConditionLoads(), ideal, worn), chunk_frames=16
+        human, *motion, settings=settings, loads=(ConditionLoads(), ideal, worn), step_frames=16
     )
     for result, load in zip(together, (ConditionLoads(), ideal, worn), strict=True):
         alone = analyse_condition(
