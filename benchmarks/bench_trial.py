@@ -45,11 +45,12 @@ import numpy as np
 from exosim.app.batch.run import available_cores
 from exosim.comparison.pipeline import SupportMode, TrialSettings, compare, support_torque
 from exosim.comparison.runs import compare_in_runs
-from exosim.dynamics.analysis import FrameBuilder, SegmentSteps
+from exosim.dynamics.analysis import FrameBuilder
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model, inverse_dynamics
 from exosim.dynamics.recruitment import RecruitmentSettings, solve_frame
 from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
+from exosim.dynamics.segment_steps import SegmentSteps, SteppedSolver
 from exosim.exo.profile import setting_gauss5
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.ik import IKSettings
@@ -156,23 +157,18 @@ def measure(human, cache_folder: str) -> None:
                 warm[side] = (solution.dual, solution.active)
         label = "with" if stability else "without"
         row(f"static optimisation, both arms, {label} stability", clock() - start)
-        start = clock()
-        segments = SegmentSteps.of(n, CHUNK_FRAMES)
-        k, n_c = problems[0][0].problem.gain.shape[0], len(builder.arms[0].facets)
-        warm_dual = np.zeros((2 * segments.firsts.size, k))
-        warm_active = np.zeros((2 * segments.firsts.size, n_c), dtype=bool)
-        for step in range(segments.length):
-            live, frames = segments.step(step, n)
-            run = FrameRun.from_problems(
-                [problems[f][side].problem for side in range(2) for f in frames]
+        for label, layout in (
+            (f"runs of {CHUNK_FRAMES} frames", solve_in_runs),
+            (f"{CHUNK_FRAMES} segments in step", solve_in_segments),
+        ):
+            start = clock()
+            iterations = layout(problems, settings)
+            seconds = clock() - start
+            row(f"  batched, {label}", seconds)
+            print(
+                f"    Newton iterations a problem: mean {iterations.mean():.2f}, "
+                f"99th percentile {np.percentile(iterations, 99):.0f}, most {iterations.max()}"
             )
-            rows = np.concatenate([live, segments.firsts.size + live])
-            solved = solve_frames_from(
-                run, settings, warm_dual=warm_dual[rows], warm_active=warm_active[rows]
-            )
-            warm_dual[rows] = solved.dual
-            warm_active[rows, : solved.active.shape[1]] = solved.active
-        row(f"  batched, {segments.firsts.size} segments in step", clock() - start)
     every_core(human, trial, n)  # before the worn device's models make this process larger
     poses = kinematics.qpos[:DEVICE_FRAMES]
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
@@ -227,6 +223,49 @@ def measure(human, cache_folder: str) -> None:
         f"per condition-frame, ideal, IK shared:        {per_condition_s * 1e3:.3f} ms, "
         f"{1.0 / (OPENSIM_FRAMES_PER_S * per_condition_s):.0f}x OpenSim's StaticOptimization"
     )
+
+
+def solve_in_runs(problems, settings) -> np.ndarray:
+    """Both arms' problems in runs of `CHUNK_FRAMES` consecutive frames, every frame of a
+    run warm-started from the previous run's last solution (how the trial solved them
+    before `SteppedSolver`); the iterations (n, 2)."""
+    n, first = len(problems), problems[0][0].problem
+    last = np.zeros((2, first.target.size)), np.zeros((2, first.stability[1].size), dtype=bool)
+    iterations = np.zeros((n, 2), dtype=int)
+    for start in range(0, n, CHUNK_FRAMES):
+        frames = np.arange(start, min(n, start + CHUNK_FRAMES))
+        run = FrameRun.from_problems(
+            [problems[f][side].problem for side in range(2) for f in frames]
+        )
+        solved = solve_frames_from(
+            run,
+            settings,
+            warm_dual=np.repeat(last[0], frames.size, axis=0),
+            warm_active=np.repeat(last[1], frames.size, axis=0),
+        )
+        ends = [frames.size - 1, 2 * frames.size - 1]
+        if np.isfinite(solved.dual[ends]).all():
+            last = solved.dual[ends], np.zeros_like(last[1])
+            last[1][:, : solved.active.shape[1]] = solved.active[ends]
+        iterations[frames] = solved.iterations.reshape(2, -1).T
+    return iterations
+
+
+def solve_in_segments(problems, settings) -> np.ndarray:
+    """Both arms' problems as `analyse_conditions` solves them (`SteppedSolver` over
+    `CHUNK_FRAMES` segments); the iterations (n, 2)."""
+    n, first = len(problems), problems[0][0].problem
+    segments = SegmentSteps.of(n, CHUNK_FRAMES)
+    solver = SteppedSolver(segments, 2, first.target.size, first.stability[1].size)
+    iterations = np.zeros((n, 2), dtype=int)
+    for step in range(segments.length):
+        live, frames = segments.step(step)
+        runs = [
+            FrameRun.from_problems([problems[f][side].problem for f in frames]) for side in range(2)
+        ]
+        for side, solved in enumerate(solver.solve(live, runs, settings)):
+            iterations[frames, side] = solved.iterations
+    return iterations
 
 
 def every_core(human, trial, n: int) -> None:

@@ -13,8 +13,8 @@ Each frame's Exo problem starts from the Free condition's optimum at that frame
 (`solve_frames_from`), not from its neighbour's, so its solution depends on nothing
 but its own problem and T: the frames can be split into pieces over processes and
 the result is the same on any number of them. It equals `compare`'s to the solver's
-tolerance (the equations to 1e-6 N·m), not bit for bit: `compare` starts each run
-from the previous run's last solution.
+tolerance (the equations to 1e-6 N·m), not bit for bit: `compare` starts each frame
+from its segment's previous one (`exosim.dynamics.segment_steps`).
 
 With the gradient asked for, each optimum also gives its activations' derivatives in
 T (`exosim.comparison.profile_gradient`), and from them each objective's.
@@ -41,11 +41,12 @@ from exosim.comparison.profile_gradient import (
     activation_sensitivity,
     objective_gradient,
 )
-from exosim.dynamics.analysis import ConditionResult, FrameBuilder, condition_result
+from exosim.dynamics.analysis import ARM_JOINTS, ConditionResult, FrameBuilder, condition_result
 from exosim.dynamics.frame_batch import CHUNK_FRAMES, arm_batch, evaluate_frames
 from exosim.dynamics.inverse import dynamics_model
 from exosim.dynamics.recruitment import Criterion, RecruitmentSettings
-from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from, solve_runs
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
+from exosim.dynamics.segment_steps import SegmentSteps, SteppedSolver
 from exosim.errors import SettingError
 from exosim.mocap.kinematics import TrialKinematics
 from exosim.model import HumanModel
@@ -146,28 +147,30 @@ class ProfileEvaluator:
         return self.kinematics.times_s.size
 
     def _assemble(self, progress) -> tuple[list[_Piece], ConditionResult]:
-        """One pass over the frames: every run's problems, and Free solved as `compare`
-        solves it (runs of `CHUNK_FRAMES`, each from the last run's solution)."""
+        """One pass over the frames: every frame's problems, and Free solved as `compare`
+        solves it (`SteppedSolver` over `CHUNK_FRAMES` segments)."""
         q = self.kinematics
         n, nu, arms = self.frames, self.model.nu, self.arms
         parts: list[list] = [[] for _ in arms]
         solutions: list[list] = [[] for _ in arms]
-        warm = [(None, ()) for _ in arms]
-        for start in range(0, n, CHUNK_FRAMES):
-            frames = np.arange(start, min(n, start + CHUNK_FRAMES))
+        segments = SegmentSteps.of(n, CHUNK_FRAMES)
+        solver = SteppedSolver(segments, len(arms), len(ARM_JOINTS), arms[0].facets.shape[0])
+        order = []
+        for step in range(segments.length):
+            live, frames = segments.step(step)
             batch = evaluate_frames(self.builder, q.qpos, q.qvel, q.qacc, frames, ((),))
             problems = [arm_batch(batch, arm, i, batch.inverse_N, 0) for i, arm in enumerate(arms)]
-            runs = [FrameRun(p.gain, p.target, p.facets, p.limits) for p in problems]
-            solved = solve_runs(runs, self.recruitment, warm=warm)
-            warm = [solution.warm for solution in solved]
+            solved = solver.solve(live, problems, self.recruitment)
             for i in range(len(arms)):
                 parts[i].append(problems[i])
                 solutions[i].append(solved[i])
+            order.append(frames)
             if progress is not None:
                 progress(frames.size)
+        in_time = np.argsort(np.concatenate(order))  # the steps' frames, in time order
 
         def joined(items, field):
-            return np.concatenate([getattr(item, field) for item in items])
+            return np.concatenate([getattr(item, field) for item in items])[in_time]
 
         activations = np.zeros((n, nu))
         columns = {}

@@ -46,7 +46,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
-from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
+from exosim.dynamics.segment_steps import SegmentSteps, SteppedSolver
 from exosim.errors import ModelError
 from exosim.model import HumanModel
 from exosim.model.glenoid import glenoid_components
@@ -62,7 +62,6 @@ __all__ = [
     "ConditionResult",
     "FrameBuilder",
     "IdealTorque",
-    "SegmentSteps",
     "analyse_condition",
     "analyse_condition_frame_by_frame",
     "analyse_conditions",
@@ -158,39 +157,6 @@ def _side_of(name: str) -> str:
     return "l" if name.endswith("_l") else "r"
 
 
-_RUN_FIELDS = ("gain", "target", "facets", "limits")  # `FrameRun`'s, in `ArmBatch`
-MIN_SEGMENT_FRAMES = 8
-"""Frames a segment holds at least (chosen: a segment's first frame starts from no
-solution, its others from their predecessor's). The bundled trial's 8000 problems (Free
-and Exo, both arms), cut into pieces of 250 frames, took 0.60 s in segments of 9
-frames, 0.71 s in segments of 17 and 0.99 s in segments of 36 (best of two)."""
-
-
-@dataclass(frozen=True)
-class SegmentSteps:
-    """n frames cut into at most `width` consecutive segments of at least
-    `MIN_SEGMENT_FRAMES` (the last may be shorter), walked through in step.
-
-    Attributes:
-        firsts: (s,) each segment's first frame.
-        length: frames a segment holds (the steps).
-    """
-
-    firsts: np.ndarray
-    length: int
-
-    @classmethod
-    def of(cls, n: int, width: int) -> SegmentSteps:
-        count = max(1, min(width, n // MIN_SEGMENT_FRAMES))
-        length = -(-n // count)
-        return cls(np.arange(0, n, length), length)
-
-    def step(self, t: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Step t: the segments still running (indices) and their frames."""
-        live = np.flatnonzero(self.firsts + t < n)
-        return live, self.firsts[live] + t
-
-
 @dataclass(frozen=True)
 class ConditionLoads:
     """What the device does in one condition: nothing (Free), loads on the body (the
@@ -240,7 +206,7 @@ def analyse_conditions(
     """`analyse_condition` of several conditions of one motion, sharing its kinematics.
 
     The frames are cut into at most `step_frames` consecutive segments
-    (`SegmentSteps`), walked through in step: a step takes the next frame of every
+    (`segment_steps.py`), walked through in step: a step takes the next frame of every
     segment. One MuJoCo pass per frame serves every condition, a step's problems are
     assembled as arrays (`frame_batch.py`), and every condition's and arm's problems of
     the step are optimised in one batch (`recruitment_batch.py`), each warm-started
@@ -272,11 +238,9 @@ def analyse_conditions(
     gh = np.zeros((k, n, 2, 3))
     rows = [arm.elevation_row for arm in arms]
     segments = SegmentSteps.of(n, step_frames)
-    pairs = k * len(arms)  # (condition, arm) pairs, condition-major
-    warm_dual = np.zeros((pairs, segments.firsts.size, len(ARM_JOINTS)))
-    warm_active = np.zeros((pairs, segments.firsts.size, arms[0].facets.shape[0]), dtype=bool)
+    solver = SteppedSolver(segments, k * len(arms), len(ARM_JOINTS), arms[0].facets.shape[0])
     for step in range(segments.length):
-        live, frames = segments.step(step, n)
+        live, frames = segments.step(step)
         batch = evaluate_frames(
             builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)
         )
@@ -290,33 +254,17 @@ def analyse_conditions(
                 needed -= batch.device_N[c]
                 exo_torque[c, frames] = batch.device_N[c][:, rows]
             problems.extend(arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms))
-        run = FrameRun(
-            *(np.concatenate([getattr(p, name) for p in problems]) for name in _RUN_FIELDS)
-        )
-        solution = solve_frames_from(
-            run,
-            settings,
-            warm_dual=warm_dual[:, live].reshape(-1, warm_dual.shape[2]),
-            warm_active=warm_active[:, live].reshape(-1, warm_active.shape[2]),
-        )
-        solved = np.isfinite(solution.dual).all(axis=1).reshape(pairs, live.size)
-        for pair, arm_problems in enumerate(problems):
+        solutions = solver.solve(live, problems, settings)
+        for pair, (arm_problems, solution) in enumerate(zip(problems, solutions, strict=True)):
             c, i = divmod(pair, len(arms))
-            at = slice(pair * live.size, (pair + 1) * live.size)
-            a = solution.activations[at]
-            activations[c, frames[:, None], arms[i].muscles] = a
-            reserves[c, frames, i] = solution.reserves_Nm[at]
-            status[c, frames, i] = solution.status[at]
-            residual[c, frames, i] = solution.residual_Nm[at]
-            relaxation[c, frames, i] = solution.relaxation_N[at]
+            activations[c, frames[:, None], arms[i].muscles] = solution.activations
+            reserves[c, frames, i] = solution.reserves_Nm
+            status[c, frames, i] = solution.status
+            residual[c, frames, i] = solution.residual_Nm
+            relaxation[c, frames, i] = solution.relaxation_N
             gh[c, frames, i] = arm_problems.gh_base_N + np.einsum(
-                "fcm,fm->fc", arm_problems.gh_per_activation_N, a
+                "fcm,fm->fc", arm_problems.gh_per_activation_N, solution.activations
             )
-            kept = live[solved[pair]]  # a FAILED frame leaves its segment's start as it was
-            warm_dual[pair, kept] = solution.dual[at][solved[pair]]
-            held = solution.active[at][solved[pair]]
-            warm_active[pair, kept] = False
-            warm_active[pair, kept, : held.shape[1]] = held
         if progress is not None:
             progress(frames.size)
     return tuple(

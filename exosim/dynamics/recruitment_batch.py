@@ -8,20 +8,19 @@ method at once, the held facets gathered into the first rows of a system padded 
 the round's largest set (a padded row is zero, its multiplier stays 0). Problems that
 converge drop out of the iterations; those whose Newton system is singular, whose line
 search stalls, whose iterations run out or whose active set cycles are not finished
-here: `solve_runs` hands them to `solve_frame`, in time order and warm-started from
-the previous frame, so their FALLBACK, RELAXED and FAILED outcomes are those of the
-frame-by-frame path. The tolerances and the active set's tests are `solve_frame`'s;
-the problems are strictly convex, so a frame finished here has `solve_frame`'s optimum
-to those tolerances.
+here: `solve_frames_from` hands them to `solve_frame` from the same warm start, so
+their FALLBACK, RELAXED and FAILED outcomes are those of the frame-by-frame path. The
+tolerances and the active set's tests are `solve_frame`'s; the problems are strictly
+convex, so a frame finished here has `solve_frame`'s optimum to those tolerances.
 
-Every frame of a run starts from the same warm start (the previous run's last
-solution), not from its predecessor's: the frames are solved together. From that
-start, a frame at the edge of what the dual Newton method can finish may converge
-where `solve_frame` from the previous frame's solution would fall back to the interior
-point (FALLBACK), or the reverse; both at the same optimum.
+Each problem starts from a warm start of its own, so its solution is the same whichever
+problems it is solved with. From a start other than the frame-by-frame path's, a frame
+at the edge of what the dual Newton method can finish may converge where `solve_frame`
+would fall back to the interior point (FALLBACK), or the reverse; both at the same
+optimum.
 
-The min/max criterion is a linear programme (HiGHS, one frame at a time): its runs go
-to `solve_frame` frame by frame.
+The min/max criterion is a linear programme (HiGHS, one frame at a time): its frames
+go to `solve_frame` one by one.
 """
 
 from __future__ import annotations
@@ -46,10 +45,7 @@ __all__ = [
     "RunSolution",
     "solve_frames_from",
     "solve_newton_batch",
-    "solve_runs",
 ]
-
-Warm = tuple[np.ndarray | None, tuple[int, ...]]
 
 
 @dataclass(frozen=True)
@@ -90,8 +86,6 @@ class RunSolution:
     Attributes:
         activations: (c, m); reserves_Nm: (c, k); status: (c,) `SolveStatus` values;
         iterations: (c,); residual_Nm: (c,); relaxation_N: (c,).
-        warm: the last frame's multipliers and active facets that did not FAIL (the
-            given warm start if all did), to start the next run.
         dual: (c, k) each frame's multipliers of the equations (NaN when FAILED).
         active: (c, n_c) the facets each frame held at its optimum (none with the
             stability off).
@@ -103,7 +97,6 @@ class RunSolution:
     iterations: np.ndarray
     residual_Nm: np.ndarray
     relaxation_N: np.ndarray
-    warm: Warm
     dual: np.ndarray
     active: np.ndarray
 
@@ -128,44 +121,6 @@ class NewtonBatch:
     residual_Nm: np.ndarray
 
 
-def solve_runs(
-    runs: Sequence[FrameRun], settings: RecruitmentSettings, *, warm: Sequence[Warm]
-) -> list[RunSolution]:
-    """Solve runs of frames (one per arm and condition, say) in one batch.
-
-    Args:
-        runs: the runs, each with its own warm start `warm[i]` (multipliers of the
-            equations, or None, and the facets held), as `solve_frame` takes them.
-    """
-    if settings.criterion is Criterion.MINMAX:
-        return [
-            _frame_by_frame(run, settings, start) for run, start in zip(runs, warm, strict=True)
-        ]
-    lengths = [run.target.shape[0] for run in runs]
-    gain = np.concatenate([run.gain for run in runs])
-    target = np.concatenate([run.target for run in runs])
-    n_c = runs[0].limits.shape[1] if settings.stability else 0
-    facets = np.concatenate([run.facets[:, :n_c] for run in runs])
-    limits = np.concatenate([run.limits[:, :n_c] for run in runs])
-    dual = np.concatenate(
-        [
-            np.broadcast_to(_warm_dual(dual, target.shape[1]), (c, target.shape[1]))
-            for (dual, _), c in zip(warm, lengths, strict=True)
-        ]
-    )
-    active = np.zeros((gain.shape[0], n_c), dtype=bool)
-    first = np.cumsum([0, *lengths])
-    for (_, held), start, stop in zip(warm, first[:-1], first[1:], strict=True):
-        active[start:stop, [i for i in held if i < n_c]] = True
-    batch = solve_newton_batch(
-        gain, target, facets, limits, settings, warm_dual=dual, warm_active=active
-    )
-    return [
-        _complete(run, settings, batch, slice(start, stop), start_warm)
-        for run, start, stop, start_warm in zip(runs, first[:-1], first[1:], warm, strict=True)
-    ]
-
-
 def solve_frames_from(
     run: FrameRun,
     settings: RecruitmentSettings,
@@ -173,11 +128,9 @@ def solve_frames_from(
     warm_dual: np.ndarray,
     warm_active: np.ndarray,
 ) -> RunSolution:
-    """Solve a run's frames in one batch, each from a warm start of its own.
-
-    Unlike `solve_runs`, no frame's start depends on another frame's solution (the
-    frames `solve_frame` finishes start from their own warm start too), so a frame's
-    solution is the same whichever frames it is solved with.
+    """Solve a run's frames in one batch, each from a warm start of its own (the frames
+    `solve_frame` finishes too), so a frame's solution is the same whichever frames it
+    is solved with.
 
     Args:
         warm_dual: (c, k) each frame's starting multipliers (zeros where not finite).
@@ -186,7 +139,7 @@ def solve_frames_from(
     n_c = run.limits.shape[1] if settings.stability else 0
     starts = (np.where(np.isfinite(warm_dual), warm_dual, 0.0), warm_active[:, :n_c])
     if settings.criterion is Criterion.MINMAX:
-        return _frame_by_frame(run, settings, (None, ()), starts=starts)
+        return _frame_by_frame(run, settings, starts)
     batch = solve_newton_batch(
         run.gain,
         run.target,
@@ -196,57 +149,31 @@ def solve_frames_from(
         warm_dual=starts[0],
         warm_active=starts[1].copy(),
     )
-    return _complete(run, settings, batch, slice(0, run.gain.shape[0]), (None, ()), starts=starts)
-
-
-def _warm_dual(dual: np.ndarray | None, k: int) -> np.ndarray:
-    """The warm start's multipliers, zeros when there are none or they are not finite."""
-    if dual is None or not np.isfinite(dual).all():
-        return np.zeros(k)
-    return dual
+    return _complete(run, settings, batch, starts)
 
 
 def _complete(
     run: FrameRun,
     settings: RecruitmentSettings,
     batch: NewtonBatch,
-    rows: slice,
-    warm: Warm,
-    *,
-    starts: tuple[np.ndarray, np.ndarray] | None = None,
+    starts: tuple[np.ndarray, np.ndarray],
 ) -> RunSolution:
     """One run's results: the batch's, and `solve_frame`'s for the frames it left, each
-    warm-started from the last frame before it that did not FAIL (from its own start,
-    `starts`' multipliers and held facets at that frame, when given)."""
+    from its own start (`starts`' multipliers and held facets at that frame)."""
     c = run.gain.shape[0]
     n_c = run.limits.shape[1] if settings.stability else 0
-    finished = batch.finished[rows]
-    activations = batch.activations[rows].copy()
-    reserves = batch.reserves_Nm[rows].copy()
+    activations = batch.activations.copy()
+    reserves = batch.reserves_Nm.copy()
     status = np.full(c, SolveStatus.CONVERGED, dtype=object)
-    iterations = batch.iterations[rows].copy()
-    residual = batch.residual_Nm[rows].copy()
+    iterations = batch.iterations.copy()
+    residual = batch.residual_Nm.copy()
     relaxation = np.zeros(c)
-    dual = batch.dual[rows].copy()
+    dual = batch.dual.copy()
     active = np.zeros((c, n_c), dtype=bool)
-    active[:, : batch.active.shape[1]] = batch.active[rows]
-    finished_at = np.flatnonzero(finished)
-    solved_at = -1  # the last frame `solve_frame` solved without FAILING (`warm` its optimum)
-
-    def warm_before(f: int) -> Warm:
-        """The optimum of the last frame before f that did not FAIL (or the given start)."""
-        batch_frames = finished_at[finished_at < f]
-        if batch_frames.size and batch_frames[-1] > solved_at:
-            last = batch_frames[-1]
-            return dual[last], tuple(int(i) for i in np.flatnonzero(active[last]))
-        return warm
-
-    for f in np.flatnonzero(~finished):
-        if starts is None:
-            start = warm_before(f)
-        else:
-            start = starts[0][f], tuple(int(i) for i in np.flatnonzero(starts[1][f]))
-        solution = solve_frame(run.problem(f), settings, warm_dual=start[0], warm_active=start[1])
+    active[:, : batch.active.shape[1]] = batch.active
+    for f in np.flatnonzero(~batch.finished):
+        held = tuple(int(i) for i in np.flatnonzero(starts[1][f]))
+        solution = solve_frame(run.problem(f), settings, warm_dual=starts[0][f], warm_active=held)
         activations[f], reserves[f], status[f] = (
             solution.activations,
             solution.reserves_Nm,
@@ -257,30 +184,15 @@ def _complete(
         dual[f] = solution.dual if solution.status is not SolveStatus.FAILED else np.nan
         active[f] = False
         active[f, [i for i in solution.active if i < n_c]] = True
-        if solution.status is not SolveStatus.FAILED:
-            warm, solved_at = (solution.dual, solution.active), int(f)
     return RunSolution(
-        activations,
-        reserves,
-        status,
-        iterations,
-        residual,
-        relaxation,
-        warm_before(c),
-        dual,
-        active,
+        activations, reserves, status, iterations, residual, relaxation, dual, active
     )
 
 
 def _frame_by_frame(
-    run: FrameRun,
-    settings: RecruitmentSettings,
-    warm: Warm,
-    *,
-    starts: tuple[np.ndarray, np.ndarray] | None = None,
+    run: FrameRun, settings: RecruitmentSettings, starts: tuple[np.ndarray, np.ndarray]
 ) -> RunSolution:
-    """A run solved by `solve_frame` alone, each frame warm-started from the last (from
-    `starts[f]` when given)."""
+    """A run solved by `solve_frame` alone, each frame from `starts[f]`."""
     c, k, m = run.gain.shape
     nothing = NewtonBatch(
         finished=np.zeros(c, dtype=bool),
@@ -291,7 +203,7 @@ def _frame_by_frame(
         iterations=np.zeros(c, dtype=int),
         residual_Nm=np.full(c, np.nan),
     )
-    return _complete(run, settings, nothing, slice(0, c), warm, starts=starts)
+    return _complete(run, settings, nothing, starts)
 
 
 def solve_newton_batch(

@@ -11,7 +11,6 @@ from exosim.dynamics.analysis import (
     ConditionLoads,
     FrameBuilder,
     IdealTorque,
-    SegmentSteps,
     analyse_condition,
     analyse_condition_frame_by_frame,
     analyse_conditions,
@@ -20,6 +19,7 @@ from exosim.dynamics.frame_batch import arm_batch, evaluate_frames
 from exosim.dynamics.inverse import BodyWrench, dynamics_model, inverse_dynamics
 from exosim.dynamics.reaction import batch_pull_directions, path_pull_directions
 from exosim.dynamics.recruitment import RecruitmentSettings, SolveStatus
+from exosim.dynamics.segment_steps import SegmentSteps
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import read_mot
 from exosim.model.reference import REFERENCE_MUSCLES
@@ -128,7 +128,7 @@ def test_batched_frames_equal_the_frame_by_frame_reference(human, motion, device
 def test_segments_visit_every_frame_once_in_time_order(n, width, firsts, length):
     segments = SegmentSteps.of(n, width)
     assert segments.firsts.tolist() == firsts and segments.length == length
-    visits = [segments.step(t, n) for t in range(segments.length)]
+    visits = [segments.step(t) for t in range(segments.length)]
     frames = np.concatenate([f for _, f in visits])
     assert sorted(frames.tolist()) == list(range(n))
     for t, (live, f) in enumerate(visits):

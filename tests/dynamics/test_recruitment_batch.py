@@ -18,13 +18,14 @@ from exosim.dynamics.recruitment import (
     _DualNewton,
     solve_frame,
 )
-from exosim.dynamics.recruitment_batch import FrameRun, solve_newton_batch, solve_runs
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from, solve_newton_batch
+from exosim.dynamics.segment_steps import SegmentSteps, SteppedSolver
 from exosim.mocap.kinematics import kinematics_from_angles
 from exosim.mocap.opensim_files import read_mot
 
 TRUTH = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing_truth.mot"
 FRAMES = slice(300, 1100, 2)  # 400 frames: arms rising, screwing overhead, lowering
-RUN = 64
+WIDTH = 64  # segments in step, as the pipeline has them
 SOLVED = {SolveStatus.CONVERGED, SolveStatus.FALLBACK}
 
 
@@ -45,7 +46,7 @@ def trial_problems(human) -> list[list[FrameProblem]]:
 
 
 @pytest.mark.parametrize("criterion", [Criterion.POLY3, Criterion.POLY2], ids=lambda c: c.value)
-def test_runs_of_the_trial_equal_solve_frame_frame_by_frame(trial_problems, criterion):
+def test_the_trial_in_step_equals_solve_frame_frame_by_frame(trial_problems, criterion):
     settings = RecruitmentSettings(criterion=criterion)
     n = len(trial_problems[0])
     reference = []
@@ -55,19 +56,21 @@ def test_runs_of_the_trial_equal_solve_frame_frame_by_frame(trial_problems, crit
             solutions.append(solve_frame(problem, settings, warm_dual=warm[0], warm_active=warm[1]))
             warm = (solutions[-1].dual, solutions[-1].active)
         reference.append(solutions)
-    warm = [(None, ()), (None, ())]
-    for start in range(0, n, RUN):  # runs of both arms in one batch, as the pipeline does
+    segments = SegmentSteps.of(n, WIDTH)
+    first = trial_problems[0][0]
+    solver = SteppedSolver(segments, 2, first.target.size, first.stability[1].size)
+    for step in range(segments.length):  # both arms in one batch, as the pipeline does
+        live, frames = segments.step(step)
         runs = [
-            FrameRun.from_problems(problems[start : start + RUN]) for problems in trial_problems
+            FrameRun.from_problems([problems[f] for f in frames]) for problems in trial_problems
         ]
-        solved = solve_runs(runs, settings, warm=warm)
-        warm = [solution.warm for solution in solved]
-        for arm, solution in enumerate(solved):
-            expected = reference[arm][start : start + RUN]
+        for arm, solution in enumerate(solver.solve(live, runs, settings)):
+            expected = [reference[arm][f] for f in frames]
             # A frame at the edge of what the dual Newton method finishes may converge
-            # from the run's shared start where the reference, from its predecessor,
-            # falls back to the interior point, or the reverse (the module's
-            # docstring); both solve it, to the same optimum. No other status differs.
+            # from its own start where the reference, from the solve_frame's solution
+            # of its predecessor, falls back to the interior point, or the reverse (the
+            # module's docstring); both solve it, to the same optimum. No other status
+            # differs.
             statuses = [(a, b.status) for a, b in zip(solution.status, expected, strict=True)]
             assert all(a == b or {a, b} <= SOLVED for a, b in statuses), statuses
             same = np.array([a == b for a, b in statuses])
@@ -89,6 +92,33 @@ def test_runs_of_the_trial_equal_solve_frame_frame_by_frame(trial_problems, crit
             )
             targets = np.abs(runs[arm].target).max(axis=1)
             assert (solution.residual_Nm <= settings.tolerance_Nm * np.maximum(1, targets)).all()
+
+
+def test_a_failed_frame_leaves_its_segment_s_warm_start():
+    # Two segments of one problem each step; segment 1's second frame is NaN (FAILED):
+    # its third starts from its first's solution, as solve_frame from that start gives.
+    settings = RecruitmentSettings(stability=False)
+    gain = np.array([[30.0, 10.0, 0.0], [0.0, 5.0, 20.0]])
+    targets = [[12.0, 1.0], [14.0, 2.0], [13.0, 1.5], [12.5, 1.2], [np.nan, 1.0], [15.0, 3.0]]
+    problems = [FrameProblem(gain, np.array(t)) for t in targets]  # frames 0-2, 3-5
+    segments = SegmentSteps(6, np.array([0, 3]), 3)
+    solver = SteppedSolver(segments, 1, 2, 0)
+    solutions = []
+    for step in range(segments.length):
+        live, frames = segments.step(step)
+        run = FrameRun(
+            np.array([problems[f].gain for f in frames]),
+            np.array([problems[f].target for f in frames]),
+            np.zeros((frames.size, 0, 3)),
+            np.zeros((frames.size, 0)),
+        )
+        (solution,) = solver.solve(live, [run], settings)
+        solutions.append(solution)
+    assert solutions[1].status[1] is SolveStatus.FAILED
+    first = solve_frame(problems[3], settings)
+    expected = solve_frame(problems[5], settings, warm_dual=first.dual)
+    np.testing.assert_allclose(solutions[2].activations[1], expected.activations, atol=1e-9)
+    assert solutions[2].iterations[1] == expected.iterations
 
 
 def test_a_stack_of_two_muscle_problems_meets_the_closed_form():
@@ -145,30 +175,33 @@ def test_frames_the_batch_cannot_finish_are_solve_frame_s():
     facets = np.array([[0.0, 0.0, 1.0]])
     targets = [[12.0, 1.0], [45.0, 5.0], [12.0, 1.5], [np.nan, 1.0]]
     problems = [FrameProblem(gain, np.array(t), (facets, np.array([0.1]))) for t in targets]
-    (solution,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    solution = _from_nothing(problems, settings)
     assert list(solution.status) == [
         SolveStatus.CONVERGED,
         SolveStatus.FALLBACK,
         SolveStatus.CONVERGED,
         SolveStatus.FAILED,
     ]
-    # The stalled frame is solve_frame's from the previous frame's solution.
-    first = solve_frame(problems[0], settings)
-    second = solve_frame(problems[1], settings, warm_dual=first.dual, warm_active=first.active)
+    # The stalled frame is solve_frame's from the same start.
+    second = solve_frame(problems[1], settings, warm_dual=np.zeros(2))
     np.testing.assert_array_equal(solution.activations[1], second.activations)
     np.testing.assert_array_equal(solution.reserves_Nm[1], second.reserves_Nm)
     assert np.isnan(solution.activations[3]).all() and np.isnan(solution.reserves_Nm[3]).all()
-    # The next run starts from the last frame that did not fail.
-    third = solve_frame(problems[2], settings, warm_dual=second.dual, warm_active=second.active)
-    np.testing.assert_allclose(solution.warm[0], third.dual, rtol=1e-6)
-    assert solution.warm[1] == third.active
 
 
 def test_min_max_runs_are_solved_frame_by_frame(trial_problems):
     settings = RecruitmentSettings(criterion=Criterion.MINMAX)
     problems = trial_problems[0][:8]
-    (solution,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    solution = _from_nothing(problems, settings)
     for f, problem in enumerate(problems):
         expected = solve_frame(problem, settings)
         assert solution.status[f] is expected.status
         np.testing.assert_array_equal(solution.activations[f], expected.activations)
+
+
+def _from_nothing(problems: list[FrameProblem], settings: RecruitmentSettings):
+    """The problems in one batch, each from zero multipliers and no held facet."""
+    run = FrameRun.from_problems(problems)
+    n, k = run.target.shape
+    start = np.zeros((n, k)), np.zeros(run.limits.shape, dtype=bool)
+    return solve_frames_from(run, settings, warm_dual=start[0], warm_active=start[1])

@@ -4,7 +4,7 @@
 joint), with random velocities, accelerations and support torques, give 1200 arm
 problems, each solved by every criterion with and without the stability constraint.
 Every frame must end CONVERGED, FALLBACK or RELAXED, solved frame by frame
-(`solve_frame`) or all at once (`solve_runs`, poly2 and poly3), and hold its
+(`solve_frame`) or all at once (`solve_frames_from`, poly2 and poly3), and hold its
 equations, bounds and facets to the solver's tolerances (a RELAXED frame its facets'
 limits raised by its relaxation); a sample, and every RELAXED frame, is solved again by Clarabel
 (through cvxpy), an independent conic solver, and the optima must agree. A frame may
@@ -43,7 +43,7 @@ from exosim.dynamics.recruitment import (
     SolveStatus,
     solve_frame,
 )
-from exosim.dynamics.recruitment_batch import FrameRun, solve_runs
+from exosim.dynamics.recruitment_batch import FrameRun, solve_frames_from
 
 N_POSES = 600
 CHECKED_BY_CLARABEL = 25  # problems per setting
@@ -130,11 +130,18 @@ def _cost(solution, settings: RecruitmentSettings) -> float:
 
 
 def _solutions(problems: list[FrameProblem], settings: RecruitmentSettings, path: str) -> list:
-    """Each problem's solution: by `solve_frame` alone, or all in one batch (`solve_runs`,
-    which hands the frames it cannot finish to `solve_frame`)."""
+    """Each problem's solution: by `solve_frame` alone, or all in one batch
+    (`solve_frames_from`, which hands the frames it cannot finish to `solve_frame`),
+    each from zero multipliers."""
     if path == "frame":
         return [solve_frame(problem, settings) for problem in problems]
-    (solved,) = solve_runs([FrameRun.from_problems(problems)], settings, warm=[(None, ())])
+    run = FrameRun.from_problems(problems)
+    solved = solve_frames_from(
+        run,
+        settings,
+        warm_dual=np.zeros(run.target.shape),
+        warm_active=np.zeros(run.limits.shape, dtype=bool),
+    )
     fields = ("activations", "reserves_Nm", "status", "residual_Nm", "relaxation_N")
     return [
         SimpleNamespace(**{name: getattr(solved, name)[f] for name in fields})

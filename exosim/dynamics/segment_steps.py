@@ -1,0 +1,110 @@
+"""A trial's static optimisations in step over consecutive segments of its frames.
+
+The frames are cut into at most `width` consecutive segments; a step takes the next
+frame of every segment, and its problems (every condition and arm) are solved in one
+batch (`recruitment_batch.solve_frames_from`), each warm-started from its segment's
+previous frame of the same condition and arm, as the frame-by-frame path starts from
+its neighbour's solution (a segment's first frame starts from none). Runs of
+consecutive frames solved together would all start from the one solution before the
+run, further from most of them: on the bundled trial the problems take 5.1 Newton
+iterations each in step, 9.6 in runs of 64 frames (`benchmarks/bench_trial.py`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from exosim.dynamics.recruitment import RecruitmentSettings
+from exosim.dynamics.recruitment_batch import FrameRun, RunSolution, solve_frames_from
+
+__all__ = ["MIN_SEGMENT_FRAMES", "SegmentSteps", "SteppedSolver"]
+
+MIN_SEGMENT_FRAMES = 8
+"""Frames a segment holds at least (chosen: a segment's first frame starts from no
+solution, its others from their predecessor's). The bundled trial's 8000 problems (Free
+and Exo, both arms), cut into pieces of 250 frames, took 0.60 s in segments of 9
+frames, 0.71 s in segments of 17 and 0.99 s in segments of 36 (best of two)."""
+
+
+@dataclass(frozen=True)
+class SegmentSteps:
+    """n frames cut into at most `width` consecutive segments of at least
+    `MIN_SEGMENT_FRAMES` (the last may be shorter), walked through in step.
+
+    Attributes:
+        n: the frames.
+        firsts: (s,) each segment's first frame.
+        length: frames a segment holds (the steps).
+    """
+
+    n: int
+    firsts: np.ndarray
+    length: int
+
+    @classmethod
+    def of(cls, n: int, width: int) -> SegmentSteps:
+        count = max(1, min(width, n // MIN_SEGMENT_FRAMES))
+        length = -(-n // count)
+        return cls(n, np.arange(0, n, length), length)
+
+    def step(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step t: the segments still running (indices into `firsts`) and their frames."""
+        live = np.flatnonzero(self.firsts + t < self.n)
+        return live, self.firsts[live] + t
+
+
+class SteppedSolver:
+    """The warm starts of `pairs` sequences of problems (a condition's arm each) over
+    `segments`, and the solve of each step.
+
+    Args:
+        k: equations per problem; n_c: stability facets per problem.
+    """
+
+    def __init__(self, segments: SegmentSteps, pairs: int, k: int, n_c: int) -> None:
+        self.segments = segments
+        self.pairs = pairs
+        self.dual = np.zeros((pairs, segments.firsts.size, k))
+        self.active = np.zeros((pairs, segments.firsts.size, n_c), dtype=bool)
+
+    def solve(
+        self, live: np.ndarray, problems: Sequence, settings: RecruitmentSettings
+    ) -> list[RunSolution]:
+        """Step's problems, one run per pair (`FrameRun`'s fields over the live
+        segments' frames), solved in one batch: each pair's solution. A frame that
+        FAILED leaves its segment's warm start as it was."""
+        run = FrameRun(
+            *(
+                np.concatenate([getattr(p, name) for p in problems])
+                for name in ("gain", "target", "facets", "limits")
+            )
+        )
+        solved = solve_frames_from(
+            run,
+            settings,
+            warm_dual=self.dual[:, live].reshape(self.pairs * live.size, -1),
+            warm_active=self.active[:, live].reshape(self.pairs * live.size, -1),
+        )
+        solutions = []
+        for pair in range(self.pairs):
+            at = slice(pair * live.size, (pair + 1) * live.size)
+            solution = _rows(solved, at)
+            finite = np.isfinite(solution.dual).all(axis=1)
+            kept = live[finite]
+            self.dual[pair, kept] = solution.dual[finite]
+            self.active[pair, kept] = False
+            self.active[pair, kept, : solution.active.shape[1]] = solution.active[finite]
+            solutions.append(solution)
+        return solutions
+
+
+def _rows(solution: RunSolution, rows: slice) -> RunSolution:
+    """The frames `rows` of a run's solution (its warm start left as it was)."""
+    fields = (
+        "activations", "reserves_Nm", "status", "iterations", "residual_Nm", "relaxation_N",
+        "dual", "active",
+    )  # fmt: skip
+    return replace(solution, **{name: getattr(solution, name)[rows] for name in fields})
