@@ -241,21 +241,30 @@ ELBOW_FLEXORS = ("BIClong", "BICshort", "BRA", "BRD")
 
 
 @pytest.fixture(scope="module")
-def exported_errors(tmp_path_factory):
-    """The paths' errors recomputed from the exported MJCF at MoBL-ARMS's size."""
+def exported_model(tmp_path_factory):
+    """The exported MJCF at MoBL-ARMS's size, read back."""
     from exosim.model.export import export_human
     from exosim.model.mobl_inertia import mobl_size_options
-    from exosim.model.reference import load_elbow_reference
 
     xml = tmp_path_factory.mktemp("export") / "human.xml"
     export_human(xml, mobl_size_options())
-    model = mujoco.MjModel.from_xml_path(str(xml))
-    out = []
-    for grid in (load_reference_paths(), load_elbow_reference()):
-        paths = GridEvaluator(model, grid.poses_deg, grid.muscles).evaluate()
-        valid = [m for m in grid.muscles if grid.valid[:, grid.muscle(m)].any()]
-        out.append({m: path_errors(grid, paths, m) for m in valid})
-    return tuple(out)
+    return mujoco.MjModel.from_xml_path(str(xml))
+
+
+def _grid_errors(model, grid) -> dict:
+    """Each muscle's errors on `grid` (those with a valid row), from `model`'s paths."""
+    paths = GridEvaluator(model, grid.poses_deg, grid.muscles).evaluate()
+    valid = [m for m in grid.muscles if grid.valid[:, grid.muscle(m)].any()]
+    return {m: path_errors(grid, paths, m) for m in valid}
+
+
+@pytest.fixture(scope="module")
+def exported_errors(exported_model):
+    """The paths' errors recomputed from the exported MJCF: the grid's, the elbow grid's."""
+    from exosim.model.reference import load_elbow_reference
+
+    grids = (load_reference_paths(), load_elbow_reference())
+    return tuple(_grid_errors(exported_model, grid) for grid in grids)
 
 
 @needs_reference
@@ -318,6 +327,38 @@ MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3".split()
 def test_the_exported_paths_meet_the_geometry_targets(exported_errors, muscle):
     main, elbow = exported_errors
     assert _misses(main, elbow, muscle) == []
+
+
+@pytest.fixture(scope="module")
+def errors_away_from_jumps(exported_model):
+    """The exported paths' errors on the grid less, per muscle, the poses either side of
+    each of MoBL-ARMS's own path jumps (`validation/opensim/path_jumps.csv`), where no
+    continuous path can match both sides."""
+    from exosim.model.reference_jumps import away_from_jumps, load_path_jumps
+
+    away = away_from_jumps(load_reference_paths(), load_path_jumps())
+    return _grid_errors(exported_model, away)
+
+
+# Muscles that miss a target away from MoBL-ARMS's jumps too (the README says why).
+MISSING_AWAY_FROM_JUMPS = ["DELT1"]
+
+
+@needs_reference
+@pytest.mark.parametrize(
+    "muscle",
+    [
+        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="misses a target"))
+        if m in MISSING_AWAY_FROM_JUMPS
+        else m
+        for m in sorted(load_muscle_paths())
+    ],
+)
+def test_the_exported_paths_meet_the_geometry_targets_away_from_mobl_arms_jumps(
+    errors_away_from_jumps, exported_errors, muscle
+):
+    _, elbow = exported_errors
+    assert _misses(errors_away_from_jumps, elbow, muscle) == []
 
 
 @pytest.fixture(scope="module")
