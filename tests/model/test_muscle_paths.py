@@ -309,21 +309,20 @@ def _misses(errors, elbow_errors, muscle) -> list[str]:
     return out
 
 
+def _paths_missing(missing: list[str]) -> list:
+    """Every fitted muscle as a test parameter, those in `missing` strictly expected to
+    fail."""
+    miss = pytest.mark.xfail(strict=True, reason="misses a target")
+    return [pytest.param(m, marks=miss) if m in missing else m for m in sorted(load_muscle_paths())]
+
+
 # Muscles whose fitted paths miss some geometry target (each miss is listed in the
 # header of models/human/muscle_paths.toml and in the README's known limitations).
 MISSING_TARGETS = "DELT1 SUBSC PECM1 PECM2 PECM3".split()
 
 
 @needs_reference
-@pytest.mark.parametrize(
-    "muscle",
-    [
-        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="misses a target"))
-        if m in MISSING_TARGETS
-        else m
-        for m in sorted(load_muscle_paths())
-    ],
-)
+@pytest.mark.parametrize("muscle", _paths_missing(MISSING_TARGETS))
 def test_the_exported_paths_meet_the_geometry_targets(exported_errors, muscle):
     main, elbow = exported_errors
     assert _misses(main, elbow, muscle) == []
@@ -345,15 +344,7 @@ MISSING_AWAY_FROM_JUMPS = ["DELT1"]
 
 
 @needs_reference
-@pytest.mark.parametrize(
-    "muscle",
-    [
-        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="misses a target"))
-        if m in MISSING_AWAY_FROM_JUMPS
-        else m
-        for m in sorted(load_muscle_paths())
-    ],
-)
+@pytest.mark.parametrize("muscle", _paths_missing(MISSING_AWAY_FROM_JUMPS))
 def test_the_exported_paths_meet_the_geometry_targets_away_from_mobl_arms_jumps(
     errors_away_from_jumps, exported_errors, muscle
 ):
