@@ -24,7 +24,10 @@ coordinate whose muscles give 56 (n = 575: the interior point needed 81 iteratio
 from its start at zero multipliers, now 16 from the reserves' share). After the paths'
 shortest-path refit, a frame (n = 449) came out 4.5e-6 below Clarabel's cost, within
 its equations' tolerance (1.5e-5 of 3.1e-5 N·m): Clarabel is now given the torques
-the solution gives.
+the solution gives. After PECM3's refit, a frame (n = 849) came out 2.7e-6 below it,
+5.5e-5 N past a facet's limit, within the facets' tolerance (2.4e-4 N): Clarabel is now
+given, for each facet, the larger of its limit and the solution's value (then they
+agree to 2e-10).
 """
 
 from types import SimpleNamespace
@@ -102,15 +105,15 @@ def _clarabel_relaxation(problem: FrameProblem) -> float:
 
 
 def _clarabel_cost(
-    problem: FrameProblem, settings: RecruitmentSettings, target: np.ndarray, relaxation: float
+    problem: FrameProblem, settings: RecruitmentSettings, target: np.ndarray, limits: np.ndarray
 ) -> float:
     """The optimum's cost by Clarabel, for the criterion's objective, the equations'
-    right-hand side `target` and the facets' limits raised by `relaxation`."""
+    right-hand side `target` and the facets' limits `limits`."""
     k, m = problem.gain.shape
     a, x = cp.Variable(m), cp.Variable(k)
     constraints = [problem.gain @ a + settings.reserve_Nm * x == target, a >= 0, a <= 1]
     if settings.stability:
-        constraints.append(problem.stability[0] @ a <= problem.stability[1] + relaxation)
+        constraints.append(problem.stability[0] @ a <= limits)
     if settings.criterion is Criterion.MINMAX:
         cost = cp.max(a) + settings.reserve_weight * cp.norm1(x)
     else:
@@ -199,10 +202,14 @@ def test_every_random_frame_is_solved_and_holds_its_equations(
         reserves_used += np.abs(solution.reserves_Nm).max() > 0.1
         if n in checked or solution.status is SolveStatus.RELAXED:
             # The optimum for the torques the solution gives, which meet the target
-            # within the tolerance above: on a row whose muscles are weak, a residual
-            # inside it moves the cost by more than the 1e-6 compared here.
+            # within the tolerance above, and for the facets' values it has where they
+            # pass their limits within theirs: on a row whose muscles are weak, a
+            # residual inside it moves the cost by more than the 1e-6 compared here.
             given = problem.target + equations
-            optimum = _clarabel_cost(problem, settings, given, solution.relaxation_N)
+            limits = problem.stability[1] + solution.relaxation_N
+            if stability:
+                limits = np.maximum(limits, problem.stability[0] @ a)
+            optimum = _clarabel_cost(problem, settings, given, limits)
             # Clarabel stops at a duality gap of 1e-8 (absolute and relative defaults).
             assert _cost(solution, settings) == pytest.approx(optimum, rel=1e-6, abs=1e-8), n
     # The draws reach the muscles' limits: many frames lean on the reserves.
