@@ -6,8 +6,9 @@ batch (`recruitment_batch.solve_frames_from`), each warm-started from its segmen
 previous frame of the same condition and arm, as the frame-by-frame path starts from
 its neighbour's solution (a segment's first frame starts from none). Runs of
 consecutive frames solved together would all start from the one solution before the
-run, further from most of them: on the bundled trial the problems take 5.1 Newton
-iterations each in step, 9.6 in runs of 64 frames (`benchmarks/bench_trial.py`).
+run, further from most of them: the bundled trial's problems (both arms, with the
+stability constraint) take 5.2 Newton iterations each in step, 9.8 in runs of 64 frames
+(`benchmarks/bench_trial.py`).
 """
 
 from __future__ import annotations
