@@ -47,6 +47,7 @@ class SegmentSteps:
 
     @classmethod
     def of(cls, n: int, width: int) -> SegmentSteps:
+        """n frames in at most `width` segments."""
         count = max(1, min(width, n // MIN_SEGMENT_FRAMES))
         length = -(-n // count)
         return cls(n, np.arange(0, n, length), length)
@@ -66,7 +67,6 @@ class SteppedSolver:
     """
 
     def __init__(self, segments: SegmentSteps, pairs: int, k: int, n_c: int) -> None:
-        self.segments = segments
         self.pairs = pairs
         self.dual = np.zeros((pairs, segments.firsts.size, k))
         self.active = np.zeros((pairs, segments.firsts.size, n_c), dtype=bool)
@@ -103,7 +103,7 @@ class SteppedSolver:
 
 
 def _rows(solution: RunSolution, rows: slice) -> RunSolution:
-    """The frames `rows` of a run's solution (its warm start left as it was)."""
+    """The frames `rows` of a run's solution."""
     fields = (
         "activations", "reserves_Nm", "status", "iterations", "residual_Nm", "relaxation_N",
         "dual", "active",

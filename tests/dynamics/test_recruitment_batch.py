@@ -67,10 +67,9 @@ def test_the_trial_in_step_equals_solve_frame_frame_by_frame(trial_problems, cri
         for arm, solution in enumerate(solver.solve(live, runs, settings)):
             expected = [reference[arm][f] for f in frames]
             # A frame at the edge of what the dual Newton method finishes may converge
-            # from its own start where the reference, from the solve_frame's solution
-            # of its predecessor, falls back to the interior point, or the reverse (the
-            # module's docstring); both solve it, to the same optimum. No other status
-            # differs.
+            # from its own start where the reference, from its predecessor's solution,
+            # falls back to the interior point, or the reverse (the module's docstring);
+            # both solve it, to the same optimum. No other status differs.
             statuses = [(a, b.status) for a, b in zip(solution.status, expected, strict=True)]
             assert all(a == b or {a, b} <= SOLVED for a, b in statuses), statuses
             same = np.array([a == b for a, b in statuses])
