@@ -31,7 +31,9 @@ from exosim.model.myoarm import side_name
 
 __all__ = ["CHUNK_FRAMES", "ArmBatch", "FrameBatch", "arm_batch", "evaluate_frames"]
 
-CHUNK_FRAMES = 64  # chosen: as fast as 256 frames (measured), a quarter of the memory
+# Frames a batch holds (a step's segments, `segment_steps.py`); chosen: runs of 64 frames
+# were as fast as 256 (measured), with a quarter of the memory.
+CHUNK_FRAMES = 64
 
 
 @dataclass(frozen=True)
