@@ -24,7 +24,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from exosim.dynamics.frame_batch import CHUNK_FRAMES, _at_com, arm_batch, evaluate_frames
+from exosim.dynamics.frame_batch import (
+    CHUNK_FRAMES,
+    _at_com,
+    arm_batch,
+    evaluate_frames,
+    retarget,
+)
 from exosim.dynamics.hill import HillMuscles
 from exosim.dynamics.inverse import (
     BodyWrench,
@@ -244,7 +250,7 @@ def analyse_conditions(
         batch = evaluate_frames(
             builder, qpos, qvel, qacc, frames, tuple(load.wrenches for load in loads)
         )
-        problems = []
+        problems, unloaded = [], None  # the first condition without device loads' problems
         for c, load in enumerate(loads):
             needed = batch.inverse_N.copy()
             if load.ideal is not None:
@@ -253,7 +259,14 @@ def analyse_conditions(
             if load.wrenches:
                 needed -= batch.device_N[c]
                 exo_torque[c, frames] = batch.device_N[c][:, rows]
-            problems.extend(arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms))
+                problems.extend(arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms))
+            elif unloaded is None:
+                unloaded = [arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms)]
+                problems.extend(unloaded)
+            else:  # the reaction without loads is the first's: only the targets differ
+                problems.extend(
+                    retarget(p, arm, needed) for p, arm in zip(unloaded, arms, strict=True)
+                )
         solutions = solver.solve(live, problems, settings)
         for pair, (arm_problems, solution) in enumerate(zip(problems, solutions, strict=True)):
             c, i = divmod(pair, len(arms))

@@ -19,7 +19,7 @@ tested against this to 1e-12).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -29,7 +29,7 @@ from exosim.dynamics.reaction import batch_pull_directions
 from exosim.model.glenoid import glenoid_components
 from exosim.model.myoarm import side_name
 
-__all__ = ["CHUNK_FRAMES", "ArmBatch", "FrameBatch", "arm_batch", "evaluate_frames"]
+__all__ = ["CHUNK_FRAMES", "ArmBatch", "FrameBatch", "arm_batch", "evaluate_frames", "retarget"]
 
 # Frames a batch holds (a step's segments, `segment_steps.py`); chosen: runs of 64 frames
 # were as fast as 256 (measured), with a quarter of the memory.
@@ -71,6 +71,8 @@ class ArmBatch:
     Attributes:
         gain: (c, k, m); target: (c, k); facets: (c, n_c, m); limits: (c, n_c);
         gh_base_N: (c, 3); gh_per_activation_N: (c, 3, m).
+        passive_Nm: (c, k) the passive forces' share of the arm's generalized forces,
+            taken from the need to give `target` [N·m] (zeros without passive forces).
     """
 
     gain: np.ndarray
@@ -79,6 +81,7 @@ class ArmBatch:
     limits: np.ndarray
     gh_base_N: np.ndarray
     gh_per_activation_N: np.ndarray
+    passive_Nm: np.ndarray
 
 
 def evaluate_frames(
@@ -104,18 +107,20 @@ def evaluate_frames(
     arms = builder.arms
     roots = [arm.root for arm in arms]
     sites = [model.site(side_name("glenoid_r", arm.side)).id for arm in arms]
+    n_arms = len(arms)
     tendons = builder.geometry.tendons
     set_bodies = [[model.body(w.body).id for w in wrenches] for wrenches in wrench_sets]
     inverse = np.empty((c, nv))
     device = np.zeros((n_sets, c, nv))
     moment = np.zeros((c, nu, nv))
     length, velocity = np.empty((c, nu)), np.empty((c, nu))
-    glenoid = np.empty((c, len(arms), 9))
-    reaction = np.empty((n_sets, c, len(arms), 3))
-    wrap_obj = np.empty((c, data.wrap_obj.size), dtype=int)
+    glenoid = np.empty((c, n_arms, 9))
+    reaction = np.empty((n_sets, c, n_arms, 3))
+    # MuJoCo's arrays copied whole, in their own types (cheaper than a gather per frame)
+    wrap_obj = np.empty((c, data.wrap_obj.size), dtype=data.wrap_obj.dtype)
     wrap_xpos = np.empty((c, data.wrap_xpos.size))
-    wrap_adr = np.empty((c, tendons.size), dtype=int)
-    wrap_num = np.empty((c, tendons.size), dtype=int)
+    wrap_adr = np.empty((c, model.ntendon), dtype=data.ten_wrapadr.dtype)
+    wrap_num = np.empty((c, model.ntendon), dtype=data.ten_wrapnum.dtype)
     for k, frame in enumerate(frames):
         data.qpos[:], data.qvel[:], data.qacc[:] = qpos[frame], qvel[frame], qacc[frame]
         mujoco.mj_fwdPosition(model, data)
@@ -135,9 +140,10 @@ def evaluate_frames(
             data.moment_rowadr,
             data.moment_colind,
         )
-        glenoid[k] = data.site_xmat[sites]
+        for j, site in enumerate(sites):
+            glenoid[k, j] = data.site_xmat[site]
         wrap_obj[k], wrap_xpos[k] = data.wrap_obj.reshape(-1), data.wrap_xpos.reshape(-1)
-        wrap_adr[k], wrap_num[k] = data.ten_wrapadr[tendons], data.ten_wrapnum[tendons]
+        wrap_adr[k], wrap_num[k] = data.ten_wrapadr, data.ten_wrapnum
         data.actuator_force[:] = 0.0  # the reaction without muscles; they enter as K a
         for s, (wrenches, bodies) in enumerate(zip(wrench_sets, set_bodies, strict=True)):
             if s and not wrenches and not wrench_sets[0]:
@@ -155,7 +161,7 @@ def evaluate_frames(
     forces = builder.hill.forces(length, velocity)
     gain = -forces.active_N  # MuJoCo's sign: a pull is negative
     bias = -forces.passive_N if builder.passive_forces else np.zeros_like(gain)
-    R = glenoid.reshape(c, len(arms), 3, 3)
+    R = glenoid.reshape(c, n_arms, 3, 3)
     to_glenoid = np.stack(
         [glenoid_components(R[:, i], arm.side).swapaxes(-1, -2) for i, arm in enumerate(arms)],
         axis=1,
@@ -164,8 +170,8 @@ def evaluate_frames(
         builder.geometry,
         wrap_obj,
         wrap_xpos.reshape(c, -1, 3),
-        wrap_adr,
-        wrap_num,
+        wrap_adr[:, tendons],
+        wrap_num[:, tendons],
         [arm.inside for arm in arms],
     )
     return FrameBatch(
@@ -196,14 +202,23 @@ def arm_batch(batch: FrameBatch, arm, i: int, needed: np.ndarray, reaction_set: 
     pull_t = pull.swapaxes(1, 2)  # (c, 3, m)
     base = _apply(to_glenoid, reaction + _frame_by_frame(pull, bias, transpose=True))
     per_activation = to_glenoid @ (pull_t * gain[:, None, :])
+    passive = _frame_by_frame(block, bias)
     return ArmBatch(
         gain=block * gain[:, None, :],
-        target=needed[:, arm.rows] - _frame_by_frame(block, bias),
+        target=needed[:, arm.rows] - passive,
         facets=arm.facets @ per_activation,
         limits=-_apply(arm.facets, base),
         gh_base_N=base,
         gh_per_activation_N=per_activation,
+        passive_Nm=passive,
     )
+
+
+def retarget(problems: ArmBatch, arm, needed: np.ndarray) -> ArmBatch:
+    """`problems` needing `needed` (c, n_independent) instead: `arm_batch`'s result for
+    another condition with the same reaction (no device loads, or the same), computed
+    from it rather than again."""
+    return replace(problems, target=needed[:, arm.rows] - problems.passive_Nm)
 
 
 def _apply(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:

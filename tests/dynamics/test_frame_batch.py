@@ -15,7 +15,7 @@ from exosim.dynamics.analysis import (
     analyse_condition_frame_by_frame,
     analyse_conditions,
 )
-from exosim.dynamics.frame_batch import arm_batch, evaluate_frames
+from exosim.dynamics.frame_batch import ArmBatch, arm_batch, evaluate_frames, retarget
 from exosim.dynamics.inverse import BodyWrench, dynamics_model, inverse_dynamics
 from exosim.dynamics.reaction import batch_pull_directions, path_pull_directions
 from exosim.dynamics.recruitment import RecruitmentSettings, SolveStatus
@@ -163,6 +163,22 @@ def test_batched_problems_equal_the_frame_by_frame_assembly(human, motion, devic
             np.testing.assert_array_equal(
                 problems.gh_per_activation_N[f], expected.gh_per_activation_N
             )
+
+
+@pytest.mark.parametrize("passive_forces", [False, True])
+def test_a_condition_s_problems_retargeted_equal_its_own_assembly(human, motion, passive_forces):
+    qpos, qvel, qacc, _ = motion
+    builder = FrameBuilder(human, dynamics_model(human), passive_forces=passive_forces)
+    batch = evaluate_frames(builder, qpos, qvel, qacc, np.arange(qpos.shape[0]), ((), ()))
+    helped = batch.inverse_N.copy()
+    helped[:, [arm.elevation_row for arm in builder.arms]] -= 4.0
+    for i, arm in enumerate(builder.arms):
+        free = arm_batch(batch, arm, i, batch.inverse_N, 0)
+        assert np.abs(free.passive_Nm).max() > 0.0 if passive_forces else not free.passive_Nm.any()
+        retargeted, assembled = retarget(free, arm, helped), arm_batch(batch, arm, i, helped, 1)
+        for name in ArmBatch.__dataclass_fields__:
+            np.testing.assert_array_equal(getattr(retargeted, name), getattr(assembled, name))
+        assert not np.array_equal(retargeted.target, free.target)
 
 
 def test_conditions_sharing_the_frames_equal_each_alone(human, motion):
