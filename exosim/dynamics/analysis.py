@@ -216,8 +216,8 @@ def analyse_conditions(
     segment. One MuJoCo pass per frame serves every condition, a step's problems are
     assembled as arrays (`frame_batch.py`), and every condition's and arm's problems of
     the step are optimised in one batch (`recruitment_batch.py`), each warm-started
-    from its segment's previous frame of the same condition and arm (a segment's
-    first frame from none). Memory beyond the results is bounded by the step's width.
+    from its segment's previous frames of the same condition and arm (`SteppedSolver`;
+    a segment's first frame from none). Memory beyond the results is bounded by the step's width.
     `progress`, when given, is called with the number of frames of each step done.
 
     Raises:

@@ -3,12 +3,14 @@
 The frames are cut into at most `width` consecutive segments; a step takes the next
 frame of every segment, and its problems (every condition and arm) are solved in one
 batch (`recruitment_batch.solve_frames_from`), each warm-started from its segment's
-previous frame of the same condition and arm, as the frame-by-frame path starts from
-its neighbour's solution (a segment's first frame starts from none). Runs of
-consecutive frames solved together would all start from the one solution before the
-run, further from most of them: the bundled trial's problems (both arms, with the
-stability constraint) take 5.2 Newton iterations each in step, 9.8 in runs of 64 frames
-(`benchmarks/bench_trial.py`).
+previous frames of the same condition and arm: the last two solutions' multipliers
+extrapolated linearly (the last alone where the one before is missing: a segment's
+second frame, or after a FAILED frame), its facets held as the last solution held them
+(a segment's first frame starts from none). Runs of consecutive frames solved together
+would all start from the one solution before the run, further from most of them: the
+bundled trial's problems (both arms, with the stability constraint) take 9.8 Newton
+iterations each in runs of 64 frames, 5.2 in step from the last frame and 4.7 from the
+last two (`benchmarks/bench_trial.py`).
 """
 
 from __future__ import annotations
@@ -69,14 +71,24 @@ class SteppedSolver:
     def __init__(self, segments: SegmentSteps, pairs: int, k: int, n_c: int) -> None:
         self.pairs = pairs
         self.dual = np.zeros((pairs, segments.firsts.size, k))
+        self.solved = np.zeros((pairs, segments.firsts.size), dtype=bool)  # dual is a solution
+        self.before = np.full_like(self.dual, np.nan)  # the frame before's, where solved
         self.active = np.zeros((pairs, segments.firsts.size, n_c), dtype=bool)
+
+    def starts(self, live: np.ndarray) -> np.ndarray:
+        """(pairs · live, k) the live segments' starting multipliers: the last two
+        frames' extrapolated where both were solved, else the last frame's."""
+        last, before = self.dual[:, live], self.before[:, live]
+        start = np.where(np.isfinite(before), 2.0 * last - before, last)
+        return start.reshape(self.pairs * live.size, -1)
 
     def solve(
         self, live: np.ndarray, problems: Sequence, settings: RecruitmentSettings
     ) -> list[RunSolution]:
         """Step's problems, one run per pair (`FrameRun`'s fields over the live
         segments' frames), solved in one batch: each pair's solution. A frame that
-        FAILED leaves its segment's warm start as it was."""
+        FAILED leaves its segment's last solution as it was, and starts the next frame
+        from it alone."""
         run = FrameRun(
             *(
                 np.concatenate([getattr(p, name) for p in problems])
@@ -86,7 +98,7 @@ class SteppedSolver:
         solved = solve_frames_from(
             run,
             settings,
-            warm_dual=self.dual[:, live].reshape(self.pairs * live.size, -1),
+            warm_dual=self.starts(live),
             warm_active=self.active[:, live].reshape(self.pairs * live.size, -1),
         )
         solutions = []
@@ -95,7 +107,12 @@ class SteppedSolver:
             solution = _rows(solved, at)
             finite = np.isfinite(solution.dual).all(axis=1)
             kept = live[finite]
+            self.before[pair, live[~finite]] = np.nan
+            self.before[pair, kept] = np.where(
+                self.solved[pair, kept, None], self.dual[pair, kept], np.nan
+            )
             self.dual[pair, kept] = solution.dual[finite]
+            self.solved[pair, kept] = True
             self.active[pair, kept] = False
             self.active[pair, kept, : solution.active.shape[1]] = solution.active[finite]
             solutions.append(solution)

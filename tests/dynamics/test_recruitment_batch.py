@@ -120,6 +120,30 @@ def test_a_failed_frame_leaves_its_segment_s_warm_start():
     assert solutions[2].iterations[1] == expected.iterations
 
 
+def test_a_segment_s_third_frame_starts_from_its_first_two_extrapolated():
+    settings = RecruitmentSettings(stability=False)
+    gain = np.array([[30.0, 10.0, 0.0], [0.0, 5.0, 20.0]])
+    targets = [[12.0, 1.0], [14.0, 2.0], [13.0, 1.5]]
+    no_facets = (np.zeros((0, 3)), np.zeros(0))
+    problems = [FrameProblem(gain, np.array(t), no_facets) for t in targets]
+    segments = SegmentSteps(3, np.array([0]), 3)
+    solver = SteppedSolver(segments, 1, 2, 0)
+    solutions = []
+    for step in range(segments.length):
+        live, frames = segments.step(step)
+        if step == 2:
+            start = solver.starts(live)
+        run = FrameRun.from_problems([problems[f] for f in frames])
+        solutions.append(solver.solve(live, [run], settings)[0])
+    first = solve_frame(problems[0], settings)
+    second = solve_frame(problems[1], settings, warm_dual=first.dual)
+    np.testing.assert_allclose(solutions[1].dual[0], second.dual, rtol=1e-12)
+    np.testing.assert_allclose(start[0], 2.0 * second.dual - first.dual, rtol=1e-12)
+    expected = solve_frame(problems[2], settings, warm_dual=2.0 * second.dual - first.dual)
+    np.testing.assert_allclose(solutions[2].activations[0], expected.activations, atol=1e-12)
+    assert solutions[2].iterations[0] == expected.iterations
+
+
 def test_a_stack_of_two_muscle_problems_meets_the_closed_form():
     # min a1³ + a2³ + w x²  s.t.  g·a + r x = τ:  aᵢ = sqrt(λ gᵢ / 3), x = r λ / (2 w).
     settings = RecruitmentSettings(stability=False)
