@@ -31,9 +31,12 @@ from exosim.model.myoarm import side_name
 
 __all__ = ["CHUNK_FRAMES", "ArmBatch", "FrameBatch", "arm_batch", "evaluate_frames", "retarget"]
 
-# Frames a batch holds (a step's segments, `segment_steps.py`); chosen: runs of 64 frames
-# were as fast as 256 (measured), with a quarter of the memory.
-CHUNK_FRAMES = 64
+# Frames a batch holds (a step's segments, `segment_steps.py`); chosen. The bundled trial's
+# Free + Exo (ideal mode) in steps of 64, 128 and 256 segments, best of six interleaved in
+# one process: 0.961, 0.916 and 0.913 s of CPU time (1013, 674 and 424 stack iterations of
+# the dual Newton method), its first 1000 frames (one process's share) 0.513, 0.477 and
+# 0.483 s: wider steps iterate fewer stacks, but more segments start from no solution.
+CHUNK_FRAMES = 128
 
 
 @dataclass(frozen=True)
