@@ -9,8 +9,8 @@ second frame, or after a FAILED frame), its facets held as the last solution hel
 (a segment's first frame starts from none). Runs of consecutive frames solved together
 would all start from the one solution before the run, further from most of them: the
 bundled trial's problems (both arms, with the stability constraint) take 9.8 Newton
-iterations each in runs of 64 frames, 5.2 in step from the last frame and 4.7 from the
-last two (`benchmarks/bench_trial.py`).
+iterations each in runs of 64 frames, and over 64 segments in step 5.2 from the last
+frame, 4.7 from the last two (`benchmarks/bench_trial.py`).
 """
 
 from __future__ import annotations
