@@ -16,7 +16,7 @@ frame, 4.7 from the last two (`benchmarks/bench_trial.py`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -70,14 +70,15 @@ class SteppedSolver:
 
     def __init__(self, segments: SegmentSteps, pairs: int, k: int, n_c: int) -> None:
         self.pairs = pairs
-        self.dual = np.zeros((pairs, segments.firsts.size, k))
-        self.solved = np.zeros((pairs, segments.firsts.size), dtype=bool)  # dual is a solution
-        self.before = np.full_like(self.dual, np.nan)  # the frame before's, where solved
+        # each segment's last two solutions' multipliers (NaN: none yet)
+        self.dual = np.full((pairs, segments.firsts.size, k), np.nan)
+        self.before = np.full_like(self.dual, np.nan)
         self.active = np.zeros((pairs, segments.firsts.size, n_c), dtype=bool)
 
     def starts(self, live: np.ndarray) -> np.ndarray:
         """(pairs · live, k) the live segments' starting multipliers: the last two
-        frames' extrapolated where both were solved, else the last frame's."""
+        frames' extrapolated where both were solved, else the last frame's (NaN where
+        none was: `solve_frames_from` starts those from zeros)."""
         last, before = self.dual[:, live], self.before[:, live]
         start = np.where(np.isfinite(before), 2.0 * last - before, last)
         return start.reshape(self.pairs * live.size, -1)
@@ -90,10 +91,7 @@ class SteppedSolver:
         FAILED leaves its segment's last solution as it was, and starts the next frame
         from it alone."""
         run = FrameRun(
-            *(
-                np.concatenate([getattr(p, name) for p in problems])
-                for name in ("gain", "target", "facets", "limits")
-            )
+            *(np.concatenate([getattr(p, f.name) for p in problems]) for f in fields(FrameRun))
         )
         solved = solve_frames_from(
             run,
@@ -108,11 +106,8 @@ class SteppedSolver:
             finite = np.isfinite(solution.dual).all(axis=1)
             kept = live[finite]
             self.before[pair, live[~finite]] = np.nan
-            self.before[pair, kept] = np.where(
-                self.solved[pair, kept, None], self.dual[pair, kept], np.nan
-            )
+            self.before[pair, kept] = self.dual[pair, kept]
             self.dual[pair, kept] = solution.dual[finite]
-            self.solved[pair, kept] = True
             self.active[pair, kept] = False
             self.active[pair, kept, : solution.active.shape[1]] = solution.active[finite]
             solutions.append(solution)
@@ -120,9 +115,5 @@ class SteppedSolver:
 
 
 def _rows(solution: RunSolution, rows: slice) -> RunSolution:
-    """The frames `rows` of a run's solution."""
-    fields = (
-        "activations", "reserves_Nm", "status", "iterations", "residual_Nm", "relaxation_N",
-        "dual", "active",
-    )  # fmt: skip
-    return replace(solution, **{name: getattr(solution, name)[rows] for name in fields})
+    """The frames `rows` of a run's solution (every field is per frame)."""
+    return replace(solution, **{f.name: getattr(solution, f.name)[rows] for f in fields(solution)})
