@@ -18,8 +18,8 @@ demo: $(STAMP)  ## the bundled trial Free vs Exo beside the study, into results/
 profile: $(STAMP)  ## the Skelex 360 support profile for every setting, into results/profile/
 	$(BIN)/exosim profile
 
-test: $(STAMP) lint  ## lint, format check and the test suite
-	$(BIN)/python -m pytest
+test: $(STAMP) lint  ## lint, format check and the test suite, on every core
+	$(BIN)/python -m pytest -n auto
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
