@@ -263,7 +263,7 @@ def analyse_conditions(
             elif unloaded is None:
                 unloaded = [arm_batch(batch, arm, i, needed, c) for i, arm in enumerate(arms)]
                 problems.extend(unloaded)
-            else:  # the reaction without loads is the first's: only the targets differ
+            else:  # the same reaction without loads (`evaluate_frames`): only the targets differ
                 problems.extend(
                     retarget(p, arm, needed) for p, arm in zip(unloaded, arms, strict=True)
                 )

@@ -9,7 +9,7 @@ Per frame, MuJoCo's position and velocity stages run once (`mj_fwdPosition`,
 - the muscles' lengths, velocities and moment arms, the glenoid frames and the path
   points;
 - the glenohumeral reaction without muscles (`mj_rnePostConstraint`), once per set of
-  device loads (a condition without loads shares the first).
+  device loads (every set without loads takes the first such set's).
 
 What follows is arithmetic over the whole run, (n_frames, ...) arrays: the Hill
 forces, the coupling projection, the path pulls and the reaction's affine form. It
@@ -113,6 +113,8 @@ def evaluate_frames(
     n_arms = len(arms)
     tendons = builder.geometry.tendons
     set_bodies = [[model.body(w.body).id for w in wrenches] for wrenches in wrench_sets]
+    unloaded = [s for s, wrenches in enumerate(wrench_sets) if not wrenches]
+    shared = {s: unloaded[0] for s in unloaded[1:]}  # set -> the set whose reaction it takes
     inverse = np.empty((c, nv))
     device = np.zeros((n_sets, c, nv))
     moment = np.zeros((c, nu, nv))
@@ -149,8 +151,8 @@ def evaluate_frames(
         wrap_adr[k], wrap_num[k] = data.ten_wrapadr, data.ten_wrapnum
         data.actuator_force[:] = 0.0  # the reaction without muscles; they enter as K a
         for s, (wrenches, bodies) in enumerate(zip(wrench_sets, set_bodies, strict=True)):
-            if s and not wrenches and not wrench_sets[0]:
-                reaction[s, k] = reaction[0, k]
+            if s in shared:
+                reaction[s, k] = reaction[shared[s], k]
                 continue
             data.xfrc_applied[:] = 0.0
             total = 0

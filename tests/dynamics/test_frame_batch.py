@@ -210,6 +210,18 @@ def test_the_inverse_dynamics_of_a_batch_is_mj_inverse_even_past_a_joint_limit(h
     np.testing.assert_array_equal(batch.inverse_N - batch.device_N[1], helped)
 
 
+def test_every_set_without_loads_has_the_reaction_without_loads(human, motion):
+    qpos, qvel, qacc, _ = motion
+    builder = FrameBuilder(human, dynamics_model(human))
+    frames = np.arange(qpos.shape[0])
+    alone = evaluate_frames(builder, qpos, qvel, qacc, frames, ((),)).reaction_N[0]
+    loaded_first = (_wrenches(qpos), (), ())
+    reaction = evaluate_frames(builder, qpos, qvel, qacc, frames, loaded_first).reaction_N
+    np.testing.assert_array_equal(reaction[1], alone)
+    np.testing.assert_array_equal(reaction[2], alone)
+    assert not np.allclose(reaction[0], alone)
+
+
 def test_batched_path_pulls_equal_each_frame_s(human, motion):
     qpos = motion[0]
     model = dynamics_model(human)
