@@ -57,7 +57,8 @@ from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions
 from exosim.model.device import SupportMode as DeviceSupportMode
 from exosim.model.device_frames import DeviceFrames, device_frames
-from exosim.model.frame_equilibrium import FrameStatus, Trajectory, solve_frames
+from exosim.model.equilibrium_steps import solve_frames_in_step
+from exosim.model.frame_equilibrium import FrameStatus, Trajectory
 from exosim.model.gauss5_cache import cached_setting_gauss5
 from exosim.model.myoarm import side_name
 
@@ -311,7 +312,7 @@ def device_loads(
         The three wrenches, and the device's equilibria (their flags and messages).
     """
     composed = _worn_model(human, settings)
-    trajectory = solve_frames(composed, kinematics.qpos, progress=progress)
+    trajectory = solve_frames_in_step(composed, kinematics.qpos, progress=progress)
     cuff_points = trajectory.column("cuff_point_m")  # (n, 2, 3)
     cuffs = trajectory.cuff_wrench  # (n, 2, 6)
     belt = trajectory.belt_wrench  # (n, 6)

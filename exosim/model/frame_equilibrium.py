@@ -14,10 +14,10 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
-import itertools
 import math
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -27,10 +27,22 @@ from exosim.errors import SettingError
 from exosim.exo.skelex import SkelexChain
 from exosim.model.compose import ComposedModel
 from exosim.model.myoarm import SIDES
-from exosim.model.statics import StaticsStatus, solve_statics
-from exosim.model.worn_statics import WornStatics
+from exosim.model.statics import StaticsSolution, StaticsStatus, solve_statics
+from exosim.model.worn_statics import HumanPlacement, StackedRows, WornStatics
 
-__all__ = ["FrameEquilibrium", "FrameStatus", "Trajectory", "solve_frames"]
+__all__ = [
+    "FrameEquilibrium",
+    "FrameStatus",
+    "Solutions",
+    "Start",
+    "Trajectory",
+    "checked_poses",
+    "extrapolated",
+    "recent_after",
+    "solve_frames",
+    "solve_pose",
+    "warm_starts",
+]
 
 _PREDICTED_MAX_STEP = 0.02  # chosen [rad or m]: a 100 Hz trial's frames move less
 _PREDICTED_FROM = 6  # chosen: converged frames a start is extrapolated from (a quintic)
@@ -150,6 +162,15 @@ class Trajectory:
         return self.column("belt_wrench")
 
 
+class Start(NamedTuple):
+    """Where a frame's solve starts: the device's coordinates (nq,), the multipliers (m,)
+    and the active set (m,)."""
+
+    device_qpos: np.ndarray
+    multipliers: np.ndarray
+    active: np.ndarray
+
+
 def _guess(composed: ComposedModel, problem: WornStatics, data):
     """A closed configuration to start from, the device's coordinates (device nq,): each
     frame bent as the analytic device bends it at the shoulder angle the arm gives, the
@@ -226,104 +247,250 @@ def _differences(count: int) -> np.ndarray:
     return np.array([(-1.0) ** (count - 1 - i) * math.comb(count, i) for i in range(count)])
 
 
-def _extrapolated(composed: ComposedModel, recent: list[FrameEquilibrium]):
-    """The start one frame on from the last two to `_PREDICTED_FROM` converged frames
-    (`recent`, oldest first): the device's coordinates moved on from the last along the
-    polynomial through them (in the dofs' tangent space, so that the cuff balls stay
-    unit quaternions: the frames' steps extrapolated one order lower), the multipliers
-    likewise where the closure was active in all of them (else the last's), the last's
-    active set. None when the predicted step moves a coordinate more than
-    `_PREDICTED_MAX_STEP` (poses further apart than a trial's frames: the last
-    equilibrium is the safer start)."""
-    model = composed.device_model
-    step, between = np.zeros(model.nv), np.zeros(model.nv)
-    weights = _differences(len(recent) - 1)
-    for weight, (before, after) in zip(weights.tolist(), itertools.pairwise(recent), strict=True):
-        mujoco.mj_differentiatePos(model, between, 1.0, before.device_qpos, after.device_qpos)
-        step += weight * between
-    if float(np.abs(step).max()) > _PREDICTED_MAX_STEP:
-        return None
-    last = recent[-1]
-    q = last.device_qpos.copy()
-    mujoco.mj_integratePos(model, q, step, 1.0)
-    predicted = _differences(len(recent)) @ np.array([frame.multipliers for frame in recent])
-    every = np.array([frame.active for frame in recent]).all(axis=0)
-    return q, np.where(every, predicted, last.multipliers), last.active
+def extrapolated(model: mujoco.MjModel, recents: list[list[Start]]) -> list[Start | None]:
+    """Each sequence's start one frame on from its last two to `_PREDICTED_FROM`
+    converged frames (a `recents` entry, oldest first): the device's coordinates moved on
+    from the last along the polynomial through them (in the dofs' tangent space, so that
+    the cuff balls stay unit quaternions: the frames' steps extrapolated one order
+    lower), the multipliers likewise where the closure was active in all of them (else
+    the last's), the last's active set. None for fewer than two frames, or when the
+    predicted step moves a coordinate more than `_PREDICTED_MAX_STEP` (poses further
+    apart than a trial's frames: the last equilibrium is the safer start). Sequences of
+    the same length are extrapolated together."""
+    starts: list[Start | None] = [None] * len(recents)
+    lengths = sorted({len(recent) for recent in recents} - {0, 1})
+    for length in lengths:
+        members = [i for i, recent in enumerate(recents) if len(recent) == length]
+        q = np.array([[frame.device_qpos for frame in recents[i]] for i in members])
+        lam = np.array([[frame.multipliers for frame in recents[i]] for i in members])
+        active = np.array([[frame.active for frame in recents[i]] for i in members])
+        between = np.empty((len(members), length - 1, model.nv))
+        for k in range(len(members)):
+            for j in range(length - 1):
+                mujoco.mj_differentiatePos(model, between[k, j], 1.0, q[k, j], q[k, j + 1])
+        step = np.einsum("j,kjv->kv", _differences(length - 1), between)
+        predicted = np.einsum("j,kjm->km", _differences(length), lam)
+        every = active.all(axis=1)
+        lam_start = np.where(every, predicted, lam[:, -1])
+        near = np.abs(step).max(axis=1) <= _PREDICTED_MAX_STEP
+        for k in np.flatnonzero(near).tolist():
+            moved = q[k, -1].copy()
+            mujoco.mj_integratePos(model, moved, step[k], 1.0)
+            starts[members[k]] = Start(moved, lam_start[k], active[k, -1])
+    return starts
 
 
-def _frame(
-    composed: ComposedModel, problem: WornStatics, solution, seconds: float
-) -> FrameEquilibrium:
-    model, data, params = composed.device_model, problem.data, composed.params
-    from scipy.linalg import lapack  # here: a trial without the worn device imports no SciPy
+class Solutions:
+    """The frames' solutions and what their reports read at them, filled frame by frame
+    in any order (`put`, `put_stacked`), reported at once (`trajectory`).
 
-    q = solution.qpos
-    rows = problem.evaluate(q)  # leaves problem.data at the solution
-    lam, active = solution.multipliers, solution.active
-    lo, hi = params.angle_range_rad
-    sides = problem.sides
-    theta = problem.angles_rad(data)
-    swing = [float(q[side.swing_q]) for side in sides]
-    extension = [float(q[side.slide_q]) for side in sides]
-    taut = [bool(problem.mechanism and active[12 + k]) for k in range(2)]
-    wrench = -lam[:12].reshape(2, 6)  # the device's on each humerus: force, moment
-    force, torque = wrench[:, :3], wrench[:, 3:]
-    point = data.site_xpos[problem.cuff_sites]
-    glenoid = problem.glenoid_m
-    centre = data.xpos[problem.shoulder_bodies]
-    about_gh = _cross(point - glenoid, force) + torque
-    about_hinge = _cross(point - centre, force) + torque
-    elevation_axis = problem.elevation_axis
-    hinge_axis = problem.hinge_axes(data)
-    # the belt's springs act on it as a wrench W from the sacrum: J_beltᵀ W = τ_springs
-    belt_jacobian = np.zeros((6, model.nv))
-    mujoco.mj_jacBody(model, data, belt_jacobian[:3], belt_jacobian[3:], problem.belt)
-    J_belt_T = belt_jacobian[:, problem.belt_columns].T
-    springs = rows.force[problem.belt_columns]  # the belt's joints carry springs alone
-    _, _, on_belt, info = lapack.dgesv(J_belt_T, springs)
-    if info != 0:  # the belt's joints at a singular pose: the least-squares wrench
-        on_belt = np.linalg.lstsq(J_belt_T, springs)[0]
-    flag, message = FrameStatus.CONVERGED, ""
-    travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
-    if not solution.status.converged:
-        flag, message = FrameStatus.NOT_CONVERGED, solution.status.message
-    else:
-        for side, ext, sw in zip(SIDES, extension, swing, strict=True):
-            if abs(ext) > travel or abs(math.degrees(sw)) > most_swing:
-                flag = FrameStatus.CUFF_UNREACHABLE
-                message = (
-                    f"the {side} cuff cannot reach the arm: the arm link would extend "
-                    f"{ext * 1000:+.0f} mm (travel ±{travel * 1000:.0f} mm) and swing "
-                    f"{math.degrees(sw):+.0f}° (at most ±{most_swing:.0f}°)"
+    Attributes (a leading (n_frames,) each; sides (right, left)):
+        device_qpos, multipliers, active: the solutions.
+        statuses: the static solves' statuses.
+        seconds: the frames' solve times [s].
+        angles_rad: (2,) the shoulder elements' angles θ [rad].
+        cuff_point_m, shoulder_centre_m, hinge_axis, glenoid_m, elevation_axis: (2, 3),
+            world [m] or unit.
+        belt_point_m: (3,) world [m].
+        belt_jacobian_T: (6, 6) the transpose of the belt's Jacobian on its joints.
+        belt_springs: (6,) the belt's joints' spring forces [N or N·m].
+    """
+
+    def __init__(self, problem: WornStatics, n_frames: int) -> None:
+        nq, m, n = problem.model.nq, problem.one_sided.size, n_frames
+        self.problem = problem
+        self.device_qpos, self.multipliers = np.empty((n, nq)), np.empty((n, m))
+        self.active = np.empty((n, m), dtype=bool)
+        self.statuses: list[StaticsStatus | None] = [None] * n
+        self.seconds, self.angles_rad = np.empty(n), np.empty((n, 2))
+        self.cuff_point_m, self.shoulder_centre_m = np.empty((n, 2, 3)), np.empty((n, 2, 3))
+        self.hinge_axis, self.belt_point_m = np.empty((n, 2, 3)), np.empty((n, 3))
+        self.glenoid_m, self.elevation_axis = np.empty((n, 2, 3)), np.empty((n, 2, 3))
+        self.belt_jacobian_T, self.belt_springs = np.empty((n, 6, 6)), np.empty((n, 6))
+        self._jacobian = np.zeros((6, problem.model.nv))
+
+    def put(self, frame: int, solution: StaticsSolution, seconds: float) -> None:
+        """Frame `frame`'s solution, the problem placed at its pose (evaluated there)."""
+        problem = self.problem
+        rows, data = problem.evaluate(solution.qpos), problem.data
+        self._solution(frame, solution.qpos, solution.multipliers, solution.active)
+        self.statuses[frame], self.seconds[frame] = solution.status, seconds
+        self.angles_rad[frame] = problem.angles_rad(data)
+        self.cuff_point_m[frame] = data.site_xpos[problem.cuff_sites]
+        self.shoulder_centre_m[frame] = data.xpos[problem.shoulder_bodies]
+        self.hinge_axis[frame] = problem.hinge_axes(data)
+        self.belt_point_m[frame] = data.xpos[problem.belt]
+        self.glenoid_m[frame], self.elevation_axis[frame] = (
+            problem.glenoid_m,
+            problem.elevation_axis,
+        )
+        self._belt(frame, data, rows.force)
+
+    def put_stacked(
+        self,
+        frame: int,
+        solution: StaticsSolution,
+        rows: StackedRows,
+        i: int,
+        data: mujoco.MjData,
+        placed: HumanPlacement,
+        seconds: float,
+    ) -> None:
+        """Frame `frame`'s solution, the i-th configuration of the stacked evaluation
+        `rows` (its MjData `data` left there), the human placed as `placed`."""
+        self._solution(frame, solution.qpos, solution.multipliers, solution.active)
+        self.statuses[frame], self.seconds[frame] = solution.status, seconds
+        self.angles_rad[frame] = rows.angles_rad[i]
+        self.cuff_point_m[frame] = rows.cuff_point_m[i]
+        self.shoulder_centre_m[frame] = rows.shoulder_centre_m[i]
+        self.hinge_axis[frame] = rows.hinge_axis[i]
+        self.belt_point_m[frame] = rows.belt_point_m[i]
+        self.glenoid_m[frame], self.elevation_axis[frame] = placed.glenoid_m, placed.elevation_axis
+        self._belt(frame, data, rows.force[i])
+
+    def _solution(self, frame: int, qpos, multipliers, active) -> None:
+        self.device_qpos[frame], self.multipliers[frame], self.active[frame] = (
+            qpos,
+            multipliers,
+            active,
+        )
+
+    def _belt(self, frame: int, data, force: np.ndarray) -> None:
+        problem = self.problem
+        jacobian = self._jacobian
+        mujoco.mj_jacBody(problem.model, data, jacobian[:3], jacobian[3:], problem.belt)
+        self.belt_jacobian_T[frame] = jacobian[:, problem.belt_columns].T
+        self.belt_springs[frame] = force[problem.belt_columns]  # the belt's joints: springs
+
+    def trajectory(self, composed: ComposedModel) -> Trajectory:
+        """Every frame's report (`FrameEquilibrium`), from the arrays at once."""
+        problem, params, sides = self.problem, composed.params, self.problem.sides
+        q, lam, active = self.device_qpos, self.multipliers, self.active
+        n = q.shape[0]
+        lo, hi = params.angle_range_rad
+        swing = q[:, [side.swing_q for side in sides]]
+        extension = q[:, [side.slide_q for side in sides]]
+        no_cable = np.zeros((n, 2), dtype=bool)
+        taut = active[:, 12:14] if problem.mechanism else no_cable
+        wrench = -lam[:, :12].reshape(n, 2, 6)  # the device's on each humerus: force, moment
+        force, torque = wrench[..., :3], wrench[..., 3:]
+        point = self.cuff_point_m
+        about_gh = np.cross(point - self.glenoid_m, force) + torque
+        about_hinge = np.cross(point - self.shoulder_centre_m, force) + torque
+        on_belt = _belt_wrenches(self.belt_jacobian_T, self.belt_springs)
+        energy = problem.elastic_energy_J(q)
+        theta = self.angles_rad
+        columns = {
+            "shoulder_angle_deg": np.degrees(theta),
+            "in_device_range": (lo - 1e-9 <= theta) & (theta <= hi + 1e-9),
+            "swing_deg": np.degrees(swing),
+            "link_extension_m": extension,
+            "hinge_angles_rad": np.stack([q[:, side.hinge_q] for side in sides], axis=1),
+            "belt_displacement": q[:, problem.belt_q],
+            "cable_force_N": np.where(taut, lam[:, 12:14], 0.0) if problem.mechanism else 0 * taut,
+            "cable_slack": ~taut if problem.mechanism else no_cable,
+            "cuff_wrench": wrench,
+            "belt_wrench": -on_belt,
+            "shoulder_moment_Nm": about_gh,
+            "elevation_moment_Nm": np.sum(about_gh * self.elevation_axis, axis=-1),
+            "device_torque_Nm": np.sum(about_hinge * self.hinge_axis, axis=-1),
+        }
+        frames = []
+        for f in range(n):
+            status = self.statuses[f]
+            flag, message = _flag(composed, status, extension[f].tolist(), swing[f].tolist())
+            frames.append(
+                FrameEquilibrium(
+                    flag=flag,
+                    message=message,
+                    status=status,
+                    device_qpos=q[f],
+                    cuff_point_m=point[f],
+                    belt_point_m=self.belt_point_m[f],
+                    glenoid_m=self.glenoid_m[f],
+                    shoulder_centre_m=self.shoulder_centre_m[f],
+                    elastic_energy_J=float(energy[f]),
+                    multipliers=lam[f],
+                    active=active[f],
+                    seconds=float(self.seconds[f]),
+                    **{name: column[f] for name, column in columns.items()},
                 )
-                break
-    return FrameEquilibrium(
-        flag=flag,
-        message=message,
-        status=solution.status,
-        device_qpos=q.copy(),
-        shoulder_angle_deg=np.degrees(theta),
-        in_device_range=np.array([lo - 1e-9 <= t <= hi + 1e-9 for t in theta]),
-        swing_deg=np.degrees(swing),
-        link_extension_m=np.array(extension),
-        hinge_angles_rad=np.array([q[side.hinge_q] for side in sides]),
-        belt_displacement=q[problem.belt_q],
-        cable_force_N=np.where(taut, lam[12:14] if problem.mechanism else 0.0, 0.0),
-        cable_slack=np.array([problem.mechanism and not t for t in taut]),
-        cuff_point_m=point,
-        cuff_wrench=wrench,
-        belt_point_m=data.xpos[problem.belt].copy(),
-        belt_wrench=-on_belt,
-        glenoid_m=glenoid,
-        shoulder_centre_m=centre,
-        shoulder_moment_Nm=about_gh,
-        elevation_moment_Nm=np.sum(about_gh * elevation_axis, axis=1),
-        device_torque_Nm=np.sum(about_hinge * hinge_axis, axis=1),
-        elastic_energy_J=problem.elastic_energy_J(q),
-        multipliers=lam.copy(),
-        active=active.copy(),
-        seconds=seconds,
-    )
+            )
+        return Trajectory(tuple(frames))
+
+
+def _belt_wrenches(jacobian_T: np.ndarray, springs: np.ndarray) -> np.ndarray:
+    """(k, 6) the wrench W on the belt whose work its springs do, J_beltᵀ W = τ_springs,
+    per frame; the least-squares wrench where the belt's joints are at a singular pose."""
+    try:
+        return np.linalg.solve(jacobian_T, springs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        pairs = zip(jacobian_T, springs, strict=True)
+        return np.array([np.linalg.lstsq(J, tau)[0] for J, tau in pairs])
+
+
+def _flag(
+    composed: ComposedModel, status: StaticsStatus, extension: list[float], swing: list[float]
+) -> tuple[FrameStatus, str]:
+    """A frame's flag and why: not converged, or the cuff out of the arm link's reach."""
+    if not status.converged:
+        return FrameStatus.NOT_CONVERGED, status.message
+    travel, most_swing = composed.options.max_link_travel_m, composed.options.max_swing_deg
+    for side, ext, sw in zip(SIDES, extension, swing, strict=True):
+        if abs(ext) > travel or abs(math.degrees(sw)) > most_swing:
+            return FrameStatus.CUFF_UNREACHABLE, (
+                f"the {side} cuff cannot reach the arm: the arm link would extend "
+                f"{ext * 1000:+.0f} mm (travel ±{travel * 1000:.0f} mm) and swing "
+                f"{math.degrees(sw):+.0f}° (at most ±{most_swing:.0f}°)"
+            )
+    return FrameStatus.CONVERGED, ""
+
+
+def checked_poses(composed: ComposedModel, human_qpos: npt.ArrayLike) -> np.ndarray:
+    """(n_frames, human_nq) the human poses, couplings applied.
+
+    Raises:
+        SettingError: the poses have the wrong shape or are not finite.
+    """
+    poses = np.asarray(human_qpos, dtype=float)
+    if poses.ndim == 1:
+        poses = poses[None]
+    if poses.ndim != 2 or poses.shape[1] != composed.human_nq:
+        raise SettingError(
+            f"human poses must have shape (n_frames, {composed.human_nq}), got shape "
+            f"{np.shape(human_qpos)}; give the human model's qpos per frame."
+        )
+    if not np.all(np.isfinite(poses)):
+        raise SettingError("a human pose is not finite; fill or drop the frame first.")
+    return composed.coupling.apply(poses)
+
+
+def warm_starts(composed: ComposedModel, recent: list, predict: bool) -> list[Start]:
+    """The starts a frame tries after the `recent` converged frames (oldest first, at
+    most `_PREDICTED_FROM`, each with device_qpos, multipliers, active): their
+    extrapolation (`extrapolated`, with `predict` and two or more), then the last."""
+    predicted = extrapolated(composed.device_model, [recent])[0] if predict else None
+    starts = [] if predicted is None else [predicted]
+    last = recent[-1]
+    return [*starts, Start(last.device_qpos.copy(), last.multipliers, last.active)]
+
+
+def solve_pose(
+    composed: ComposedModel,
+    problem: WornStatics,
+    guess_data: mujoco.MjData,
+    starts: list[Start],
+    stiffness: np.ndarray | None,
+) -> StaticsSolution:
+    """The equilibrium at the pose the problem is placed at, from each start in turn
+    (with the neighbouring `stiffness`, secant-updated, when given), then from the
+    analytic device's closed configuration (`_guess`) with Newton's own: the first that
+    converges, or the last."""
+    for start in starts:
+        solution = solve_statics(problem, *start, stiffness=stiffness)
+        if solution.status.converged:
+            return solution
+    return solve_statics(problem, *_guess(composed, problem, guess_data))
 
 
 def solve_frames(
@@ -335,7 +502,8 @@ def solve_frames(
     predict: bool = True,
     progress: Callable[[int], None] | None = None,
 ) -> Trajectory:
-    """The device's static equilibrium at each human pose, in order.
+    """The device's static equilibrium at each human pose, in order, one frame at a time
+    (the reference of `exosim.model.equilibrium_steps`).
 
     Every human coordinate is prescribed (couplings applied); the device's are solved.
     Each frame starts from the previous frames' equilibria (warm_start) or, for the
@@ -352,54 +520,37 @@ def solve_frames(
             differences at every step: the same tolerances, about a tenth of the
             model evaluations.
         predict: a frame after two to `_PREDICTED_FROM` converged ones starts from
-            their equilibria extrapolated (`_extrapolated`), then from the last alone
+            their equilibria extrapolated (`extrapolated`), then from the last alone
             if that fails.
         progress: called with 1 after each frame, when given.
 
     Raises:
         SettingError: the poses have the wrong shape or are not finite.
     """
-    poses = np.asarray(human_qpos, dtype=float)
-    if poses.ndim == 1:
-        poses = poses[None]
-    if poses.ndim != 2 or poses.shape[1] != composed.human_nq:
-        raise SettingError(
-            f"human poses must have shape (n_frames, {composed.human_nq}), got shape "
-            f"{np.shape(human_qpos)}; give the human model's qpos per frame."
-        )
-    if not np.all(np.isfinite(poses)):
-        raise SettingError("a human pose is not finite; fill or drop the frame first.")
-    poses = composed.coupling.apply(poses)
+    poses = checked_poses(composed, human_qpos)
     problem = WornStatics(composed)
     guess_data = mujoco.MjData(composed.device_model)
-    frames: list[FrameEquilibrium] = []
+    solutions = Solutions(problem, len(poses))
+    recent: list[Start] = []  # the last converged frames, oldest first
     stiffness = None  # the last frame's, to start the next from
-    for pose in poses:
+    for frame, pose in enumerate(poses):
         started = time.perf_counter()
         problem.place(pose)
-        starts = []
-        if warm_start and frames and frames[-1].converged:
-            last = frames[-1]
-            recent = [last]
-            while len(recent) < _PREDICTED_FROM and len(frames) > len(recent):
-                if not frames[-1 - len(recent)].converged:
-                    break
-                recent.insert(0, frames[-1 - len(recent)])
-            if predict and len(recent) > 1:
-                predicted = _extrapolated(composed, recent)
-                starts += [] if predicted is None else [predicted]
-            starts.append((last.device_qpos.copy(), last.multipliers, last.active))
-        starts.append(None)
-        for start in starts:
-            q, multipliers, active = (
-                start if start is not None else _guess(composed, problem, guess_data)
-            )
-            warm = stiffness if start is not None and reuse_stiffness else None
-            solution = solve_statics(problem, q, multipliers, active, stiffness=warm)
-            if solution.status.converged:
-                break
+        starts = warm_starts(composed, recent, predict) if warm_start and recent else []
+        solution = solve_pose(
+            composed, problem, guess_data, starts, stiffness if reuse_stiffness else None
+        )
         stiffness = solution.stiffness
-        frames.append(_frame(composed, problem, solution, time.perf_counter() - started))
+        recent = recent_after(recent, solution)
+        solutions.put(frame, solution, time.perf_counter() - started)
         if progress is not None:
             progress(1)
-    return Trajectory(tuple(frames))
+    return solutions.trajectory(composed)
+
+
+def recent_after(recent: list[Start], solution: StaticsSolution) -> list[Start]:
+    """The last converged frames after one more frame's solution (none after a failure)."""
+    if not solution.status.converged:
+        return []
+    solved = Start(solution.qpos, solution.multipliers, solution.active)
+    return [*recent[1 - _PREDICTED_FROM :], solved]

@@ -42,11 +42,11 @@ from exosim.model.device import (
 from exosim.model.export import check_xml_path
 from exosim.model.statics import (
     ConstraintRows,
+    JointSprings,
     StaticsProblem,
     StaticsStatus,
     cable_row,
     fixed_tendon_row,
-    joint_springs,
     site_jacobians,
     solve_statics,
     spring_energy_J,
@@ -274,7 +274,7 @@ class _StandaloneProblem(StaticsProblem):
         self.anchor = model.site(names.cable_anchor).id
         self.cable_length = device.params.cable_length_m
         self.gauss5 = device.gauss5
-        self.springs = joint_springs(model, self.dofs)
+        self.springs = JointSprings(model, self.dofs)
         self.target_rad = 0.0
         self.inclined = names.axis is not None
         if self.inclined:

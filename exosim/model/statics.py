@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Protocol
 
 import mujoco
@@ -29,21 +29,33 @@ import numpy as np
 from exosim.errors import ModelError
 
 __all__ = [
+    "CLOSURE_TOL",
+    "FORCE_TOL",
+    "LENGTH_WEIGHT",
+    "MAX_ITERATIONS",
+    "MAX_STEP",
+    "SECANT_MAX_STEP",
+    "STALE_MERIT_RATIO",
     "ConstraintRows",
+    "JointSprings",
     "StaticsProblem",
     "StaticsSolution",
     "StaticsStatus",
     "cable_row",
     "fixed_tendon_row",
-    "joint_springs",
     "site_jacobians",
     "solve_statics",
     "spring_energy_J",
 ]
 
+FORCE_TOL = 1e-8  # chosen: force residual [N or N·m], far below any load of interest
+CLOSURE_TOL = 1e-10  # chosen: closure violation [m or rad]
+MAX_ITERATIONS = 40  # chosen: Newton steps per active-set pass
+MAX_STEP = 0.2  # chosen: largest change of one coordinate in one step [rad or m]
+STALE_MERIT_RATIO = 1e-2  # chosen: a secant step that leaves more of the merit refreshes
+SECANT_MAX_STEP = 0.02  # chosen: a longer step [rad or m] is taken with a fresh stiffness
+LENGTH_WEIGHT = 1e6  # (1 / 1e-3)²: in the merit, a closure error of 1 mm weighs as 1 N
 _FD_STEP = 1e-7  # finite-difference step of the stiffness [rad or m]
-_STALE_MERIT_RATIO = 1e-2  # chosen: a secant step that leaves more of the merit refreshes
-_SECANT_MAX_STEP = 0.02  # chosen: a longer step [rad or m] is taken with a fresh stiffness
 _SPRUNG_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
@@ -88,6 +100,10 @@ class ConstraintRows:
 
 class StaticsProblem(Protocol):
     """What solve_statics needs: a model, the coordinates solved, and an evaluation.
+
+    A problem may also evaluate many configurations at once, `evaluate_around(qpos)`
+    for qpos (k, nq) returning the rows' fields with a leading (k,), in place of k
+    calls of `evaluate` (the finite differences of the stiffness).
 
     Attributes:
         model: the compiled model (its qpos layout; mj_integratePos moves along dofs).
@@ -137,10 +153,10 @@ def solve_statics(
     multipliers: np.ndarray,
     active: np.ndarray,
     *,
-    force_tol: float = 1e-8,
-    closure_tol: float = 1e-10,
-    max_iterations: int = 40,
-    max_step: float = 0.2,
+    force_tol: float = FORCE_TOL,
+    closure_tol: float = CLOSURE_TOL,
+    max_iterations: int = MAX_ITERATIONS,
+    max_step: float = MAX_STEP,
     stiffness: np.ndarray | None = None,
 ) -> StaticsSolution:
     """Static equilibrium with rigid closures: Newton on the KKT system.
@@ -155,8 +171,8 @@ def solve_statics(
     Given a `stiffness` (a neighbouring solve's, e.g. the previous frame's), the
     steps use it instead, corrected after each step by Broyden's secant update, and
     it is recomputed by finite differences when a step stops reducing the residual
-    tenfold (`_STALE_MERIT_RATIO`) or would move a coordinate more than
-    `_SECANT_MAX_STEP` (far from the solution the steps are Newton's own, so that a
+    tenfold (`STALE_MERIT_RATIO`) or would move a coordinate more than
+    `SECANT_MAX_STEP` (far from the solution the steps are Newton's own, so that a
     distant start reaches the equilibrium Newton's method reaches): a step near the
     solution costs one evaluation of the problem instead of n + 1. The solution meets
     the same tolerances.
@@ -206,15 +222,23 @@ def solve_statics(
     return StaticsSolution(q, lam, active, status, stiffness)
 
 
-def _stiffness(problem, q, r1, residual, n) -> np.ndarray:
-    """(n, n) ∂r1/∂q by forward differences, the multipliers held."""
+def _stiffness(problem, q, r1, lam_on, rows_on) -> np.ndarray:
+    """(n, n) ∂r1/∂q by forward differences, the multipliers lam_on of the rows rows_on
+    held: the n moved configurations evaluated one at a time, or at once where the
+    problem evaluates many (an `evaluate_around` method, as `WornStatics` has)."""
+    n = r1.size
     moved = _Mover(problem.model, np.asarray(problem.dofs))
-    stiffness = np.empty((n, n))
-    for j in range(n):
-        step = np.zeros(n)
-        step[j] = _FD_STEP
-        stiffness[:, j] = (residual(problem.evaluate(moved(q, step))) - r1) / _FD_STEP
-    return stiffness
+    configurations = [moved(q, _FD_STEP * unit) for unit in np.eye(n)]
+    around = getattr(problem, "evaluate_around", None)
+    if around is not None:
+        rows = around(np.array(configurations))
+        forces = rows.force + lam_on @ rows.force_jacobian[:, rows_on]
+    else:
+        forces = []
+        for configuration in configurations:
+            rows = problem.evaluate(configuration)
+            forces.append(rows.force + lam_on @ rows.force_jacobian[rows_on])
+    return ((np.array(forces) - r1) / _FD_STEP).T
 
 
 def _newton(
@@ -232,7 +256,6 @@ def _newton(
     rows_on = np.flatnonzero(active)
     every_row = rows_on.size == active.size
     m = rows_on.size
-    length_weight = 1e6  # (1 / 1e-3)²: a closure error of 1 mm weighs like 1 N of force
 
     def on(matrix: np.ndarray) -> np.ndarray:
         return matrix if every_row else matrix[rows_on]
@@ -241,7 +264,7 @@ def _newton(
         return rows.force + lam_on @ on(rows.force_jacobian), on(rows.value)
 
     def merit(r1, r2) -> float:  # Python's floats overflow to inf quietly: refused
-        return float(r1 @ r1) + length_weight * float(r2 @ r2)
+        return float(r1 @ r1) + LENGTH_WEIGHT * float(r2 @ r2)
 
     def largest(v: np.ndarray) -> float:
         return float(np.abs(v).max(initial=0.0))
@@ -262,9 +285,7 @@ def _newton(
         if iteration == max_iterations:
             break
         if refresh or not secant:
-            stiffness = _stiffness(
-                problem, q, r1, lambda rows, held=lam_on: residual(rows, held)[0], n
-            )
+            stiffness = _stiffness(problem, q, r1, lam_on, rows_on)
             fresh, refresh = True, False
         kkt[:n, :n] = stiffness
         kkt[:n, n:] = on(rows.force_jacobian).T
@@ -276,7 +297,7 @@ def _newton(
             delta = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
         dq, dlam = delta[:n], delta[n:]
         longest = largest(dq)
-        if not fresh and longest > _SECANT_MAX_STEP:
+        if not fresh and longest > SECANT_MAX_STEP:
             refresh = True  # far from the solution: Newton's own steps find the same one
             continue
         alpha = min(1.0, max_step / max(longest, 1e-300))
@@ -299,7 +320,7 @@ def _newton(
             change = r1_try - (rows.force + lam_try @ on(rows.force_jacobian))
             stiffness += np.multiply.outer(change - stiffness @ step, step / (step @ step))
             fresh = False
-            refresh = merit(r1_try, r2_try) > _STALE_MERIT_RATIO * current
+            refresh = merit(r1_try, r2_try) > STALE_MERIT_RATIO * current
         q, lam_on, rows, r1, r2 = q_try, lam_on + alpha * dlam, rows_try, r1_try, r2_try
     lam = lam.copy()
     lam[rows_on] = lam_on
@@ -311,37 +332,45 @@ def _newton(
     return q, lam, StaticsStatus(False, iteration, res, viol, message), iteration, stiffness
 
 
-def joint_springs(model: mujoco.MjModel, dofs: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    """Spring force −k(q − q_spring) on the hinge and slide dofs among `dofs`, (n,).
+class JointSprings:
+    """Spring force −k(q − q_spring) on the hinge and slide dofs among `dofs`.
 
     Read from the compiled model (jnt_stiffness, qpos_spring): what mj_passive puts in
     qfrc_spring for joint springs.
+
+    Attributes:
+        columns: (s,) the sprung dofs' places among `dofs`.
+        qadr: (s,) their addresses in qpos.
+        stiffness: (s,) k [N·m/rad or N/m].
+        spring: (s,) q_spring [rad or m].
     """
-    dofs = np.asarray(dofs)
-    position = {int(model.jnt_dofadr[j]): j for j in range(model.njnt)}
-    columns, qadr, stiffness, spring = [], [], [], []
-    for column, dof in enumerate(dofs):
-        joint = position.get(int(dof))
-        if joint is None or model.jnt_stiffness[joint] == 0.0:
-            continue
-        if model.jnt_type[joint] not in _SPRUNG_JOINTS:
-            raise ModelError(
-                f"joint {model.joint(joint).name!r} has a spring but is not a hinge or slide; "
-                f"the device statics support hinge and slide springs only."
-            )
-        columns.append(column)
-        qadr.append(int(model.jnt_qposadr[joint]))
-        stiffness.append(float(model.jnt_stiffness[joint]))
-        spring.append(float(model.qpos_spring[model.jnt_qposadr[joint]]))
-    columns, qadr = np.array(columns, dtype=int), np.array(qadr, dtype=int)
-    stiffness, spring = np.array(stiffness), np.array(spring)
 
-    def force(qpos: np.ndarray) -> np.ndarray:
-        out = np.zeros(dofs.size)
-        out[columns] = -stiffness * (qpos[qadr] - spring)
+    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray) -> None:
+        dofs = np.asarray(dofs)
+        self.n = dofs.size
+        position = {int(model.jnt_dofadr[j]): j for j in range(model.njnt)}
+        columns, qadr, stiffness, spring = [], [], [], []
+        for column, dof in enumerate(dofs):
+            joint = position.get(int(dof))
+            if joint is None or model.jnt_stiffness[joint] == 0.0:
+                continue
+            if model.jnt_type[joint] not in _SPRUNG_JOINTS:
+                raise ModelError(
+                    f"joint {model.joint(joint).name!r} has a spring but is not a hinge or "
+                    f"slide; the device statics support hinge and slide springs only."
+                )
+            columns.append(column)
+            qadr.append(int(model.jnt_qposadr[joint]))
+            stiffness.append(float(model.jnt_stiffness[joint]))
+            spring.append(float(model.qpos_spring[model.jnt_qposadr[joint]]))
+        self.columns, self.qadr = np.array(columns, dtype=int), np.array(qadr, dtype=int)
+        self.stiffness, self.spring = np.array(stiffness), np.array(spring)
+
+    def __call__(self, qpos: np.ndarray) -> np.ndarray:
+        """The force (..., n) at configurations qpos (..., nq)."""
+        out = np.zeros((*qpos.shape[:-1], self.n))
+        out[..., self.columns] = -self.stiffness * (qpos[..., self.qadr] - self.spring)
         return out
-
-    return force
 
 
 def spring_energy_J(model: mujoco.MjModel, qpos: np.ndarray, joints: Sequence[str]) -> float:

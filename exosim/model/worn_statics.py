@@ -26,9 +26,16 @@ import numpy as np
 from exosim.model.compose import BELT, BELT_JOINTS, STAND_INS, ComposedModel, side_parameters
 from exosim.model.device import SupportMode, axis_in_trunk, shoulder_angle_rad
 from exosim.model.myoarm import SIDES, side_name
-from exosim.model.statics import ConstraintRows, joint_springs
+from exosim.model.statics import ConstraintRows, JointSprings
 
-__all__ = ["WornSide", "WornStatics", "rotation_vector"]
+__all__ = [
+    "HumanPlacement",
+    "HumanPose",
+    "WornSide",
+    "WornStatics",
+    "rotation_vector",
+    "rotation_vectors",
+]
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:
@@ -43,6 +50,32 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
         return np.array([2.0 * x, 2.0 * y, 2.0 * z])
     angle = 2.0 * math.atan2(sin_half, w)
     return np.array([angle * x / sin_half, angle * y / sin_half, angle * z / sin_half])
+
+
+def rotation_vectors(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (..., 3) of rotation matrices (..., 3, 3) [rad], as
+    `rotation_vector` gives them: array operations for rotations under 120° (a positive
+    trace, the quaternion from its scalar part), `rotation_vector` for the rest."""
+    R = np.asarray(R, dtype=float)
+    trace = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    four_w = 2.0 * np.sqrt(np.maximum(trace, 0.0) + 1.0)
+    xyz = (
+        np.stack(
+            [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+            axis=-1,
+        )
+        / four_w[..., None]
+    )
+    w = 0.25 * four_w
+    norm = np.sqrt(w * w + np.sum(xyz * xyz, axis=-1))
+    w, xyz = w / norm, xyz / norm[..., None]
+    sin_half = np.sqrt(np.sum(xyz * xyz, axis=-1))
+    tiny = sin_half < 1e-12
+    scale = np.where(tiny, 2.0, 2.0 * np.arctan2(sin_half, w) / np.where(tiny, 1.0, sin_half))
+    out = xyz * scale[..., None]
+    for index in zip(*np.nonzero(trace <= 0.0), strict=True):
+        out[index] = rotation_vector(R[index])
+    return out
 
 
 def _dot(a, b) -> float:
@@ -138,7 +171,7 @@ class _FixedTendon:
         return float(self.coef @ (qpos[self.qadr] - self.rest))
 
 
-class _Pose(NamedTuple):
+class HumanPlacement(NamedTuple):
     """The human's bodies the device attaches to (`STAND_INS`: xpos (3, 3), xquat
     (3, 4)), and both sides' glenohumeral centres and elevation axes (2, 3), world."""
 
@@ -148,7 +181,7 @@ class _Pose(NamedTuple):
     elevation_axis: np.ndarray
 
 
-class _HumanPose:
+class HumanPose:
     """Where the human model puts the bodies the device attaches to, and the glenohumeral
     centres and elevation axes the device's report reads, at a pose."""
 
@@ -159,16 +192,46 @@ class _HumanPose:
         self.glenoid_sites = [side.glenoid for side in sides]
         self.elevation_joints = [side.elevation_joint for side in sides]
 
-    def place(self, human_qpos: np.ndarray) -> _Pose:
+    def place(self, human_qpos: np.ndarray) -> HumanPlacement:
         """Where they are at human_qpos (human_nq,)."""
         self.data.qpos[:] = human_qpos
         mujoco.mj_kinematics(self.model, self.data)
-        return _Pose(
+        return HumanPlacement(
             xpos=self.data.xpos[self.bodies].copy(),
             xquat=self.data.xquat[self.bodies].copy(),
             glenoid_m=self.data.site_xpos[self.glenoid_sites].copy(),
             elevation_axis=self.data.xaxis[self.elevation_joints].copy(),
         )
+
+    def place_all(self, human_qpos: np.ndarray) -> HumanPlacement:
+        """Where they are at each of the poses human_qpos (n, human_nq): each field with a
+        leading (n,)."""
+        placements = [self.place(pose) for pose in human_qpos]
+        return HumanPlacement(*(np.array(field) for field in zip(*placements, strict=True)))
+
+
+class StackedRows(NamedTuple):
+    """The problem evaluated at k configurations at once (`WornStatics.evaluate_many`):
+    `ConstraintRows`' fields with a leading (k,), and what the frame's report reads.
+
+    Attributes:
+        force, value, gradient, force_jacobian: (k, n), (k, m), (k, m, n), (k, m, n).
+        angles_rad: (k, 2) the shoulder elements' angles θ [rad].
+        cuff_point_m, shoulder_centre_m: (k, 2, 3) the cuff sites and the shoulder
+            elements' origins, world [m].
+        belt_point_m: (k, 3) the belt's origin, world [m].
+        hinge_axis: (k, 2, 3) the shoulder elements' hinge axes, world.
+    """
+
+    force: np.ndarray
+    value: np.ndarray
+    gradient: np.ndarray
+    force_jacobian: np.ndarray
+    angles_rad: np.ndarray
+    cuff_point_m: np.ndarray
+    shoulder_centre_m: np.ndarray
+    belt_point_m: np.ndarray
+    hinge_axis: np.ndarray
 
 
 class WornStatics:
@@ -199,7 +262,7 @@ class WornStatics:
         self.one_sided = np.array(
             [False] * 12 + [True] * (2 * self.mechanism) + [False] * (2 * self.inclined)
         )
-        self.springs = joint_springs(model, self.dofs)
+        self.springs = JointSprings(model, self.dofs)
         belt_joints = [model.joint(f"{BELT}_{j}").id for j in BELT_JOINTS]
         self.belt = model.body(BELT).id
         self.belt_columns = np.array([int(model.jnt_dofadr[j]) for j in belt_joints])
@@ -213,8 +276,8 @@ class WornStatics:
         self.cable_length = composed.params.cable_length_m
         # both sides at once: (2,) body and site ids, (2, ...) their constant parts
         self.cuff_sites = np.array([s.cuff for s in self.sides])
-        self._human = _HumanPose(composed, self.sides)
-        self._stand_ins = [model.body(name).mocapid[0] for name in STAND_INS]
+        self.human = HumanPose(composed, self.sides)
+        self.stand_ins = [model.body(name).mocapid[0] for name in STAND_INS]
         self._hinge_in_base = np.array([s.from_element(np.eye(3)[2]) for s in self.sides])
         self._bases = [s.base for s in self.sides]
         self._shoulders = [s.shoulder for s in self.sides]
@@ -223,6 +286,9 @@ class WornStatics:
         self._rel_pos = np.array([s.rel_pos for s in self.sides])[..., None]
         self._rel_R = np.array([s.rel_R for s in self.sides])
         self._element_xy = [s.from_element(np.eye(3))[:, :2].T.tolist() for s in self.sides]
+        self._element_axes = np.array(self._element_xy)  # (side, (x, y), xyz), in D
+        self._cable_points = np.array([s.point for s in self.sides])
+        self._cable_anchors = np.array([s.anchor for s in self.sides])
         g5 = composed.gauss5
         self._gauss5 = list(
             zip(g5.a_Nm.tolist(), g5.b_deg.tolist(), g5.c_deg.tolist(), strict=True)
@@ -230,13 +296,18 @@ class WornStatics:
         self._cuff_jac = np.zeros((2, 2, 3, model.nv))  # side, (translation, rotation)
         self._jacp, self._anchor_jacp = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._last: tuple[bytes, ConstraintRows] | None = None
+        self._around: list[mujoco.MjData] = []  # evaluate_around's
 
     def place(self, human_qpos: np.ndarray) -> None:
         """Pose the human's stand-ins (sacrum, humeri) as the human model puts them at
         human_qpos (human_nq,), couplings applied; the next evaluation starts afresh."""
-        pose = self._human.place(human_qpos)
-        self.data.mocap_pos[self._stand_ins] = pose.xpos
-        self.data.mocap_quat[self._stand_ins] = pose.xquat
+        self.put(self.human.place(human_qpos))
+
+    def put(self, pose: HumanPlacement) -> None:
+        """Pose the human's stand-ins as `HumanPose.place` gave them; the next evaluation
+        starts afresh."""
+        self.data.mocap_pos[self.stand_ins] = pose.xpos
+        self.data.mocap_quat[self.stand_ins] = pose.xquat
         self.glenoid_m, self.elevation_axis = pose.glenoid_m, pose.elevation_axis
         self._last = None
 
@@ -313,6 +384,84 @@ class WornStatics:
         self._last = (key, rows)
         return rows
 
+    def evaluate_around(self, qpos: np.ndarray) -> StackedRows:
+        """The rows at configurations qpos (k, nq) at the pose `place` put the human in,
+        at once (`evaluate_many`), each in an MjData of its own: `data` and the last
+        evaluation stay as they were."""
+        while len(self._around) < len(qpos):
+            self._around.append(mujoco.MjData(self.model))
+        datas = self._around[: len(qpos)]
+        for data in datas:
+            data.mocap_pos[:], data.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+        return self.evaluate_many(datas, qpos)
+
+    def evaluate_many(self, datas: list, qpos: np.ndarray) -> StackedRows:
+        """The forces and closures at configurations qpos (k, nq), the i-th in datas[i]
+        (an MjData of `model` each, its stand-ins placed; left at its configuration):
+        `evaluate`'s rows, MuJoCo's calls one configuration at a time, the rest array
+        operations over the k."""
+        model, k, m, n = self.model, len(datas), self.one_sided.size, self.dofs.size
+        value, gradient = np.empty((k, m)), np.empty((k, m, n))
+        xpos, xmat = np.empty((k, model.nbody, 3)), np.empty((k, model.nbody, 9))
+        site_xpos, site_xmat = np.empty((k, model.nsite, 3)), np.empty((k, model.nsite, 9))
+        cable_jac = np.empty((k, 2, 2, 3, n))  # side, (point, anchor)
+        for i, data in enumerate(datas):
+            data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            for side, cuff in enumerate(self.cuff_sites.tolist()):
+                jac = gradient[i, 6 * side : 6 * side + 6]
+                mujoco.mj_jacSite(model, data, jac[:3], jac[3:], cuff)
+            if self.mechanism:
+                for side, worn in enumerate(self.sides):
+                    mujoco.mj_jacSite(model, data, cable_jac[i, side, 0], None, worn.point)
+                    mujoco.mj_jacSite(model, data, cable_jac[i, side, 1], None, worn.anchor)
+            xpos[i], xmat[i] = data.xpos, data.xmat
+            site_xpos[i], site_xmat[i] = data.site_xpos, data.site_xmat
+        R_base = xmat[:, self._bases].reshape(k, 2, 3, 3)
+        x_shoulder = xmat[:, self._shoulders].reshape(k, 2, 3, 3)[..., 0]
+        in_plane = np.einsum("ksij,saj,ksi->ksa", R_base, self._element_axes, x_shoulder)
+        angles = np.arctan2(in_plane[..., 1], in_plane[..., 0])
+        angles += np.where(angles <= -math.pi / 2, 2 * math.pi, 0.0)
+        force = self.springs(qpos)
+        if not self.mechanism:
+            force[:, self.shoulder_dofs] += self.gauss5.torque_Nm(np.degrees(angles))
+        R_humerus = xmat[:, self._humeri].reshape(k, 2, 3, 3)
+        point = xpos[:, self._humeri] + (R_humerus @ self._rel_pos)[..., 0]
+        R_target = R_humerus @ self._rel_R
+        R_cuff = site_xmat[:, self.cuff_sites].reshape(k, 2, 3, 3)
+        turn = rotation_vectors(R_target.swapaxes(-1, -2) @ R_cuff)
+        cuff_point = site_xpos[:, self.cuff_sites]
+        closure = value[:, :12].reshape(k, 2, 2, 3)  # side, (translation, rotation), xyz
+        closure[:, :, 0] = cuff_point - point
+        closure[:, :, 1] = (R_target @ turn[..., None])[..., 0]
+        if self.inclined:
+            for side, worn in enumerate(self.sides):
+                turned = qpos[:, worn.axis_turn.qadr] - worn.axis_turn.rest
+                value[:, m - 2 + side] = turned @ worn.axis_turn.coef
+                gradient[:, m - 2 + side] = worn.axis_turn.gradient
+        force_jacobian = gradient
+        if self.mechanism:
+            span = site_xpos[:, self._cable_points] - site_xpos[:, self._cable_anchors]
+            length = np.sqrt(np.sum(span * span, axis=-1))
+            value[:, 12:14] = length - self.cable_length
+            along = span / length[..., None]
+            between = cable_jac[:, :, 0] - cable_jac[:, :, 1]
+            gradient[:, 12:14] = np.einsum("ksi,ksin->ksn", along, between)
+            force_jacobian = gradient.copy()
+            force_jacobian[:, 12:14] *= -1.0  # a tension pulls against the cable's lengthening
+        return StackedRows(
+            force=force,
+            value=value,
+            gradient=gradient,
+            force_jacobian=force_jacobian,
+            angles_rad=angles,
+            cuff_point_m=cuff_point,
+            shoulder_centre_m=xpos[:, self.shoulder_bodies],
+            belt_point_m=xpos[:, self.belt],
+            hinge_axis=(R_base @ self._hinge_in_base[..., None])[..., 0],
+        )
+
     def _cable(self, side: WornSide) -> tuple[float, np.ndarray]:
         """Length [m] of the straight cable between its two sites and its gradient (n,)."""
         model, data = self.model, self.data
@@ -322,7 +471,8 @@ class WornStatics:
         length = float(np.linalg.norm(span))
         return length, (span / length) @ (self._jacp - self._anchor_jacp)
 
-    def elastic_energy_J(self, qpos: np.ndarray) -> float:
-        """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J]."""
-        strain = qpos[self.sprung_q] - self._sprung_rest
-        return 0.5 * float(self.sprung_stiffness @ (strain * strain))
+    def elastic_energy_J(self, qpos: np.ndarray) -> np.ndarray:
+        """½Σk(q − q_spring)² over the belt's joints and the frame hinges [J] at
+        configurations qpos (..., nq), (...)."""
+        strain = qpos[..., self.sprung_q] - self._sprung_rest
+        return 0.5 * (strain * strain) @ self.sprung_stiffness

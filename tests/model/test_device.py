@@ -20,9 +20,9 @@ from exosim.model.device import DeviceOptions, SupportMode, frame_geometry
 from exosim.model.standalone_device import build_device, solve_device, write_device_xml
 from exosim.model.statics import (
     ConstraintRows,
+    JointSprings,
     StaticsProblem,
     cable_row,
-    joint_springs,
     solve_statics,
 )
 
@@ -166,7 +166,7 @@ def test_joint_springs_are_mujocos_spring_forces(mechanism):
     data.qpos[:] = model.qpos0 + rng.uniform(-0.2, 0.2, model.nq)
     mujoco.mj_fwdPosition(model, data)
     mujoco.mj_passive(model, data)
-    springs = joint_springs(model, np.arange(model.nv))
+    springs = JointSprings(model, np.arange(model.nv))
     assert springs(data.qpos) == pytest.approx(data.qfrc_spring, abs=1e-12)
 
 
@@ -203,7 +203,7 @@ class RopeProblem(StaticsProblem):
         mujoco.mj_comPos(self.model, self.data)
         tip, anchor = self.model.site("tip").id, self.model.site("anchor").id
         length, gradient = cable_row(self.model, self.data, tip, anchor, self.dofs)
-        force = joint_springs(self.model, self.dofs)(qpos)
+        force = JointSprings(self.model, self.dofs)(qpos)
         return ConstraintRows(
             force, np.array([length - self.rope_length_m]), gradient[None], -gradient[None]
         )

@@ -1,7 +1,9 @@
-"""The fast path of the worn device's equilibrium (the last frame's stiffness reused,
-the start extrapolated from the last frames) against Newton's method from the last
-frame alone, frame by frame: the same equilibria and the same flags."""
+"""The fast paths of the worn device's equilibrium (the last frame's stiffness reused,
+the start extrapolated from the last frames; and that with the trial's segments solved
+in step) against Newton's method from the last frame alone, frame by frame: the same
+equilibria and the same flags."""
 
+import itertools
 import math
 from pathlib import Path
 
@@ -15,6 +17,7 @@ from exosim.mocap.kinematics import kinematics_from_markers
 from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.equilibrium_steps import segment_bounds, solve_frames_in_step
 from exosim.model.frame_equilibrium import FrameStatus, _differences, solve_frames
 
 SCREWING = Path(__file__).resolve().parents[2] / "mocap" / "overhead_screwing.c3d"
@@ -32,6 +35,16 @@ def composed(request, human):
     options = ComposeOptions(device=DeviceOptions(support_mode=mode), human=human.options)
     setting = DeviceSetting.from_mm(TrialSettings().bc_mm, TrialSettings().ba_mm)
     return load_composed(setting, options)
+
+
+def _in_step(composed, poses):
+    """In step, segments of ten frames or more: the sweeps below in four to sixteen."""
+    return solve_frames_in_step(composed, poses, min_segment_frames=10)
+
+
+@pytest.fixture(params=[solve_frames, _in_step], ids=["one frame at a time", "in step"])
+def solver(request):
+    return request.param
 
 
 def _sweep(composed, elevations_deg, plane_deg=90.0):
@@ -54,37 +67,38 @@ def _assert_same_equilibria(fast, reference):
     np.testing.assert_allclose(fast.belt_wrench[solved], reference.belt_wrench[solved], atol=1e-6)
 
 
-def _both(composed, poses):
-    fast = solve_frames(composed, poses)
+def _both(solver, composed, poses):
+    fast = solver(composed, poses)
     reference = solve_frames(composed, poses, reuse_stiffness=False, predict=False)
     return fast, reference
 
 
-def test_the_trial_s_frames_are_newton_s(composed, trial_poses):
-    fast, reference = _both(composed, trial_poses)
+def test_the_trial_s_frames_are_newton_s(solver, composed, trial_poses):
+    fast, reference = _both(solver, composed, trial_poses)
     assert not reference.flagged.any()
     _assert_same_equilibria(fast, reference)
 
 
-def test_the_arm_low_at_the_device_s_stop_is_newton_s(composed):
+def test_the_arm_low_at_the_device_s_stop_is_newton_s(solver, composed):
     # Flexion lowered through the device's 20° stop in 0.5° steps, as a trial lowers it.
-    fast, reference = _both(composed, _sweep(composed, np.arange(35.0, 4.9, -0.5)))
+    fast, reference = _both(solver, composed, _sweep(composed, np.arange(35.0, 4.9, -0.5)))
     theta = reference.column("shoulder_angle_deg")
     assert theta.min() < 20.0 < theta.max()  # the sweep crosses the stop
     _assert_same_equilibria(fast, reference)
 
 
-def test_the_arm_high_is_newton_s(composed):
-    fast, reference = _both(composed, _sweep(composed, np.arange(160.0, 180.01, 0.5)))
+def test_the_arm_high_is_newton_s(solver, composed):
+    fast, reference = _both(solver, composed, _sweep(composed, np.arange(160.0, 180.01, 0.5)))
     assert not reference.flagged.any()
     _assert_same_equilibria(fast, reference)
 
 
-def test_frames_the_cuff_cannot_reach_are_flagged_alike(composed):
+def test_frames_the_cuff_cannot_reach_are_flagged_alike(solver, composed):
     # Abduction raised towards 90° in 1° steps: the arm link swings out of the device's
     # plane until the cuff cannot reach the arm (or the solve fails); both paths flag
     # the same frames.
-    fast, reference = _both(composed, _sweep(composed, np.arange(50.0, 90.01, 1.0), 0.0))
+    sweep = _sweep(composed, np.arange(50.0, 90.01, 1.0), 0.0)
+    fast, reference = _both(solver, composed, sweep)
     flags = {f.flag for f in reference.frames}
     assert FrameStatus.CONVERGED in flags and len(flags) > 1
     _assert_same_equilibria(fast, reference)
@@ -101,3 +115,23 @@ def test_the_start_s_weights_continue_a_polynomial_exactly(count):
     higher = exact + np.polynomial.Polynomial([0.0] * count + [1.0])
     miss = higher(count) - _differences(count) @ higher(np.arange(count))
     assert miss == pytest.approx(math.factorial(count), rel=1e-9)
+
+
+@pytest.mark.parametrize("n_frames", [1, 99, 100, 250, 2001, 10_000])
+def test_segments_cover_every_frame_once(n_frames):
+    bounds = segment_bounds(n_frames)
+    assert bounds[0][0] == 0 and bounds[-1][1] == n_frames
+    assert all(stop == start for (_, stop), (start, _) in itertools.pairwise(bounds))
+    lengths = [stop - start for start, stop in bounds]
+    assert min(lengths) >= min(100, n_frames) and max(lengths) - min(lengths) <= 1
+
+
+def test_in_step_counts_every_frame_and_keeps_the_poses_order(composed, trial_poses):
+    done = []
+    poses = trial_poses[:60]
+    trajectory = solve_frames_in_step(composed, poses, min_segment_frames=7, progress=done.append)
+    assert sum(done) == len(poses) and len(trajectory.frames) == len(poses)
+    reversed_ = solve_frames_in_step(composed, poses[::-1], min_segment_frames=7)
+    np.testing.assert_allclose(
+        reversed_.cuff_wrench[::-1], trajectory.cuff_wrench, rtol=0.0, atol=1e-6
+    )

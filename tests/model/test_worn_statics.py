@@ -13,7 +13,7 @@ from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions, SupportMode, shoulder_angle_rad
 from exosim.model.frame_equilibrium import solve_frames
-from exosim.model.worn_statics import WornStatics, rotation_vector
+from exosim.model.worn_statics import WornStatics, rotation_vector, rotation_vectors
 
 SETTING = DeviceSetting.from_mm(35, 160)
 
@@ -195,3 +195,49 @@ def test_both_angles_at_once_are_each_side_s(worn):
     problem.evaluate(q)
     each = [side.angle_rad(problem.data) for side in problem.sides]
     np.testing.assert_allclose(problem.angles_rad(problem.data), each, rtol=0.0, atol=1e-14)
+
+
+def test_many_configurations_at_once_give_evaluate_s_rows(worn):
+    # Four configurations about the one near equilibrium, each in an MjData of its own
+    # (evaluate_around): the stacked rows are evaluate's one at a time, and the problem's
+    # own data and last evaluation stay where they were.
+    composed, _, q, problem = worn
+    model = composed.device_model
+    rng = np.random.default_rng(2)
+    qs = [q.copy() for _ in range(4)]
+    for moved in qs[1:]:
+        mujoco.mj_integratePos(model, moved, rng.normal(0.0, 0.05, model.nv), 1.0)
+    at_q = problem.evaluate(q)
+    xpos = problem.data.xpos.copy()
+    many = problem.evaluate_around(np.array(qs))
+    np.testing.assert_array_equal(problem.data.xpos, xpos)
+    assert problem.evaluate(q) is at_q
+    for i, moved in enumerate(qs):
+        rows = problem.evaluate(moved)
+        for name in ("force", "value", "gradient", "force_jacobian"):
+            np.testing.assert_allclose(
+                getattr(many, name)[i], getattr(rows, name), rtol=1e-12, atol=1e-12
+            )
+        np.testing.assert_allclose(many.angles_rad[i], problem.angles_rad(problem.data))
+        np.testing.assert_allclose(many.hinge_axis[i], problem.hinge_axes(problem.data))
+        cuffs = problem.data.site_xpos[problem.cuff_sites]
+        np.testing.assert_allclose(many.cuff_point_m[i], cuffs, atol=1e-15)
+
+
+def test_rotation_vectors_are_rotation_vector_s_at_every_angle():
+    # Small and large rotations, those past 120° (trace ≤ 0) among them.
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([np.geomspace(1e-14, 1.0, 100), rng.uniform(1.0, math.pi, 100)])
+    matrices = np.empty((200, 3, 3))
+    for R, axis, angle in zip(matrices, axes, angles, strict=True):
+        quat, flat = np.zeros(4), np.zeros(9)
+        mujoco.mju_axisAngle2Quat(quat, axis, angle)
+        mujoco.mju_quat2Mat(flat, quat)
+        R[:] = flat.reshape(3, 3)
+    expected = np.array([rotation_vector(R) for R in matrices])
+    np.testing.assert_allclose(rotation_vectors(matrices), expected, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        rotation_vectors(matrices[:4].reshape(2, 2, 3, 3)).reshape(4, 3), expected[:4], atol=1e-12
+    )

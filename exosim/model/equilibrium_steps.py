@@ -1,0 +1,328 @@
+"""The worn device's equilibria over a trial, its segments solved in step.
+
+A trial's frames are cut into consecutive segments (`segment_bounds`), each a sequence
+of its own as `solve_frames` solves a trial: its first frame starts from the analytic
+device's closed configuration, every later one from its segment's previous equilibria
+(their extrapolation, and the last frame's stiffness). A step takes the next frame of
+every segment, and the warm-started frames' secant Newton steps (`solve_statics` with
+a neighbouring stiffness) are taken together: per frame only MuJoCo's calls (the
+device's kinematics and Jacobians, `WornStatics.evaluate_many`), and the rows, the KKT
+systems, the line search and Broyden's updates as array operations over the step.
+
+What does not go as a warm-started frame usually goes is solved as `solve_frames`
+solves it (`solve_pose`, from the same starts and stiffness): a segment's first frame,
+a frame whose stiffness would be recomputed (a step longer than `SECANT_MAX_STEP` or
+one that leaves more than `STALE_MERIT_RATIO` of the merit), whose line search fails,
+whose cables change between taut and slack, or which does not converge. Where the frames
+before a segment lead to another equilibrium at its first frame than its cold start
+found (the device may hold more than one at a pose, where the cuff cannot reach the arm),
+or where that cold start failed, the segment is solved again frame by frame as their
+sequel, after them. Every frame meets `solve_statics`'
+tolerances, so the equilibria are `solve_frames`' to within them (tested).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from exosim.model.compose import ComposedModel
+from exosim.model.frame_equilibrium import (
+    Solutions,
+    Start,
+    Trajectory,
+    checked_poses,
+    extrapolated,
+    recent_after,
+    solve_pose,
+    warm_starts,
+)
+from exosim.model.statics import (
+    CLOSURE_TOL,
+    FORCE_TOL,
+    LENGTH_WEIGHT,
+    MAX_ITERATIONS,
+    MAX_STEP,
+    SECANT_MAX_STEP,
+    STALE_MERIT_RATIO,
+    StaticsSolution,
+    StaticsStatus,
+)
+from exosim.model.worn_statics import HumanPlacement, StackedRows, WornStatics
+
+__all__ = ["MAX_SEGMENTS", "MIN_SEGMENT_FRAMES", "segment_bounds", "solve_frames_in_step"]
+
+MAX_SEGMENTS = 16  # chosen (measured below the README's "The worn device in step")
+MIN_SEGMENT_FRAMES = 100  # chosen: a segment's cold first frame costs about ten frames'
+SEAM_TOL = 1e-6  # chosen [rad or m]: 75 times the spread of equilibria from two starts
+
+
+def segment_bounds(
+    n_frames: int, min_segment_frames: int = MIN_SEGMENT_FRAMES
+) -> list[tuple[int, int]]:
+    """(start, stop) of each segment: consecutive, every frame once, as equal as can be,
+    at most `MAX_SEGMENTS` and none shorter than `min_segment_frames` (one for a
+    shorter trial)."""
+    count = max(1, min(MAX_SEGMENTS, n_frames // min_segment_frames))
+    edges = np.linspace(0, n_frames, count + 1).round().astype(int).tolist()
+    return list(itertools.pairwise(edges))
+
+
+def solve_frames_in_step(
+    composed: ComposedModel,
+    human_qpos: npt.ArrayLike,
+    *,
+    min_segment_frames: int = MIN_SEGMENT_FRAMES,
+    progress: Callable[[int], None] | None = None,
+) -> Trajectory:
+    """The device's static equilibrium at each human pose, the trial's segments in step:
+    `solve_frames`' equilibria (to its tolerances) and flags, in the poses' order.
+
+    Args:
+        composed: the human wearing the device.
+        human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
+        min_segment_frames: the shortest segment (`segment_bounds`).
+        progress: called with the number of frames done after each step, when given.
+
+    Raises:
+        SettingError: the poses have the wrong shape or are not finite.
+    """
+    poses = checked_poses(composed, human_qpos)
+    problem = WornStatics(composed)
+    placed = problem.human.place_all(poses)
+    bounds = segment_bounds(len(poses), min_segment_frames)
+    datas = [mujoco.MjData(problem.model) for _ in bounds]
+    guess_data = mujoco.MjData(problem.model)
+    solutions = Solutions(problem, len(poses))
+    recent: list[list[Start]] = [[] for _ in bounds]  # each segment's last converged frames
+    stiffness: list[np.ndarray | None] = [None] * len(bounds)
+    deferred: list[int] = []  # segments whose cold first frame failed
+
+    def alone(s: int, frame: int) -> StaticsSolution:
+        """Frame `frame` of segment s as `solve_frames` solves it after the segment's
+        frames before it (the problem left placed at it)."""
+        problem.put(_at(placed, frame))
+        starts = warm_starts(composed, recent[s], predict=True) if recent[s] else []
+        return solve_pose(composed, problem, guess_data, starts, stiffness[s])
+
+    def record(s: int, solution: StaticsSolution) -> None:
+        stiffness[s] = solution.stiffness
+        recent[s] = recent_after(recent[s], solution)
+
+    for step in range(max(stop - start for start, stop in bounds)):
+        started = time.perf_counter()
+        live = [
+            s for s, (start, stop) in enumerate(bounds) if start + step < stop and s not in deferred
+        ]
+        if not live:
+            continue
+        warm = [s for s in live if recent[s] and stiffness[s] is not None]
+        frame = {s: bounds[s][0] + step for s in live}
+        for s in warm:
+            here = _at(placed, frame[s])
+            datas[s].mocap_pos[problem.stand_ins] = here.xpos
+            datas[s].mocap_quat[problem.stand_ins] = here.xquat
+        predicted = extrapolated(problem.model, [recent[s] for s in warm])
+        firsts = [
+            start if start is not None else recent[s][-1]
+            for start, s in zip(predicted, warm, strict=True)
+        ]
+        solved = _secant_in_step(
+            problem, [datas[s] for s in warm], firsts, [stiffness[s] for s in warm]
+        )
+        by_segment = dict(zip(warm, solved, strict=True))
+        seconds = (time.perf_counter() - started) / len(live)
+        for s in live:
+            result = by_segment.get(s)
+            if result is not None:
+                solution, rows, i = result
+                here = _at(placed, frame[s])
+                solutions.put_stacked(frame[s], solution, rows, i, datas[s], here, seconds)
+            else:
+                alone_since = time.perf_counter()
+                solution = alone(s, frame[s])
+                if step == 0 and s > 0 and not solution.status.converged:
+                    deferred.append(s)  # solved as the segment before it goes on, below
+                    continue
+                solutions.put(frame[s], solution, seconds + time.perf_counter() - alone_since)
+            record(s, solution)
+        if progress is not None:
+            progress(len(live) - len(deferred) * (step == 0))
+    # The seams: where the frames before a segment lead at its first frame, it must start
+    # (the device may hold more than one equilibrium at a pose); where they lead
+    # elsewhere, or where the segment was deferred, it is solved again as their sequel.
+    for s in range(1, len(bounds)):
+        first, stop = bounds[s]
+        own_end = recent[s], stiffness[s]
+        recent[s], stiffness[s] = recent[s - 1], stiffness[s - 1]
+        started = time.perf_counter()
+        solution = alone(s, first)
+        if s not in deferred and _same_equilibrium(problem.model, solution, solutions, first):
+            solutions.seconds[first] += time.perf_counter() - started
+            recent[s], stiffness[s] = own_end
+            continue
+        solutions.put(first, solution, time.perf_counter() - started)
+        record(s, solution)
+        for frame in range(first + 1, stop):
+            started = time.perf_counter()
+            solution = alone(s, frame)
+            solutions.put(frame, solution, time.perf_counter() - started)
+            record(s, solution)
+        if progress is not None and s in deferred:
+            progress(stop - first)
+    return solutions.trajectory(composed)
+
+
+def _same_equilibrium(
+    model: mujoco.MjModel, solution: StaticsSolution, solutions: Solutions, frame: int
+) -> bool:
+    """The solution is the frame's stored one: both converged, their coordinates within
+    `SEAM_TOL` of each other in the dofs' tangent space (or both not converged)."""
+    stored = solutions.statuses[frame]
+    if not (solution.status.converged and stored.converged):
+        return solution.status.converged == stored.converged
+    apart = np.zeros(model.nv)
+    mujoco.mj_differentiatePos(model, apart, 1.0, solution.qpos, solutions.device_qpos[frame])
+    return float(np.abs(apart).max()) <= SEAM_TOL
+
+
+def _at(placed: HumanPlacement, frame: int) -> HumanPlacement:
+    """The human's placement at one frame of the placements of every frame."""
+    return HumanPlacement(*(field[frame] for field in placed))
+
+
+def _take(rows: StackedRows, keep: np.ndarray) -> StackedRows:
+    """The stacked rows of the configurations `keep` (indices or mask)."""
+    return StackedRows(*(field[keep] for field in rows))
+
+
+def _residuals(rows: StackedRows, lam: np.ndarray, active: np.ndarray):
+    """(k, n) the force residual and (k, m) the active closures' violation."""
+    force = rows.force + np.einsum("km,kmn->kn", lam, rows.force_jacobian)
+    return force, np.where(active, rows.value, 0.0)
+
+
+def _merit(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """(k,) the line search's merit, as `solve_statics` weighs it."""
+    return np.sum(r1 * r1, axis=1) + LENGTH_WEIGHT * np.sum(r2 * r2, axis=1)
+
+
+def _kkt(rows: StackedRows, stiffness: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """(k, n + m, n + m) the KKT matrices; an inactive closure's row and column hold its
+    multiplier at zero."""
+    k, m, n = rows.gradient.shape
+    kkt = np.zeros((k, n + m, n + m))
+    kkt[:, :n, :n] = stiffness
+    kkt[:, :n, n:] = (rows.force_jacobian * active[..., None]).swapaxes(1, 2)
+    kkt[:, n:, :n] = rows.gradient * active[..., None]
+    diagonal = np.arange(n, n + m)
+    kkt[:, diagonal, diagonal] = ~active
+    return kkt
+
+
+def _solved_systems(kkt: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, n + m) the KKT systems' solutions and (k,) which were solved (not singular)."""
+    try:
+        return np.linalg.solve(kkt, rhs[..., None])[..., 0], np.ones(rhs.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:
+        delta, solved = np.zeros_like(rhs), np.zeros(rhs.shape[0], dtype=bool)
+        for i in range(rhs.shape[0]):
+            try:
+                delta[i], solved[i] = np.linalg.solve(kkt[i], rhs[i]), True
+            except np.linalg.LinAlgError:
+                pass
+        return delta, solved
+
+
+def _secant_in_step(
+    problem: WornStatics,
+    datas: list[mujoco.MjData],
+    starts: list[Start],
+    stiffness: list[np.ndarray],
+) -> list[tuple[StaticsSolution, StackedRows, int] | None]:
+    """The secant-updated Newton steps of `solve_statics` from each start and stiffness,
+    the i-th in datas[i] (its stand-ins placed), all at once. Per start, its solution,
+    the stacked rows at it and its index there, or None where the solve does not go as
+    a warm start usually goes (the module's docstring), for `solve_pose` to take."""
+    k = len(datas)
+    results: list[tuple[StaticsSolution, StackedRows, int] | None] = [None] * k
+    if k == 0:
+        return results
+    model, one_sided = problem.model, problem.one_sided
+    n = model.nv
+    index = np.arange(k)  # each row's start
+    q = np.array([start.device_qpos for start in starts])
+    active = np.array([start.active for start in starts]) | ~one_sided
+    lam = np.where(active, np.array([start.multipliers for start in starts]), 0.0)
+    K = np.array(stiffness)
+    rows = problem.evaluate_many(datas, q)
+    r1, r2 = _residuals(rows, lam, active)
+    stale = np.zeros(k, dtype=bool)
+    for iteration in range(MAX_ITERATIONS + 1):
+        res, viol = np.abs(r1).max(axis=1), np.abs(r2).max(axis=1)
+        done = (res < FORCE_TOL) & (viol < CLOSURE_TOL)  # False where not finite
+        release = one_sided & active & (lam < 0.0)
+        take_up = one_sided & ~active & (rows.value > CLOSURE_TOL)
+        switching = (release | take_up).any(axis=1)
+        for i in np.flatnonzero(done & ~switching).tolist():
+            status = StaticsStatus(True, iteration, float(res[i]), float(viol[i]))
+            solution = StaticsSolution(q[i], lam[i], active[i], status, K[i])
+            results[index[i]] = (solution, rows, i)
+        keep = np.flatnonzero(~done & ~stale & np.isfinite(res) & np.isfinite(viol))
+        if keep.size == 0 or iteration == MAX_ITERATIONS:
+            break
+        index, q, lam, active, K, r1, r2 = (a[keep] for a in (index, q, lam, active, K, r1, r2))
+        rows, datas = _take(rows, keep), [datas[i] for i in keep.tolist()]
+        delta, solved = _solved_systems(_kkt(rows, K, active), -np.concatenate([r1, r2], axis=1))
+        dq, dlam = delta[:, :n], delta[:, n:]
+        longest = np.abs(dq).max(axis=1)
+        alpha = np.minimum(1.0, MAX_STEP / np.maximum(longest, 1e-300))
+        current = _merit(r1, r2)
+        pending = np.flatnonzero(solved & (longest <= SECANT_MAX_STEP))
+        taken, tried = [], []  # per line-search try: the rows taken, and their evaluation
+        for _ in range(2):  # a stale stiffness is refreshed, not searched (solve_statics)
+            if pending.size == 0:
+                break
+            q_try = q[pending].copy()
+            for row, i in enumerate(pending.tolist()):
+                mujoco.mj_integratePos(model, q_try[row], alpha[i] * dq[i], 1.0)
+            rows_try = problem.evaluate_many([datas[i] for i in pending.tolist()], q_try)
+            lam_try = lam[pending] + alpha[pending, None] * dlam[pending]
+            r1_try, r2_try = _residuals(rows_try, lam_try, active[pending])
+            merit = _merit(r1_try, r2_try)
+            good = merit < current[pending] * (1 - 1e-4 * alpha[pending])
+            taken.append(pending[good])
+            tried.append(
+                (
+                    q_try[good],
+                    lam_try[good],
+                    _take(rows_try, good),
+                    r1_try[good],
+                    r2_try[good],
+                    merit[good],
+                )
+            )
+            pending = pending[~good]
+            alpha[pending] /= 2
+        if not taken:
+            break
+        order = np.concatenate(taken)
+        q_new, lam_new, rows_parts, r1_new, r2_new, merit_new = zip(*tried, strict=True)
+        rows_new = StackedRows(*(np.concatenate(parts) for parts in zip(*rows_parts, strict=True)))
+        q_new, lam_new = np.concatenate(q_new), np.concatenate(lam_new)
+        r1_new, r2_new = np.concatenate(r1_new), np.concatenate(r2_new)
+        # Broyden: the stiffness maps each step to the change of r1 it made
+        step = alpha[order, None] * dq[order]
+        before, _ = _residuals(_take(rows, order), lam_new, active[order])
+        K = K[order]
+        change = r1_new - before - np.einsum("kij,kj->ki", K, step)
+        K += np.einsum("ki,kj->kij", change, step / np.sum(step * step, axis=1, keepdims=True))
+        stale = np.concatenate(merit_new) > STALE_MERIT_RATIO * current[order]
+        index, active, datas = index[order], active[order], [datas[i] for i in order.tolist()]
+        q, lam, rows, r1, r2 = q_new, lam_new, rows_new, r1_new, r2_new
+    return results
