@@ -10,9 +10,11 @@ and both arms' problems and reactions assembled over runs of frames) against the
 frame-by-frame assembly it replaces; static optimisation (poly3, with and without the
 stability constraint, both arms), frame by frame and batched over runs of frames
 (`exosim.dynamics.recruitment_batch`, stacking the problems included); the worn device's
-equilibrium (profile and mechanism modes, the fast path: the last frame's stiffness
-reused and the start extrapolated from the last six frames; and the reference: Newton's
-method with finite differences at every step from the last frame), with the composed
+equilibrium (profile and mechanism modes: the trial's segments in step, as a trial
+solves it; one frame at a time, the last frame's stiffness reused and the start
+extrapolated from the last six frames, on the whole trial; and Newton's method with
+finite differences at every step from the last frame, on its first `DEVICE_FRAMES`
+frames), with the composed
 model's cost: built with nothing cached (the human's spec included), from the disk
 cache, from memory; and the whole comparison (IK once, Free and Exo) in the ideal and
 the worn (profile) mode, their ratio, and the rate per condition-frame against OpenSim
@@ -61,6 +63,7 @@ from exosim.model.compose import ComposeOptions
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions, fitted_frame
 from exosim.model.device import SupportMode as DeviceMode
+from exosim.model.equilibrium_steps import solve_frames_in_step
 from exosim.model.frame_equilibrium import solve_frames
 from exosim.model.gauss5_cache import cached_setting_gauss5
 
@@ -178,13 +181,15 @@ def measure(human, cache_folder: str) -> None:
         forget_composed()
         _, disk_s = timed(load_composed, setting, options)
         _, memory_s = timed(load_composed, setting, options)
-        _, secant_s = timed(solve_frames, composed, poses)
+        _, step_s = timed(solve_frames_in_step, composed, kinematics.qpos)
+        _, secant_s = timed(solve_frames, composed, kinematics.qpos)
         _, newton_s = timed(solve_frames, composed, poses, reuse_stiffness=False, predict=False)
         print(
             f"worn device, {mode.value}: build {build_s:.1f} s, from the disk cache "
             f"{disk_s:.2f} s, from memory {memory_s * 1e3:.1f} ms"
         )
-        row(f"  equilibrium, {mode.value}, stiffness reused", secant_s, DEVICE_FRAMES)
+        row(f"  equilibrium, {mode.value}, segments in step", step_s)
+        row(f"  equilibrium, {mode.value}, one frame at a time", secant_s)
         row(f"  equilibrium, {mode.value}, Newton (reference)", newton_s, DEVICE_FRAMES)
     runs = [  # "fresh": a new process's first trial; "warm": the model in memory
         ("ideal", SupportMode.IDEAL),

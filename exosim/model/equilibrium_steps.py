@@ -37,6 +37,7 @@ from exosim.model.frame_equilibrium import (
     Start,
     Trajectory,
     checked_poses,
+    closed_start,
     extrapolated,
     recent_after,
     solve_pose,
@@ -103,12 +104,26 @@ def solve_frames_in_step(
     stiffness: list[np.ndarray | None] = [None] * len(bounds)
     deferred: list[int] = []  # segments whose cold first frame failed
 
-    def alone(s: int, frame: int) -> StaticsSolution:
+    def alone(s: int, frame: int, cold_secant: bool = False) -> StaticsSolution:
         """Frame `frame` of segment s as `solve_frames` solves it after the segment's
-        frames before it (the problem left placed at it)."""
+        frames before it (the problem left placed at it). With `cold_secant`, a later
+        segment's first frame starts with the segment before's stiffness, secant-updated
+        (its first step refreshes it: one finite-difference stiffness in place of one a
+        Newton step), from the analytic device's closed configuration, or in mechanism
+        mode, where that solves the analytic device's beams (19 ms), from the segment
+        before's first equilibrium; the seams below check where it led."""
         problem.put(_at(placed, frame))
-        starts = warm_starts(composed, recent[s], predict=True) if recent[s] else []
-        return solve_pose(composed, problem, guess_data, starts, stiffness[s])
+        if recent[s]:
+            starts, warm = warm_starts(composed, recent[s], predict=True), stiffness[s]
+        elif cold_secant and s > 0 and stiffness[s - 1] is not None:
+            if problem.mechanism and recent[s - 1]:  # its closed start solves the beams
+                start = recent[s - 1][-1]
+            else:
+                start = closed_start(composed, problem, guess_data)
+            starts, warm = [start], stiffness[s - 1]
+        else:
+            starts, warm = [], None
+        return solve_pose(composed, problem, guess_data, starts, warm)
 
     def record(s: int, solution: StaticsSolution) -> None:
         stiffness[s] = solution.stiffness
@@ -145,7 +160,7 @@ def solve_frames_in_step(
                 solutions.put_stacked(frame[s], solution, rows, i, datas[s], here, seconds)
             else:
                 alone_since = time.perf_counter()
-                solution = alone(s, frame[s])
+                solution = alone(s, frame[s], cold_secant=step == 0)
                 if step == 0 and s > 0 and not solution.status.converged:
                     deferred.append(s)  # solved as the segment before it goes on, below
                     continue

@@ -37,6 +37,7 @@ __all__ = [
     "Start",
     "Trajectory",
     "checked_poses",
+    "closed_start",
     "extrapolated",
     "recent_after",
     "solve_frames",
@@ -171,7 +172,7 @@ class Start(NamedTuple):
     active: np.ndarray
 
 
-def _guess(composed: ComposedModel, problem: WornStatics, data):
+def closed_start(composed: ComposedModel, problem: WornStatics, data) -> Start:
     """A closed configuration to start from, the device's coordinates (device nq,): each
     frame bent as the analytic device bends it at the shoulder angle the arm gives, the
     arm link pointed at the cuff's place. data: an MjData of the device alone to work in
@@ -226,7 +227,7 @@ def _guess(composed: ComposedModel, problem: WornStatics, data):
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, R_ball.reshape(-1))
         q[side.ball_q : side.ball_q + 4] = quat
-    return q, multipliers, active
+    return Start(q, multipliers, active)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -484,13 +485,13 @@ def solve_pose(
 ) -> StaticsSolution:
     """The equilibrium at the pose the problem is placed at, from each start in turn
     (with the neighbouring `stiffness`, secant-updated, when given), then from the
-    analytic device's closed configuration (`_guess`) with Newton's own: the first that
+    analytic device's closed configuration (`closed_start`) with Newton's own: the first that
     converges, or the last."""
     for start in starts:
         solution = solve_statics(problem, *start, stiffness=stiffness)
         if solution.status.converged:
             return solution
-    return solve_statics(problem, *_guess(composed, problem, guess_data))
+    return solve_statics(problem, *closed_start(composed, problem, guess_data))
 
 
 def solve_frames(

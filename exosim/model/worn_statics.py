@@ -54,27 +54,20 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
 
 def rotation_vectors(R: np.ndarray) -> np.ndarray:
     """Axis times angle (..., 3) of rotation matrices (..., 3, 3) [rad], as
-    `rotation_vector` gives them: array operations for rotations under 120° (a positive
-    trace, the quaternion from its scalar part), `rotation_vector` for the rest."""
+    `rotation_vector` gives them: for rotations under 120° (a positive trace) from the
+    skew part 2·sin θ·axis and the trace 1 + 2·cos θ, as array operations;
+    `rotation_vector` for the rest, where the skew part vanishes towards θ = π."""
     R = np.asarray(R, dtype=float)
-    trace = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    four_w = 2.0 * np.sqrt(np.maximum(trace, 0.0) + 1.0)
-    xyz = (
-        np.stack(
-            [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-            axis=-1,
-        )
-        / four_w[..., None]
-    )
-    w = 0.25 * four_w
-    norm = np.sqrt(w * w + np.sum(xyz * xyz, axis=-1))
-    w, xyz = w / norm, xyz / norm[..., None]
-    sin_half = np.sqrt(np.sum(xyz * xyz, axis=-1))
-    tiny = sin_half < 1e-12
-    scale = np.where(tiny, 2.0, 2.0 * np.arctan2(sin_half, w) / np.where(tiny, 1.0, sin_half))
-    out = xyz * scale[..., None]
-    for index in zip(*np.nonzero(trace <= 0.0), strict=True):
-        out[index] = rotation_vector(R[index])
+    flat = R.reshape(*R.shape[:-2], 9)
+    skew = flat[..., [7, 2, 3]] - flat[..., [5, 6, 1]]  # 2·sin θ·axis
+    trace = flat[..., 0] + flat[..., 4] + flat[..., 8]
+    norm = np.sqrt(np.sum(skew * skew, axis=-1))
+    angle = np.arctan2(0.5 * norm, 0.5 * (trace - 1.0))
+    tiny = norm < 1e-12  # θ/(2 sin θ) → 1/2
+    out = skew * np.where(tiny, 0.5, angle / np.where(tiny, 1.0, norm))[..., None]
+    if (trace <= 0.0).any():
+        for index in zip(*np.nonzero(trace <= 0.0), strict=True):
+            out[index] = rotation_vector(R[index])
     return out
 
 
@@ -286,7 +279,7 @@ class WornStatics:
         self._rel_pos = np.array([s.rel_pos for s in self.sides])[..., None]
         self._rel_R = np.array([s.rel_R for s in self.sides])
         self._element_xy = [s.from_element(np.eye(3))[:, :2].T.tolist() for s in self.sides]
-        self._element_axes = np.array(self._element_xy)  # (side, (x, y), xyz), in D
+        self._element_axes = np.array(self._element_xy).swapaxes(1, 2)  # side, xyz, (x, y)
         self._cable_points = np.array([s.point for s in self.sides])
         self._cable_anchors = np.array([s.anchor for s in self.sides])
         g5 = composed.gauss5
@@ -420,7 +413,7 @@ class WornStatics:
             site_xpos[i], site_xmat[i] = data.site_xpos, data.site_xmat
         R_base = xmat[:, self._bases].reshape(k, 2, 3, 3)
         x_shoulder = xmat[:, self._shoulders].reshape(k, 2, 3, 3)[..., 0]
-        in_plane = np.einsum("ksij,saj,ksi->ksa", R_base, self._element_axes, x_shoulder)
+        in_plane = np.einsum("ksi,ksia->ksa", x_shoulder, R_base @ self._element_axes)
         angles = np.arctan2(in_plane[..., 1], in_plane[..., 0])
         angles += np.where(angles <= -math.pi / 2, 2 * math.pi, 0.0)
         force = self.springs(qpos)
