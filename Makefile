@@ -34,6 +34,7 @@ bench: $(STAMP)  ## throughput benchmarks (not timed tests)
 	$(BIN)/python benchmarks/bench_model.py
 	$(BIN)/python benchmarks/bench_ik.py
 	$(BIN)/python benchmarks/bench_trial.py
+	$(BIN)/python benchmarks/bench_equilibrium.py
 	$(BIN)/python benchmarks/bench_startup.py
 	$(BIN)/python benchmarks/bench_review.py
 	$(BIN)/python benchmarks/bench_tables.py

@@ -1,24 +1,26 @@
 """The worn device's equilibria over a trial, its segments solved in step.
 
 A trial's frames are cut into consecutive segments (`segment_bounds`), each a sequence
-of its own as `solve_frames` solves a trial: its first frame starts from the analytic
-device's closed configuration, every later one from its segment's previous equilibria
-(their extrapolation, and the last frame's stiffness). A step takes the next frame of
-every segment, and the warm-started frames' secant Newton steps (`solve_statics` with
-a neighbouring stiffness) are taken together: per frame only MuJoCo's calls (the
-device's kinematics and Jacobians, `WornStatics.evaluate_many`), and the rows, the KKT
-systems, the line search and Broyden's updates as array operations over the step.
+of its own as `solve_frames` solves a trial: every frame after a segment's first starts
+from the segment's previous equilibria (their extrapolation, and the last frame's
+stiffness). A step takes the next frame of every segment, and the warm-started frames'
+secant Newton steps (`solve_statics` with a neighbouring stiffness) are taken together:
+per frame only MuJoCo's calls (the device's kinematics and Jacobians,
+`WornStatics.evaluate_many`), the rows, the KKT systems, the line search and Broyden's
+updates as array operations over the step.
 
 What does not go as a warm-started frame usually goes is solved as `solve_frames`
-solves it (`solve_pose`, from the same starts and stiffness): a segment's first frame,
-a frame whose stiffness would be recomputed (a step longer than `SECANT_MAX_STEP` or
-one that leaves more than `STALE_MERIT_RATIO` of the merit), whose line search fails,
-whose cables change between taut and slack, or which does not converge. Where the frames
-before a segment lead to another equilibrium at its first frame than its cold start
-found (the device may hold more than one at a pose, where the cuff cannot reach the arm),
-or where that cold start failed, the segment is solved again frame by frame as their
-sequel, after them. Every frame meets `solve_statics`'
-tolerances, so the equilibria are `solve_frames`' to within them (tested).
+solves it (`solve_pose`, from the same starts and stiffness): a frame whose stiffness
+would be recomputed (a step longer than `SECANT_MAX_STEP`, or one that leaves more than
+`STALE_MERIT_RATIO` of the merit), whose line search fails, whose cables change between
+taut and slack, or which does not converge. A segment's first frame starts cold (the
+trial's first as `solve_frames` starts it; a later one secant-updated from the segment
+before's stiffness). The device may hold more than one equilibrium at a pose (where the
+cuff cannot reach the arm), so at each seam the frames before a segment are continued
+into its first frame; where they lead to another equilibrium than its cold start found,
+or where that cold start failed, the segment is solved again as their sequel, frame by
+frame. Every frame meets `solve_statics`' tolerances, so the equilibria are
+`solve_frames`' to within them (tested).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from exosim.model.frame_equilibrium import (
     closed_start,
     extrapolated,
     recent_after,
+    solve_frames,
     solve_pose,
     warm_starts,
 )
@@ -56,20 +59,30 @@ from exosim.model.statics import (
 )
 from exosim.model.worn_statics import HumanPlacement, StackedRows, WornStatics
 
-__all__ = ["MAX_SEGMENTS", "MIN_SEGMENT_FRAMES", "segment_bounds", "solve_frames_in_step"]
+__all__ = [
+    "MAX_SEGMENTS",
+    "MIN_SEGMENTS",
+    "MIN_SEGMENT_FRAMES",
+    "segment_bounds",
+    "solve_frames_in_step",
+]
 
-MAX_SEGMENTS = 16  # chosen (measured below the README's "The worn device in step")
+MAX_SEGMENTS = 16  # chosen: measured, benchmarks/bench_equilibrium.py (README, Speed)
+MIN_SEGMENTS = 4  # measured: with fewer, the steps' fixed costs outweigh what they share
 MIN_SEGMENT_FRAMES = 100  # chosen: a segment's cold first frame costs about ten frames'
-SEAM_TOL = 1e-6  # chosen [rad or m]: 75 times the spread of equilibria from two starts
+SEAM_TOL = 1e-6  # chosen [rad or m]: 75 times the largest spread measured between two
+# starts' equilibria (1.3e-8, tests/model/test_frame_equilibrium.py)
 
 
 def segment_bounds(
-    n_frames: int, min_segment_frames: int = MIN_SEGMENT_FRAMES
+    n_frames: int,
+    min_segment_frames: int = MIN_SEGMENT_FRAMES,
+    max_segments: int = MAX_SEGMENTS,
 ) -> list[tuple[int, int]]:
     """(start, stop) of each segment: consecutive, every frame once, as equal as can be,
-    at most `MAX_SEGMENTS` and none shorter than `min_segment_frames` (one for a
+    at most `max_segments` and none shorter than `min_segment_frames` (one for a
     shorter trial)."""
-    count = max(1, min(MAX_SEGMENTS, n_frames // min_segment_frames))
+    count = max(1, min(max_segments, n_frames // min_segment_frames))
     edges = np.linspace(0, n_frames, count + 1).round().astype(int).tolist()
     return list(itertools.pairwise(edges))
 
@@ -79,24 +92,29 @@ def solve_frames_in_step(
     human_qpos: npt.ArrayLike,
     *,
     min_segment_frames: int = MIN_SEGMENT_FRAMES,
+    max_segments: int = MAX_SEGMENTS,
     progress: Callable[[int], None] | None = None,
 ) -> Trajectory:
     """The device's static equilibrium at each human pose, the trial's segments in step:
-    `solve_frames`' equilibria (to its tolerances) and flags, in the poses' order.
+    `solve_frames`' equilibria (to its tolerances) and flags, in the poses' order; a
+    trial of fewer than `MIN_SEGMENTS` segments frame by frame (`solve_frames`).
 
     Args:
         composed: the human wearing the device.
         human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
-        min_segment_frames: the shortest segment (`segment_bounds`).
+        min_segment_frames, max_segments: the shortest segment and the most segments
+            (`segment_bounds`).
         progress: called with the number of frames done after each step, when given.
 
     Raises:
         SettingError: the poses have the wrong shape or are not finite.
     """
     poses = checked_poses(composed, human_qpos)
+    bounds = segment_bounds(len(poses), min_segment_frames, max_segments)
+    if len(bounds) < MIN_SEGMENTS:
+        return solve_frames(composed, human_qpos, progress=progress)
     problem = WornStatics(composed)
     placed = problem.human.place_all(poses)
-    bounds = segment_bounds(len(poses), min_segment_frames)
     datas = [mujoco.MjData(problem.model) for _ in bounds]
     guess_data = mujoco.MjData(problem.model)
     solutions = Solutions(problem, len(poses))

@@ -350,11 +350,9 @@ class Solutions:
         self._belt(frame, data, rows.force[i])
 
     def _solution(self, frame: int, qpos, multipliers, active) -> None:
-        self.device_qpos[frame], self.multipliers[frame], self.active[frame] = (
-            qpos,
-            multipliers,
-            active,
-        )
+        self.device_qpos[frame] = qpos
+        self.multipliers[frame] = multipliers
+        self.active[frame] = active
 
     def _belt(self, frame: int, data, force: np.ndarray) -> None:
         problem = self.problem
@@ -388,7 +386,7 @@ class Solutions:
             "link_extension_m": extension,
             "hinge_angles_rad": np.stack([q[:, side.hinge_q] for side in sides], axis=1),
             "belt_displacement": q[:, problem.belt_q],
-            "cable_force_N": np.where(taut, lam[:, 12:14], 0.0) if problem.mechanism else 0 * taut,
+            "cable_force_N": np.where(taut, lam[:, 12:14] if problem.mechanism else 0.0, 0.0),
             "cable_slack": ~taut if problem.mechanism else no_cable,
             "cuff_wrench": wrench,
             "belt_wrench": -on_belt,

@@ -135,3 +135,10 @@ def test_in_step_counts_every_frame_and_keeps_the_poses_order(composed, trial_po
     np.testing.assert_allclose(
         reversed_.cuff_wrench[::-1], trajectory.cuff_wrench, rtol=0.0, atol=1e-6
     )
+
+
+def test_a_trial_of_few_segments_is_solved_frame_by_frame(composed, trial_poses):
+    poses = trial_poses[:30]  # three segments of ten frames
+    in_step = solve_frames_in_step(composed, poses, min_segment_frames=10)
+    alone = solve_frames(composed, poses)
+    np.testing.assert_array_equal(in_step.column("device_qpos"), alone.column("device_qpos"))
