@@ -17,10 +17,13 @@ taut and slack, or which does not converge. A segment's first frame starts cold 
 trial's first as `solve_frames` starts it; a later one secant-updated from the segment
 before's stiffness). The device may hold more than one equilibrium at a pose (where the
 cuff cannot reach the arm), so at each seam the frames before a segment are continued
-into its first frame; where they lead to another equilibrium than its cold start found,
-or where that cold start failed, the segment is solved again as their sequel, frame by
-frame. Every frame meets `solve_statics`' tolerances, so the equilibria are
-`solve_frames`' to within them (tested).
+into it, frame by frame, until they reach the equilibrium it found there (within
+`SEAM_TOL`); a segment whose cold start failed is their sequel throughout. After
+`PROBE_STEPS` steps, a trial of which the steps handed more than `HANDOVER_LIMIT` of
+the warm frames over (fast motion, the cuffs out of reach) goes on frame by frame: the
+first segment continues to the trial's end in place of the others. Every frame meets
+`solve_statics`' tolerances, so the equilibria are `solve_frames`' to within them
+(tested).
 """
 
 from __future__ import annotations
@@ -70,6 +73,9 @@ __all__ = [
 MAX_SEGMENTS = 16  # chosen: measured, benchmarks/bench_equilibrium.py (README, Speed)
 MIN_SEGMENTS = 4  # measured: with fewer, the steps' fixed costs outweigh what they share
 MIN_SEGMENT_FRAMES = 100  # chosen: a segment's cold first frame costs about ten frames'
+PROBE_STEPS = 8  # chosen: the steps after which a trial they do not suit goes frame by frame
+HANDOVER_LIMIT = 0.25  # chosen: the bundled trial's steps hand over 0-1.8 % of the warm
+# frames in the first eight, the shared tennis serve's 45-51 % (bench_equilibrium.py)
 SEAM_TOL = 1e-6  # chosen [rad or m]: 75 times the largest spread measured between two
 # starts' equilibria (1.3e-8, tests/model/test_frame_equilibrium.py)
 
@@ -113,102 +119,155 @@ def solve_frames_in_step(
     bounds = segment_bounds(len(poses), min_segment_frames, max_segments)
     if len(bounds) < MIN_SEGMENTS:
         return solve_frames(composed, human_qpos, progress=progress)
-    problem = WornStatics(composed)
-    placed = problem.human.place_all(poses)
-    datas = [mujoco.MjData(problem.model) for _ in bounds]
-    guess_data = mujoco.MjData(problem.model)
-    solutions = Solutions(problem, len(poses))
-    recent: list[list[Start]] = [[] for _ in bounds]  # each segment's last converged frames
-    stiffness: list[np.ndarray | None] = [None] * len(bounds)
-    deferred: list[int] = []  # segments whose cold first frame failed
-
-    def alone(s: int, frame: int, cold_secant: bool = False) -> StaticsSolution:
-        """Frame `frame` of segment s as `solve_frames` solves it after the segment's
-        frames before it (the problem left placed at it). With `cold_secant`, a later
-        segment's first frame starts with the segment before's stiffness, secant-updated
-        (its first step refreshes it: one finite-difference stiffness in place of one a
-        Newton step), from the analytic device's closed configuration, or in mechanism
-        mode, where that solves the analytic device's beams (19 ms), from the segment
-        before's first equilibrium; the seams below check where it led."""
-        problem.put(_at(placed, frame))
-        if recent[s]:
-            starts, warm = warm_starts(composed, recent[s], predict=True), stiffness[s]
-        elif cold_secant and s > 0 and stiffness[s - 1] is not None:
-            if problem.mechanism and recent[s - 1]:  # its closed start solves the beams
-                start = recent[s - 1][-1]
-            else:
-                start = closed_start(composed, problem, guess_data)
-            starts, warm = [start], stiffness[s - 1]
-        else:
-            starts, warm = [], None
-        return solve_pose(composed, problem, guess_data, starts, warm)
-
-    def record(s: int, solution: StaticsSolution) -> None:
-        stiffness[s] = solution.stiffness
-        recent[s] = recent_after(recent[s], solution)
-
+    steps = _Steps(composed, poses, bounds, progress)
+    handed = tried = 0
     for step in range(max(stop - start for start, stop in bounds)):
+        step_handed, step_tried = steps.step(step)
+        handed, tried = handed + step_handed, tried + step_tried
+        if step + 1 == PROBE_STEPS and handed > HANDOVER_LIMIT * tried:
+            steps.in_order_from(bounds[0][0] + step + 1)  # the steps would not pay
+            return steps.solutions.trajectory(composed)
+    steps.seams()
+    return steps.solutions.trajectory(composed)
+
+
+class _Steps:
+    """The segments' state between steps: each one's last converged frames and last
+    stiffness, an MjData each for its stacked evaluations, and the frames' solutions."""
+
+    def __init__(
+        self,
+        composed: ComposedModel,
+        poses: np.ndarray,
+        bounds: list[tuple[int, int]],
+        progress: Callable[[int], None] | None,
+    ) -> None:
+        self.composed, self.bounds, self.progress = composed, bounds, progress
+        self.problem = problem = WornStatics(composed)
+        self.placed = problem.human.place_all(poses)
+        self.datas = [mujoco.MjData(problem.model) for _ in bounds]
+        self.guess_data = mujoco.MjData(problem.model)
+        self.solutions = Solutions(problem, len(poses))
+        self.recent: list[list[Start]] = [[] for _ in bounds]
+        self.stiffness: list[np.ndarray | None] = [None] * len(bounds)
+        self.deferred: list[int] = []  # segments whose cold first frame failed
+        self._counted = np.zeros(len(poses), dtype=bool)  # frames `progress` was told of
+
+    def step(self, step: int) -> tuple[int, int]:
+        """The `step`-th frame of every segment (not deferred); returns how many
+        warm-started frames the stacked secant steps handed to `alone`, of how many."""
+        problem, recent, stiffness = self.problem, self.recent, self.stiffness
         started = time.perf_counter()
         live = [
-            s for s, (start, stop) in enumerate(bounds) if start + step < stop and s not in deferred
+            s
+            for s, (start, stop) in enumerate(self.bounds)
+            if start + step < stop and s not in self.deferred
         ]
         if not live:
-            continue
+            return 0, 0
         warm = [s for s in live if recent[s] and stiffness[s] is not None]
-        frame = {s: bounds[s][0] + step for s in live}
+        frame = {s: self.bounds[s][0] + step for s in live}
         for s in warm:
-            here = _at(placed, frame[s])
-            datas[s].mocap_pos[problem.stand_ins] = here.xpos
-            datas[s].mocap_quat[problem.stand_ins] = here.xquat
+            here = _at(self.placed, frame[s])
+            self.datas[s].mocap_pos[problem.stand_ins] = here.xpos
+            self.datas[s].mocap_quat[problem.stand_ins] = here.xquat
         predicted = extrapolated(problem.model, [recent[s] for s in warm])
         firsts = [
             start if start is not None else recent[s][-1]
             for start, s in zip(predicted, warm, strict=True)
         ]
         solved = _secant_in_step(
-            problem, [datas[s] for s in warm], firsts, [stiffness[s] for s in warm]
+            problem, [self.datas[s] for s in warm], firsts, [stiffness[s] for s in warm]
         )
         by_segment = dict(zip(warm, solved, strict=True))
         seconds = (time.perf_counter() - started) / len(live)
+        done = []
         for s in live:
             result = by_segment.get(s)
             if result is not None:
                 solution, rows, i = result
-                here = _at(placed, frame[s])
-                solutions.put_stacked(frame[s], solution, rows, i, datas[s], here, seconds)
+                here = _at(self.placed, frame[s])
+                self.solutions.put_stacked(
+                    frame[s], solution, rows, i, self.datas[s], here, seconds
+                )
             else:
                 alone_since = time.perf_counter()
-                solution = alone(s, frame[s], cold_secant=step == 0)
+                solution = self.alone(s, frame[s], cold_secant=step == 0)
                 if step == 0 and s > 0 and not solution.status.converged:
-                    deferred.append(s)  # solved as the segment before it goes on, below
+                    self.deferred.append(s)  # solved as the segment before goes on (seams)
                     continue
-                solutions.put(frame[s], solution, seconds + time.perf_counter() - alone_since)
-            record(s, solution)
-        if progress is not None:
-            progress(len(live) - len(deferred) * (step == 0))
-    # The seams: where the frames before a segment lead at its first frame, it must start
-    # (the device may hold more than one equilibrium at a pose); where they lead
-    # elsewhere, or where the segment was deferred, it is solved again as their sequel.
-    for s in range(1, len(bounds)):
-        first, stop = bounds[s]
-        own_end = recent[s], stiffness[s]
-        recent[s], stiffness[s] = recent[s - 1], stiffness[s - 1]
-        started = time.perf_counter()
-        solution = alone(s, first)
-        if s not in deferred and _same_equilibrium(problem.model, solution, solutions, first):
-            solutions.seconds[first] += time.perf_counter() - started
-            recent[s], stiffness[s] = own_end
-            continue
-        solutions.put(first, solution, time.perf_counter() - started)
-        record(s, solution)
-        for frame in range(first + 1, stop):
+                elapsed = seconds + time.perf_counter() - alone_since
+                self.solutions.put(frame[s], solution, elapsed)
+            self.record(s, solution)
+            done.append(frame[s])
+        self._report(done)
+        return sum(by_segment[s] is None for s in warm), len(warm)
+
+    def alone(self, s: int, frame: int, cold_secant: bool = False) -> StaticsSolution:
+        """Frame `frame` of segment s as `solve_frames` solves it after the segment's
+        frames before it (the problem left placed at it). With `cold_secant`, a later
+        segment's first frame starts with the segment before's stiffness, secant-updated
+        (its first step refreshes it: one finite-difference stiffness in place of one a
+        Newton step), from the analytic device's closed configuration, or in mechanism
+        mode, where that solves the analytic device's beams (19 ms), from the segment
+        before's first equilibrium; the seams check where it led."""
+        problem, recent, stiffness = self.problem, self.recent, self.stiffness
+        problem.put(_at(self.placed, frame))
+        if recent[s]:
+            starts, warm = warm_starts(self.composed, recent[s], predict=True), stiffness[s]
+        elif cold_secant and s > 0 and stiffness[s - 1] is not None:
+            if problem.mechanism and recent[s - 1]:  # its closed start solves the beams
+                start = recent[s - 1][-1]
+            else:
+                start = closed_start(self.composed, problem, self.guess_data)
+            starts, warm = [start], stiffness[s - 1]
+        else:
+            starts, warm = [], None
+        return solve_pose(self.composed, problem, self.guess_data, starts, warm)
+
+    def record(self, s: int, solution: StaticsSolution) -> None:
+        """Segment s went on by one frame, its solution `solution`."""
+        self.stiffness[s] = solution.stiffness
+        self.recent[s] = recent_after(self.recent[s], solution)
+
+    def seams(self) -> None:
+        """The frames before each segment continued into it until they reach the
+        equilibria it found (the device may hold more than one at a pose): from there on
+        its frames are their sequel's. A deferred segment is their sequel throughout."""
+        for s in range(1, len(self.bounds)):
+            first, stop = self.bounds[s]
+            own_end = self.recent[s], self.stiffness[s]
+            self.recent[s], self.stiffness[s] = self.recent[s - 1], self.stiffness[s - 1]
+            for frame in range(first, stop):
+                started = time.perf_counter()
+                solution = self.alone(s, frame)
+                same = s not in self.deferred and _same_equilibrium(
+                    self.problem.model, solution, self.solutions, frame
+                )
+                if same:
+                    self.solutions.seconds[frame] += time.perf_counter() - started
+                    self.recent[s], self.stiffness[s] = own_end
+                    break
+                self.solutions.put(frame, solution, time.perf_counter() - started)
+                self.record(s, solution)
+                self._report([frame])
+
+    def in_order_from(self, first: int) -> None:
+        """The first segment goes on, frame by frame, from frame `first` to the trial's
+        end, in place of every later segment."""
+        for frame in range(first, len(self._counted)):
             started = time.perf_counter()
-            solution = alone(s, frame)
-            solutions.put(frame, solution, time.perf_counter() - started)
-            record(s, solution)
-        if progress is not None and s in deferred:
-            progress(stop - first)
-    return solutions.trajectory(composed)
+            solution = self.alone(0, frame)
+            self.solutions.put(frame, solution, time.perf_counter() - started)
+            self.record(0, solution)
+            self._report([frame])
+
+    def _report(self, frames: list[int]) -> None:
+        """Tell `progress` of the frames among `frames` it was not told of before."""
+        new = [frame for frame in frames if not self._counted[frame]]
+        self._counted[new] = True
+        if self.progress is not None and new:
+            self.progress(len(new))
 
 
 def _same_equilibrium(

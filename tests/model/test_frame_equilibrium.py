@@ -14,6 +14,7 @@ from exosim.comparison.pipeline import TrialSettings
 from exosim.exo.skelex import DeviceSetting
 from exosim.mocap.io import read_trial
 from exosim.mocap.kinematics import kinematics_from_markers
+from exosim.model import equilibrium_steps
 from exosim.model.compose import ComposeOptions, flexion_pose
 from exosim.model.composed_cache import load_composed
 from exosim.model.device import DeviceOptions, SupportMode
@@ -142,3 +143,22 @@ def test_a_trial_of_few_segments_is_solved_frame_by_frame(composed, trial_poses)
     in_step = solve_frames_in_step(composed, poses, min_segment_frames=10)
     alone = solve_frames(composed, poses)
     np.testing.assert_array_equal(in_step.column("device_qpos"), alone.column("device_qpos"))
+
+
+def test_a_trial_the_steps_do_not_suit_goes_on_frame_by_frame(composed, monkeypatch):
+    # Flexion up and down in 4° steps, faster than a trial's frames: the steps hand every
+    # warm frame over (each refreshes its stiffness), so after the probe's steps the
+    # first segment goes on alone through the trial, and the equilibria are Newton's.
+    went_on = []
+    in_order_from = equilibrium_steps._Steps.in_order_from
+    monkeypatch.setattr(
+        equilibrium_steps._Steps,
+        "in_order_from",
+        lambda steps, first: went_on.append(first) or in_order_from(steps, first),
+    )
+    elevations = np.concatenate([np.arange(30.0, 150.0, 4.0), np.arange(150.0, 30.0, -4.0)])
+    poses = _sweep(composed, elevations)
+    fast = solve_frames_in_step(composed, poses, min_segment_frames=10)
+    assert went_on == [equilibrium_steps.PROBE_STEPS]
+    reference = solve_frames(composed, poses, reuse_stiffness=False, predict=False)
+    _assert_same_equilibria(fast, reference)
