@@ -12,7 +12,11 @@ joints and sites are the composed model's, so its kinematics are the same. The i
 are looked up once and the rows written into arrays of their final shape, so that an
 evaluation costs one `mj_kinematics` and `mj_comPos` of the device's few bodies and a few
 dozen small array operations; the last evaluation is kept, so that asking again at the
-same configuration (the active-set check, the frame's report) costs nothing.
+same configuration (the active-set check, the frame's report) costs nothing. Many
+configurations, each in an MjData of its own, are evaluated at once (`evaluate_many`:
+the trial's segments in step, exosim.model.equilibrium_steps; `evaluate_around`: the
+stiffness's finite differences), MuJoCo's calls one configuration at a time and the rows
+as array operations over them.
 """
 
 from __future__ import annotations

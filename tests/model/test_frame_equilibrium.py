@@ -158,7 +158,8 @@ def test_a_trial_the_steps_do_not_suit_goes_on_frame_by_frame(composed, monkeypa
     )
     elevations = np.concatenate([np.arange(30.0, 150.0, 4.0), np.arange(150.0, 30.0, -4.0)])
     poses = _sweep(composed, elevations)
-    fast = solve_frames_in_step(composed, poses, min_segment_frames=10)
-    assert went_on == [equilibrium_steps.PROBE_STEPS]
+    done = []
+    fast = solve_frames_in_step(composed, poses, min_segment_frames=10, progress=done.append)
+    assert went_on == [equilibrium_steps.PROBE_STEPS] and sum(done) == len(poses)
     reference = solve_frames(composed, poses, reuse_stiffness=False, predict=False)
     _assert_same_equilibria(fast, reference)
