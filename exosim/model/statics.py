@@ -339,6 +339,7 @@ class JointSprings:
     qfrc_spring for joint springs.
 
     Attributes:
+        n: the number of `dofs`.
         columns: (s,) the sprung dofs' places among `dofs`.
         qadr: (s,) their addresses in qpos.
         stiffness: (s,) k [N·m/rad or N/m].

@@ -35,6 +35,7 @@ from exosim.model.statics import ConstraintRows, JointSprings
 __all__ = [
     "HumanPlacement",
     "HumanPose",
+    "StackedRows",
     "WornSide",
     "WornStatics",
     "rotation_vector",
@@ -246,6 +247,8 @@ class WornStatics:
             bodies, ids in `model`.
         glenoid_m, elevation_axis: (2, 3) both sides' glenohumeral centres and shoulder
             elevation axes, world, at the pose `place` put the human in [m].
+        human: where the human model puts the stand-ins at a pose (`HumanPose`).
+        stand_ins: the stand-ins' mocap indices, in `STAND_INS`' order.
     """
 
     def __init__(self, composed: ComposedModel) -> None:

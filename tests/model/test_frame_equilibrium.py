@@ -125,6 +125,7 @@ def test_segments_cover_every_frame_once(n_frames):
     assert all(stop == start for (_, stop), (start, _) in itertools.pairwise(bounds))
     lengths = [stop - start for start, stop in bounds]
     assert min(lengths) >= min(100, n_frames) and max(lengths) - min(lengths) <= 1
+    assert len(bounds) <= equilibrium_steps.MAX_SEGMENTS
 
 
 def test_in_step_counts_every_frame_and_keeps_the_poses_order(composed, trial_poses):
