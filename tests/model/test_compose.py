@@ -12,6 +12,7 @@ from exosim.exo.skelex import DeviceSetting
 from exosim.model import compose as compose_module
 from exosim.model.compose import BELT, ComposeOptions, build_composed, export_composed, flexion_pose
 from exosim.model.device import DeviceOptions, SupportMode
+from exosim.model.equilibrium_steps import solve_frames_in_step
 from exosim.model.frame_equilibrium import FrameStatus, solve_frames
 from exosim.model.human import HumanOptions, build_human_spec
 from exosim.model.myoarm import quiet_mujoco
@@ -319,14 +320,15 @@ def test_a_frame_the_cuff_cannot_reach_is_flagged_not_raised(mechanism):
     assert frame.message.startswith(("no static equilibrium", "the r cuff cannot reach"))
 
 
-def test_wrong_pose_shape_is_a_setting_error(mechanism):
+@pytest.mark.parametrize("solver", [solve_frames, solve_frames_in_step])
+def test_wrong_pose_shape_is_a_setting_error(mechanism, solver):
     composed, _ = mechanism
     n = composed.human_nq
     message = rf"^human poses must have shape \(n_frames, {n}\), got shape \(3, 40\);"
     with pytest.raises(SettingError, match=message):
-        solve_frames(composed, np.zeros((3, 40)))
+        solver(composed, np.zeros((3, 40)))
     with pytest.raises(SettingError, match=r"^a human pose is not finite"):
-        solve_frames(composed, np.full(n, np.nan))
+        solver(composed, np.full((500, n), np.nan))
 
 
 def test_human_without_glenoid_sites_is_a_model_error(human_spec):
