@@ -192,20 +192,22 @@ class HumanPose:
 
     def place(self, human_qpos: np.ndarray) -> HumanPlacement:
         """Where they are at human_qpos (human_nq,)."""
-        self.data.qpos[:] = human_qpos
-        mujoco.mj_kinematics(self.model, self.data)
-        return HumanPlacement(
-            xpos=self.data.xpos[self.bodies].copy(),
-            xquat=self.data.xquat[self.bodies].copy(),
-            glenoid_m=self.data.site_xpos[self.glenoid_sites].copy(),
-            elevation_axis=self.data.xaxis[self.elevation_joints].copy(),
-        )
+        return HumanPlacement(*(field[0] for field in self.place_all(np.asarray(human_qpos)[None])))
 
     def place_all(self, human_qpos: np.ndarray) -> HumanPlacement:
         """Where they are at each of the poses human_qpos (n, human_nq): each field with a
         leading (n,)."""
-        placements = [self.place(pose) for pose in human_qpos]
-        return HumanPlacement(*(np.array(field) for field in zip(*placements, strict=True)))
+        n, data = len(human_qpos), self.data
+        xpos, xquat = np.empty((n, len(self.bodies), 3)), np.empty((n, len(self.bodies), 4))
+        glenoid, axis = np.empty((n, 2, 3)), np.empty((n, 2, 3))
+        qpos, body_xpos, body_xquat = data.qpos, data.xpos, data.xquat
+        site_xpos, joint_axis = data.site_xpos, data.xaxis
+        for f, pose in enumerate(human_qpos):
+            qpos[:] = pose
+            mujoco.mj_kinematics(self.model, data)
+            xpos[f], xquat[f] = body_xpos[self.bodies], body_xquat[self.bodies]
+            glenoid[f], axis[f] = site_xpos[self.glenoid_sites], joint_axis[self.elevation_joints]
+        return HumanPlacement(xpos, xquat, glenoid, axis)
 
 
 class StackedRows(NamedTuple):
