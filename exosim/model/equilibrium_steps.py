@@ -110,7 +110,8 @@ def solve_frames_in_step(
         human_qpos: (human_nq,) or (n_frames, human_nq) human poses.
         min_segment_frames, max_segments: the shortest segment and the most segments
             (`segment_bounds`).
-        progress: called with the number of frames done after each step, when given.
+        progress: called with counts of frames as they are done (n_frames in all), when
+            given.
 
     Raises:
         SettingError: the poses have the wrong shape or are not finite.
