@@ -299,6 +299,7 @@ class WornStatics:
         self._jacp, self._anchor_jacp = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._last: tuple[bytes, ConstraintRows] | None = None
         self._around: list[mujoco.MjData] = []  # evaluate_around's
+        self._around_placed = 0  # how many of them hold the stand-ins where `put` put them
 
     def place(self, human_qpos: np.ndarray) -> None:
         """Pose the human's stand-ins (sacrum, humeri) as the human model puts them at
@@ -312,6 +313,7 @@ class WornStatics:
         self.data.mocap_quat[self.stand_ins] = pose.xquat
         self.glenoid_m, self.elevation_axis = pose.glenoid_m, pose.elevation_axis
         self._last = None
+        self._around_placed = 0
 
     def angles_rad(self, data) -> list[float]:
         """(2,) the shoulder elements' angles θ, as WornSide.angle_rad [rad], in floats
@@ -390,12 +392,13 @@ class WornStatics:
         """The rows at configurations qpos (k, nq) at the pose `place` put the human in,
         at once (`evaluate_many`), each in an MjData of its own: `data` and the last
         evaluation stay as they were."""
-        while len(self._around) < len(qpos):
+        k = len(qpos)
+        while len(self._around) < k:
             self._around.append(mujoco.MjData(self.model))
-        datas = self._around[: len(qpos)]
-        for data in datas:
+        for data in self._around[self._around_placed : k]:  # the stand-ins once a placement
             data.mocap_pos[:], data.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
-        return self.evaluate_many(datas, qpos)
+        self._around_placed = max(self._around_placed, k)
+        return self.evaluate_many(self._around[:k], qpos)
 
     def evaluate_many(self, datas: list, qpos: np.ndarray) -> StackedRows:
         """The forces and closures at configurations qpos (k, nq), the i-th in datas[i]

@@ -224,6 +224,20 @@ def test_many_configurations_at_once_give_evaluate_s_rows(worn):
         np.testing.assert_allclose(many.cuff_point_m[i], cuffs, atol=1e-15)
 
 
+def test_configurations_at_once_follow_the_human_s_placement(worn):
+    # Placed at another pose, the configurations evaluated at once see the new stand-ins.
+    composed, pose, q, _ = worn
+    problem = WornStatics(composed)
+    problem.place(pose)
+    problem.evaluate_around(np.array([q, q]))
+    other = composed.coupling.apply(flexion_pose(composed.model, 60.0)[None, : composed.human_nq])
+    problem.place(other[0])
+    many = problem.evaluate_around(np.array([q, q, q]))
+    rows = problem.evaluate(q)
+    for i in range(3):
+        np.testing.assert_allclose(many.value[i], rows.value, rtol=1e-12, atol=1e-12)
+
+
 def test_rotation_vectors_are_rotation_vector_s_at_every_angle():
     # Small and large rotations, those past 120° (trace ≤ 0) among them.
     rng = np.random.default_rng(3)
